@@ -1,0 +1,116 @@
+"""Conflict arbitration: one total order over a net's transitions, updated as rotation rules turn.
+
+The engine's scan, `Engine.choose` and a coordinator all need the same decision, so it lives here
+once. Every transition gets a rank (lower wins). Transitions in no rule keep their net declaration
+position; the members of a rule form a block at the position of their earliest declared member and
+are ordered inside it by the rule:
+
+- ORDER: the rule's listed order;
+- PRIORITY: `Transition.priority` highest first, ties by listed order;
+- ROTATION: round robin, starting after the member that won last (initially the first listed).
+
+A transition listed in several rules is governed by the first rule that lists it. Ranks are small
+ints in a list, so the scan sorts its candidates with `rank.__getitem__` and nothing else.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+from plcnet.net.model import Arbitration, Net
+
+
+@dataclass
+class _RotationBlock:
+    """A ROTATION rule's members (transition indices, listed order) and its rank range."""
+
+    members: tuple[int, ...]
+    base: int
+    last_winner: int = -1  # position in `members` of the last winner; -1 before any
+
+
+class Arbiter:
+    """The net's arbitration rules as ranks; the only state is each rotation's last winner."""
+
+    def __init__(self, net: Net) -> None:
+        index = net.transition_index
+        governed: dict[int, int] = {}  # transition index -> rule number
+        members: list[list[int]] = []
+        for number, rule in enumerate(net.arbitration):
+            block: list[int] = []
+            for name in rule.transitions:
+                j = index[name]
+                if j not in governed:
+                    governed[j] = number
+                    block.append(j)
+            members.append(block)
+
+        units: list[tuple[int, list[int], int | None]] = []  # (position, ordered members, rule)
+        for j in range(len(net.transitions)):
+            if j not in governed:
+                units.append((j, [j], None))
+        for number, block in enumerate(members):
+            if not block:
+                continue
+            rule = net.arbitration[number].rule
+            if rule is Arbitration.PRIORITY:
+                listed = {j: k for k, j in enumerate(block)}
+                ordered = sorted(block, key=lambda j: (-net.transitions[j].priority, listed[j]))
+            else:
+                ordered = list(block)
+            units.append((min(block), ordered, number if rule is Arbitration.ROTATION else None))
+        units.sort(key=lambda unit: unit[0])
+
+        self.rank: list[int] = [0] * len(net.transitions)
+        self._blocks: list[_RotationBlock] = []
+        self._block_of: dict[int, tuple[_RotationBlock, int]] = {}
+        position = 0
+        for _, ordered, rotation in units:
+            if rotation is not None:
+                block = _RotationBlock(tuple(ordered), position)
+                self._blocks.append(block)
+                for k, j in enumerate(ordered):
+                    self._block_of[j] = (block, k)
+            for j in ordered:
+                self.rank[j] = position
+                position += 1
+        for block in self._blocks:
+            self._rerank(block)
+
+    @property
+    def rotates(self) -> bool:
+        """Whether any rule rotates (only then does firing change the ranks)."""
+        return bool(self._blocks)
+
+    def choose(self, candidates: Iterable[int]) -> int | None:
+        """The winner among `candidates` (transition indices), or None when there are none."""
+        return min(candidates, key=self.rank.__getitem__, default=None)
+
+    def fired(self, j: int) -> None:
+        """Record that transition `j` fired on its own: its rotation turns past it."""
+        entry = self._block_of.get(j)
+        if entry is not None:
+            block, k = entry
+            block.last_winner = k
+            self._rerank(block)
+
+    def scan_fired(self, fired: Iterable[int]) -> None:
+        """Record one scan's firings, given in rank order.
+
+        Each rotation turns past its *first* winner of the scan: when several non-conflicting
+        members fire in one scan, turning past the last of them could let a member that loses the
+        same conflict every scan wait forever; turning past the first cannot.
+        """
+        turned: set[int] = set()
+        for j in fired:
+            entry = self._block_of.get(j)
+            if entry is not None and id(entry[0]) not in turned:
+                turned.add(id(entry[0]))
+                entry[0].last_winner = entry[1]
+                self._rerank(entry[0])
+
+    def _rerank(self, block: _RotationBlock) -> None:
+        size = len(block.members)
+        for k, j in enumerate(block.members):
+            self.rank[j] = block.base + (k - block.last_winner - 1) % size
