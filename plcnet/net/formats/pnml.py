@@ -11,7 +11,21 @@ their weights, as multiset arcs do in P/T nets. Whitespace-only `<text>` counts 
 Export writes a standard P/T net and keeps what PNML cannot say (gates, output arcs, priorities,
 arbitration, labels, names that are no XML ids, the semantics) in `<toolspecific tool="plcnet"
 version="1">` blocks, so that export then import gives back an equal `Net`. A net without the
-plcnet block on its `<net>` element came from another tool and is `Semantics.PT`.
+plcnet block on its `<net>` element came from another tool and is `Semantics.PT`. The blocks::
+
+    <net ...><toolspecific tool="plcnet" version="1">
+      <attributes name="paper" label="..." semantics="safe"/>
+      <arbitration rule="priority"><member transition="2"/><member transition="3"/></arbitration>
+    </toolspecific>
+    <place id="p1"><toolspecific tool="plcnet" version="1">
+      <attributes name="1" label="carrying in"/>
+      <command machine="CV1" code="carry_in"><param name="speed" value="0.5"/></command>
+    </toolspecific></place>      (param values are JSON)
+    <transition id="t2"><toolspecific tool="plcnet" version="1">
+      <attributes name="2" priority="1"/><gate signal="MC.busy" kind="internal-inhibitive"/>
+    </toolspecific></transition>
+
+Ids are the model names when those are valid XML ids, else derived ones (`p1` for place "1").
 
 The XML is parsed by expat with DTDs refused outright, so no entity can be declared or expanded.
 """
@@ -245,7 +259,7 @@ def _read_node(doc: _Document, element: ET.Element, ours: bool) -> _Node:
     node_id = element.get("id", "")
     block = _our_block(doc, element)
     if ours:
-        header = _single(doc, block, element.tag) if block is not None else None
+        header = _single(doc, block, "attributes") if block is not None else None
         name = header.get("name", node_id) if header is not None else node_id
         label = header.get("label", "") if header is not None else ""
     else:
@@ -326,7 +340,7 @@ def _place(doc: _Document, node: _Node) -> Place:
         for child in block:
             if child.tag == "command":
                 commands.append(_command(doc, child))
-            elif child.tag != "place":
+            elif child.tag != "attributes":
                 raise doc.error(child, f"unknown <{child.tag}> in a plcnet place block")
     return Place(node.name, tokens or 0, node.label, tuple(commands))
 
@@ -352,7 +366,7 @@ def _transition(doc: _Document, node: _Node) -> Transition:
     block = _our_block(doc, node.element)
     if block is not None:
         for child in block:
-            if child.tag == "transition":
+            if child.tag == "attributes":
                 priority = _integer(doc, child, "priority", 0)
             elif child.tag == "gate":
                 gates.append(_gate(doc, child))
@@ -402,7 +416,7 @@ def _net_extras(
     name, label, semantics = default_name, "", Semantics.SAFE
     rules: list[ConflictRule] = []
     for child in block:
-        if child.tag == "net":
+        if child.tag == "attributes":
             name = child.get("name", default_name)
             label = child.get("label", "")
             semantics = _enum(doc, child, "semantics", Semantics, Semantics.SAFE)
@@ -479,7 +493,7 @@ def dump_pnml(net: Net) -> str:
             ET.SubElement(marking, "text").text = str(place.tokens)
         if place.label or place.commands or place_ids[place.name] != place.name:
             block = _block(element)
-            _sub(block, "place", name=place.name, **({"label": place.label} if place.label else {}))
+            _sub(block, "attributes", name=place.name, **({"label": place.label} if place.label else {}))
             for command in place.commands:
                 command_el = _sub(block, "command", machine=command.machine, code=command.code)
                 for key, value in command.params:
@@ -496,7 +510,7 @@ def dump_pnml(net: Net) -> str:
                 header["label"] = transition.label
             if transition.priority:
                 header["priority"] = str(transition.priority)
-            _sub(block, "transition", **header)
+            _sub(block, "attributes", **header)
             for gate in transition.gates:
                 _sub(block, "gate", signal=gate.signal, kind=gate.kind.value)
 
@@ -514,7 +528,7 @@ def dump_pnml(net: Net) -> str:
     header = {"name": net.name, "semantics": net.semantics.value}
     if net.label:
         header["label"] = net.label
-    _sub(block, "net", **header)
+    _sub(block, "attributes", **header)
     for rule in net.arbitration:
         rule_el = _sub(block, "arbitration", rule=rule.rule.value)
         for member in rule.transitions:
