@@ -1,0 +1,65 @@
+"""Conveyor firmware: carry the next workpiece in to its workplace, or the one on it out of the cell.
+
+The belt will not start while a robot is in (or passing into) its workplace. A workpiece enters
+the cell when carry_in finishes (it appears on the workplace) and leaves it when carry_out finishes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from plcnet.cell.model import Cell, Machine, MachineKind
+from plcnet.clock import Scheduler
+from plcnet.devices.faults import FaultPlan
+from plcnet.devices.firmware import Action, Firmware, Plan, Refuse
+from plcnet.devices.plant import Plant
+from plcnet.devices.vocabulary import Error
+from plcnet.errors import InputError
+
+
+class Conveyor(Firmware):
+    kind = MachineKind.CONVEYOR
+
+    def __init__(
+        self, cell: Cell, machine: Machine, plant: Plant, scheduler: Scheduler,
+        faults: FaultPlan | None = None,
+    ) -> None:
+        super().__init__(cell, machine, plant, scheduler, faults)
+        workplace = plant.workplace_of(machine.name)
+        if workplace is None:
+            raise InputError(f"conveyor {machine.name!r} owns no workplace", cell.file or None)
+        self.workplace = workplace.name
+        self.belt = plant.belts[machine.name]
+
+    def plan(self, code: str, signals: Mapping[str, Any]) -> Plan:
+        part = self.plant.part_at(self.workplace)
+        if self.plant.robots_in(self.workplace):
+            return Refuse(Error.ROBOT_IN_WORKSPACE)
+        if code == "carry_in":
+            if part is not None:
+                return Refuse(Error.PART_PRESENT)
+            return self._run(lambda: self.plant.create_part(self.workplace, self.scheduler.now()))
+        # carry_out
+        if part is None:
+            return Refuse(Error.NO_PART)
+        return self._run(lambda: self.plant.remove_part(part, self.name, self.scheduler.now()))
+
+    def _run(self, effect: Any) -> Action:
+        def start() -> None:
+            self.belt.running = True
+
+        def stop() -> None:
+            self.belt.running = False
+
+        def finish() -> None:
+            stop()
+            effect()
+
+        return Action(self.duration("carry_s"), finish, start, stop)
+
+    def flags(self) -> dict[str, Any]:
+        return {
+            "PartPresent": int(self.plant.part_at(self.workplace) is not None),
+            "Running": int(self.belt.running),
+        }

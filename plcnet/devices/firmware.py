@@ -1,0 +1,199 @@
+"""What every emulated machine's firmware does with a command, whatever the kind.
+
+A `Firmware` is a state machine on the plant and a scheduler, with no bus: `command(signals)` takes
+one decoded Command (signal names as in the kind DBC, enumerations as names) and `status()` gives
+the Status signals. A kind says, per code, whether the command may start (`plan`): refused with an
+error, a latched fault (an interlock the firmware will not break), or an `Action` that starts now
+and finishes after its duration. All physical effects happen at `finish`; `start` and `abort` only
+raise and lower the "in motion" flags other machines see. Injected stalls, slow-downs and failures
+are applied here, so every kind gets them the same way.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from plcnet.cell.model import Cell, Machine, MachineKind
+from plcnet.clock import Scheduler, Task
+from plcnet.devices.faults import FaultPlan
+from plcnet.devices.plant import Plant
+from plcnet.devices.vocabulary import CODES, DEFAULT_TIMINGS, NONE, RESET, Error, State
+
+
+def _nothing() -> None:
+    return None
+
+
+@dataclass(frozen=True)
+class Action:
+    """A command that may run: `start` now, `finish` after `duration`, `abort` on reset."""
+
+    duration: float
+    finish: Callable[[], None]
+    start: Callable[[], None] = _nothing
+    abort: Callable[[], None] = _nothing
+
+
+@dataclass(frozen=True)
+class Refuse:
+    """The command may not run in this state: State=error with `error`."""
+
+    error: Error
+
+
+@dataclass(frozen=True)
+class Trip:
+    """Running the command would break an interlock: State=fault with `error`, latched."""
+
+    error: Error
+
+
+Plan = Action | Refuse | Trip
+
+
+class Firmware:
+    """Common command handling; subclasses give `plan(code, signals)` and `flags()`."""
+
+    kind: ClassVar[MachineKind]
+
+    def __init__(
+        self, cell: Cell, machine: Machine, plant: Plant, scheduler: Scheduler,
+        faults: FaultPlan | None = None,
+    ) -> None:
+        if machine.kind is not self.kind:
+            raise ValueError(f"{machine.name} is a {machine.kind.value}, not a {self.kind.value}")
+        self.cell = cell
+        self.machine = machine
+        self.name = machine.name
+        self.plant = plant
+        self.scheduler = scheduler
+        self.faults = faults or FaultPlan()
+        self.codes = CODES[self.kind]
+        self.state = State.IDLE
+        self.code = NONE
+        self.seq = 0
+        self.error = Error.NONE
+        self.running: tuple[str, int] | None = None  # (code, seq) of the action in progress
+        self.runs: Counter[str] = Counter()  # accepted commands per code, for nth-run faults
+        self.accepted = 0
+        self.refused = 0
+        self.repeats = 0  # frames repeating the last command, ignored
+        self.listeners: list[Callable[[Firmware], None]] = []
+        self._last: tuple[Any, ...] | None = None
+        self._task: Task | None = None
+        self._action: Action | None = None
+
+    # --- the kind's part ----------------------------------------------------------------------
+    def plan(self, code: str, signals: Mapping[str, Any]) -> Plan:
+        raise NotImplementedError
+
+    def flags(self) -> dict[str, Any]:
+        """The kind's own Status signals, read from the plant."""
+        raise NotImplementedError
+
+    def params(self, signals: Mapping[str, Any]) -> tuple[Any, ...]:
+        """The command's parameters that make two frames with the same Seq different commands."""
+        return ()
+
+    # --- timing -------------------------------------------------------------------------------
+    def duration(self, key: str) -> float:
+        return self.machine.timing(key, DEFAULT_TIMINGS[self.kind][key])
+
+    # --- commands -----------------------------------------------------------------------------
+    def command(self, signals: Mapping[str, Any]) -> None:
+        """Execute one decoded Command (names for enumerations, as the cell DBC's value tables)."""
+        code = str(signals.get("Code", NONE))
+        seq = int(signals.get("Seq", 0))
+        if code == NONE:
+            return
+        key = (seq, code, *self.params(signals))
+        if key == self._last:
+            self.repeats += 1
+            return
+        self._last = key
+        if code == RESET:
+            self._reset(seq)
+            return
+        if self.state is State.FAULT:
+            self.refused += 1  # latched: only a reset is heard
+            return
+        if code not in self.codes:
+            self._refuse(code, seq, Error.UNKNOWN_CODE)
+            return
+        if self.running is not None:
+            self._refuse(code, seq, Error.BUSY)
+            return
+        plan = self.plan(code, signals)
+        if isinstance(plan, Refuse):
+            self._refuse(code, seq, plan.error)
+        elif isinstance(plan, Trip):
+            self.refused += 1
+            self._set(State.FAULT, code, seq, plan.error)
+        else:
+            self._begin(code, seq, plan)
+
+    def _begin(self, code: str, seq: int, action: Action) -> None:
+        self.accepted += 1
+        self.runs[code] += 1
+        run = self.runs[code]
+        self.running = (code, seq)
+        self._action = action
+        action.start()
+        self._set(State.BUSY, code, seq, Error.NONE)
+        if self.faults.stalls(code, run):
+            return  # accepted, busy for ever (until a reset)
+        failure = self.faults.failure(code, run)
+        delay = action.duration * self.faults.slow_factor(code)
+        if failure is not None:
+            self._task = self.scheduler.after(delay, lambda: self._fail(Error(failure)), f"{self.name}.fail")
+        else:
+            self._task = self.scheduler.after(delay, self._finish, f"{self.name}.{code}")
+
+    def _finish(self) -> None:
+        action, (code, seq) = self._end()
+        action.finish()
+        self._set(State.DONE, code, seq, Error.NONE)
+
+    def _fail(self, error: Error) -> None:
+        action, (code, seq) = self._end()
+        action.abort()
+        self._set(State.ERROR, code, seq, error)
+
+    def _end(self) -> tuple[Action, tuple[str, int]]:
+        assert self._action is not None and self.running is not None
+        action, running = self._action, self.running
+        self._action, self.running, self._task = None, None, None
+        return action, running
+
+    def _reset(self, seq: int) -> None:
+        """Reset is heard in any state: abort what runs, clear a latched fault."""
+        if self._task is not None:
+            self._task.cancel()
+        if self._action is not None:
+            self._action.abort()
+        self._action, self.running, self._task = None, None, None
+        self.accepted += 1
+        self._set(State.DONE, RESET, seq, Error.NONE)
+
+    def _refuse(self, code: str, seq: int, error: Error) -> None:
+        self.refused += 1
+        self._set(State.ERROR, code, seq, error)
+
+    def _set(self, state: State, code: str, seq: int, error: Error) -> None:
+        self.state, self.code, self.seq, self.error = state, code, seq, error
+        self.changed()
+
+    def changed(self) -> None:
+        for listener in self.listeners:
+            listener(self)
+
+    # --- status -------------------------------------------------------------------------------
+    def status(self) -> dict[str, Any]:
+        """The Status signals (without E2E), enumerations as names."""
+        return {
+            "State": self.state.value, "Code": self.code, "Seq": self.seq,
+            "Error": self.error.value, **self.flags(),
+        }

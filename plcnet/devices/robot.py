@@ -1,0 +1,153 @@
+"""Robot firmware: turn between robot positions, enter and leave workplaces, grip and release.
+
+Positions and workplaces come from the cell: `move` goes between robot positions (the robot must
+not be inside a workplace), `approach` enters a workplace from its approach position, `retreat`
+goes back there, `home` returns to the home position from anywhere (leaving a workplace first).
+Interlocks are latched faults, checked before the arm moves: entering a workplace whose machine is
+working (a running belt, a machining center processing or moving its vice), entering with a part
+where a part already is, or where another robot is (collision); pulling a gripped part out of a
+clamped vice; releasing a part outside a workplace (the gripper stays shut, nothing is dropped).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from plcnet.cell.model import Cell, Machine, MachineKind
+from plcnet.clock import Scheduler
+from plcnet.devices.faults import FaultPlan
+from plcnet.devices.firmware import Action, Firmware, Plan, Refuse, Trip
+from plcnet.devices.plant import Plant
+from plcnet.devices.vocabulary import Error
+
+
+class Robot(Firmware):
+    kind = MachineKind.ROBOT
+
+    def __init__(
+        self, cell: Cell, machine: Machine, plant: Plant, scheduler: Scheduler,
+        faults: FaultPlan | None = None,
+    ) -> None:
+        super().__init__(cell, machine, plant, scheduler, faults)
+        self.body = plant.robots[machine.name]
+        self.positions = set(cell.position_names)
+        self.approach_of = {w.name: w.approach for w in cell.workplaces if w.approach is not None}
+        self.owner_of = {w.name: w.machine for w in cell.workplaces}
+        home = machine.home if machine.home in self.positions else None
+        self.home = home or (cell.position_names[0] if cell.positions else self.body.position)
+
+    def params(self, signals: Mapping[str, Any]) -> tuple[Any, ...]:
+        return (str(signals.get("Target", "none")),)
+
+    def plan(self, code: str, signals: Mapping[str, Any]) -> Plan:
+        target = str(signals.get("Target", "none"))
+        body = self.body
+        if code == "move":
+            if target not in self.positions:
+                return Refuse(Error.BAD_TARGET)
+            if body.inside is not None:
+                return Refuse(Error.WRONG_POSITION)
+            return self._travel(target, self._move_time(target))
+        if code == "approach":
+            if target not in self.approach_of:
+                return Refuse(Error.BAD_TARGET)
+            if body.inside is not None or body.position != self.approach_of[target]:
+                return Refuse(Error.WRONG_POSITION)
+            return self._enter(target)
+        if code == "retreat":
+            if body.inside is None:
+                return Refuse(Error.WRONG_POSITION)
+            return self._leave(self.approach_of.get(body.inside, body.position), 0.0)
+        if code == "grip":
+            if body.inside is None:
+                return Refuse(Error.WRONG_POSITION)
+            if body.holding is not None:
+                return Refuse(Error.GRIPPER_FULL)
+            part = self.plant.part_at(body.inside)
+            if part is None or part.held_by is not None:
+                return Refuse(Error.NO_PART)
+
+            def grip() -> None:
+                body.gripper_closed, body.holding, part.held_by = True, part.id, self.name
+
+            return Action(self.duration("grip_s"), grip)
+        if code == "release":
+            if body.holding is None:
+                return Refuse(Error.GRIPPER_EMPTY)
+            if body.inside is None:
+                return Trip(Error.MID_AIR_RELEASE)
+            held = self.plant.parts[body.holding]
+
+            def release() -> None:
+                body.gripper_closed, body.holding, held.held_by = False, None, None
+
+            return Action(self.duration("release_s"), release)
+        # home
+        if body.inside is not None:
+            approach = self.approach_of.get(body.inside, body.position)
+            return self._leave(self.home, self._move_time(self.home, approach))
+        return self._travel(self.home, self._move_time(self.home))
+
+    def _move_time(self, target: str, start: str | None = None) -> float:
+        return 0.0 if target == (start or self.body.position) else self.duration("move_s")
+
+    def _travel(self, target: str, duration: float) -> Action:
+        body = self.body
+
+        def arrive() -> None:
+            body.moving, body.position = False, target
+
+        return Action(duration, arrive, self._set_moving, self._stop)
+
+    def _enter(self, workplace: str) -> Plan:
+        body = self.plant.robots[self.name]
+        others = [r for r in self.plant.robots_in(workplace) if r != self.name]
+        if others:
+            return Trip(Error.COLLISION)
+        if self.plant.machine_working(self.owner_of[workplace]):
+            return Trip(Error.INTERLOCK)
+        if body.holding is not None and self.plant.part_at(workplace) is not None:
+            return Trip(Error.COLLISION)
+
+        def start() -> None:
+            body.moving, body.passage = True, workplace
+
+        def arrive() -> None:
+            body.moving, body.passage, body.inside, body.position = False, None, workplace, workplace
+            if body.holding is not None:
+                self.plant.move_part(self.plant.parts[body.holding], workplace, self.scheduler.now())
+
+        return Action(self.duration("approach_s"), arrive, start, self._stop)
+
+    def _leave(self, target: str, extra: float) -> Plan:
+        body = self.body
+        workplace = body.inside
+        assert workplace is not None
+        if body.holding is not None and self.plant.parts[body.holding].clamped:
+            return Trip(Error.PART_CLAMPED)
+
+        def start() -> None:
+            body.moving, body.passage = True, workplace
+
+        def arrive() -> None:
+            body.moving, body.passage, body.inside, body.position = False, None, None, target
+            if body.holding is not None:
+                self.plant.move_part(self.plant.parts[body.holding], self.name, self.scheduler.now())
+
+        return Action(self.duration("retreat_s") + extra, arrive, start, self._stop)
+
+    def _set_moving(self) -> None:
+        self.body.moving = True
+
+    def _stop(self) -> None:
+        self.body.moving, self.body.passage = False, None
+
+    def flags(self) -> dict[str, Any]:
+        body = self.body
+        return {
+            "Position": body.position,
+            "GripperClosed": int(body.gripper_closed),
+            "Holding": int(body.holding is not None),
+            "Moving": int(body.moving),
+        }
