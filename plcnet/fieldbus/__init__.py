@@ -89,3 +89,54 @@ Buses
 a send that times out is counted in `Node.failed_sends`), `poll()` drains without blocking.
 `open_monitor(spec)` opens a receive-only bus on the same channel that sees every frame.
 """
+
+from plcnet.fieldbus.bus import (
+    DEFAULT_SPEC,
+    BusSpec,
+    open_bus,
+    open_monitor,
+    parse_bus_spec,
+    resolve_bus_spec,
+)
+from plcnet.fieldbus.cell_dbc import (
+    SYSTEM_NODE,
+    cell_database,
+    cell_dbc_text,
+    controller_node,
+    default_dbc_dir,
+    device_node,
+    load_dbc,
+    position_codes,
+    write_cell_dbc,
+)
+from plcnet.fieldbus.crc import crc8_sae_j1850
+from plcnet.fieldbus.endpoint import Endpoint, Frame, Reason, Rejected
+from plcnet.fieldbus.ids import Function, frame_id, split_id
+from plcnet.fieldbus.port import BusPort
+
+__all__ = [
+    "DEFAULT_SPEC",
+    "SYSTEM_NODE",
+    "BusPort",
+    "BusSpec",
+    "Endpoint",
+    "Frame",
+    "Function",
+    "Reason",
+    "Rejected",
+    "cell_database",
+    "cell_dbc_text",
+    "controller_node",
+    "crc8_sae_j1850",
+    "default_dbc_dir",
+    "device_node",
+    "frame_id",
+    "load_dbc",
+    "open_bus",
+    "open_monitor",
+    "parse_bus_spec",
+    "position_codes",
+    "resolve_bus_spec",
+    "split_id",
+    "write_cell_dbc",
+]

@@ -1,0 +1,111 @@
+"""Opening python-can buses from an "INTERFACE:CHANNEL" spec, or from python-can's configuration.
+
+Every failure to open is one InputError line naming the spec, never a traceback: the spec usually
+comes from `--bus` on the command line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import can
+from can.util import load_environment_config, load_file_config
+
+from plcnet.errors import InputError
+
+DEFAULT_INTERFACE = "virtual"
+DEFAULT_CHANNEL = "plcnet"
+DEFAULT_SPEC = f"{DEFAULT_INTERFACE}:{DEFAULT_CHANNEL}"
+
+
+@dataclass(frozen=True)
+class BusSpec:
+    """A parsed bus spec; `channel` None lets the interface choose (virtual: `plcnet`)."""
+
+    interface: str
+    channel: str | None
+
+    def __str__(self) -> str:
+        return self.interface if self.channel is None else f"{self.interface}:{self.channel}"
+
+
+def parse_bus_spec(spec: str) -> BusSpec:
+    """Split "INTERFACE:CHANNEL" at the first ':' (so `remote:ws://host:port/` keeps its URL)."""
+    text = spec.strip()
+    interface, sep, channel = text.partition(":")
+    interface = interface.strip()
+    if not interface:
+        raise InputError(f"--bus {spec}: expected INTERFACE:CHANNEL, e.g. {DEFAULT_SPEC}")
+    if interface not in can.VALID_INTERFACES:
+        known = ", ".join(sorted(can.VALID_INTERFACES))
+        raise InputError(f"--bus {spec}: unknown interface {interface!r} (known: {known})")
+    channel = channel.strip()
+    return BusSpec(interface, channel if sep and channel else None)
+
+
+def _configured_interface() -> Any:
+    """The interface python-can's own configuration names (environment, config files), if any."""
+    for source in (can.rc, load_environment_config(), load_file_config()):
+        value = source.get("interface") or source.get("bustype")
+        if value:
+            return value
+    return None
+
+
+def resolve_bus_spec(spec: str | None) -> tuple[BusSpec, dict[str, Any]]:
+    """The spec to open and extra configuration: explicit, python-can's configuration, or the default."""
+    if spec is not None:
+        return parse_bus_spec(spec), {}
+    if _configured_interface() is None:
+        return BusSpec(DEFAULT_INTERFACE, DEFAULT_CHANNEL), {}
+    try:
+        config = dict(can.util.load_config())
+    except Exception as exc:  # python-can raises its own and plain errors for bad config
+        raise InputError(f"python-can configuration: {_one_line(exc)}") from exc
+    interface = config.pop("interface")
+    channel = config.pop("channel", None)
+    return BusSpec(str(interface), None if channel is None else str(channel)), config
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def open_bus(spec: str | None = None, **kwargs: Any) -> can.BusABC:
+    """A python-can bus; close it (`with open_bus(...) as bus:`) or it warns and leaks.
+
+    `spec` is "INTERFACE:CHANNEL" (`virtual:plcnet`, `socketcan:vcan0`,
+    `remote:ws://127.0.0.1:PORT/`, any python-can interface); None uses python-can's configuration
+    (config files, CAN_INTERFACE/CAN_CHANNEL) and falls back to `virtual:plcnet`. Keyword
+    arguments go to `can.Bus` and win over the configuration.
+    """
+    parsed, config = resolve_bus_spec(spec)
+    channel = parsed.channel
+    if channel is None and parsed.interface == DEFAULT_INTERFACE:
+        channel = DEFAULT_CHANNEL
+    options = {**config, **kwargs}
+    label = spec if spec is not None else str(BusSpec(parsed.interface, channel))
+    try:
+        return can.Bus(interface=parsed.interface, channel=channel, **options)
+    except Exception as exc:  # an interface can fail in any way (OSError, CanError, ImportError...)
+        raise InputError(f"--bus {label}: cannot open: {_one_line(exc)}") from exc
+
+
+def open_monitor(spec: str | None = None, **kwargs: Any) -> can.BusABC:
+    """A bus on the same channel that only listens: it receives every frame the other nodes send.
+
+    On `virtual` every bus object of a channel gets each frame another one sends; on `remote` every
+    client of the server does; on SocketCAN every socket does (loopback is on by default). The
+    caller must not send on it, so a recorder never adds traffic.
+    """
+    return open_bus(spec, **kwargs)
+
+
+def send_with_timeout(bus: can.BusABC, msg: can.Message, timeout: float) -> str | None:
+    """Send without ever blocking forever; the error's one-line text when the frame did not go."""
+    try:
+        bus.send(msg, timeout=timeout)
+    except (can.CanError, OSError, ValueError) as exc:
+        return _one_line(exc)
+    return None

@@ -1,0 +1,243 @@
+"""One node's view of the bus: E2E-protected encoding, and checked decoding that never raises.
+
+A frame that fails a check is counted by reason and returned as `Rejected`, never acted on. The
+per-identifier lookups are built once, so decoding a frame costs one dict lookup before cantools.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+from enum import StrEnum
+from typing import Any
+
+import can
+from cantools.database.can import Database, Message
+from cantools.database.errors import Error as CantoolsError
+
+from plcnet.errors import InputError
+from plcnet.fieldbus.crc import TABLE, XOR_OUT, data_id_state
+from plcnet.fieldbus.e2e import COUNTER, COUNTER_MODULO, CRC, check_e2e_layout
+
+Value = int | float | str
+
+
+class Reason(StrEnum):
+    """Why a frame was rejected; the keys of `Endpoint.rejected`."""
+
+    EXTENDED_ID = "extended_id"
+    REMOTE_FRAME = "remote_frame"
+    ERROR_FRAME = "error_frame"
+    FD_FRAME = "fd_frame"
+    UNKNOWN_ID = "unknown_id"
+    WRONG_LENGTH = "wrong_length"
+    BAD_CRC = "bad_crc"
+    REPEATED_COUNTER = "repeated_counter"
+    SKIPPED_COUNTER = "skipped_counter"
+    UNDECODABLE = "undecodable"
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Frame:
+    """A frame that passed every check: its message name, sender and plain signal values."""
+
+    name: str
+    sender: str
+    signals: dict[str, Value]
+    counter: int
+    message: can.Message
+
+    @property
+    def timestamp(self) -> float:
+        return self.message.timestamp
+
+    @property
+    def frame_id(self) -> int:
+        return self.message.arbitration_id
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Rejected:
+    """A frame that failed a check, with the reason and a short detail for the record."""
+
+    reason: Reason
+    detail: str
+    message: can.Message
+
+
+class _Spec:
+    """Everything decode and encode need about one message, looked up once by id or name."""
+
+    __slots__ = (
+        "choices", "crc_byte", "defaults", "frame_id", "length", "message", "name", "names",
+        "sender", "start",
+    )
+
+    def __init__(self, message: Message) -> None:
+        self.message = message
+        self.name = message.name
+        self.frame_id = message.frame_id
+        self.length = message.length
+        self.sender = message.senders[0] if message.senders else ""
+        self.crc_byte = check_e2e_layout(message).crc_byte
+        self.start = data_id_state(message.frame_id)
+        self.choices = tuple(
+            (signal.name, {key: str(value) for key, value in signal.choices.items()})
+            for signal in message.signals
+            if signal.choices and signal.name not in (COUNTER, CRC)
+        )
+        self.defaults = {
+            signal.name: _default(signal) for signal in message.signals if signal.name not in (COUNTER, CRC)
+        }
+        self.names = frozenset(self.defaults)
+
+    def crc(self, data: bytes | bytearray) -> int:
+        """CRC-8 over the data id and every data byte except the CRC byte."""
+        table = TABLE
+        state = self.start
+        skip = self.crc_byte
+        for index, byte in enumerate(data):
+            if index != skip:
+                state = table[state ^ byte]
+        return state ^ XOR_OUT
+
+
+def _default(signal: Any) -> Value:
+    """The value a signal takes when the sender leaves it out: its initial value, else raw 0."""
+    if signal.initial is not None:
+        value = signal.initial
+        return str(value) if not isinstance(value, int | float) else value
+    value = signal.conversion.raw_to_scaled(0, decode_choices=False)
+    if signal.minimum is not None and value < signal.minimum:
+        value = signal.minimum
+    if signal.maximum is not None and value > signal.maximum:
+        value = signal.maximum
+    return value
+
+
+class Endpoint:
+    """Encodes the frames one node sends and checks and decodes every frame it receives.
+
+    `node` (a DBC node name) restricts encoding to the messages that node sends, so two senders can
+    never share an identifier by mistake; None allows every message (tests, replay, injection).
+    `counter_gap` is the largest counter step accepted (1: strict; 2 tolerates one lost frame).
+    """
+
+    def __init__(self, database: Database, node: str | None = None, counter_gap: int = 1) -> None:
+        if not 1 <= counter_gap < COUNTER_MODULO:
+            raise InputError(f"counter_gap {counter_gap} is outside 1..{COUNTER_MODULO - 1}")
+        self.database = database
+        self.node = node
+        self.counter_gap = counter_gap
+        specs = [_Spec(message) for message in database.messages]
+        self._by_id: dict[int, _Spec] = {spec.frame_id: spec for spec in specs}
+        self._by_name: dict[str, _Spec] = {spec.name: spec for spec in specs}
+        self._tx_counter: dict[str, int] = {}
+        self._rx_counter: dict[int, int] = {}
+        self.rejected: Counter[str] = Counter()
+        self.accepted = 0
+        self.lost = 0  # frames missed inside an accepted counter gap
+
+    @property
+    def message_names(self) -> tuple[str, ...]:
+        return tuple(self._by_name)
+
+    def sends(self, name: str) -> bool:
+        """Whether this endpoint's node is the sender of message `name`."""
+        spec = self._by_name.get(name)
+        return spec is not None and (self.node is None or spec.sender == self.node)
+
+    def encode(self, name: str, signals: dict[str, Value] | None = None) -> can.Message:
+        """A classic 11-bit frame of message `name`, its counter advanced and its CRC filled in.
+
+        Signals left out take their default (initial value, else raw 0); choices may be given by
+        name. A value cantools cannot encode is an InputError naming the message.
+        """
+        spec = self._by_name.get(name)
+        if spec is None:
+            raise InputError(f"unknown message {name!r}")
+        if self.node is not None and spec.sender != self.node:
+            raise InputError(f"{self.node} does not send {name} (its sender is {spec.sender})")
+        values = dict(spec.defaults)
+        if signals:
+            if not signals.keys() <= spec.names:
+                unknown = ", ".join(sorted(signals.keys() - spec.names))
+                raise InputError(f"{name}: unknown signal(s) {unknown}")
+            values.update(signals)
+        counter = self._tx_counter.get(name, 0)
+        values[COUNTER] = counter
+        values[CRC] = 0
+        try:
+            data = spec.message.encode(values, strict=True)
+        except (CantoolsError, KeyError, ValueError, TypeError) as exc:
+            raise InputError(f"{name}: cannot encode: {exc}") from exc
+        values[CRC] = spec.crc(data)
+        data = spec.message.encode(values, strict=False)
+        self._tx_counter[name] = (counter + 1) % COUNTER_MODULO
+        return can.Message(
+            arbitration_id=spec.frame_id, data=data, is_extended_id=False, dlc=spec.length
+        )
+
+    def decode(self, msg: can.Message) -> Frame | Rejected:
+        """The checked, decoded frame, or why it was rejected (counted in `rejected`)."""
+        try:
+            return self._decode(msg)
+        except Exception as exc:  # never let a frame's content escape as an exception
+            return self._reject(msg, Reason.UNDECODABLE, f"{type(exc).__name__}: {exc}")
+
+    def _decode(self, msg: can.Message) -> Frame | Rejected:
+        if msg.is_error_frame:
+            return self._reject(msg, Reason.ERROR_FRAME, "error frame")
+        if msg.is_extended_id:
+            return self._reject(msg, Reason.EXTENDED_ID, f"extended id 0x{msg.arbitration_id:08X}")
+        if msg.is_remote_frame:
+            return self._reject(msg, Reason.REMOTE_FRAME, f"remote frame 0x{msg.arbitration_id:03X}")
+        if msg.is_fd:
+            return self._reject(msg, Reason.FD_FRAME, f"CAN FD frame 0x{msg.arbitration_id:03X}")
+        spec = self._by_id.get(msg.arbitration_id)
+        if spec is None:
+            return self._reject(msg, Reason.UNKNOWN_ID, f"unknown id 0x{msg.arbitration_id:03X}")
+        data = msg.data
+        if len(data) != spec.length or msg.dlc != spec.length:
+            return self._reject(
+                msg, Reason.WRONG_LENGTH, f"{spec.name}: {len(data)} bytes, expected {spec.length}"
+            )
+        signals = spec.message.decode(data, decode_choices=False, scaling=True)
+        expected_crc = spec.crc(data)
+        crc = signals.pop(CRC)
+        if crc != expected_crc:
+            return self._reject(
+                msg, Reason.BAD_CRC, f"{spec.name}: CRC 0x{crc:02X}, expected 0x{expected_crc:02X}"
+            )
+        counter = signals.pop(COUNTER)
+        last = self._rx_counter.get(spec.frame_id)
+        if last is not None:
+            step = (counter - last) % COUNTER_MODULO
+            if step == 0:
+                return self._reject(msg, Reason.REPEATED_COUNTER, f"{spec.name}: counter {counter} again")
+            self._rx_counter[spec.frame_id] = counter
+            if step > self.counter_gap:
+                return self._reject(
+                    msg,
+                    Reason.SKIPPED_COUNTER,
+                    f"{spec.name}: counter {counter} after {last}",
+                )
+            self.lost += step - 1
+        else:
+            self._rx_counter[spec.frame_id] = counter
+        for signal, table in spec.choices:
+            value = signals[signal]
+            signals[signal] = table.get(value, value)
+        self.accepted += 1
+        return Frame(spec.name, spec.sender, signals, counter, msg)
+
+    def _reject(self, msg: can.Message, reason: Reason, detail: str) -> Rejected:
+        self.rejected[reason] += 1
+        return Rejected(reason, detail, msg)
+
+    def forget(self, frame_id: int | None = None) -> None:
+        """Drop the counter expectation of one id (or all), e.g. after a node restarts."""
+        if frame_id is None:
+            self._rx_counter.clear()
+        else:
+            self._rx_counter.pop(frame_id, None)

@@ -1,0 +1,92 @@
+"""A node's connection to the bus: one python-can bus and one Endpoint, used from a PLC scan.
+
+The scan must never block on the bus: `poll` drains what has arrived with `recv(0)`, and `send`
+gives up after a timeout and counts the failure instead of hanging on a full queue.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from typing import Any
+
+import can
+from cantools.database.can import Database
+
+from plcnet.fieldbus.bus import open_bus, send_with_timeout
+from plcnet.fieldbus.endpoint import Endpoint, Frame, Rejected, Value
+
+DEFAULT_SEND_TIMEOUT = 0.05  # seconds; a healthy bus takes microseconds
+
+
+class BusPort:
+    """Owns a bus and the endpoint of one node (or of no node: a monitor or a test)."""
+
+    def __init__(
+        self,
+        bus: can.BusABC,
+        endpoint: Endpoint,
+        send_timeout: float = DEFAULT_SEND_TIMEOUT,
+        owns_bus: bool = True,
+    ) -> None:
+        self.bus = bus
+        self.endpoint = endpoint
+        self.send_timeout = send_timeout
+        self.owns_bus = owns_bus
+        self.failed_sends: Counter[str] = Counter()  # message name -> frames that did not go out
+        self.last_send_error: str | None = None
+        self.sent = 0
+
+    @classmethod
+    def open(
+        cls,
+        database: Database,
+        node: str | None = None,
+        spec: str | None = None,
+        send_timeout: float = DEFAULT_SEND_TIMEOUT,
+        counter_gap: int = 1,
+        **bus_kwargs: Any,
+    ) -> BusPort:
+        """Open the bus named by `spec` (see `open_bus`) for `node` of `database`."""
+        endpoint = Endpoint(database, node, counter_gap)
+        return cls(open_bus(spec, **bus_kwargs), endpoint, send_timeout)
+
+    def send(self, name: str, signals: dict[str, Value] | None = None) -> can.Message | None:
+        """Encode and send message `name`; the frame sent, or None when it could not be sent."""
+        msg = self.endpoint.encode(name, signals)
+        return msg if self.send_raw(msg, name) else None
+
+    def send_raw(self, msg: can.Message, name: str = "raw") -> bool:
+        """Send a frame as it is (replay, fault injection); False, counted, when it did not go."""
+        error = send_with_timeout(self.bus, msg, self.send_timeout)
+        if error is not None:
+            self.failed_sends[name] += 1
+            self.last_send_error = error
+            return False
+        self.sent += 1
+        return True
+
+    def receive(self, limit: int | None = None) -> list[Frame | Rejected]:
+        """Every frame that has arrived (at most `limit`), checked, without waiting for more."""
+        results: list[Frame | Rejected] = []
+        recv = self.bus.recv
+        decode = self.endpoint.decode
+        while limit is None or len(results) < limit:
+            msg = recv(0)
+            if msg is None:
+                break
+            results.append(decode(msg))
+        return results
+
+    def poll(self, limit: int | None = None) -> list[Frame]:
+        """The frames that arrived and passed every check; rejected ones are only counted."""
+        return [item for item in self.receive(limit) if isinstance(item, Frame)]
+
+    def close(self) -> None:
+        if self.owns_bus:
+            self.bus.shutdown()
+
+    def __enter__(self) -> BusPort:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
