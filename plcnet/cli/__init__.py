@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from plcnet import __version__
 from plcnet.errors import InputError
 
-SUBCOMMANDS = ("check", "fire", "tables", "graph", "design", "emulate", "run", "replay", "trace")
+SUBCOMMANDS = ("check", "fire", "tables", "graph", "design", "emulate", "run", "replay", "trace", "dbc")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,28 @@
+"""`plcnet dbc CELL [-o FILE]`: the cell's DBC file, generated from the cell file and dbc/ templates."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from plcnet.cell import load_cell
+from plcnet.fieldbus import cell_dbc_text, write_cell_dbc
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("dbc", help="generate the DBC file of a cell's bus")
+    parser.add_argument("cell", help="cell file (.yaml)")
+    parser.add_argument("-o", "--output", help="write the DBC here instead of standard output")
+    parser.add_argument(
+        "--dbc-dir", help="folder with coordination.dbc and kinds/ (default: the repository's dbc/)"
+    )
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    cell = load_cell(args.cell)
+    if args.output:
+        write_cell_dbc(cell, args.output, args.dbc_dir)
+    else:
+        sys.stdout.write(cell_dbc_text(cell, args.dbc_dir))
+    return 0
