@@ -94,7 +94,7 @@ def device_random(cell: Cell, machine: Machine, plan: FaultPlan) -> random.Rando
 
 def machine_faults(cell: Cell, machine: Machine) -> FaultPlan:
     """The plan the cell file gives the machine (its `faults:` mapping)."""
-    return parse_faults(cell, machine, _thaw(machine.faults))
+    return parse_faults(cell, machine, {key: _thaw(value) for key, value in machine.faults})
 
 
 def parse_faults(cell: Cell, machine: Machine, raw: Mapping[str, Any]) -> FaultPlan:

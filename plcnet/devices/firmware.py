@@ -178,6 +178,13 @@ class Firmware:
         self.accepted += 1
         self._set(State.DONE, RESET, seq, Error.NONE)
 
+    def halt(self) -> None:
+        """The machine died (a crash): what runs never finishes, nothing more is heard."""
+        if self._task is not None:
+            self._task.cancel()
+        self._task = None
+        self.listeners.clear()
+
     def _refuse(self, code: str, seq: int, error: Error) -> None:
         self.refused += 1
         self._set(State.ERROR, code, seq, error)

@@ -1,0 +1,129 @@
+"""The emulated machines of a cell in one process: one shared plant, one bus node per machine."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any
+
+import can
+from cantools.database.can import Database
+
+from plcnet.cell.model import Cell, Machine, MachineKind
+from plcnet.clock import Scheduler
+from plcnet.devices.conveyor import Conveyor
+from plcnet.devices.faults import FaultPlan, device_random, machine_faults, parse_faults
+from plcnet.devices.firmware import Firmware
+from plcnet.devices.machining_center import MachiningCenter
+from plcnet.devices.node import DEFAULT_CYCLE_S, DeviceNode, Tap
+from plcnet.devices.plant import Plant
+from plcnet.devices.robot import Robot
+from plcnet.errors import InputError
+from plcnet.fieldbus import cell_database, open_bus
+
+FIRMWARE: dict[MachineKind, type[Firmware]] = {
+    MachineKind.CONVEYOR: Conveyor,
+    MachineKind.ROBOT: Robot,
+    MachineKind.MACHINING_CENTER: MachiningCenter,
+}
+
+
+def select_machines(cell: Cell, only: Iterable[str] | None) -> tuple[Machine, ...]:
+    """The machines to emulate (all when `only` is None); an unknown name is an InputError."""
+    if only is None:
+        return cell.machines
+    names = [name.strip() for name in only if name.strip()]
+    for name in names:
+        if name not in cell.machine_names:
+            known = ", ".join(cell.machine_names)
+            raise InputError(f"--only: unknown machine {name!r} (the cell has {known})", cell.file or None)
+    return tuple(m for m in cell.machines if m.name in names)
+
+
+class Emulator:
+    """Builds, starts and closes the device nodes; `plant` is the world they share.
+
+    `faults` overrides a machine's `faults:` from the cell file, as a mapping in the cell file's
+    syntax or a ready `FaultPlan`. Each node gets its own bus from `bus_factory` (default:
+    `open_bus(bus)`), because each device is its own node on the wire.
+    """
+
+    def __init__(
+        self,
+        cell: Cell,
+        scheduler: Scheduler,
+        bus: str | None = None,
+        only: Iterable[str] | None = None,
+        faults: Mapping[str, Mapping[str, Any] | FaultPlan] | None = None,
+        cycle_s: float = DEFAULT_CYCLE_S,
+        database: Database | None = None,
+        plant: Plant | None = None,
+        bus_factory: Callable[[], can.BusABC] | None = None,
+    ) -> None:
+        self.cell = cell
+        self.scheduler = scheduler
+        self.database = database if database is not None else cell_database(cell)
+        self.plant = plant if plant is not None else Plant(cell)
+        machines = select_machines(cell, only)
+        overrides = dict(faults or {})
+        for name in overrides:
+            if name not in cell.machine_names:
+                raise InputError(f"faults for unknown machine {name!r}", cell.file or None)
+        open_one = bus_factory or (lambda: open_bus(bus))
+        self.nodes: dict[str, DeviceNode] = {}
+        try:
+            for machine in machines:
+                plan = self._plan(machine, overrides.get(machine.name))
+                firmware = FIRMWARE[machine.kind](cell, machine, self.plant, scheduler, plan)
+                self.nodes[machine.name] = DeviceNode(
+                    firmware, self.database, open_one(), scheduler,
+                    device_random(cell, machine, plan), cycle_s,
+                )
+        except BaseException:
+            self.close()
+            raise
+        self.started = False
+
+    def _plan(self, machine: Machine, override: Mapping[str, Any] | FaultPlan | None) -> FaultPlan:
+        if override is None:
+            return machine_faults(self.cell, machine)
+        if isinstance(override, FaultPlan):
+            return override
+        return parse_faults(self.cell, machine, override)
+
+    def start(self) -> Emulator:
+        if not self.started:
+            self.started = True
+            for node in self.nodes.values():
+                node.start()
+        return self
+
+    def close(self) -> None:
+        for node in self.nodes.values():
+            node.close()
+
+    def __enter__(self) -> Emulator:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def firmware(self, machine: str) -> Firmware:
+        return self.nodes[machine].firmware
+
+    def add_tap(self, tap: Tap) -> None:
+        """See every frame each node sends ("tx") or receives ("rx"): the recorder's hook."""
+        for node in self.nodes.values():
+            node.taps.append(tap)
+
+    def status_line(self) -> str:
+        """One line for a live display: each machine's state and the parts that left the cell."""
+        parts = []
+        for name, node in self.nodes.items():
+            fw = node.firmware
+            text = f"{name} {fw.state.value}:{fw.code}#{fw.seq}"
+            if fw.error.value != "none":
+                text += f"({fw.error.value})"
+            if node.crashed:
+                text += " CRASHED"
+            parts.append(text)
+        return f"t={self.scheduler.now():8.2f}s  " + "  ".join(parts) + f"  out={self.plant.out_count()}"

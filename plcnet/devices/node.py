@@ -1,0 +1,193 @@
+"""One emulated machine on the bus: its firmware behind its own bus object and E2E endpoint.
+
+The node knows only its own two messages (`<M>_Command` in, `<M>_Status` out), so its endpoint
+rejects and counts every other frame on the bus, whatever it is, exactly as a device's receive
+filter and E2E check would. A firmware cycle task (every `cycle_s`) drains the bus, hands each
+accepted command to the firmware and publishes Status when it changed; Status also goes out at the
+message's cycle time (the DBC's GenMsgCycleTime) and at once when the firmware itself changes
+state. Frame faults (drop, corrupt, duplicate, delay), crashes and babbling are applied here.
+`taps` see every frame the node sends or receives (the recorder's hook).
+"""
+
+from __future__ import annotations
+
+import random
+from collections import Counter
+from collections.abc import Callable
+from typing import Any
+
+import can
+from cantools.database.can import Database
+
+from plcnet.clock import Scheduler, Task
+from plcnet.devices.faults import FaultPlan
+from plcnet.devices.firmware import Firmware
+from plcnet.fieldbus import BusPort, Endpoint, Frame, device_node
+
+DEFAULT_CYCLE_S = 0.002
+DEFAULT_STATUS_CYCLE_S = 0.05
+MAX_FRAMES_PER_CYCLE = 64  # a babbling bus cannot starve the firmware's cycle
+
+Tap = Callable[[str, str, can.Message, float], None]  # (machine, "rx" | "tx", frame, time)
+
+
+def device_database(database: Database, machine: str) -> Database:
+    """The part of the cell database one device knows: its Command and its Status."""
+    wanted = (f"{machine}_Command", f"{machine}_Status")
+    messages = [database.get_message_by_name(name) for name in wanted]
+    return Database(messages=messages, nodes=[], strict=False)
+
+
+class DeviceNode:
+    """Firmware + bus port + cycle task + fault injection for one machine."""
+
+    def __init__(
+        self,
+        firmware: Firmware,
+        database: Database,
+        bus: can.BusABC,
+        scheduler: Scheduler,
+        rng: random.Random,
+        cycle_s: float = DEFAULT_CYCLE_S,
+    ) -> None:
+        self.firmware = firmware
+        self.name = firmware.name
+        self.scheduler = scheduler
+        self.rng = rng
+        self.cycle_s = cycle_s
+        self.command_name = f"{self.name}_Command"
+        self.status_name = f"{self.name}_Status"
+        mine = device_database(database, self.name)
+        status = mine.get_message_by_name(self.status_name)
+        self.status_cycle_s = (status.cycle_time or DEFAULT_STATUS_CYCLE_S * 1000) / 1000
+        self.port = BusPort(bus, Endpoint(mine, device_node(self.name)))
+        self.taps: list[Tap] = []
+        self.crashed = False
+        self.published = 0
+        self.frame_faults: Counter[str] = Counter()  # dropped, corrupted, duplicated, delayed, babbled
+        self._last_status: dict[str, Any] | None = None
+        self._tasks: list[Task] = []
+        firmware.listeners.append(lambda _fw: self.publish())
+
+    @property
+    def faults(self) -> FaultPlan:
+        return self.firmware.faults
+
+    @property
+    def endpoint(self) -> Endpoint:
+        return self.port.endpoint
+
+    @property
+    def rejected(self) -> int:
+        """Frames the E2E receiver refused (every frame on the bus that is not a valid command)."""
+        return sum(self.endpoint.rejected.values())
+
+    # --- life ---------------------------------------------------------------------------------
+    def start(self) -> None:
+        every = self.scheduler.every
+        self._tasks.append(every(self.cycle_s, self.cycle, f"{self.name}.cycle"))
+        self._tasks.append(every(self.status_cycle_s, self.publish_cyclic, f"{self.name}.status"))
+        plan = self.faults
+        if plan.crash_at is not None:
+            self._tasks.append(self.scheduler.at(plan.crash_at, self.crash, f"{self.name}.crash"))
+        if plan.babble_period_s is not None:
+            self._tasks.append(
+                every(plan.babble_period_s, self.babble, f"{self.name}.babble", start=plan.babble_start_s)
+            )
+
+    def crash(self) -> None:
+        """Fall silent for good: no frames in or out, the running command never ends."""
+        if self.crashed:
+            return
+        self.crashed = True
+        self.firmware.halt()
+        self._cancel()
+        self.port.close()  # a dead node's receive queue must not fill up and block the senders
+
+    def close(self) -> None:
+        self._cancel()
+        if not self.crashed:
+            self.port.close()
+        self.crashed = True
+
+    def _cancel(self) -> None:
+        for task in self._tasks:
+            task.cancel()
+        self._tasks.clear()
+
+    # --- cycle --------------------------------------------------------------------------------
+    def cycle(self) -> None:
+        """Drain the bus, execute accepted commands, publish Status if the plant changed it."""
+        for item in self.port.receive(MAX_FRAMES_PER_CYCLE):
+            now = self.scheduler.now()
+            for tap in self.taps:
+                tap(self.name, "rx", item.message, now)
+            if isinstance(item, Frame) and item.name == self.command_name:
+                self.firmware.command(item.signals)
+        if self.firmware.status() != self._last_status:
+            self.publish()
+
+    def publish_cyclic(self) -> None:
+        self.publish()
+
+    def publish(self) -> None:
+        if self.crashed:
+            return
+        status = self.firmware.status()
+        self._last_status = status
+        self.published += 1
+        self._transmit(self.port.endpoint.encode(self.status_name, status))
+
+    # --- the wire, with injected faults ---------------------------------------------------------
+    def _transmit(self, msg: can.Message) -> None:
+        plan = self.faults
+        if plan.touches_frames:
+            rng = self.rng
+            if plan.drop and rng.random() < plan.drop:
+                self.frame_faults["dropped"] += 1
+                return
+            if plan.corrupt and rng.random() < plan.corrupt:
+                data = bytearray(msg.data)
+                data[rng.randrange(len(data))] ^= 1 << rng.randrange(8)  # CRC-8 catches every 1-bit error
+                msg = _copy(msg, bytes(data))
+                self.frame_faults["corrupted"] += 1
+            if plan.delay and rng.random() < plan.delay:
+                self.frame_faults["delayed"] += 1
+                self.scheduler.after(plan.delay_s, lambda: self._send(msg), f"{self.name}.delayed")
+                return
+            if plan.duplicate and rng.random() < plan.duplicate:
+                self.frame_faults["duplicated"] += 1
+                self._send(msg)
+        self._send(msg)
+
+    def _send(self, msg: can.Message) -> None:
+        if self.crashed:
+            return
+        now = self.scheduler.now()
+        if self.port.send_raw(_copy(msg, msg.data), self.status_name):
+            for tap in self.taps:
+                tap(self.name, "tx", msg, now)
+
+    def babble(self) -> None:
+        """Send one garbage frame: any 11-bit id, any length, any bytes."""
+        plan = self.faults
+        now = self.scheduler.now()
+        if plan.babble_stop_s is not None and now >= plan.babble_stop_s:
+            return
+        rng = self.rng
+        length = rng.randrange(9)
+        msg = can.Message(
+            arbitration_id=rng.randrange(0x800),
+            data=bytes(rng.randrange(256) for _ in range(length)),
+            is_extended_id=False,
+        )
+        self.frame_faults["babbled"] += 1
+        if self.port.send_raw(msg, "babble"):
+            for tap in self.taps:
+                tap(self.name, "tx", msg, now)
+
+
+def _copy(msg: can.Message, data: bytes | bytearray) -> can.Message:
+    return can.Message(
+        arbitration_id=msg.arbitration_id, data=bytes(data), is_extended_id=False, dlc=len(data)
+    )
