@@ -11,6 +11,7 @@ picture. Nodes are any hashable keys; the renderer supplies their sizes as `Exte
 from __future__ import annotations
 
 from bisect import bisect_right
+from collections import deque
 from collections.abc import Hashable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from itertools import pairwise
@@ -107,39 +108,33 @@ def layered_layout(
 def _break_cycles(
     nodes: Sequence[Key], edges: Sequence[tuple[Key, Key]], roots: Iterable[Key]
 ) -> list[tuple[int, Key, Key]]:
-    """Edges as (index, tail, head) with every depth-first back edge turned around."""
-    successors: dict[Key, list[tuple[int, Key]]] = {n: [] for n in nodes}
+    """Edges as (index, tail, head), each pointing away from the roots in breadth-first order.
+
+    Breadth-first rather than depth-first: a ring of parallel processes (philosophers, a cell's
+    resource loops) stays a few layers deep instead of becoming one long chain.
+    """
+    successors: dict[Key, list[Key]] = {n: [] for n in nodes}
     indegree = dict.fromkeys(nodes, 0)
-    for index, (u, v) in enumerate(edges):
-        successors[u].append((index, v))
+    for u, v in edges:
+        successors[u].append(v)
         indegree[v] += 1
     known = set(nodes)
-    starts = [r for r in roots if r in known]
-    starts += [n for n in nodes if indegree[n] == 0]
-    starts += list(nodes)
-    state: dict[Key, int] = {}  # 1 on the stack, 2 finished
-    reversed_edges: set[int] = set()
-    for start in starts:
-        if start in state:
-            continue
-        state[start] = 1
-        stack = [(start, iter(successors[start]))]
-        while stack:
-            node, children = stack[-1]
-            for index, child in children:
-                mark = state.get(child)
-                if mark == 1:
-                    reversed_edges.add(index)
-                elif mark is None:
-                    state[child] = 1
-                    stack.append((child, iter(successors[child])))
-                    break
-            else:
-                state[node] = 2
-                stack.pop()
-    return [
-        (i, v, u) if i in reversed_edges else (i, u, v) for i, (u, v) in enumerate(edges)
-    ]
+    seeds = [[r for r in roots if r in known], [n for n in nodes if indegree[n] == 0]]
+    seeds += [[n] for n in nodes]
+    rank: dict[Key, int] = {}
+    for group in seeds:
+        queue: deque[Key] = deque()
+        for node in group:
+            if node not in rank:
+                rank[node] = len(rank)
+                queue.append(node)
+        while queue:
+            node = queue.popleft()
+            for child in successors[node]:
+                if child not in rank:
+                    rank[child] = len(rank)
+                    queue.append(child)
+    return [(i, u, v) if rank[u] < rank[v] else (i, v, u) for i, (u, v) in enumerate(edges)]
 
 
 def _longest_path_layers(nodes: Sequence[Key], dag: list[tuple[int, Key, Key]]) -> dict[Key, int]:
@@ -277,6 +272,12 @@ def _room(node: Key, slot: dict[Key, Extent]) -> Extent:
     return slot.get(node, Extent(0.0, 3.0, 3.0))
 
 
+def _gap(a: Key, b: Key, slot: dict[Key, Extent], gap: float) -> float:
+    """Space between row neighbours: bend points of long edges may run close together."""
+    dummies = (a not in slot) + (b not in slot)
+    return gap if dummies == 0 else gap / 2 if dummies == 1 else 4.0
+
+
 def _place_vertically(
     order: list[list[Key]], chains: dict[int, list[Key]], slot: dict[Key, Extent], gap: float
 ) -> dict[Key, float]:
@@ -292,7 +293,11 @@ def _place_vertically(
         cursor = 0.0
         for k, node in enumerate(row):
             room = _room(node, slot)
-            cursor += room.above if k == 0 else _room(row[k - 1], slot).below + gap + room.above
+            if k == 0:
+                cursor += room.above
+            else:
+                previous = row[k - 1]
+                cursor += _room(previous, slot).below + _gap(previous, node, slot, gap) + room.above
             y[node] = cursor
         heights.append(cursor + (_room(row[-1], slot).below if row else 0.0))
     tallest = max(heights, default=0.0)
@@ -314,7 +319,7 @@ def _no_overlap(row: list[Key], wanted: list[float], slot: dict[Key, Extent], ga
     """The closest positions (least squares) to `wanted` that keep the row's order and spacing."""
     offsets = [0.0]
     for a, b in pairwise(row):
-        offsets.append(offsets[-1] + _room(a, slot).below + gap + _room(b, slot).above)
+        offsets.append(offsets[-1] + _room(a, slot).below + _gap(a, b, slot, gap) + _room(b, slot).above)
     targets = [w - o for w, o in zip(wanted, offsets, strict=True)]
     blocks: list[list[float]] = []  # [mean, count]
     for value in targets:

@@ -26,9 +26,9 @@ BAR_H = 34.0
 TOKEN_R = 3.0
 FONT = 12.0
 SMALL = 10.0
-GATE_STEP = 11.0
+GATE_STEP = 14.0
 GATE_LENGTH = 24.0
-GATE_SLANT = math.radians(35)
+GATE_SLANT = math.radians(50)
 INK = "#222222"
 GATE_INK = "#1f5fa8"
 COMMAND_INK = "#8a5a00"
@@ -147,7 +147,16 @@ def _path(points: list[Point], bend: float) -> tuple[str, Point]:
         cy = (y0 + y1) / 2 - bend * (x1 - x0) / length
         mid = (0.25 * x0 + 0.5 * cx + 0.25 * x1, 0.25 * y0 + 0.5 * cy + 0.25 * y1)
         return f"M{_num(x0)},{_num(y0)} Q{_num(cx)},{_num(cy)} {_num(x1)},{_num(y1)}", mid
-    data = "M" + " L".join(f"{_num(x)},{_num(y)}" for x, y in points)
+    data = f"M{_num(points[0][0])},{_num(points[0][1])}"
+    if len(points) == 2:
+        data += f" L{_num(points[1][0])},{_num(points[1][1])}"
+    else:  # Catmull-Rom through the bend points, as cubic Bezier segments
+        padded = [points[0], *points, points[-1]]
+        for i in range(1, len(padded) - 2):
+            (ax, ay), (bx, by), (cx, cy), (dx, dy) = padded[i - 1 : i + 3]
+            c1 = (bx + (cx - ax) / 6, by + (cy - ay) / 6)
+            c2 = (cx - (dx - bx) / 6, cy - (dy - by) / 6)
+            data += f" C{_num(c1[0])},{_num(c1[1])} {_num(c2[0])},{_num(c2[1])} {_num(cx)},{_num(cy)}"
     k = (len(points) - 1) // 2
     (ax, ay), (bx, by) = points[k], points[k + 1]
     return data, ((ax + bx) / 2, (ay + by) / 2)
@@ -288,10 +297,15 @@ def _draw_arc(
         stroke_linejoin="round", marker_end="url(#plcnet-arrow)", class_="arc",
     )
     if weight > 1:
-        _el(
-            parent, "text", str(weight), x=mid[0], y=mid[1] - 4, text_anchor="middle",
-            class_="small weight", stroke="#ffffff", stroke_width=3, paint_order="stroke",
-        )
+        _text_background(parent, str(weight), mid[0], mid[1] - 4, SMALL)
+        _el(parent, "text", str(weight), x=mid[0], y=mid[1] - 4, text_anchor="middle", class_="small weight")
+
+
+def _text_background(parent: ET.Element, text: str, x: float, baseline: float, size: float) -> None:
+    """A white patch behind centred text so that arcs passing under it do not cross it out."""
+    width = text_width(text, size) + 4
+    _el(parent, "rect", x=x - width / 2, y=baseline - size * 0.9, width=width, height=size * 1.15,
+        fill="#ffffff", fill_opacity=0.85, class_="text-bg")
 
 
 def _token_offsets(count: int) -> list[Point]:
@@ -315,10 +329,12 @@ def _draw_place(parent: ET.Element, place: Place, at: Point) -> None:
         _el(group, "text", str(place.tokens), x=x, y=y + 4, text_anchor="middle", class_="tokens")
     for dx, dy in _token_offsets(place.tokens):
         _el(group, "circle", cx=x + dx, cy=y + dy, r=TOKEN_R, fill=INK, class_="token")
-    _el(group, "text", place.name, x=x, y=y + PLACE_R + 4 + FONT - 2, text_anchor="middle", class_="name")
+    _text_background(group, place.name, x, y + PLACE_R + FONT + 2, FONT)
+    _el(group, "text", place.name, x=x, y=y + PLACE_R + FONT + 2, text_anchor="middle", class_="name")
     if place.label:
+        _text_background(group, place.label, x, y + PLACE_R + 2 * FONT + 2, SMALL + 1)
         _el(
-            group, "text", place.label, x=x, y=y + PLACE_R + 4 + 2 * FONT - 2,
+            group, "text", place.label, x=x, y=y + PLACE_R + 2 * FONT + 2,
             text_anchor="middle", class_="small label",
         )
 
@@ -336,9 +352,11 @@ def _draw_transition(parent: ET.Element, transition: Transition, at: Point, tag:
     _el(group, "rect", x=x - BAR_W / 2, y=y - BAR_H / 2, width=BAR_W, height=BAR_H, fill=color, class_="bar")
     _draw_gates(group, transition, x, y - BAR_H / 2)
     text_y = y + BAR_H / 2 + 4 + FONT - 2
+    _text_background(group, transition.name, x, text_y, FONT)
     _el(group, "text", transition.name, x=x, y=text_y, text_anchor="middle", class_="name")
     if transition.label:
         text_y += FONT
+        _text_background(group, transition.label, x, text_y, SMALL + 1)
         _el(group, "text", transition.label, x=x, y=text_y, text_anchor="middle", class_="small label")
     if tag:
         badge_w = text_width(tag, SMALL) + 8
