@@ -135,6 +135,7 @@ class _Builder:
         sender: str,
         receivers: list[str],
         cycle_ms: float | None = None,
+        file: str | None = None,
     ) -> None:
         message = copy.deepcopy(template)
         message.name = f"{prefix}_{template.name}"
@@ -145,18 +146,19 @@ class _Builder:
         for signal in message.signals:
             signal.receivers[:] = receivers
             if signal.name in POSITION_SIGNALS:
-                signal.choices = self.position_choices(message.name, signal.name, signal.length)
+                signal.choices = self.position_choices(message.name, signal.name, signal.length, file)
         if cycle_ms is not None:
             message.cycle_time = round(cycle_ms)
         message.refresh(strict=True)
         self.messages.append(message)
 
-    def position_choices(self, message: str, signal: str, bits: int) -> OrderedDict:
+    def position_choices(self, message: str, signal: str, bits: int, file: str | None) -> OrderedDict:
         top = max(self.codes.values())
         if top >= 1 << bits:
             raise InputError(
-                f"{message}.{signal} has {bits} bits, too few for {top} position codes",
-                file=self.cell.file,
+                f"{message}.{signal} has {bits} bits, too few for {top} position codes "
+                f"of cell {self.cell.name}",
+                file=file or self.cell.file,
             )
         return OrderedDict((code, NamedSignalValue(code, name)) for name, code in self.codes.items())
 
@@ -211,8 +213,9 @@ def cell_database(cell: Cell, dbc_dir: str | Path | None = None) -> Database:
         me = controller_node(name)
         others = [c for c in controllers if c != me]
         firmware = kinds[machine.kind]
-        builder.instance(firmware["Command"], name, machine.node, me, [device_node(name)])
-        builder.instance(firmware["Status"], name, machine.node, device_node(name), [me])
+        source = str(folder / KINDS_DIR / f"{machine.kind.value}.dbc")
+        builder.instance(firmware["Command"], name, machine.node, me, [device_node(name)], file=source)
+        builder.instance(firmware["Status"], name, machine.node, device_node(name), [me], file=source)
         builder.instance(coord["Report"], name, machine.node, me, [SYSTEM_NODE])
         builder.instance(coord["Sync"], name, machine.node, me, others)
         builder.instance(coord["Fault"], name, machine.node, me, [SYSTEM_NODE, *others])
@@ -231,15 +234,15 @@ def cell_database(cell: Cell, dbc_dir: str | Path | None = None) -> Database:
 
 
 def cell_dbc_text(cell: Cell, dbc_dir: str | Path | None = None) -> str:
-    """The cell's DBC file as text, deterministic for the same inputs."""
-    return cell_database(cell, dbc_dir).as_dbc_string()
+    """The cell's DBC file as text, deterministic for the same inputs, with '\\n' line ends."""
+    return cell_database(cell, dbc_dir).as_dbc_string().replace("\r\n", "\n")
 
 
 def write_cell_dbc(cell: Cell, path: str | Path, dbc_dir: str | Path | None = None) -> Path:
     """Write the cell's DBC to `path` (overwriting it)."""
     target = Path(path)
     try:
-        target.write_text(cell_dbc_text(cell, dbc_dir), encoding="utf-8")
+        target.write_text(cell_dbc_text(cell, dbc_dir), encoding="utf-8", newline="\n")
     except OSError as exc:
         raise InputError(f"cannot write: {exc.strerror}", file=str(target)) from exc
     return target

@@ -1,0 +1,17 @@
+"""Shared fixtures: a python-can-remote bus for tests that span processes."""
+
+from __future__ import annotations
+
+import uuid
+from collections.abc import Iterator
+
+import pytest
+
+from plcnet.testing.remote_bus import RemoteBusServer
+
+
+@pytest.fixture
+def remote_bus() -> Iterator[str]:
+    """The `remote:ws://127.0.0.1:PORT/` spec of a fresh python-can-remote server (loopback only)."""
+    with RemoteBusServer(f"test-{uuid.uuid4().hex[:8]}") as spec:
+        yield spec
