@@ -73,7 +73,7 @@ class Firmware:
         self.faults = faults or FaultPlan()
         self.codes = CODES[self.kind]
         self.state = State.IDLE
-        self.code = NONE
+        self.code: str | int = NONE
         self.seq = 0
         self.error = Error.NONE
         self.running: tuple[str, int] | None = None  # (code, seq) of the action in progress
@@ -105,7 +105,8 @@ class Firmware:
     # --- commands -----------------------------------------------------------------------------
     def command(self, signals: Mapping[str, Any]) -> None:
         """Execute one decoded Command (names for enumerations, as the cell DBC's value tables)."""
-        code = str(signals.get("Code", NONE))
+        raw = signals.get("Code", NONE)
+        code = raw if isinstance(raw, str) else int(raw)  # a number the value table does not name
         seq = int(signals.get("Seq", 0))
         if code == NONE:
             return
@@ -185,11 +186,11 @@ class Firmware:
         self._task = None
         self.listeners.clear()
 
-    def _refuse(self, code: str, seq: int, error: Error) -> None:
+    def _refuse(self, code: str | int, seq: int, error: Error) -> None:
         self.refused += 1
         self._set(State.ERROR, code, seq, error)
 
-    def _set(self, state: State, code: str, seq: int, error: Error) -> None:
+    def _set(self, state: State, code: str | int, seq: int, error: Error) -> None:
         self.state, self.code, self.seq, self.error = state, code, seq, error
         self.changed()
 
