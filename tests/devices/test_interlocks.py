@@ -24,14 +24,16 @@ def _start(rig: Rig, prefix: list[Step], running: Step | None = None) -> None:
 CASES: list[tuple[str, list[Step], Step | None, Step, str]] = [
     ("entering S32 while MC processes", PAPER_SEQUENCE[:10], ("MC", "process", {}),
      ("R", "approach", {"Target": "S32"}), "interlock"),
-    ("entering S32 while the vice closes", PAPER_SEQUENCE[:8] + [("R", "retreat", {})], ("MC", "clamp", {}),
+    ("entering S32 while the vice closes", [*PAPER_SEQUENCE[:8], ("R", "retreat", {})],
+     ("MC", "clamp", {}),
      ("R", "approach", {"Target": "S32"}), "interlock"),
     ("entering S12 while CV1 runs", [("R", "move", {"Target": "S11"})], ("CV1", "carry_in", {}),
      ("R", "approach", {"Target": "S12"}), "interlock"),
     ("releasing in mid-air", TAKE_FROM_S12, None, ("R", "release", {}), "mid_air_release"),
     ("entering with a part where a part is", [*TAKE_FROM_S12, ("CV1", "carry_in", {})], None,
      ("R", "approach", {"Target": "S12"}), "collision"),
-    ("pulling a part out of the clamped vice", PAPER_SEQUENCE[:13], None, ("R", "retreat", {}), "part_clamped"),
+    ("pulling a part out of the clamped vice", PAPER_SEQUENCE[:13], None, ("R", "retreat", {}),
+     "part_clamped"),
 ]
 
 

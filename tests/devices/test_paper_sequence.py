@@ -16,7 +16,7 @@ def test_one_workpiece_goes_through_the_cell_and_out_of_cv2(rig: Rig) -> None:
     assert rig.plant.where() == {}
     assert rig.plant.check_conservation()
     part_id, by, _ = rig.plant.exited[0]
-    assert by == "CV2"
+    assert (part_id, by) == (1, "CV2")
 
 
 def test_the_workpiece_is_tracked_place_by_place(rig: Rig) -> None:

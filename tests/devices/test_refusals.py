@@ -15,7 +15,8 @@ def steps(*items: tuple[Any, ...]) -> list[Step]:
 
 
 CASES: list[tuple[str, list[Step], Step, str]] = [
-    ("carry_in with a part already at S12", steps(("CV1", "carry_in")), ("CV1", "carry_in", {}), "part_present"),
+    ("carry_in with a part already at S12", steps(("CV1", "carry_in")), ("CV1", "carry_in", {}),
+     "part_present"),
     ("carry_out with nothing on S41", [], ("CV2", "carry_out", {}), "no_part"),
     ("grip outside a workplace", [], ("R", "grip", {}), "wrong_position"),
     ("grip with nothing there", steps(("R", "approach", {"Target": "S12"})), ("R", "grip", {}), "no_part"),
@@ -48,7 +49,8 @@ def test_wrong_state_command_is_refused_and_changes_nothing(
         assert status["State"] == "done", status
     machine, code, params = command
     before_world = rig.plant.snapshot()
-    before_flags = {k: v for k, v in rig.driver.status[machine].items() if k not in ("State", "Code", "Seq", "Error")}
+    common = ("State", "Code", "Seq", "Error")
+    before_flags = {k: v for k, v in rig.driver.status[machine].items() if k not in common}
     status = rig.driver.do(machine, code, **params)
     assert (status["State"], status["Code"], status["Error"]) == ("error", code, error)
     assert status["Seq"] == rig.driver.seq[machine]
