@@ -1,0 +1,162 @@
+"""How markings are held as rows of uint64 words and expanded a whole frontier at a time.
+
+`BitEncoding`: one bit per place (safe nets, and ordinary P/T nets while they stay 1-bounded);
+a transition is tested on every frontier row with two mask operations and fired with two more.
+`CountEncoding`: one small unsigned integer per place packed into the words (P/T nets with
+weights or several tokens); it widens its integer type when a count outgrows it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from plcnet.net.analysis.compiled import CompiledNet
+
+# Elements of one (frontier rows x transitions) temporary: bounds the memory of a chunk.
+CHUNK_ELEMENTS = 1 << 20
+
+
+class NeedCounting(Exception):
+    """A P/T net expanded with bits reached a second token: redo it with counts."""
+
+
+class NeedWider(Exception):
+    """A token count outgrew the integer type: redo it with a wider one."""
+
+
+@dataclass(frozen=True)
+class Expansion:
+    """The successors of a chunk of frontier rows, in (row, transition) order."""
+
+    source: np.ndarray  # row index within the chunk
+    transition: np.ndarray  # transition index
+    successors: np.ndarray  # (edges, width) uint64
+    would_overflow: tuple[int, int, int] | None = None  # (row, transition, place), safe nets
+
+
+def _pack_bits(vectors: np.ndarray, width: int) -> np.ndarray:
+    """(n, P) 0/1 -> (n, width) uint64, place p at bit p % 64 of word p // 64."""
+    n, n_places = vectors.shape
+    words = np.zeros((n, width), dtype=np.uint64)
+    for p in range(n_places):
+        bit = np.uint64(1) << np.uint64(p % 64)
+        words[:, p // 64] |= np.where(vectors[:, p] > 0, bit, np.uint64(0))
+    return words
+
+
+class BitEncoding:
+    """Markings as bitsets. Safe nets use the paper's rule, P/T nets the standard one."""
+
+    name = "bits"
+
+    def __init__(self, compiled: CompiledNet) -> None:
+        self.compiled = compiled
+        self.n_places = compiled.n_places
+        self.width = max(1, (self.n_places + 63) // 64)
+        pre = (compiled.pre > 0).astype(np.int64)
+        post = (compiled.post > 0).astype(np.int64)
+        pure_post = post * (1 - pre)
+        keep = compiled.fireable
+        self.transitions = np.flatnonzero(keep)
+        self.pre = _pack_bits(pre[keep], self.width)
+        self.post = _pack_bits(post[keep], self.width)
+        self.pure_post = _pack_bits(pure_post[keep], self.width)
+        self.not_pre = ~self.pre
+        self.paper_rule = compiled.safe_semantics
+        self.chunk = max(1, CHUNK_ELEMENTS // max(1, len(self.transitions) * self.width))
+
+    def encode(self, tokens: np.ndarray) -> np.ndarray:
+        return _pack_bits(np.atleast_2d(tokens), self.width)
+
+    def tokens(self, rows: np.ndarray) -> np.ndarray:
+        """(n, width) words -> (n, P) token counts (0/1)."""
+        bits = np.unpackbits(rows.astype("<u8").view(np.uint8), axis=1, bitorder="little")
+        return bits[:, : self.n_places].astype(np.int64)
+
+    def expand(self, rows: np.ndarray, want_witness: bool) -> Expansion:
+        n = len(rows)
+        inputs_ok = np.ones((n, len(self.transitions)), dtype=bool)
+        outputs_free = np.ones_like(inputs_ok)
+        for w in range(self.width):
+            column = rows[:, w : w + 1]
+            inputs_ok &= (column & self.pre[:, w]) == self.pre[:, w]
+            outputs_free &= (column & self.pure_post[:, w]) == 0
+        witness = None
+        if self.paper_rule:
+            enabled = inputs_ok & outputs_free
+            if want_witness:
+                witness = self._witness(rows, inputs_ok & ~outputs_free)
+        else:
+            if not np.all(outputs_free[inputs_ok]):
+                raise NeedCounting
+            enabled = inputs_ok
+        source, column_index = np.nonzero(enabled)
+        successors = (rows[source] & self.not_pre[column_index]) | self.post[column_index]
+        return Expansion(source, self.transitions[column_index], successors, witness)
+
+    def _witness(self, rows: np.ndarray, overflowing: np.ndarray) -> tuple[int, int, int] | None:
+        hits = np.argwhere(overflowing)
+        if not len(hits):
+            return None
+        row, column = (int(v) for v in hits[0])
+        marked = self.tokens(rows[row : row + 1])[0]
+        pure = self.tokens(self.pure_post[column : column + 1])[0]
+        place = int(np.flatnonzero(marked & pure)[0])
+        return row, int(self.transitions[column]), place
+
+
+_WIDER = {np.uint8: np.uint16, np.uint16: np.uint32}
+
+
+class CountEncoding:
+    """Markings as vectors of token counts, standard P/T firing with arc weights."""
+
+    def __init__(self, compiled: CompiledNet, dtype: type = np.uint8) -> None:
+        self.compiled = compiled
+        self.dtype = np.dtype(dtype)
+        self.name = f"counts({self.dtype.name})"
+        self.n_places = compiled.n_places
+        item = self.dtype.itemsize
+        self.width = max(1, (self.n_places * item + 7) // 8)
+        self.padded = self.width * 8 // item
+        keep = compiled.fireable
+        self.transitions = np.flatnonzero(keep)
+        self.pre = compiled.pre[keep]
+        self.delta = (compiled.post - compiled.pre)[keep]
+        self.inputs = [np.flatnonzero(row) for row in self.pre]
+        self.maximum = int(np.iinfo(self.dtype).max)
+        self.chunk = max(1, CHUNK_ELEMENTS // max(1, len(self.transitions) + self.n_places))
+
+    def wider(self) -> CountEncoding:
+        wider = _WIDER.get(self.dtype.type)
+        if wider is None:
+            raise OverflowError(f"a place holds more than {self.maximum} tokens")
+        return CountEncoding(self.compiled, wider)
+
+    def encode(self, tokens: np.ndarray) -> np.ndarray:
+        tokens = np.atleast_2d(tokens)
+        if tokens.max(initial=0) > self.maximum:
+            raise NeedWider
+        counts = np.zeros((len(tokens), self.padded), dtype=self.dtype)
+        counts[:, : self.n_places] = tokens
+        return counts.view(np.uint64)
+
+    def tokens(self, rows: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(rows).view(self.dtype)[:, : self.n_places].astype(np.int64)
+
+    def expand(self, rows: np.ndarray, want_witness: bool) -> Expansion:
+        counts = np.ascontiguousarray(rows).view(self.dtype)[:, : self.n_places]
+        enabled = np.ones((len(rows), len(self.transitions)), dtype=bool)
+        for column, places in enumerate(self.inputs):
+            if len(places):
+                need = self.pre[column, places]
+                enabled[:, column] = np.all(counts[:, places] >= need, axis=1)
+        source, column_index = np.nonzero(enabled)
+        successors = counts[source].astype(np.int64) + self.delta[column_index]
+        if successors.size and successors.max() > self.maximum:
+            raise NeedWider
+        packed = np.zeros((len(source), self.padded), dtype=self.dtype)
+        packed[:, : self.n_places] = successors
+        return Expansion(source, self.transitions[column_index], packed.view(np.uint64))

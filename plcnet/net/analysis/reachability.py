@@ -1,0 +1,250 @@
+"""The reachability graph by whole-frontier vectorised breadth-first search.
+
+States get ids in discovery order, so the frontier is always the next slice of the row store and
+a chunk of it is expanded with a handful of numpy operations. The ids, edges and parents equal
+those of the plain one-state-at-a-time search (`plain.py`), which the tests check.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from plcnet.net.analysis.compiled import CompiledNet
+from plcnet.net.analysis.encodings import BitEncoding, CountEncoding, NeedCounting, NeedWider
+from plcnet.net.analysis.visited import GrowableArray, VisitedSet, group_keys, row_keys
+from plcnet.net.model import Net
+
+DEFAULT_STATE_LIMIT = 5_000_000
+
+
+class HashCollision(Exception):
+    """Two different markings had the same 64-bit key: redo the search with exact keys."""
+
+
+class StateLimitReached(Exception):
+    """Raised where a complete state space is required and the limit cut it short."""
+
+
+@dataclass(frozen=True)
+class Overflow:
+    """Where a second token appears: firing `transition` at `state` puts it into `place`.
+
+    For P/T nets whose initial marking already has two tokens somewhere, `transition` is None.
+    """
+
+    state: int
+    transition: int | None
+    place: int
+
+
+@dataclass(frozen=True, eq=False)
+class ReachabilityGraph:
+    """States as rows of words, edges as CSR arrays (indptr over sources, dst, transition)."""
+
+    compiled: CompiledNet
+    encoding: BitEncoding | CountEncoding
+    rows: np.ndarray  # (states, width) uint64
+    indptr: np.ndarray  # (expanded + 1,) int64: edges of state i are indptr[i]:indptr[i+1]
+    dst: np.ndarray  # (edges,) int32, -1 for a target cut off by the state limit
+    transition: np.ndarray  # (edges,) int32
+    parent: np.ndarray  # (states,) int32, -1 for the initial state
+    parent_transition: np.ndarray  # (states,) int32
+    complete: bool
+    overflow: Overflow | None
+
+    @property
+    def states(self) -> int:
+        return len(self.rows)
+
+    @property
+    def edges(self) -> int:
+        return len(self.dst)
+
+    @property
+    def expanded(self) -> int:
+        return len(self.indptr) - 1
+
+    @property
+    def out_degree(self) -> np.ndarray:
+        return np.diff(self.indptr)
+
+    @property
+    def src(self) -> np.ndarray:
+        """The source state of every edge (derived from the CSR offsets)."""
+        return np.repeat(np.arange(self.expanded, dtype=np.int32), self.out_degree)
+
+    def tokens(self, states: np.ndarray | None = None) -> np.ndarray:
+        """Token counts, (states, places) int64."""
+        rows = self.rows if states is None else self.rows[states]
+        return self.encoding.tokens(rows)
+
+    def marked(self, state: int) -> frozenset[str]:
+        names = self.compiled.place_names()
+        return frozenset(names[p] for p in np.flatnonzero(self.tokens(np.array([state]))[0]))
+
+    def path(self, state: int) -> list[int]:
+        """Transition indices of the discovery path from the initial marking to `state`."""
+        steps: list[int] = []
+        while state > 0:
+            steps.append(int(self.parent_transition[state]))
+            state = int(self.parent[state])
+        return steps[::-1]
+
+    def bound(self) -> int:
+        """The largest number of tokens any place holds in any stored marking."""
+        if isinstance(self.encoding, BitEncoding):
+            return int(np.any(self.rows))
+        return int(self.tokens().max(initial=0))
+
+
+def explore(net: Net | CompiledNet, state_limit: int = DEFAULT_STATE_LIMIT) -> ReachabilityGraph:
+    """Build the reachability graph (gates free), choosing and switching encodings as needed."""
+    compiled = net if isinstance(net, CompiledNet) else CompiledNet.of(net)
+    if state_limit < 1:
+        raise ValueError("the state limit must be at least 1")
+    encoding: BitEncoding | CountEncoding
+    encoding = BitEncoding(compiled) if compiled.ordinary else CountEncoding(compiled)
+    exact = False
+    while True:
+        try:
+            return _search(compiled, encoding, state_limit, exact)
+        except NeedCounting:
+            encoding = CountEncoding(compiled)
+        except NeedWider:
+            encoding = encoding.wider()
+        except HashCollision:
+            exact = True
+
+
+def _search(
+    compiled: CompiledNet, encoding: BitEncoding | CountEncoding, state_limit: int, exact: bool
+) -> ReachabilityGraph:
+    start = encoding.encode(compiled.initial)
+    rows = GrowableArray(np.uint64, encoding.width)
+    rows.append(start)
+    parent = GrowableArray(np.int32)
+    parent.append(np.array([-1], dtype=np.int32))
+    parent_t = GrowableArray(np.int32)
+    parent_t.append(np.array([-1], dtype=np.int32))
+    degree = GrowableArray(np.int64)
+    dst = GrowableArray(np.int32)
+    via = GrowableArray(np.int32)
+    visited = VisitedSet()
+    start_key, _ = row_keys(start, exact)
+    visited.add(start_key, np.zeros(1, dtype=np.int64))
+    overflow = _initial_overflow(compiled, encoding)
+    complete = True
+    lo = 0
+    while lo < len(rows) and complete:
+        hi = min(len(rows), lo + encoding.chunk)
+        frontier = rows.view[lo:hi]
+        expansion = encoding.expand(frontier, want_witness=overflow is None)
+        if overflow is None and expansion.would_overflow is not None:
+            row, transition, place = expansion.would_overflow
+            overflow = Overflow(lo + row, transition, place)
+        successors = expansion.successors
+        targets, new_first, complete = _resolve(successors, rows, visited, exact, state_limit)
+        if len(new_first):
+            rows.append(successors[new_first])
+            parent.append((lo + expansion.source[new_first]).astype(np.int32))
+            parent_t.append(expansion.transition[new_first].astype(np.int32))
+            if overflow is None and isinstance(encoding, CountEncoding):
+                overflow = _counted_overflow(
+                    encoding,
+                    rows.view[-len(new_first) :],
+                    len(rows) - len(new_first),
+                    parent.view,
+                    parent_t.view,
+                )
+        degree.append(np.bincount(expansion.source, minlength=hi - lo))
+        dst.append(targets)
+        via.append(expansion.transition.astype(np.int32))
+        lo = hi
+    indptr = np.zeros(len(degree) + 1, dtype=np.int64)
+    np.cumsum(degree.view, out=indptr[1:])
+    return ReachabilityGraph(
+        compiled=compiled,
+        encoding=encoding,
+        rows=rows.finish(),
+        indptr=indptr,
+        dst=dst.finish(),
+        transition=via.finish(),
+        parent=parent.finish(),
+        parent_transition=parent_t.finish(),
+        complete=complete,
+        overflow=overflow,
+    )
+
+
+def _resolve(
+    successors: np.ndarray,
+    rows: GrowableArray,
+    visited: VisitedSet,
+    exact: bool,
+    state_limit: int,
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Give every successor a state id, adding the new ones to `visited`.
+
+    Returns (target id per successor, index of the first successor of each new state in
+    discovery order, whether the state limit left every new state in).
+    """
+    keys, keys_exact = row_keys(successors, exact)
+    groups = group_keys(keys)
+    if not keys_exact and np.any(successors != successors[groups.first[groups.inverse]]):
+        raise HashCollision
+    found, ids = visited.lookup(groups.keys)
+    if not keys_exact and found.any():
+        known = rows.view[ids[found]]
+        if np.any(known != successors[groups.first[found]]):
+            raise HashCollision
+    new_groups = np.flatnonzero(~found)
+    new_groups = new_groups[np.argsort(groups.first[new_groups], kind="stable")]
+    room = state_limit - len(rows)
+    complete = len(new_groups) <= room
+    if not complete:
+        new_groups = new_groups[:room]
+    ids[new_groups] = len(rows) + np.arange(len(new_groups))
+    keep = np.sort(new_groups)
+    visited.add(groups.keys[keep], ids[keep])
+    return ids[groups.inverse].astype(np.int32), groups.first[new_groups], complete
+
+
+def _initial_overflow(compiled: CompiledNet, encoding: BitEncoding | CountEncoding) -> Overflow | None:
+    if isinstance(encoding, CountEncoding) and compiled.initial.max(initial=0) >= 2:
+        return Overflow(0, None, int(np.argmax(compiled.initial >= 2)))
+    return None
+
+
+def _counted_overflow(
+    encoding: CountEncoding,
+    new_rows: np.ndarray,
+    first_id: int,
+    parent: np.ndarray,
+    parent_t: np.ndarray,
+) -> Overflow | None:
+    """The first new marking with two tokens in a place, as the firing that produced it."""
+    counts = encoding.tokens(new_rows)
+    over = np.flatnonzero(counts.max(axis=1) >= 2)
+    if not len(over):
+        return None
+    row = int(over[0])
+    state = first_id + row
+    place = int(np.argmax(counts[row] >= 2))
+    return Overflow(int(parent[state]), int(parent_t[state]), place)
+
+
+def reachable_markings(net: Net, state_limit: int = 100_000) -> Iterator[frozenset[str]]:
+    """Every reachable marking as the set of its marked places, for small nets.
+
+    Raises `StateLimitReached` rather than yield a part of the state space.
+    """
+    graph = explore(net, state_limit)
+    if not graph.complete:
+        raise StateLimitReached(f"more than {state_limit} reachable markings in net {net.name}")
+    names = np.array(graph.compiled.place_names(), dtype=object)
+    marked = graph.tokens() > 0
+    for row in marked:
+        yield frozenset(names[row])
