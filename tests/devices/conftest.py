@@ -111,10 +111,9 @@ class Rig:
         self.cell = cell
         self.channel = f"devtest-{uuid.uuid4().hex[:10]}"
         self.scheduler = Scheduler(SimClock())
+        self.emulator = Emulator(cell, self.scheduler, bus=f"virtual:{self.channel}", **emulator_options)
         self.driver = Driver(cell, self.scheduler, self.channel)
-        self.emulator = Emulator(
-            cell, self.scheduler, bus=f"virtual:{self.channel}", **emulator_options
-        ).start()
+        self.emulator.start()
         self.plant = self.emulator.plant
         self.driver.settle(0.06)  # every device has published its first Status
 
@@ -150,8 +149,8 @@ def rig(rig_factory: Callable[..., Rig]) -> Rig:
     return rig_factory()
 
 
-def cell_with_faults(machine: str, faults_yaml: str, seed: int = 0) -> Cell:
-    """The paper's cell with a `faults:` block added to one machine, parsed from YAML text."""
+def cell_with_faults(machine: str, faults_yaml: str, seed: int = 0, save_as: Path | None = None) -> Cell:
+    """The paper's cell with a `faults:` block added to one machine (written to `save_as` if given)."""
     text = CELL_FILE.read_text(encoding="utf-8")
     lines = text.splitlines()
     out: list[str] = []
@@ -161,4 +160,8 @@ def cell_with_faults(machine: str, faults_yaml: str, seed: int = 0) -> Cell:
             out.append("    faults: " + faults_yaml)
     if seed:
         out.append(f"seed: {seed}")
-    return parse_cell("\n".join(out) + "\n", str(CELL_FILE))
+    text = "\n".join(out) + "\n"
+    if save_as is not None:
+        save_as.write_text(text, encoding="utf-8")
+        return load_cell(save_as)
+    return parse_cell(text, str(CELL_FILE))
