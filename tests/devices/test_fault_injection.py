@@ -10,7 +10,7 @@ from typing import Any
 import pytest
 from conftest import PAPER_SEQUENCE, Rig, cell_with_faults
 
-from plcnet.devices import FaultPlan, parse_faults
+from plcnet.devices import FaultPlan, machine_faults
 from plcnet.devices.faults import CommandFault
 from plcnet.errors import InputError
 
@@ -144,7 +144,7 @@ def test_babble_floods_garbage_that_every_receiver_rejects(rig_factory: MakeRig)
 # --- reproducibility and the cell file --------------------------------------------------------
 def _drop_trace(rig: Rig) -> list[int]:
     _quiet_run(rig, 1.0)
-    return [s["Seq"] * 0 + int(t * 1000) for t, m, s in rig.driver.statuses if m == "R"]
+    return [round(t * 1000) for t, machine, _ in rig.driver.statuses if machine == "R"]
 
 
 def test_the_same_seed_gives_the_same_faults_and_another_seed_others(rig_factory: MakeRig) -> None:
@@ -162,18 +162,12 @@ def test_fault_plan_from_the_cell_file(cell: Any) -> None:
         "drop: 0.1, corrupt: 0.2, duplicate: 0.3, delay: {p: 0.4, s: 0.5}, crash: 9, "
         "babble: 0.01, seed: 4}",
     )
-    plan = parse_faults(faulty, faulty.machine("R"), dict(_thawed(faulty.machine("R").faults)))
+    plan = machine_faults(faulty, faulty.machine("R"))
     assert plan.stalls("grip", 1) and plan.stalls("move", 7) and not plan.stalls("home", 1)
     assert plan.slow_factor("move") == 2.0 and plan.slow_factor("grip") == 1.0
     assert plan.failure("home", 3) == "wrong_position" and plan.failure("home", 2) is None
     assert (plan.drop, plan.corrupt, plan.duplicate, plan.delay, plan.delay_s) == (0.1, 0.2, 0.3, 0.4, 0.5)
     assert (plan.crash_at, plan.babble_period_s, plan.seed) == (9.0, 0.01, 4)
-
-
-def _thawed(frozen: tuple[tuple[str, Any], ...]) -> dict[str, Any]:
-    from plcnet.devices.faults import _thaw
-
-    return {k: _thaw(v) for k, v in frozen}
 
 
 @pytest.mark.parametrize(
