@@ -319,6 +319,31 @@ def test_export_without_our_blocks_is_the_same_pt_net() -> None:
     assert foreign.transitions[1].label == "start loading"
 
 
+def test_export_places_every_node_for_editors() -> None:
+    root = ET.fromstring(dump_pnml(paper_like_net()))
+    nodes = root.findall(".//p:place", NS) + root.findall(".//p:transition", NS)
+    positions = [e.find("p:graphics/p:position", NS) for e in nodes]
+    spots = {(int(p.get("x")), int(p.get("y"))) for p in positions}
+    assert len(spots) == len(nodes) == 7 and all(x >= 0 and y >= 0 for x, y in spots)
+
+
+def test_our_blocks_are_checked_against_the_model() -> None:
+    text = dump_pnml(Net.build("n", [Place("a"), Place("b")], [Transition("t", (Arc("a"),), (Arc("b"),))]))
+    weighted = text.replace(
+        '<arc id="a-a-t" source="a" target="t" />',
+        '<arc id="a-a-t" source="a" target="t"><inscription><text>2</text></inscription></arc>',
+    )
+    assert weighted != text
+    message = error_of(weighted, "safe.pnml")
+    assert re.match(r"safe\.pnml:\d+: transition t: arc weight 2 to 'a' in a safe net$", message)
+    line = int(message.split(":")[1])
+    assert '<transition id="t">' in weighted.splitlines()[line - 1]
+    assert "version '7'" in error_of(text.replace('version="1"', 'version="7"'))
+    rule = '<arbitration><member transition="zz"/></arbitration>'
+    unknown = text.replace('semantics="safe" />', f'semantics="safe" />{rule}')
+    assert "unknown transition 'zz'" in error_of(unknown)
+
+
 def test_save_net_and_load_net_round_trip_a_file(tmp_path: Path) -> None:
     net = paper_like_net()
     save_net(net, tmp_path / "paper.pnml")

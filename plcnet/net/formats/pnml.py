@@ -26,6 +26,7 @@ plcnet block on its `<net>` element came from another tool and is `Semantics.PT`
     </toolspecific></transition>
 
 Ids are the model names when those are valid XML ids, else derived ones (`p1` for place "1").
+Nodes get `<graphics><position>` from our layered layout so that editors show a readable net.
 
 The XML is parsed by expat with DTDs refused outright, so no entity can be declared or expanded.
 """
@@ -35,7 +36,7 @@ from __future__ import annotations
 import json
 import re
 import xml.etree.ElementTree as ET
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 from xml.parsers import expat
@@ -53,6 +54,7 @@ from plcnet.net.model import (
     Semantics,
     Transition,
 )
+from plcnet.net.render.layout import Extent, layered_layout
 
 PNML_NAMESPACE = "http://www.pnml.org/version-2009/grammar/pnml"
 PTNET_TYPE = "http://www.pnml.org/version-2009/grammar/ptnet"
@@ -198,7 +200,17 @@ def _read_net(doc: _Document, net_el: ET.Element) -> Net:
     try:
         return Net.build(name, places, transitions, rules, semantics, label)
     except InputError as exc:
-        raise exc.located(doc.file) from None
+        element = _element_named(exc.where, nodes.values()) or ours
+        if element is None:
+            raise exc.located(doc.file) from None
+        message = f"{exc.where}: {exc.message}" if exc.where else exc.message
+        raise doc.error(element, message) from None
+
+
+def _element_named(where: str | None, nodes: Iterable[_Node]) -> ET.Element | None:
+    """The element behind a model error's "place X" / "transition X", for its line number."""
+    kind, _, name = (where or "").partition(" ")
+    return next((n.element for n in nodes if n.kind == kind and n.name == name), None)
 
 
 def _is_pt_type(net_type: str) -> bool:
@@ -475,6 +487,21 @@ def _block(parent: ET.Element) -> ET.Element:
     return ET.SubElement(parent, "toolspecific", {"tool": TOOL, "version": TOOL_VERSION})
 
 
+def _positions(net: Net) -> dict[tuple[str, str], tuple[float, float]]:
+    """Where editors should draw each node: our layered layout, so imports are not a heap at 0,0."""
+    nodes = [("place", p.name) for p in net.places] + [("transition", t.name) for t in net.transitions]
+    edges = [(("place", a.place), ("transition", t.name)) for t in net.transitions for a in t.inputs]
+    edges += [(("transition", t.name), ("place", a.place)) for t in net.transitions for a in t.outputs]
+    extents = dict.fromkeys(nodes, Extent(40, 20, 30))
+    roots = [("place", p.name) for p in net.places if p.tokens]
+    return dict(layered_layout(nodes, edges, extents, roots).positions)
+
+
+def _graphics(element: ET.Element, at: tuple[float, float]) -> None:
+    graphics = ET.SubElement(element, "graphics")
+    ET.SubElement(graphics, "position", {"x": str(round(at[0])), "y": str(round(at[1]))})
+
+
 def dump_pnml(net: Net) -> str:
     """The net as a PNML P/T net document; `load_pnml` of it gives back an equal `Net`."""
     ids = _Ids()
@@ -484,10 +511,12 @@ def dump_pnml(net: Net) -> str:
     net_el = ET.SubElement(root, "net", {"id": ids.claim(net.name, "n"), "type": PTNET_TYPE})
     _name(net_el, net.label or net.name)
     page = ET.SubElement(net_el, "page", {"id": ids.claim("page", "page")})
+    positions = _positions(net)
 
     for place in net.places:
         element = ET.SubElement(page, "place", {"id": place_ids[place.name]})
         _name(element, place.label or place.name)
+        _graphics(element, positions[("place", place.name)])
         if place.tokens:
             marking = ET.SubElement(element, "initialMarking")
             ET.SubElement(marking, "text").text = str(place.tokens)
@@ -502,6 +531,7 @@ def dump_pnml(net: Net) -> str:
     for transition in net.transitions:
         element = ET.SubElement(page, "transition", {"id": transition_ids[transition.name]})
         _name(element, transition.label or transition.name)
+        _graphics(element, positions[("transition", transition.name)])
         renamed = transition_ids[transition.name] != transition.name
         if transition.label or transition.gates or transition.priority or renamed:
             block = _block(element)
