@@ -1,0 +1,112 @@
+"""`plcnet check NET [--json]`: the analysis of a net before a cell starts.
+
+Exit 0 when the net is safe, live and free of deadlocks over its complete state space; 1 when a
+property fails or the state limit cut the search short (a limit reached is not a pass: the
+figures are lower bounds, raise `--state-limit`); 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import yaml
+
+from plcnet.errors import InputError
+from plcnet.net.analysis import DEFAULT_STATE_LIMIT, Report, analyse
+from plcnet.net.formats import load_net
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "check",
+        help="analyse a net: safeness, deadlocks, liveness, reversibility, invariants",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("net", help="net file (.yaml, .pnml or Table 1 text)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument(
+        "--state-limit",
+        type=int,
+        default=DEFAULT_STATE_LIMIT,
+        metavar="N",
+        help=f"stop exploring after N markings (default {DEFAULT_STATE_LIMIT})",
+    )
+    parser.add_argument("--no-invariants", action="store_true", help="skip place and transition invariants")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.state_limit < 1:
+        raise InputError(f"--state-limit {args.state_limit}: must be at least 1")
+    path = Path(args.net)
+    if _is_cell_file(path):
+        # Hook for the design layer: a cell file is checked by refining it into its nets.
+        raise InputError("cell files are checked by the design layer", str(path))
+    net = load_net(path)
+    report = analyse(net, state_limit=args.state_limit, invariants=not args.no_invariants)
+    if args.json:
+        data = {"file": str(path), **report.to_json()}
+        print(json.dumps(data, indent=None))
+    else:
+        print(format_report(report, str(path)))
+    return 0 if report.passed else 1
+
+
+def _is_cell_file(path: Path) -> bool:
+    """A YAML file whose top level has `machines:` describes a cell, not a net."""
+    if path.suffix.lower() not in (".yaml", ".yml") or not path.is_file():
+        return False
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (yaml.YAMLError, OSError, UnicodeDecodeError):
+        return False  # the net reader reports the problem with its line
+    return isinstance(data, dict) and "machines" in data
+
+
+def _yes(value: bool | None) -> str:
+    return "unknown (incomplete search)" if value is None else ("yes" if value else "NO")
+
+
+def _path(steps: tuple[str, ...]) -> str:
+    return " ".join(steps) if steps else "(initial marking)"
+
+
+def format_report(report: Report, file: str) -> str:
+    """The report as lines a controls engineer reads at a glance."""
+    lines = [
+        f"{file}: net {report.net} ({report.semantics} semantics), "
+        f"{report.places} places, {report.transitions} transitions",
+        f"reachability graph: {report.states} states, {report.edges} edges"
+        + ("" if report.complete else f" (INCOMPLETE: state limit {report.state_limit})"),
+    ]
+    if report.unsafe is not None:
+        u = report.unsafe
+        step = f"firing {u.transition} " if u.transition else ""
+        lines.append(f"safe: NO - after {_path(u.path)}, {step}puts a second token in place {u.place}")
+    else:
+        lines.append(f"safe: {_yes(report.safe)}")
+    if report.semantics == "pt":
+        lines.append(f"bound: at most {report.bound} token(s) in a place")
+    if report.deadlocks:
+        more = "+" if not report.complete else ""
+        lines.append(f"deadlocks: {report.deadlocks}{more} - one after {_path(report.deadlock_path or ())}")
+    else:
+        lines.append("deadlocks: none" if report.complete else "deadlocks: none found so far")
+    lines.append(f"live: {_yes(report.live)}")
+    lines.append(f"reversible: {_yes(report.reversible)}")
+    if report.dead_transitions is not None:
+        dead = ", ".join(report.dead_transitions) or "none"
+        lines.append(f"dead transitions: {dead}")
+    for title, items in (
+        ("place invariants", report.place_invariants),
+        ("transition invariants", report.transition_invariants),
+    ):
+        if items is not None:
+            lines.append(f"{title} ({len(items)}):")
+            lines += [f"  {item.describe()}" for item in items]
+    lines += [f"note: {note}" for note in report.notes]
+    lines.append("result: " + ("PASS" if report.passed else "FAIL"))
+    return "\n".join(lines)
