@@ -1,0 +1,150 @@
+"""`plcnet trace FILE`: what a recording holds, its firing table, or its frames for other CAN tools.
+
+- no option: the summary (duration, frames per identifier and node, bus load at 125..1000 kbit/s,
+  rejected frames, firings, global firings, workpieces, faults, holds, scan lateness per node);
+  `--json` prints it as one JSON object.
+- `--firings [--controller NAME]`: the paper's Table 2 for one controller (default "system" if it
+  fired anything, else every controller); `--json` prints the rows.
+- `--export OUT.asc|.blf|.log`: the CAN frames through python-can's writer for that suffix.
+
+Exit codes: 0 success; 1 the recording is truncated or damaged (everything readable is still
+summarised, and one warning line names the file and where it ends); 2 bad input (not an MCAP
+file, an unknown controller, an unwritable export).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from plcnet.errors import InputError
+from plcnet.trace.busload import BITRATES
+from plcnet.trace.export import export_frames
+from plcnet.trace.reader import TraceReader
+from plcnet.trace.summary import Event, TraceSummary, controllers, firing_table, summarise
+
+SYSTEM_CONTROLLER = "system"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "trace", help="summarise a recording, print its firings or export its frames"
+    )
+    parser.add_argument("file", help="MCAP recording")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--firings", action="store_true", help="print the firing sequence (Table 2)")
+    mode.add_argument("--export", metavar="OUT", help="write the CAN frames to OUT (.asc, .blf, .log)")
+    parser.add_argument("--controller", metavar="NAME", help="with --firings: the controller to show")
+    parser.add_argument("--json", action="store_true", help="machine-readable output")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.controller and not args.firings:
+        raise InputError("--controller needs --firings", args.file)
+    reader = TraceReader(args.file)
+    if args.export:
+        count = export_frames(reader, args.export)
+        print(f"{args.export}: {count} frames")
+    elif args.firings:
+        _print_firings(reader, args.controller, args.json)
+    else:
+        summary = summarise(reader)
+        if args.json:
+            print(json.dumps(summary.to_json(), indent=2))
+        else:
+            _print_summary(summary)
+    if reader.truncation is not None:
+        print(f"plcnet trace: warning: {reader.truncation.line()}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _print_firings(reader: TraceReader, controller: str | None, as_json: bool) -> None:
+    names = controllers(reader)
+    if controller is not None and controller not in names:
+        known = ", ".join(names) or "none"
+        raise InputError(f"no firings of controller {controller!r} (controllers: {known})", reader.path)
+    if controller is None:
+        chosen = [SYSTEM_CONTROLLER] if SYSTEM_CONTROLLER in names else names
+    else:
+        chosen = [controller]
+    tables = {name: firing_table(reader, name) for name in chosen}
+    if as_json:
+        print(
+            json.dumps(
+                {
+                    name: [
+                        {
+                            "step": r.step,
+                            "time_s": r.time_s,
+                            "fired": r.transition,
+                            "global": r.global_id,
+                            "marking": list(r.marking),
+                        }
+                        for r in rows
+                    ]
+                    for name, rows in tables.items()
+                },
+                indent=2,
+            )
+        )
+        return
+    if not tables:
+        print(f"{reader.path}: no firings recorded")
+    for name, rows in tables.items():
+        labels = [r.transition + (f" [{r.global_id}]" if r.global_id else "") for r in rows]
+        width = max((len(label) for label in labels), default=0)
+        width = max(width, len("fired"))
+        print(f"controller {name}: {len(rows)} firings")
+        print(f"{'step':>5}  {'time s':>12}  {'fired':<{width}}  places with token after firing")
+        for row, label in zip(rows, labels, strict=True):
+            places = ",".join(row.marking) or "(none)"
+            print(f"{row.step:>5}  {row.time_s:>12.6f}  {label:<{width}}  {places}")
+
+
+def _print_summary(s: TraceSummary) -> None:
+    print(f"{s.path}: {s.duration_s:.3f} s, {s.messages} messages")
+    print(f"frames: {s.frames}" + (f" ({s.error_frames} error frames)" if s.error_frames else ""))
+    if s.frames_by_id:
+        print("  by identifier:")
+        for key, count in s.frames_by_id.items():
+            print(f"    {key:<10} {count:>9}")
+    if s.frames_by_node:
+        print("  by node:")
+        for node, count in s.frames_by_node.items():
+            print(f"    {node:<10} {count:>9}")
+    if s.frames:
+        print("bus load (worst-case bit stuffing): mean, busiest second")
+        for rate in BITRATES:
+            mean, peak = 100 * s.bus_load[rate], 100 * s.bus_load_peak[rate]
+            print(f"  {rate // 1000:>5} kbit/s  {mean:6.1f} %  {peak:6.1f} %")
+    print(f"rejected frames: {sum(s.rejected_by_reason.values())}" + _counts(s.rejected_by_reason))
+    total = sum(sum(counts.values()) for counts in s.firings.values())
+    print(f"firings: {total}")
+    for controller, counts in s.firings.items():
+        print(f"  {controller}: " + ", ".join(f"{t} {n}" for t, n in counts.items()))
+    print(f"global firings: {sum(s.global_firings.values())}" + _counts(s.global_firings))
+    print(f"workpieces: {len(s.workpieces)}")
+    for workpiece, position in s.workpieces.items():
+        print(f"  {workpiece} last at {position}")
+    _print_events("faults", s.faults)
+    _print_events("holds", s.holds)
+    if s.scan:
+        print("scan lateness (ms): p50, p99, max; overruns of scans")
+        for node, stats in s.scan.items():
+            print(
+                f"  {node:<10} {1e3 * stats['lateness_p50_s']:8.3f} {1e3 * stats['lateness_p99_s']:8.3f} "
+                f"{1e3 * stats['lateness_max_s']:8.3f}   {stats['overruns']} of {stats['scans']}"
+            )
+
+
+def _counts(counts: dict[str, int]) -> str:
+    return f" ({', '.join(f'{key} {n}' for key, n in counts.items())})" if counts else ""
+
+
+def _print_events(title: str, events: tuple[Event, ...]) -> None:
+    print(f"{title}: {len(events)}")
+    for event in events:
+        print(f"  {event.time_s:12.6f} s  {event.node or '-'}: {event.text}")

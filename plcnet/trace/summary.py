@@ -1,0 +1,205 @@
+"""What a recording holds, in one pass: frames, rejections, firings, workpieces, faults, scan timing.
+
+Works on any MCAP file: a recording without plcnet's other topics (one from `can_logger`, say)
+still gets its frame statistics and bus load. Times are seconds since the recording's first
+message. Scan timing is each node's last `/scan/stats` record, which covers its whole run. A global
+transition fires its part in every participant; it counts once per firing (the most any single
+participant recorded, so a participant whose records are missing does not change the count).
+"""
+
+from __future__ import annotations
+
+import base64
+from collections import Counter, defaultdict
+from dataclasses import dataclass, field
+from typing import Any
+
+from plcnet.trace import schemas
+from plcnet.trace.busload import BITRATES, bus_load, frame_bits
+from plcnet.trace.frames import NS_PER_S
+from plcnet.trace.reader import TraceReader
+
+UNKNOWN_NODE = "(unknown)"
+LOAD_WINDOW_S = 1.0
+
+
+def frame_key(frame_id: int, extended: bool) -> str:
+    """Identifiers as candump writes them: 3 hex digits for 11-bit, 8 for 29-bit."""
+    return f"0x{frame_id:08X}" if extended else f"0x{frame_id:03X}"
+
+
+@dataclass(frozen=True)
+class Event:
+    time_s: float
+    kind: str
+    node: str | None
+    text: str
+
+
+@dataclass(frozen=True)
+class TraceSummary:
+    path: str
+    messages: int
+    duration_s: float
+    frames: int
+    error_frames: int
+    frames_by_id: dict[str, int]
+    frames_by_node: dict[str, int]
+    bus_bits: int
+    bus_load: dict[int, float]
+    bus_load_peak: dict[int, float]
+    rejected_by_reason: dict[str, int]
+    firings: dict[str, dict[str, int]]
+    global_firings: dict[str, int]
+    workpieces: dict[str, str]
+    faults: tuple[Event, ...]
+    holds: tuple[Event, ...]
+    scan: dict[str, dict[str, Any]]
+    truncated: str | None = None
+    topics: dict[str, int] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        def events(items: tuple[Event, ...]) -> list[dict[str, Any]]:
+            return [{"time_s": e.time_s, "kind": e.kind, "node": e.node, "text": e.text} for e in items]
+
+        return {
+            "path": self.path,
+            "messages": self.messages,
+            "duration_s": self.duration_s,
+            "topics": self.topics,
+            "frames": self.frames,
+            "error_frames": self.error_frames,
+            "frames_by_id": self.frames_by_id,
+            "frames_by_node": self.frames_by_node,
+            "bus_bits": self.bus_bits,
+            "bus_load": {str(rate): load for rate, load in self.bus_load.items()},
+            "bus_load_peak": {str(rate): load for rate, load in self.bus_load_peak.items()},
+            "rejected": sum(self.rejected_by_reason.values()),
+            "rejected_by_reason": self.rejected_by_reason,
+            "firings": self.firings,
+            "global_firings": self.global_firings,
+            "workpieces": self.workpieces,
+            "faults": events(self.faults),
+            "holds": events(self.holds),
+            "scan": self.scan,
+            "truncated": self.truncated,
+        }
+
+
+def summarise(reader: TraceReader) -> TraceSummary:
+    """Read the whole recording once and count what it holds."""
+    topics: Counter[str] = Counter()
+    by_id: Counter[tuple[bool, int]] = Counter()
+    by_node: Counter[str] = Counter()
+    rejected: Counter[str] = Counter()
+    firings: defaultdict[str, Counter[str]] = defaultdict(Counter)
+    global_parts: defaultdict[str, Counter[str]] = defaultdict(Counter)
+    workpieces: dict[str, str] = {}
+    events: list[tuple[int, dict[str, Any]]] = []
+    scan: dict[str, dict[str, Any]] = {}
+    bits_by_window: Counter[int] = Counter()
+    first_ns: int | None = None
+    last_ns = 0
+    frames = error_frames = bus_bits = 0
+    window_ns = int(LOAD_WINDOW_S * NS_PER_S)
+    for message in reader.messages():
+        stamp = message.log_time_ns
+        if first_ns is None:
+            first_ns = stamp
+        last_ns = stamp
+        topic = message.topic
+        topics[topic] += 1
+        data = message.data
+        if topic == schemas.CAN_FRAMES.topic:
+            frames += 1
+            by_node[data["node"] or UNKNOWN_NODE] += 1
+            if data["error"]:
+                error_frames += 1
+                continue
+            by_id[(data["extended"], data["id"])] += 1
+            size = 0 if data["remote"] else len(base64.b64decode(data["data"]))
+            bits = frame_bits(size, data["extended"])
+            bus_bits += bits
+            bits_by_window[(stamp - first_ns) // window_ns] += bits
+        elif topic == schemas.CAN_REJECTED.topic:
+            rejected[data["reason"]] += 1
+        elif topic == schemas.NET_FIRINGS.topic:
+            firings[data["controller"]][data["transition"]] += 1
+            if data["global"] is not None:
+                global_parts[data["global"]][data["controller"]] += 1
+        elif topic == schemas.CELL_WORKPIECES.topic:
+            workpieces[str(data["workpiece"])] = data["position"]
+        elif topic == schemas.CELL_EVENTS.topic:
+            if data["kind"] in ("fault", "hold"):
+                events.append((stamp, data))
+        elif topic == schemas.SCAN_STATS.topic:
+            scan[data["node"]] = {
+                key: value for key, value in data.items() if key not in ("timestamp", "node")
+            }
+    start = first_ns or 0
+    duration_s = (last_ns - start) / NS_PER_S
+    window_s = min(LOAD_WINDOW_S, duration_s)
+    peak_bits = max(bits_by_window.values(), default=0)
+    ordered_events = [
+        Event((stamp - start) / NS_PER_S, data["kind"], data["node"], data["text"]) for stamp, data in events
+    ]
+    return TraceSummary(
+        path=reader.path,
+        messages=reader.message_count or 0,
+        duration_s=duration_s,
+        frames=frames,
+        error_frames=error_frames,
+        frames_by_id={frame_key(fid, ext): n for (ext, fid), n in sorted(by_id.items())},
+        frames_by_node=dict(sorted(by_node.items())),
+        bus_bits=bus_bits,
+        bus_load={rate: bus_load(bus_bits, duration_s, rate) for rate in BITRATES},
+        bus_load_peak={rate: bus_load(peak_bits, window_s, rate) for rate in BITRATES},
+        rejected_by_reason=dict(rejected.most_common()),
+        firings={name: dict(sorted(counts.items())) for name, counts in sorted(firings.items())},
+        global_firings={gid: max(parts.values()) for gid, parts in sorted(global_parts.items())},
+        workpieces=workpieces,
+        faults=tuple(e for e in ordered_events if e.kind == "fault"),
+        holds=tuple(e for e in ordered_events if e.kind == "hold"),
+        scan=dict(sorted(scan.items())),
+        truncated=reader.truncation.line() if reader.truncation else None,
+        topics=dict(sorted(topics.items())),
+    )
+
+
+@dataclass(frozen=True)
+class FiringRow:
+    """One line of the paper's Table 2: when, which transition, the places marked after it."""
+
+    step: int
+    time_s: float
+    transition: str
+    global_id: str | None
+    marking: tuple[str, ...]
+
+
+def controllers(reader: TraceReader) -> list[str]:
+    """The controllers that fired anything, in order of their first firing."""
+    seen: dict[str, None] = {}
+    for message in reader.messages([schemas.NET_FIRINGS.topic]):
+        seen.setdefault(message.data["controller"], None)
+    return list(seen)
+
+
+def firing_table(reader: TraceReader, controller: str) -> list[FiringRow]:
+    """The firing sequence of one controller, times since the recording's first message."""
+    start = reader.first_log_time_ns() or 0
+    rows: list[FiringRow] = []
+    for message in reader.messages([schemas.NET_FIRINGS.topic]):
+        data = message.data
+        if data["controller"] != controller:
+            continue
+        rows.append(
+            FiringRow(
+                step=len(rows) + 1,
+                time_s=(message.log_time_ns - start) / NS_PER_S,
+                transition=data["transition"],
+                global_id=data["global"],
+                marking=tuple(data["marking"]),
+            )
+        )
+    return rows
