@@ -77,16 +77,19 @@ without Counter/CRC, counter, the raw `can.Message`) or a `Rejected(reason, deta
 reason in `Endpoint.rejected`. Reasons: extended_id, remote_frame, error_frame, fd_frame,
 unknown_id, wrong_length, bad_crc, repeated_counter, skipped_counter. The first frame of an id sets
 the counter expectation; a repeated counter is rejected and keeps it; a skipped counter is rejected
-and resynchronises to the frame (so one lost frame costs one more, not all that follow). Decoding
-never raises.
+and resynchronises to the frame (so one lost frame costs one more, not all that follow);
+`Endpoint(counter_gap=2)` tolerates one lost frame and counts it in `Endpoint.lost`. Decoding never
+raises. Scaled values are cantools' raw * scale (floats), choices are their names (str).
+`Endpoint(database, node)` encodes only the messages `node` sends.
 
 Buses
 -----
 `open_bus("INTERFACE:CHANNEL")`: `virtual:plcnet` (default, one process), `socketcan:vcan0`,
 `remote:ws://127.0.0.1:PORT/` (python-can-remote, across processes), any python-can interface.
 `None` uses python-can's configuration (config files, CAN_INTERFACE/CAN_CHANNEL), else
-`virtual:plcnet`. `Node` owns a bus and an endpoint: `send(name, signals)` (never blocks forever:
-a send that times out is counted in `Node.failed_sends`), `poll()` drains without blocking.
+`virtual:plcnet`. `BusPort` owns a bus and an endpoint: `send(name, signals)` (never blocks
+forever: a send that times out is counted in `BusPort.failed_sends`), `poll()` drains without
+blocking and returns the accepted frames, `receive()` returns the rejected ones too (to record).
 `open_monitor(spec)` opens a receive-only bus on the same channel that sees every frame.
 """
 
