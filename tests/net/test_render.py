@@ -259,3 +259,12 @@ def test_dot_quotes_awkward_names() -> None:
     net = Net.build("n", [Place('a"b\\c', label="two\nlines")], [])
     text = render_dot(net)
     assert '"p:a\\"b\\\\c"' in text and 'xlabel="a\\"b\\\\c\\ntwo\\nlines"' in text
+
+
+def test_a_place_that_is_input_and_output_gets_two_separate_curves() -> None:
+    root = parse_svg(render_svg(gated_net()))
+    arcs = [p.get("d") for p in root.iter(f"{SVG}path") if p.get("class") == "arc"]
+    curved = [d for d in arcs if " C" in d]
+    assert len(curved) == 2 and curved[0] != curved[1]  # pair -> take and take -> pair
+    starts = {d.split(" ")[0] for d in curved}
+    assert len(starts) == 2

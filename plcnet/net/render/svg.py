@@ -146,7 +146,10 @@ def _path(points: list[Point], bend: float) -> tuple[str, Point]:
         cx = (x0 + x1) / 2 + bend * (y1 - y0) / length
         cy = (y0 + y1) / 2 - bend * (x1 - x0) / length
         mid = (0.25 * x0 + 0.5 * cx + 0.25 * x1, 0.25 * y0 + 0.5 * cy + 0.25 * y1)
-        return f"M{_num(x0)},{_num(y0)} Q{_num(cx)},{_num(cy)} {_num(x1)},{_num(y1)}", mid
+        c1 = (x0 + 2 * (cx - x0) / 3, y0 + 2 * (cy - y0) / 3)  # the quadratic curve as a cubic
+        c2 = (x1 + 2 * (cx - x1) / 3, y1 + 2 * (cy - y1) / 3)
+        cubic = f"C{_num(c1[0])},{_num(c1[1])} {_num(c2[0])},{_num(c2[1])} {_num(x1)},{_num(y1)}"
+        return f"M{_num(x0)},{_num(y0)} {cubic}", mid
     data = f"M{_num(points[0][0])},{_num(points[0][1])}"
     if len(points) == 2:
         data += f" L{_num(points[1][0])},{_num(points[1][1])}"
