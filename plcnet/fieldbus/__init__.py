@@ -75,7 +75,8 @@ Receiving
 `Endpoint.decode(msg)` returns a `Frame` (name, sender, plain JSON-serialisable signal values
 without Counter/CRC, counter, the raw `can.Message`) or a `Rejected(reason, detail)` and counts the
 reason in `Endpoint.rejected`. Reasons: extended_id, remote_frame, error_frame, fd_frame,
-unknown_id, wrong_length, bad_crc, repeated_counter, skipped_counter. The first frame of an id sets
+unknown_id, wrong_length, bad_crc, repeated_counter, skipped_counter (and undecodable, should
+cantools ever fail on a frame that passed the length check). The first frame of an id sets
 the counter expectation; a repeated counter is rejected and keeps it; a skipped counter is rejected
 and resynchronises to the frame (so one lost frame costs one more, not all that follow);
 `Endpoint(counter_gap=2)` tolerates one lost frame and counts it in `Endpoint.lost`. Decoding never
