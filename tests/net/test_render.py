@@ -264,7 +264,7 @@ def test_dot_quotes_awkward_names() -> None:
 def test_a_place_that_is_input_and_output_gets_two_separate_curves() -> None:
     root = parse_svg(render_svg(gated_net()))
     arcs = [p.get("d") for p in root.iter(f"{SVG}path") if p.get("class") == "arc"]
-    curved = [d for d in arcs if " C" in d]
+    curved = [d for d in arcs if d.count(" C") == 1]  # one bent segment; long arcs have several
     assert len(curved) == 2 and curved[0] != curved[1]  # pair -> take and take -> pair
     starts = {d.split(" ")[0] for d in curved}
     assert len(starts) == 2
