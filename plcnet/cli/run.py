@@ -1,0 +1,112 @@
+"""`plcnet run CELL`: the cell's controllers (and its emulated machines) on a CAN bus.
+
+Default: every controller and every emulated machine in this process on the in-process virtual
+bus, real clock, until the workpieces came out (3 by default; 0 runs until Ctrl-C or SIGTERM),
+recorded to logs/<cell>-<UTC time>.mcap. `--node` runs only the named controllers (one process per
+controller, as on real hardware); the machines then run elsewhere (`plcnet emulate`) unless
+`--emulate` names them. SIGTERM and SIGINT stop it cleanly: hold, close the bus, finish the file.
+SIGUSR1 is the operator's reset (clears a hold once every node is back).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import signal
+import sys
+import time
+
+from plcnet.runtime.launch import build_run, open_recording, recording_path
+from plcnet.runtime.status import status_line, summary_lines
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "run", help="run a cell on a CAN bus", description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("cell", help="cell file (.yaml)")
+    parser.add_argument("--bus", default=None, metavar="INTERFACE:CHANNEL",
+                        help="python-can bus (default virtual:plcnet, or CAN_INTERFACE/CAN_CHANNEL)")
+    parser.add_argument("--clock", choices=("real", "sim"), default="real")
+    parser.add_argument("--workpieces", type=int, default=None, metavar="N",
+                        help="stop after N workpieces came out (default 3; 0 = run until stopped)")
+    parser.add_argument("--node", action="append", default=None, metavar="NAME",
+                        help="run only this controller (system or a machine); repeatable")
+    parser.add_argument("--emulate", default=None, metavar="M1,M2",
+                        help="machines to emulate here (default: all, or none with --node)")
+    parser.add_argument("--record", default=None, metavar="FILE", help="MCAP file (default logs/...)")
+    parser.add_argument("--no-record", action="store_true", help="do not record")
+    parser.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="stop after S seconds of (real or simulated) time")
+    parser.add_argument("--quiet", action="store_true", help="no live status line")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    emulate = None
+    if args.emulate is not None:
+        emulate = tuple(m.strip() for m in args.emulate.split(",") if m.strip())
+    elif args.node:
+        emulate = ()
+    workpieces = args.workpieces
+    if workpieces is None:
+        workpieces = 0 if args.node else 3
+    if workpieces < 0:
+        from plcnet.errors import InputError
+
+        raise InputError(f"--workpieces {workpieces}: must be 0 or more")
+    cell_run, plan = build_run(args.cell, bus=args.bus, clock=args.clock, nodes=args.node, emulate=emulate)
+    path = None if args.no_record else (args.record or recording_path(plan.cell))
+    stopping = {"signal": None}
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stopping["signal"] = signal.Signals(signum).name
+        cell_run.request_stop()
+
+    def on_reset(_signum: int, _frame: object) -> None:
+        cell_run.reset()
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+    if hasattr(signal, "SIGUSR1"):
+        previous[signal.SIGUSR1] = signal.signal(signal.SIGUSR1, on_reset)
+    started = time.monotonic()
+    live = not args.quiet and sys.stderr.isatty() and args.clock == "real"
+    try:
+        with cell_run, open_recording(cell_run, path, args.bus, args.clock) as recording:
+            cell_run.start()
+            next_status = 0.0
+
+            def stop() -> bool:
+                nonlocal next_status
+                if stopping["signal"]:
+                    return True
+                if workpieces and cell_run.workpieces_out >= workpieces:
+                    return True
+                if args.duration is not None and cell_run.scheduler.now() >= args.duration:
+                    return True
+                if live and time.monotonic() >= next_status:
+                    next_status = time.monotonic() + 0.5
+                    print("\r" + status_line(cell_run, time.monotonic() - started), end="",
+                          file=sys.stderr, flush=True)
+                return False
+
+            cell_run.run(until=args.duration, stop=stop)
+            cell_run.hold_and_stop()
+            if recording is not None:
+                recording.finish(cell_run)
+    finally:
+        for sig, handler in previous.items():
+            with contextlib.suppress(Exception):
+                signal.signal(sig, handler)
+    if live:
+        print(file=sys.stderr)
+    for line in summary_lines(cell_run, time.monotonic() - started):
+        print(line)
+    if stopping["signal"]:
+        print(f"  stopped by {stopping['signal']}")
+    if path:
+        print(f"  recorded to {path}")
+    faulted = any(node.faults for node in cell_run.controllers.values())
+    holding = cell_run.system is not None and cell_run.system.holding
+    return 1 if (faulted or holding) else 0

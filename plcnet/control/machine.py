@@ -1,0 +1,207 @@
+"""A machine controller (paper §5, Fig. 10): its local net against its device, in CAN frames.
+
+Gates read the input image: every machine's latest Status (so interlocks can read a peer's
+sensors) turned into signals by `plcnet.fieldbus.signals`; `<M>.done` of its own machine is true
+only when the device reports done for the command this controller sent last (Seq echo), so a
+stale "done" never completes the next command. A token entering a place with an output arc sends
+that Command to the device. Parts of global transitions never fire locally: they are reported to
+the coordinator (or requested from the peer, Fig. 8) and fire on its answer.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from plcnet.control.commit import commit
+from plcnet.control.node import ControllerNode, NodeState
+from plcnet.control.plan import Via
+from plcnet.control.protocol import ParticipantSide
+from plcnet.fieldbus import Frame, controller_node
+from plcnet.fieldbus.signals import position_names, status_signals
+from plcnet.net.engine import Firing
+from plcnet.net.model import Command
+
+DEVICE_SILENCE_CYCLES = 3  # status silent this many heartbeat periods: the device is lost
+
+
+def _signal_name(param: str) -> str:
+    return "".join(part.capitalize() for part in param.split("_"))
+
+
+class MachineController(ControllerNode):
+    def __init__(self, *args: Any, retry_s: float = 1.0, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        machine = self.me.machine
+        assert machine is not None
+        self.machine = machine
+        self.participant = ParticipantSide(self.name, self.me.net, self.plan.globals, retry_s)
+        self.positions = position_names(self.plan.cell)
+        self.status: dict[str, dict] = {}  # machine -> latest decoded Status
+        self.command_seq = 0
+        self.completed_seq = 0  # the last of our commands the device reported done
+        self.last_command: Command | None = None
+        self.last_status_at: float | None = None
+        self.reset_requested = False
+        self.node_ids = {c.name: c.node_id for c in self.plan.controllers}
+        self._sender = controller_node(self.name)
+        self._signals: dict[str, bool] = {}
+        self._parts = self.participant.all_parts
+        self._by_node_id = {c.node_id: c.name for c in self.plan.controllers}
+
+    @property
+    def heartbeat_sender(self) -> str:
+        return controller_node(self.name)
+
+    # -- input image -------------------------------------------------------------------------
+
+    def _read(self, now: float, frames: list[Frame]) -> tuple[list, list, list]:
+        fires, releases, syncs = [], [], []
+        for frame in frames:
+            name = frame.name
+            if name.endswith("_Status"):
+                machine = name[: -len("_Status")]
+                self.status[machine] = frame.signals
+                if machine == self.name:
+                    self.last_status_at = now
+            elif name == "SYS_Fire":
+                fires.append(frame.signals)
+            elif name == "SYS_Release":
+                releases.append(frame.signals)
+            elif name.endswith("_Sync") and frame.signals.get("Peer") == self.me.node_id:
+                syncs.append((frame.sender, frame.signals))
+        return fires, releases, syncs
+
+    def _image_signals(self) -> dict[str, bool]:
+        signals: dict[str, bool] = {}
+        for machine, status in self.status.items():
+            signals.update(status_signals(machine, status, self.positions))
+        own = self.status.get(self.name)
+        done = bool(own and own.get("State") == "done" and own.get("Seq") == self.command_seq)
+        if done:
+            self.completed_seq = self.command_seq
+        signals[f"{self.name}.done"] = done
+        return signals
+
+    # -- the scan ----------------------------------------------------------------------------
+
+    def scan(self, now: float, frames: list[Frame]) -> None:
+        fires, releases, syncs = self._read(now, frames)
+        signals = self._image_signals()
+        changed = {k: v for k, v in signals.items() if self._signals.get(k) != v}
+        if changed:
+            self._signals.update(changed)
+            self.engine.set_signals(changed)
+            for signal, value in changed.items():
+                self.observer.gate(now, self.name, signal, value)
+        self._check_device(now)
+        if self.reset_requested:
+            self._reset(now)
+
+        # Decisions first: they concern tokens reserved in earlier scans.
+        for signals_ in fires:
+            spec = self.gids.get(int(signals_["GlobalId"]))
+            if spec is not None and self.name in spec.participants:
+                part = self.participant.on_fire(spec.gid, int(signals_["Sequence"]))
+                if part is not None:
+                    self._commit(part, spec.gid)
+        for signals_ in releases:
+            spec = self.gids.get(int(signals_["GlobalId"]))
+            if spec is not None and self.participant.on_release(spec.gid, int(signals_["Sequence"])):
+                self.observer.event(now, "release", self.name, f"{spec.gid} released")
+        for sender, signals_ in syncs:
+            self._on_sync(sender, signals_)
+
+        if self.state is not NodeState.RUN:
+            return
+        for firing in self.engine.scan(exclude=self._parts, reserved=self.participant.reserved):
+            self._after(firing, None)
+        fireable = self.engine.fireable
+        for gid, seq in self.participant.responder_ready(fireable):
+            part = self.participant.responded(gid)
+            self._commit(part, gid)
+            self._send_sync(gid, "reply", seq)
+        for gid, seq in self.participant.to_announce(self.engine.fireable, now):
+            spec = self.participant.specs[gid]
+            if spec.via is Via.COORDINATOR:
+                self.send(
+                    f"{self._sender}_Report",
+                    {"State": "enabled", "GlobalId": spec.number, "Sequence": seq, "Part": 0},
+                )
+            else:
+                self._send_sync(gid, "request", seq)
+
+    def _on_sync(self, sender: str, signals: dict) -> None:
+        spec = self.gids.get(int(signals["SyncId"]))
+        if spec is None or spec.gid not in self.participant.specs:
+            return
+        seq = int(signals["Sequence"])
+        kind = signals["Kind"]
+        if kind == "request":
+            if self.participant.on_request(spec.gid, seq):
+                self._send_sync(spec.gid, "reply", seq)
+        elif kind == "reply":
+            part = self.participant.on_fire(spec.gid, seq)
+            if part is not None:
+                self._commit(part, spec.gid)
+
+    def _send_sync(self, gid: str, kind: str, seq: int) -> None:
+        peer = self.participant.peer(gid)
+        self.send(
+            f"{self._sender}_Sync",
+            {"Kind": kind, "SyncId": self.numbers[gid], "Peer": self.node_ids[peer],
+             "Interlocks": 0, "Sequence": seq},
+        )
+
+    def _commit(self, part: str, gid: str) -> None:
+        """Fire a promised part: its places were reserved, so only gates could have moved."""
+        self._after(commit(self.engine, part), gid)
+
+    def _after(self, firing: Firing, gid: str | None) -> None:
+        self.fired(firing, gid)
+        for command in firing.commands:
+            if command.machine == self.name:
+                self._command(command)
+
+    def _command(self, command: Command) -> None:
+        self.command_seq = self.command_seq % 255 + 1
+        self.last_command = command
+        signals: dict[str, Any] = {"Code": command.code, "Seq": self.command_seq}
+        for key, value in command.params:
+            signals[_signal_name(key)] = value
+        self.send(f"{self.name}_Command", signals)
+        self._signals[f"{self.name}.done"] = False
+        self.engine.set_signal(f"{self.name}.done", False)
+
+    # -- health ------------------------------------------------------------------------------
+
+    def _check_device(self, now: float) -> None:
+        if self.state is not NodeState.RUN:
+            return
+        own = self.status.get(self.name)
+        if own is not None and own.get("State") in ("error", "fault"):
+            self.fault("refused" if own.get("State") == "error" else "interlock",
+                       f"{self.name} device {own.get('State')}: {own.get('Error')}")
+            return
+        silent_since = self.last_status_at
+        if silent_since is None:
+            silent_since = 0.0
+        if now - silent_since > DEVICE_SILENCE_CYCLES * self.heartbeat_s and now > self.heartbeat_s * 5:
+            self.fault("silent", f"{self.name} device silent for {now - silent_since:.3f} s")
+
+    def request_reset(self) -> None:
+        self.reset_requested = True
+
+    def _reset(self, now: float) -> None:
+        """Operator reset: clear the device's fault and repeat the command it did not finish."""
+        self.reset_requested = False
+        if self.state is not NodeState.FAULT:
+            return
+        unfinished = self.last_command if self.completed_seq != self.command_seq else None
+        self.command_seq = self.command_seq % 255 + 1
+        self.send(f"{self.name}_Command", {"Code": "reset", "Seq": self.command_seq})
+        self.state = NodeState.RUN
+        self.last_status_at = now
+        self.observer.event(now, "reset", self.name, f"{self.name} reset")
+        if unfinished is not None:
+            # The device lost the command it was executing: give it again once it is idle.
+            self.scheduler.after(self.heartbeat_s, lambda: self._command(unfinished))

@@ -1,0 +1,157 @@
+"""A controller as a PLC: a fixed-cycle scan on the scheduler, heartbeats, health, statistics.
+
+Each scan reads the input image (every frame that arrived since the last scan, decoded and
+checked, then frozen), evaluates, and writes the output image (commands, reports, fires). The scan
+is due at start + k·cycle (absolute deadlines, `plcnet.clock`); how late it started and how long
+it ran are measured, and a scan later than the watchdog limit puts the node in hold.
+"""
+
+from __future__ import annotations
+
+import time
+from enum import Enum
+
+from plcnet.clock import Scheduler, Task
+from plcnet.control.conformance import Conformance
+from plcnet.control.observer import NullObserver, Observer
+from plcnet.control.plan import CellPlan, ControllerPlan
+from plcnet.control.stats import ScanStats
+from plcnet.fieldbus import BusPort, Frame, Rejected
+from plcnet.net.engine import Engine, Firing
+
+
+class NodeState(Enum):
+    """The heartbeat states of coordination.dbc."""
+
+    INIT = "init"
+    RUN = "run"
+    HOLD = "hold"
+    FAULT = "fault"
+    STOP = "stop"
+
+
+DEFAULT_WATCHDOG_CYCLES = 50  # a scan this many cycles late is a watchdog trip
+
+
+class ControllerNode:
+    """What every controller has: a port, an engine on its net, a scan task and a heartbeat."""
+
+    def __init__(
+        self,
+        plan: CellPlan,
+        me: ControllerPlan,
+        port: BusPort,
+        scheduler: Scheduler,
+        observer: Observer | None = None,
+        watchdog_s: float | None = None,
+    ) -> None:
+        self.plan = plan
+        self.me = me
+        self.name = me.name
+        self.port = port
+        self.scheduler = scheduler
+        self.observer: Observer = observer or NullObserver()
+        self.engine = Engine(me.net)
+        self.conformance = Conformance(me.net)
+        self.stats = ScanStats(self.name, me.cycle_s)
+        self.state = NodeState.INIT
+        self.watchdog_s = watchdog_s if watchdog_s is not None else DEFAULT_WATCHDOG_CYCLES * me.cycle_s
+        self.heartbeat_s = plan.heartbeat_s
+        self.gids = plan.by_number()
+        self.numbers = {g.gid: g.number for g in plan.globals}
+        self.faults: list[str] = []
+        self.suspended = False  # a crashed node: silent until resumed
+        self._scan_task: Task | None = None
+        self._heartbeat_task: Task | None = None
+        self._heartbeat_name = f"{self.heartbeat_sender}_Heartbeat"
+
+    @property
+    def heartbeat_sender(self) -> str:
+        raise NotImplementedError
+
+    # -- life cycle --------------------------------------------------------------------------
+
+    def start(self, at: float | None = None) -> None:
+        self.state = NodeState.RUN
+        self._scan_task = self.scheduler.every(self.me.cycle_s, self._scan, f"{self.name} scan", at)
+        self._heartbeat_task = self.scheduler.every(
+            self.heartbeat_s, self._heartbeat, f"{self.name} heartbeat", at
+        )
+        self.observer.event(self.scheduler.now(), "start", self.name, f"{self.name} started")
+
+    def stop(self) -> None:
+        for task in (self._scan_task, self._heartbeat_task):
+            if task is not None:
+                task.cancel()
+        if self.state is not NodeState.FAULT:
+            self.state = NodeState.STOP
+        self.observer.scan_stats(self.scheduler.now(), self.stats.summary())
+
+    def crash(self) -> None:
+        """Fall silent (fault injection): no scans, no heartbeats, state kept."""
+        self.suspended = True
+
+    def resume(self) -> None:
+        self.suspended = False
+        self.port.receive()  # what arrived while it was down is stale
+        self.port.endpoint.forget()
+
+    # -- the scan ----------------------------------------------------------------------------
+
+    def _scan(self) -> None:
+        if self.suspended:
+            return
+        started = time.perf_counter()
+        task = self._scan_task
+        lateness = task.last_lateness if task else 0.0
+        now = self.scheduler.now()
+        frames: list[Frame] = []
+        for item in self.port.receive():
+            if isinstance(item, Rejected):
+                self.observer.rejected(now, self.name, item.message, str(item.reason), item.detail)
+            else:
+                frames.append(item)
+        self.scan(now, frames)
+        execution = time.perf_counter() - started if self.scheduler.clock.realtime else 0.0
+        self.stats.add(lateness, execution, task.skipped if task else 0)
+        if lateness > self.watchdog_s and self.state is NodeState.RUN:
+            self.fault("scan_overrun", f"scan started {lateness * 1e3:.1f} ms late")
+
+    def scan(self, now: float, frames: list[Frame]) -> None:
+        """One scan over the frames of the input image; subclasses evaluate their nets here."""
+        raise NotImplementedError
+
+    # -- outputs -----------------------------------------------------------------------------
+
+    def send(self, name: str, signals: dict) -> None:
+        msg = self.port.send(name, signals)
+        if msg is not None:
+            self.observer.frame(self.scheduler.now(), self.name, "tx", msg)
+
+    def fired(self, firing: Firing, gid: str | None = None) -> None:
+        """After every firing: record it and check the place invariants."""
+        now = self.scheduler.now()
+        self.observer.firing(now, self.name, firing, gid)
+        problem = self.conformance.violation(firing.marking)
+        if problem:
+            self.fault("internal", f"conformance: {problem}")
+
+    def fault(self, code: str, text: str) -> None:
+        """Latch a fault: heartbeat state fault, a Fault frame, an event on record."""
+        if self.state is NodeState.FAULT:
+            return
+        self.state = NodeState.FAULT
+        self.faults.append(text)
+        self.observer.event(self.scheduler.now(), "fault", self.name, text, code=code)
+        self.send(f"{self.heartbeat_sender}_Fault", {"Node": self.me.node_id, "Code": code, "Detail": 0})
+        self._heartbeat()
+
+    def _heartbeat(self) -> None:
+        if self.suspended:
+            return
+        summary_late = min(self.stats.lateness_max_s * 1e3, 6553.5)
+        self.send(
+            self._heartbeat_name,
+            {"State": self.state.value, "Lateness": round(summary_late, 1),
+             "Overruns": min(self.stats.overruns, 255)},
+        )

@@ -1,0 +1,163 @@
+"""The system controller (paper §4): the conceptual net and the coordinator.
+
+It receives every participant's reports and every node's heartbeat. Production rules: IF every
+participant of G has reported its part enabled for the next firing of G (and the system's own
+part of G is enabled in the conceptual net) THEN send one Fire for G and fire its own part in the
+same scan. Conflicting ready global transitions are arbitrated by the conceptual net's rules
+(the cell's arbitration). A node silent for 3 heartbeat periods, or reporting a fault, stops every
+global transition: the cell goes to a hold that is latched, visible in the heartbeat and recorded,
+until the node is back and an operator reset clears it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from plcnet.control.commit import commit
+from plcnet.control.node import ControllerNode, NodeState
+from plcnet.control.plan import SYSTEM
+from plcnet.control.protocol import CoordinatorSide
+from plcnet.fieldbus import SYSTEM_NODE, Frame
+
+SILENT_HEARTBEATS = 3
+
+
+class SystemController(ControllerNode):
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        nets = {c.name: c.net for c in self.plan.controllers}
+        self.coordinator = CoordinatorSide(self.plan.globals, nets)
+        self.machines = tuple(c.name for c in self.plan.controllers if c.name != SYSTEM)
+        self.last_seen: dict[str, float] = {}
+        self.node_state: dict[str, str] = {}
+        self.faulted: set[str] = set()
+        self.down: set[str] = set()
+        self.hold_reason: str | None = None
+        self.reset_requested = False
+        self.started_at = 0.0
+        self.global_firings = 0
+        self._by_node = {c.node_id: c.name for c in self.plan.controllers}
+        self._system_parts = {
+            g.part(SYSTEM): g.gid for g in self.coordinator.specs.values() if SYSTEM in g.participants
+        }
+
+    @property
+    def heartbeat_sender(self) -> str:
+        return SYSTEM_NODE
+
+    def start(self, at: float | None = None) -> None:
+        super().start(at)
+        self.started_at = self.scheduler.now() if at is None else at
+
+    @property
+    def holding(self) -> bool:
+        return self.hold_reason is not None
+
+    # -- the scan ----------------------------------------------------------------------------
+
+    def scan(self, now: float, frames: list[Frame]) -> None:
+        for frame in frames:
+            self._read(now, frame)
+        self._watch(now)
+        if self.reset_requested:
+            self._reset(now)
+        if self.state is not NodeState.RUN:
+            return
+        ready = self.coordinator.ready(set(self.engine.fireable), self.down | self.faulted)
+        for gid in self._arbitrate(ready):
+            self._fire(gid)
+
+    def _read(self, now: float, frame: Frame) -> None:
+        name, signals = frame.name, frame.signals
+        sender = frame.sender
+        if name.endswith("_Heartbeat") and sender != SYSTEM_NODE:
+            self.last_seen[sender] = now
+            self.node_state[sender] = str(signals.get("State"))
+            if signals.get("State") == "fault":
+                self._faulted(now, sender, "reports fault in its heartbeat")
+        elif name.endswith("_Fault") and sender != SYSTEM_NODE:
+            self._faulted(now, sender, f"fault {signals.get('Code')}")
+        elif name.endswith("_Report"):
+            spec = self.gids.get(int(signals["GlobalId"]))
+            if spec is None:
+                return
+            verdict = self.coordinator.on_report(
+                spec.gid, sender, int(signals["Sequence"]), signals["State"] == "enabled"
+            )
+            if verdict == "refire":
+                self.send("SYS_Fire", {"GlobalId": spec.number, "Sequence": int(signals["Sequence"])})
+                self.observer.event(now, "refire", self.name, f"{spec.gid} sent again to {sender}")
+
+    def _arbitrate(self, ready: list[str]) -> list[str]:
+        """A maximal set of ready global transitions that do not conflict, by the cell's rules."""
+        chosen: list[str] = []
+        with_part = [g for g in ready if SYSTEM in self.coordinator.specs[g].participants]
+        without = [g for g in ready if g not in with_part]
+        candidates = [self.coordinator.specs[g].part(SYSTEM) for g in with_part]
+        ordered: list[str] = []
+        while candidates:
+            best = self.engine.choose(candidates)
+            if best is None:
+                break
+            candidates.remove(best)
+            ordered.append(self._system_parts[best])
+        for gid in ordered + without:
+            if all(not self.coordinator.conflict(gid, other) for other in chosen):
+                chosen.append(gid)
+        return chosen
+
+    def _fire(self, gid: str) -> None:
+        spec = self.coordinator.specs[gid]
+        seq = self.coordinator.fired(gid)
+        self.send("SYS_Fire", {"GlobalId": spec.number, "Sequence": seq})
+        self.global_firings += 1
+        if SYSTEM in spec.participants:
+            self.fired(commit(self.engine, spec.part(SYSTEM)), gid)
+        else:
+            self.observer.event(self.scheduler.now(), "global", self.name, f"{gid} fired", gid=gid)
+
+    # -- health ------------------------------------------------------------------------------
+
+    def _watch(self, now: float) -> None:
+        limit = SILENT_HEARTBEATS * self.heartbeat_s
+        grace = self.started_at + limit
+        for machine in self.machines:
+            seen = self.last_seen.get(machine, self.started_at)
+            silent = now > grace and now - seen > limit
+            if silent and machine not in self.down:
+                self.down.add(machine)
+                self._hold(now, f"{machine} silent for {now - seen:.3f} s")
+            elif not silent and machine in self.down:
+                self.down.discard(machine)
+                self.observer.event(now, "back", self.name, f"{machine} is back")
+
+    def _faulted(self, now: float, node: str, text: str) -> None:
+        if node not in self.faulted:
+            self.faulted.add(node)
+            self._hold(now, f"{node} {text}")
+
+    def _hold(self, now: float, reason: str) -> None:
+        self.observer.event(now, "hold", self.name, reason)
+        if self.hold_reason is None:
+            self.hold_reason = reason
+            if self.state is NodeState.RUN:
+                self.state = NodeState.HOLD
+            self._heartbeat()
+
+    def request_reset(self) -> None:
+        self.reset_requested = True
+
+    def _reset(self, now: float) -> None:
+        """Clear the hold once every node is back and none reports a fault."""
+        self.reset_requested = False
+        healthy = not self.down and all(
+            self.node_state.get(m) in ("run", None) for m in self.machines
+        )
+        if not healthy:
+            self.observer.event(now, "reset", self.name, "reset refused: nodes still down or faulted")
+            return
+        self.faulted.clear()
+        self.hold_reason = None
+        if self.state is NodeState.HOLD:
+            self.state = NodeState.RUN
+        self.observer.event(now, "resume", self.name, "hold cleared, cell resumes")

@@ -1,0 +1,183 @@
+"""A cell at work: controllers and emulated machines on one bus and one scheduler.
+
+`CellRun` is what `plcnet run` and the hardware-in-the-loop test fixtures both use: build it from a
+cell file, pick the bus and the clock, optionally only some nodes (the others run in other
+processes or are real hardware), inject faults, record to MCAP, run until a condition.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+from plcnet.cell.model import Cell
+from plcnet.clock import RealClock, Scheduler, SimClock
+from plcnet.control.machine import MachineController
+from plcnet.control.node import ControllerNode
+from plcnet.control.observer import FanOut, Observer
+from plcnet.control.plan import SYSTEM, CellPlan
+from plcnet.control.system import SystemController
+from plcnet.devices.emulator import Emulator
+from plcnet.errors import InputError
+from plcnet.fieldbus import SYSTEM_NODE, BusPort, Endpoint, cell_database, controller_node, open_bus
+from plcnet.runtime.runlog import RunLog
+
+
+class CellRun:
+    """Builds every node of a cell and runs them on one scheduler.
+
+    `nodes` names the controllers to run here ("system" and machine names; None: all);
+    `emulate` the machines whose firmware is emulated here (None: all, () none).
+    """
+
+    def __init__(
+        self,
+        plan: CellPlan,
+        *,
+        bus: str | None = "virtual:plcnet",
+        clock: str = "sim",
+        nodes: Iterable[str] | None = None,
+        emulate: Iterable[str] | None = None,
+        faults: Mapping[str, Mapping[str, Any]] | None = None,
+        observers: Iterable[Observer] = (),
+        keep_frames: bool = False,
+        retry_s: float = 1.0,
+    ) -> None:
+        self.plan = plan
+        self.cell: Cell = plan.cell
+        if clock not in ("sim", "real"):
+            raise InputError(f"--clock must be 'real' or 'sim', not {clock!r}")
+        self.clock_name = clock
+        self.scheduler = Scheduler(SimClock() if clock == "sim" else RealClock())
+        self.database = cell_database(self.cell)
+        self.bus_spec = bus
+        self.log = RunLog(keep_frames=keep_frames)
+        self._fanout = FanOut(self.log, *observers)
+        self.observer: Observer = self._fanout
+        known = plan.names
+        selected = tuple(known if nodes is None else nodes)
+        for name in selected:
+            if name not in known:
+                raise InputError(f"--node: unknown node {name!r} (the cell has {', '.join(known)})",
+                                 self.cell.file or None)
+        self.controllers: dict[str, ControllerNode] = {}
+        self.emulator: Emulator | None = None
+        try:
+            for name in selected:
+                self.controllers[name] = self._controller(name, retry_s)
+            machines = self.cell.machine_names if emulate is None else tuple(emulate)
+            if machines:
+                self.emulator = Emulator(self.cell, self.scheduler, bus=bus, only=machines,
+                                         faults=faults, database=self.database)
+                self.emulator.add_tap(self._device_tap)
+        except BaseException:
+            self.close()
+            raise
+        self.started = False
+
+    def _controller(self, name: str, retry_s: float) -> ControllerNode:
+        me = self.plan.controller(name)
+        sender = SYSTEM_NODE if name == SYSTEM else controller_node(name)
+        port = BusPort(open_bus(self.bus_spec), Endpoint(self.database, sender))
+        if name == SYSTEM:
+            return SystemController(self.plan, me, port, self.scheduler, self.observer)
+        return MachineController(self.plan, me, port, self.scheduler, self.observer, retry_s=retry_s)
+
+    def _device_tap(self, machine: str, direction: str, msg: Any, time: float) -> None:
+        if direction == "tx":
+            self.observer.frame(time, f"{machine}_DEV", "tx", msg)
+
+    # -- running -----------------------------------------------------------------------------
+
+    @property
+    def system(self) -> SystemController | None:
+        node = self.controllers.get(SYSTEM)
+        return node if isinstance(node, SystemController) else None
+
+    def machine(self, name: str) -> MachineController:
+        node = self.controllers[name]
+        assert isinstance(node, MachineController)
+        return node
+
+    @property
+    def workpieces_out(self) -> int:
+        return self.emulator.plant.out_count() if self.emulator else 0
+
+    def start(self) -> CellRun:
+        if not self.started:
+            self.started = True
+            if self.emulator is not None:
+                self.emulator.start()
+            for node in self.controllers.values():
+                node.start()
+        return self
+
+    def run(
+        self,
+        workpieces: int | None = None,
+        until: float | None = None,
+        stop: Callable[[], bool] | None = None,
+    ) -> None:
+        """Run until `workpieces` came out, simulated/real time `until`, or `stop()` is true."""
+        self.start()
+
+        def done() -> bool:
+            if workpieces is not None and self.workpieces_out >= workpieces:
+                return True
+            return stop is not None and stop()
+
+        if done():
+            return
+        self.scheduler.run(until=until, stop=done)
+
+    def add_observer(self, observer: Observer) -> None:
+        self._fanout.observers.append(observer)
+
+    def remove_observer(self, observer: Observer) -> None:
+        self._fanout.observers.remove(observer)
+
+    def hold_and_stop(self) -> None:
+        """A clean stop: the controllers stop scanning (the last scan statistics go on record)."""
+        self.observer.event(self.scheduler.now(), "stop", "run", "stopping")
+        for node in self.controllers.values():
+            node.stop()
+
+    def request_stop(self) -> None:
+        self.scheduler.stop()
+
+    def reset(self) -> None:
+        """The operator's reset: every faulted controller resets its device, the hold clears."""
+        for node in self.controllers.values():
+            if isinstance(node, MachineController):
+                node.request_reset()
+        system = self.system
+        if system is not None:
+            self.scheduler.after(4 * self.plan.heartbeat_s, system.request_reset)
+
+    def close(self) -> None:
+        for node in self.controllers.values():
+            with contextlib.suppress(Exception):
+                node.stop()
+            node.port.close()
+        if self.emulator is not None:
+            self.emulator.close()
+
+    def __enter__(self) -> CellRun:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def cell_files(cell: Cell) -> list[Path]:
+    """The files a recording attaches so that it is self-contained: cell, library, DBC."""
+    files: list[Path] = []
+    if cell.file:
+        path = Path(cell.file)
+        files.append(path)
+        library = path.parent / cell.library
+        if library.is_dir():
+            files.extend(sorted(library.glob("*.yaml")))
+    return files

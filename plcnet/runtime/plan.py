@@ -1,0 +1,30 @@
+"""The runtime's plan of a cell, from the design layer's refinement."""
+
+from __future__ import annotations
+
+from plcnet.cell.model import Cell
+from plcnet.control.plan import SYSTEM, CellPlan, ControllerPlan, GlobalSpec, Via
+from plcnet.design import refine
+
+
+def plan_for_cell(cell: Cell) -> CellPlan:
+    """Refine the cell (every level checked) and say what each controller runs."""
+    design = refine(cell)
+    local = dict(design.local)
+    controllers = [ControllerPlan(SYSTEM, cell.system.node, cell.system.scan_ms / 1e3, local[SYSTEM])]
+    for machine in cell.machines:
+        if machine.name in local:
+            net = local[machine.name]
+            controllers.append(ControllerPlan(machine.name, machine.node, machine.scan_ms / 1e3, net, machine))
+    globals_ = tuple(
+        GlobalSpec(
+            gid=g.gid,
+            number=int(g.gid.lstrip("G")),
+            participants=tuple(g.participants),
+            parts=tuple(g.parts),
+            via=Via(g.via),
+            label=g.label,
+        )
+        for g in design.globals
+    )
+    return CellPlan(cell, tuple(controllers), globals_, cell.system.heartbeat_ms / 1e3)
