@@ -15,7 +15,8 @@ def plan_for_cell(cell: Cell) -> CellPlan:
     for machine in cell.machines:
         if machine.name in local:
             net = local[machine.name]
-            controllers.append(ControllerPlan(machine.name, machine.node, machine.scan_ms / 1e3, net, machine))
+            cycle_s = machine.scan_ms / 1e3
+            controllers.append(ControllerPlan(machine.name, machine.node, cycle_s, net, machine))
     globals_ = tuple(
         GlobalSpec(
             gid=g.gid,
