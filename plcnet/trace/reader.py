@@ -39,7 +39,16 @@ from plcnet.trace.schemas import CAN_FRAMES
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 # What mcap and its decompressors raise on a file that ends early or is damaged.
-_READ_ERRORS = (McapError, ValueError, KeyError, struct.error, zstandard.ZstdError, RuntimeError, EOFError)
+_READ_ERRORS = (
+    McapError,
+    ValueError,
+    KeyError,
+    struct.error,
+    zstandard.ZstdError,
+    RuntimeError,
+    EOFError,
+    OSError,
+)
 
 
 _JSON = json.JSONDecoder()

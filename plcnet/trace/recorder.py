@@ -122,6 +122,7 @@ class Recorder:
         for topic in schemas.TOPICS:
             schema_id = self._writer.register_schema(topic.schema_name, "jsonschema", topic.schema_bytes())
             self._channels[topic.topic] = self._writer.register_channel(topic.topic, "json", schema_id)
+        self._file.flush()  # a run killed before its first chunk still leaves a recognisable MCAP file
         self._frames_channel = self._channels[schemas.CAN_FRAMES.topic]
         self._encoder = FrameEncoder()
         self._stop = threading.Event()
@@ -184,6 +185,7 @@ class Recorder:
     ) -> None:
         """A frame that receiving `node` counted and ignored, and why."""
         fields = frame_fields(msg)
+        del fields["timestamp"]  # the log time, which defaults to the frame's own time
         fields.update(node=node, sender=sender, reason=reason, detail=detail)
         self._record(schemas.CAN_REJECTED, msg.timestamp if log_time is None else log_time, fields)
 

@@ -1,0 +1,215 @@
+"""Recording every topic and reading it back: JSON against the schemas, order, metadata, bad files."""
+
+from __future__ import annotations
+
+import json
+import random
+from pathlib import Path
+
+import can
+import jsonschema
+import pytest
+from cantools.database.namedsignalvalue import NamedSignalValue
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from mcap.reader import make_reader
+from trace_samples import START, chunk_layout, sample_frames
+
+from plcnet.errors import InputError
+from plcnet.trace import Recorder, TraceReader
+from plcnet.trace.frames import split_time
+from plcnet.trace.schemas import TOPIC_BY_NAME, TOPICS
+
+
+def test_every_message_validates_against_its_channel_schema(sample: Path) -> None:
+    with open(sample, "rb") as file:
+        reader = make_reader(file)
+        summary = reader.get_summary()
+        assert summary is not None
+        channels = {channel.topic: channel for channel in summary.channels.values()}
+        assert set(channels) == {topic.topic for topic in TOPICS}
+        validators = {}
+        for topic, channel in channels.items():
+            schema = summary.schemas[channel.schema_id]
+            assert (schema.encoding, channel.message_encoding) == ("jsonschema", "json")
+            assert json.loads(schema.data) == TOPIC_BY_NAME[topic].schema
+            validators[topic] = jsonschema.Draft202012Validator(json.loads(schema.data))
+        seen = set()
+        for _, channel, message in reader.iter_messages():
+            validators[channel.topic].validate(json.loads(message.data))
+            seen.add(channel.topic)
+    assert seen == set(channels)
+
+
+def test_frames_round_trip_exactly(tmp_path: Path) -> None:
+    odd = [
+        can.Message(
+            timestamp=START + 1.5, arbitration_id=0x1ABCDEF0, is_extended_id=True, data=b"\xff" * 8, channel=3
+        ),
+        can.Message(
+            timestamp=START + 2.0, arbitration_id=0x123, is_extended_id=False, data=b"", channel=None
+        ),
+        can.Message(
+            timestamp=START + 2.5, arbitration_id=0x10, is_fd=True, bitrate_switch=True, data=bytes(range(64))
+        ),
+        can.Message(timestamp=START + 3.0, is_error_frame=True, channel="can1"),
+    ]
+    frames = sample_frames() + odd
+    names = ['we"ird\\node', "Ünïcode", None, "R"]
+    path = tmp_path / "frames.mcap"
+    with Recorder(path) as recorder:
+        for i, frame in enumerate(frames):
+            recorder.record_frame(frame, node=names[i % 4])
+    reader = TraceReader(path)
+    back = list(reader.frames())
+    assert len(back) == len(frames)
+    for original, copy in zip(frames, back, strict=True):
+        assert copy.equals(original, timestamp_delta=1e-6), (original, copy)
+        assert copy.is_rx == original.is_rx and copy.channel == original.channel
+    nodes = [m.data["node"] for m in reader.messages(["/can/frames"])]
+    assert nodes == [names[i % 4] for i in range(len(frames))]
+    validator = jsonschema.Draft202012Validator(TOPIC_BY_NAME["/can/frames"].schema)
+    for message in reader.messages(["/can/frames"]):
+        validator.validate(message.data)
+
+
+def test_record_methods_store_their_fields(sample: Path) -> None:
+    by_topic: dict[str, list] = {}
+    for message in TraceReader(sample).messages():
+        by_topic.setdefault(message.topic, []).append(message)
+    decoded = by_topic["/can/decoded"][0]
+    assert decoded.data["signals"] == {"state": 2, "alive": 5} and decoded.data["name"] == "RobotStatus"
+    assert decoded.log_time == pytest.approx(START + 0.011)
+    rejected = by_topic["/can/rejected"]
+    assert [r.data["reason"] for r in rejected] == ["unknown_id", "bad_checksum", "bad_checksum"]
+    assert rejected[0].data["node"] == "MC" and rejected[0].data["id"] == 0x555
+    assert rejected[0].log_time == pytest.approx(START + 0.05)  # the frame's own timestamp
+    firings = [m.data for m in by_topic["/net/firings"] if m.data["controller"] == "system"]
+    assert [f["transition"] for f in firings] == ["t1", "t2", "t3", "t1", "t4", "t5", "t2", "t6"]
+    assert firings[1]["global"] == "G1" and firings[1]["marking"] == ["p2", "p6", "p7", "p8"]
+    stats = by_topic["/scan/stats"][-1].data
+    assert (stats["scans"], stats["overruns"], stats["lateness_max_s"]) == (30, 2, 3e-3)
+    assert by_topic["/device/state"][0].data["state"] == {"vice": "clamped", "spindle": False}
+    assert [(w.data["workpiece"], w.data["position"]) for w in by_topic["/cell/workpieces"]] == [
+        ("wp1", "S21"),
+        ("wp1", "S41"),
+        (2, "S11"),
+    ]
+    fault = by_topic["/cell/events"][0].data
+    assert (fault["kind"], fault["node"], fault["text"], fault["fields"]) == (
+        "fault",
+        "MC",
+        "vice did not clamp",
+        {"code": 7},
+    )
+    assert by_topic["/net/gates"][0].data["value"] == 1
+
+
+def test_non_json_values_are_converted(tmp_path: Path) -> None:
+    class Command:  # shaped like plcnet.net.model.Command, without importing the net layer
+        machine, code, params = "R", "S31", (("speed", 2),)
+
+    path = tmp_path / "values.mcap"
+    with Recorder(path, clock=lambda: START) as recorder:
+        recorder.record_decoded("MCStatus", {"state": NamedSignalValue(3, "MACHINING")}, frame_id=0x383)
+        recorder.record_firing("MC", "m3", {"p1"}, commands=[Command(), {"machine": "MC", "code": "clamp"}])
+    messages = list(TraceReader(path).messages())
+    assert messages[0].data["signals"] == {"state": "MACHINING"}
+    assert messages[1].data["commands"] == [
+        {"machine": "R", "code": "S31", "params": {"speed": 2}},
+        {"machine": "MC", "code": "clamp"},
+    ]
+    assert all(m.log_time == START for m in messages)  # the recorder's clock
+
+
+def test_metadata_and_attachments(sample: Path, tmp_path: Path) -> None:
+    reader = TraceReader(sample)
+    meta = reader.metadata()["plcnet"]
+    assert meta["cell"] == "paper-cell" and meta["trace_format"] == "plcnet-trace/1"
+    assert reader.attachment("cell.yaml").data == b"machines: [R, MC]\n"
+    assert reader.attachment("cell.yaml").media_type == "application/yaml"
+    with pytest.raises(InputError, match="no attachment named 'x'"):
+        reader.attachment("x")
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(sample.read_bytes()[: sample.stat().st_size // 2])  # no summary any more
+    assert TraceReader(cut).metadata() == reader.metadata()
+    assert TraceReader(cut).attachments() == reader.attachments()
+
+
+def test_messages_come_in_log_time_order_across_overlapping_chunks(tmp_path: Path) -> None:
+    rng = random.Random(7)
+    path = tmp_path / "jitter.mcap"
+    with Recorder(path, chunk_size=2048) as recorder:
+        for i in range(3000):
+            recorder.record_gate("system", "g", i, log_time=START + 0.001 + i * 1e-3 + rng.uniform(0, 0.02))
+        recorder.record_gate("system", "late", -1, log_time=START)  # behind everything, in the last chunk
+    assert len(chunk_layout(path)) > 20
+    with open(path, "rb") as file:
+        in_file = [
+            (m.log_time, json.loads(m.data)["value"])
+            for _, _, m in make_reader(file).iter_messages(log_time_order=False)
+        ]
+    got = [(m.log_time_ns, m.data["value"]) for m in TraceReader(path).messages()]
+    assert got == sorted(in_file, key=lambda pair: pair[0])
+    assert got[0] == (START * 1_000_000_000, -1)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    offsets=st.lists(st.integers(min_value=0, max_value=5_000), min_size=1, max_size=300),
+    chunk_size=st.sampled_from([256, 1024, 8192]),
+    cut=st.none() | st.floats(min_value=0.05, max_value=0.95),
+)
+def test_order_is_a_stable_sort_of_file_order(
+    tmp_path: Path, offsets: list[int], chunk_size: int, cut: float | None
+) -> None:
+    """Whatever the times, complete or cut short: the complete chunks' messages, file order stably
+    sorted by log time."""
+    path = tmp_path / "order.mcap"
+    with Recorder(path, chunk_size=chunk_size) as recorder:
+        for index, offset in enumerate(offsets):
+            recorder.record_gate("c", "s", index, log_time=START + offset * 1e-4)
+    layout = chunk_layout(path)
+    kept = len(offsets)
+    if cut is not None:
+        data = path.read_bytes()
+        position = max(int(len(data) * cut), layout[0].start)
+        path.write_bytes(data[:position])
+        kept = sum(chunk.messages for chunk in layout if chunk.end <= position)
+    reader = TraceReader(path)
+    got = [(m.log_time_ns, m.data["value"]) for m in reader.messages()]
+    stamps = [split_time(START + offset * 1e-4) for offset in offsets[:kept]]
+    expected = sorted(
+        ((sec * 1_000_000_000 + nsec, i) for i, (sec, nsec) in enumerate(stamps)), key=lambda p: p[0]
+    )
+    assert got == expected
+    assert reader.message_count == kept
+    assert (reader.truncation is not None) == (cut is not None)
+
+
+def test_not_mcap_is_input_error(tmp_path: Path) -> None:
+    garbage = tmp_path / "garbage.mcap"
+    garbage.write_bytes(b"this is not a recording\n" * 10)
+    with pytest.raises(InputError, match=r"garbage\.mcap: not an MCAP recording"):
+        TraceReader(garbage)
+    empty = tmp_path / "empty.mcap"
+    empty.write_bytes(b"")
+    with pytest.raises(InputError, match=r"empty\.mcap: empty file"):
+        TraceReader(empty)
+    with pytest.raises(InputError, match="cannot read the recording"):
+        TraceReader(tmp_path / "missing.mcap")
+    with pytest.raises(InputError, match="cannot write the recording"):
+        Recorder(tmp_path / "no" / "such" / "dir.mcap")
+
+
+def test_recorder_refuses_use_after_close_and_bad_arguments(tmp_path: Path) -> None:
+    recorder = Recorder(tmp_path / "closed.mcap")
+    with pytest.raises(ValueError, match="direction"):
+        recorder.record_frame(can.Message(), direction="sideways")
+    with pytest.raises(ValueError, match="event kind"):
+        recorder.record_event("explosion", None, "boom")
+    recorder.close()
+    recorder.close()
+    with pytest.raises(ValueError, match="closed"):
+        recorder.record_frame(can.Message())
+    assert list(TraceReader(tmp_path / "closed.mcap").messages()) == []

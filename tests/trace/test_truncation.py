@@ -1,0 +1,164 @@
+"""A recording whose writer dies keeps every complete chunk: SIGKILL mid-run, cut files, damage."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+from trace_samples import START, chunk_layout
+
+from plcnet.trace import Recorder, TraceReader
+
+# Records gate values 0, 1, 2, ... forever; after every 500 it flushes and prints how many.
+WRITER = textwrap.dedent(
+    """
+    import sys
+    from plcnet.trace import Recorder
+    recorder = Recorder(sys.argv[1], flush_interval_s=float(sys.argv[2]), chunk_size=64 * 1024)
+    limit = int(sys.argv[3])
+    i = 0
+    while True:
+        if i < limit:
+            recorder.record_gate("system", "s", i, log_time=1_700_000_000 + i * 1e-3)
+            i += 1
+            if i % 500 == 0:
+                recorder.flush()
+                print(i, flush=True)
+        else:
+            if i == limit:
+                print("idle", flush=True)
+                i += 1
+            import time
+            time.sleep(0.01)
+    """
+)
+
+
+def _start_writer(path: Path, flush_interval_s: float, limit: int) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-c", WRITER, str(path), str(flush_interval_s), str(limit)],
+        stdout=subprocess.PIPE,
+        stdin=subprocess.DEVNULL,
+        text=True,
+    )
+
+
+def _kill(process: subprocess.Popen[str]) -> None:
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait(timeout=10)
+    assert process.returncode == -signal.SIGKILL
+
+
+def _values(path: Path) -> tuple[list[int], TraceReader]:
+    reader = TraceReader(path)
+    return [message.data["value"] for message in reader.messages()], reader
+
+
+def test_sigkill_mid_run_keeps_every_flushed_message(tmp_path: Path) -> None:
+    path = tmp_path / "killed.mcap"
+    process = _start_writer(path, flush_interval_s=60.0, limit=10**9)
+    try:
+        assert process.stdout is not None
+        flushed = [int(process.stdout.readline()) for _ in range(4)]
+    finally:
+        _kill(process)
+    values, reader = _values(path)
+    assert len(values) >= flushed[-1] == 2000
+    assert values == list(range(len(values)))  # a gap-free prefix: nothing from a complete chunk lost
+    assert reader.truncation is not None and reader.truncation.damaged_at is None
+    assert reader.truncation.line().startswith(f"{path}: truncated after {len(values)} messages (")
+
+
+def test_idle_recorder_flushes_on_its_own(tmp_path: Path) -> None:
+    """300 messages, never a flush call, then an idle bus: the background flush writes them."""
+    path = tmp_path / "idle.mcap"
+    process = _start_writer(path, flush_interval_s=0.05, limit=300)
+    try:
+        assert process.stdout is not None
+        assert process.stdout.readline().strip() == "idle"
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and len(_values(path)[0]) < 300:
+            time.sleep(0.05)
+    finally:
+        _kill(process)
+    values, _ = _values(path)
+    assert values == list(range(300))
+
+
+def _many_chunks(path: Path) -> None:
+    with Recorder(path, chunk_size=4096) as recorder:
+        for i in range(4000):
+            recorder.record_gate("system", "s", i, log_time=START + i * 1e-3)
+
+
+def test_cut_files_keep_their_complete_chunks(tmp_path: Path) -> None:
+    full = tmp_path / "full.mcap"
+    _many_chunks(full)
+    data = full.read_bytes()
+    layout = chunk_layout(full)
+    assert len(layout) > 10
+    first_ns = int(START * 1e9)
+    for k in (1, len(layout) // 2, len(layout) - 1):
+        for position in (layout[k].start, (layout[k].start + layout[k].end) // 2, layout[k].end - 1):
+            cut = tmp_path / f"cut_{k}_{position}.mcap"
+            cut.write_bytes(data[:position])
+            values, reader = _values(cut)
+            kept = sum(chunk.messages for chunk in layout[:k])
+            assert values == list(range(kept))
+            last_s = (layout[k - 1].end_time_ns - first_ns) / 1e9
+            assert reader.truncation is not None
+            assert reader.truncation.line() == (
+                f"{cut}: truncated after {kept} messages (last complete chunk at {last_s:.6f} s)"
+            )
+
+
+def test_cut_inside_the_first_chunk_or_header(tmp_path: Path) -> None:
+    full = tmp_path / "full.mcap"
+    _many_chunks(full)
+    data = full.read_bytes()
+    for position in (4, 8, 20, chunk_layout(full)[0].end - 1):
+        cut = tmp_path / f"cut_{position}.mcap"
+        cut.write_bytes(data[:position])
+        values, reader = _values(cut)
+        assert values == []
+        assert reader.truncation is not None
+        assert reader.truncation.line() == f"{cut}: truncated after 0 messages (no complete chunk)"
+
+
+def test_damaged_chunk_stops_there_and_says_where(tmp_path: Path) -> None:
+    full = tmp_path / "full.mcap"
+    _many_chunks(full)
+    layout = chunk_layout(full)
+    k = len(layout) // 2
+    data = bytearray(full.read_bytes())
+    middle = (layout[k].start + layout[k].end) // 2
+    data[middle : middle + 16] = bytes(16)
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data))
+    values, reader = _values(damaged)
+    assert values == list(range(sum(chunk.messages for chunk in layout[:k])))
+    assert reader.truncation is not None and reader.truncation.damaged_at is not None
+    assert layout[k].start <= reader.truncation.damaged_at <= layout[k].end
+    assert f"{damaged}: damaged at byte {reader.truncation.damaged_at} after {len(values)} messages" in (
+        reader.truncation.line()
+    )
+
+
+@pytest.mark.parametrize("fsync", [True, False])
+def test_flush_writes_a_readable_prefix_while_recording(tmp_path: Path, fsync: bool) -> None:
+    path = tmp_path / "live.mcap"
+    with Recorder(path, flush_interval_s=60.0, fsync=fsync) as recorder:
+        for i in range(100):
+            recorder.record_gate("c", "s", i, log_time=START + i)
+        assert _values(path)[0] == []  # still in the open chunk
+        recorder.flush()
+        assert _values(path)[0] == list(range(100))
+        recorder.record_gate("c", "s", 100, log_time=START + 100)
+    values, reader = _values(path)
+    assert values == list(range(101)) and reader.truncation is None
