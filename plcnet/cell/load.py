@@ -203,6 +203,7 @@ def _machine(name: str, node: Node) -> Machine:
         resource=resource,
         faults=faults,
         label=fields["label"].text() if "label" in fields else "",
+        where=node.where,
     )
 
 
@@ -268,6 +269,7 @@ def _operation(node: Node, machine_names: set[str], states: set[str]) -> Operati
         roles=tuple(roles),
         params=params,
         label=fields["label"].text() if "label" in fields else "",
+        where=node.where,
     )
 
 

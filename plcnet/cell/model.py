@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
 
@@ -39,6 +39,7 @@ class Machine:
     resource: ResourcePolarity = ResourcePolarity.FREE
     faults: tuple[tuple[str, Any], ...] = ()  # fault injection, read by plcnet.devices
     label: str = ""
+    where: str = field(default="", compare=False)  # line:column in the cell file
 
     def timing(self, key: str, default: float | None = None) -> float:
         for name, value in self.timings:
@@ -94,6 +95,7 @@ class Operation:
     roles: tuple[tuple[str, str], ...] = ()
     params: tuple[tuple[str, Any], ...] = ()
     label: str = ""
+    where: str = field(default="", compare=False)  # line:column in the cell file
 
     @property
     def role_dict(self) -> dict[str, str]:

@@ -1,0 +1,93 @@
+"""The checks of every level (paper §3: boundedness, liveness, freedom from deadlock,
+conservativeness of resources, reversibility), on top of `plcnet.net.analysis`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+from plcnet.net.analysis import Report, analyse, is_conservative
+from plcnet.net.model import Net
+
+Weights = Mapping[str, int]
+
+
+@dataclass(frozen=True)
+class Conservation:
+    """Whether the weighted token sum over `weights` stays constant (a resource is never lost)."""
+
+    label: str
+    weights: tuple[tuple[str, int], ...]
+    holds: bool
+
+
+@dataclass(frozen=True)
+class LevelCheck:
+    """The analysis of one net of the design, in the terms `plcnet check` prints."""
+
+    level: str
+    report: Report
+    conservation: tuple[Conservation, ...] = ()
+
+    @property
+    def safe_and_live(self) -> bool:
+        return bool(self.report.complete and self.report.safe and self.report.live)
+
+    @property
+    def passed(self) -> bool:
+        return bool(
+            self.report.passed and self.report.reversible and all(c.holds for c in self.conservation)
+        )
+
+    def problem(self) -> str:
+        """The first thing wrong, as one line (empty when nothing is)."""
+        r = self.report
+        if not r.complete:
+            return f"the state space exceeds {r.state_limit} states"
+        if not r.safe:
+            where = f" after {' '.join(r.unsafe.path) or 'the start'}" if r.unsafe else ""
+            what = f"firing {r.unsafe.transition!r} puts a second token into {r.unsafe.place!r}" if (
+                r.unsafe and r.unsafe.transition) else "a place gets a second token"
+            return f"not safe: {what}{where}"
+        if r.deadlocks:
+            path = " ".join(r.deadlock_path or ())
+            return f"{r.deadlocks} deadlock(s), the first after {path or 'the start'}"
+        if not r.live:
+            dead = ", ".join(r.dead_transitions or ())
+            return f"not live{': dead transitions ' + dead if dead else ''}"
+        if not r.reversible:
+            return "not reversible: the initial marking cannot always be reached again"
+        for c in self.conservation:
+            if not c.holds:
+                return f"resource not conserved: {c.label}"
+        return ""
+
+    def to_json(self) -> dict:
+        r = self.report
+        return {
+            "level": self.level,
+            "net": r.net,
+            "places": r.places,
+            "transitions": r.transitions,
+            "states": r.states,
+            "edges": r.edges,
+            "safe": r.safe,
+            "deadlocks": r.deadlocks,
+            "live": r.live,
+            "reversible": r.reversible,
+            "conservative": {c.label: c.holds for c in self.conservation},
+            "passed": self.passed,
+            "problem": self.problem() or None,
+        }
+
+
+def check_net(level: str, net: Net, groups: Sequence[tuple[str, Weights]] = ()) -> LevelCheck:
+    report = analyse(net, invariants=False)
+    if not report.complete:
+        return LevelCheck(level, report)
+    conservation = tuple(
+        Conservation(label, tuple(weights.items()), is_conservative(net, weights, report))
+        for label, weights in groups
+    )
+    return LevelCheck(level, report, conservation)

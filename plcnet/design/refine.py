@@ -1,0 +1,229 @@
+"""Design by refinement (paper §3–§4): cell file → task net → conceptual net → detailed net, one
+substitution level at a time, each level re-checked for safeness and liveness → local nets and the
+coordinator table.
+
+`refine(cell)` is what the runtime calls; it returns a frozen `Design`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from pathlib import Path
+from types import MappingProxyType
+
+from plcnet.cell.model import Cell, ResourcePolarity
+from plcnet.design.checks import LevelCheck, Weights, check_net
+from plcnet.design.conceptual import arbitration_of, conceptual_draft
+from plcnet.design.coordinator import GlobalTransition
+from plcnet.design.draft import SYSTEM, Draft, DraftPlace, MachineRole, close
+from plcnet.design.instantiate import Instance, instantiate, spots
+from plcnet.design.library import Library
+from plcnet.design.partition import partition
+from plcnet.design.roles import bind_roles, operation_where
+from plcnet.design.substitute import substitute
+from plcnet.design.task import task_net
+from plcnet.errors import InputError
+from plcnet.net.model import Net
+
+MAX_DEPTH = 32
+
+
+@dataclass(frozen=True)
+class Substitution:
+    """One place replaced by one library net."""
+
+    place: str
+    owner: str
+    library: str
+    file: str
+
+
+@dataclass(frozen=True)
+class Step:
+    """One level of substitution and the analysis of the net it gave."""
+
+    number: int
+    substitutions: tuple[Substitution, ...]
+    check: LevelCheck
+
+    @property
+    def name(self) -> str:
+        libraries = ", ".join(dict.fromkeys(s.library for s in self.substitutions))
+        return f"step {self.number} (substituting {libraries})"
+
+
+class RefinementError(Exception):
+    """A substitution broke safeness or liveness: names the step, the place and the subnet."""
+
+    def __init__(self, step: int, substitution: Substitution, check: LevelCheck) -> None:
+        self.step = step
+        self.substitution = substitution
+        self.check = check
+        super().__init__(
+            f"step {step}: substituting place {substitution.place!r} ({substitution.owner}) by library "
+            f"subnet {substitution.library!r} ({substitution.file}): {check.problem()}"
+        )
+
+
+@dataclass(frozen=True)
+class Design:
+    """Every level of a refined cell; `local` maps "system" and each machine to its net."""
+
+    cell: Cell
+    task: Net
+    conceptual: Net
+    detailed: Net
+    local: Mapping[str, Net]
+    globals: tuple[GlobalTransition, ...]
+    steps: tuple[Step, ...]
+    owners: Mapping[str, str]  # detailed place -> "system" or the machine that owns it
+
+    def global_transition(self, gid: str) -> GlobalTransition:
+        for g in self.globals:
+            if g.gid == gid:
+                return g
+        raise KeyError(gid)
+
+    def tags(self, level: str, participant: str | None = None) -> dict[str, str]:
+        """Transition name -> gid in the net of `level` ("conceptual", "detailed" or "local")."""
+        if level == "conceptual":
+            return {g.part(SYSTEM): g.gid for g in self.globals if SYSTEM in g.participants}
+        if level == "detailed":
+            return {g.detailed: g.gid for g in self.globals}
+        who = participant or SYSTEM
+        return {g.part(who): g.gid for g in self.globals if who in g.participants}
+
+
+def refine(cell: Cell, library_dir: str | Path | None = None) -> Design:
+    """Refine a cell; bad input is an `InputError`, a broken property a `RefinementError`."""
+    library = Library(Path(library_dir) if library_dir else Path(cell.file).parent / cell.library)
+    vocabulary = library.vocabulary
+    task = task_net(cell)
+    draft = conceptual_draft(cell)
+    conceptual = draft.to_net()
+    machines = []
+    for machine in cell.machines:
+        rule, order = arbitration_of(cell, machine.name)
+        machines.append(MachineRole(machine.name, vocabulary.of(machine.kind.value).rest, rule, order))
+        if not any(machine.name in op.machines for op in cell.operations):
+            raise InputError(f"machine {machine.name!r} takes part in no operation", cell.file, machine.where)
+    draft = replace(draft, machines=tuple(machines))
+    steps: list[Step] = []
+    number = 0
+    while pending := [p for p in draft.places if p.refinement]:
+        number += 1
+        if number > MAX_DEPTH:
+            raise InputError(f"the library nests deeper than {MAX_DEPTH} levels", str(library.directory))
+        before = draft
+        done: list[tuple[Substitution, str, Instance]] = []
+        for place in pending:
+            instance = _instance(place, cell, library)
+            done.append((Substitution(place.name, place.owner, instance.net.name, instance.net.file),
+                         place.name, instance))
+            draft = substitute(draft, place.name, instance)
+        check = check_net(f"step {number}", close(draft).to_net())
+        if not check.safe_and_live:
+            _blame(number, before, done)
+        steps.append(Step(number, tuple(s for s, _, _ in done), check))
+    closed = close(draft)
+    detailed = replace(closed, name=f"{cell.name}-detailed", label=f"{cell.name}: detailed net").to_net()
+    split = partition(closed, detailed, conceptual, cell)
+    return Design(
+        cell=cell,
+        task=task,
+        conceptual=conceptual,
+        detailed=detailed,
+        local=MappingProxyType(dict(split.local)),
+        globals=split.globals,
+        steps=tuple(steps),
+        owners=MappingProxyType(closed.owners),
+    )
+
+
+def _instance(place: DraftPlace, cell: Cell, library: Library) -> Instance:
+    request = place.refinement
+    assert request is not None
+    if request.library in request.chain:
+        cycle = " -> ".join((*request.chain[request.chain.index(request.library):], request.library))
+        raise InputError(f"a cycle in the library: {cycle}", request.file, request.where)
+    net = library.get(request.library, request.file, request.where)
+    if place.owner == SYSTEM:
+        operation = next(op for op in cell.operations if op.name == request.operation)
+        bindings = bind_roles(operation, net, cell)
+        where = spots(cell)
+        context = {"from": where[operation.source], "to": where[operation.target],
+                   "operation": operation.name, **dict(operation.params)}
+        prefix = operation.name
+    else:
+        if len(net.roles) != 1:
+            raise InputError(
+                f"library net {net.name!r} refines a place of one machine, so it needs exactly one role",
+                net.file,
+            )
+        bindings = {net.roles[0].name: place.owner}
+        context = request.context_dict
+        prefix = place.name
+    try:
+        return instantiate(net, bindings, context, prefix, request.operation, cell, library,
+                           request.chain)
+    except InputError as exc:
+        if exc.file is None and place.owner == SYSTEM:
+            operation = next(op for op in cell.operations if op.name == request.operation)
+            raise exc.located(*operation_where(operation, cell)) from None
+        raise
+
+
+def _blame(number: int, before: Draft, done: list[tuple[Substitution, str, Instance]]) -> None:
+    """Redo the step one substitution at a time; raise at the first that breaks the net."""
+    draft = before
+    last: tuple[Substitution, LevelCheck] | None = None
+    for substitution, name, instance in done:
+        draft = substitute(draft, name, instance)
+        check = check_net(f"step {number}", close(draft).to_net())
+        last = (substitution, check)
+        if not check.safe_and_live:
+            raise RefinementError(number, substitution, check)
+    assert last is not None
+    raise RefinementError(number, *last)
+
+
+def resource_groups(design: Design, level: str, participant: str | None = None) -> list[tuple[str, Weights]]:
+    """The place sets whose weighted token sum must stay constant at each level.
+
+    Conceptual (and the system's net): a free resource place plus the subtask places of the
+    operations that use the machine holds one token; a busy one equals their sum. Detailed and
+    local nets: each machine's places (its idle place included) hold exactly one token.
+    """
+    cell = design.cell
+    if level in ("conceptual", "task") or participant == SYSTEM:
+        if level == "task":
+            return [("workpiece", dict.fromkeys((p.name for p in design.task.places), 1))]
+        n = len(cell.operations)
+        groups: list[tuple[str, Weights]] = []
+        for j, machine in enumerate(cell.machines):
+            sign = 1 if machine.resource is ResourcePolarity.FREE else -1
+            weights = {str(n + j + 1): 1}
+            for i, op in enumerate(cell.operations):
+                if machine.name in op.machines:
+                    weights[str(i + 1)] = sign
+            groups.append((f"{machine.name} {machine.resource.value}", weights))
+        return groups
+    machines = [participant] if participant else list(cell.machine_names)
+    return [
+        (f"{m} places", {p: 1 for p, owner in design.owners.items() if owner == m})
+        for m in machines
+        if m in design.local
+    ]
+
+
+def check_design(design: Design) -> tuple[LevelCheck, ...]:
+    """Every level of the design analysed: task, conceptual, detailed and each local net."""
+    checks = [
+        check_net("task", design.task, resource_groups(design, "task")),
+        check_net("conceptual", design.conceptual, resource_groups(design, "conceptual")),
+        check_net("detailed", design.detailed, resource_groups(design, "detailed")),
+    ]
+    for who, net in design.local.items():
+        checks.append(check_net(f"local {who}", net, resource_groups(design, "local", who)))
+    return tuple(checks)
