@@ -108,32 +108,42 @@ def layered_layout(
 def _break_cycles(
     nodes: Sequence[Key], edges: Sequence[tuple[Key, Key]], roots: Iterable[Key]
 ) -> list[tuple[int, Key, Key]]:
-    """Edges as (index, tail, head), each pointing away from the roots in breadth-first order.
+    """Edges as (index, tail, head), each pointing forward in a topological order with cycles broken.
 
-    Breadth-first rather than depth-first: a ring of parallel processes (philosophers, a cell's
-    resource loops) stays a few layers deep instead of becoming one long chain.
+    The order starts at the roots (a net's marked places) and takes a node once all its
+    predecessors are taken; when every remaining node still waits for one, it takes the node with
+    the most outgoing minus incoming remaining edges (Eades, Lin and Smyth). A transition then
+    comes after all of its input places, and only arcs that close a cycle point backwards.
     """
     successors: dict[Key, list[Key]] = {n: [] for n in nodes}
-    indegree = dict.fromkeys(nodes, 0)
+    predecessors: dict[Key, list[Key]] = {n: [] for n in nodes}
+    waiting = dict.fromkeys(nodes, 0)  # incoming edges from nodes not yet taken
+    outgoing = dict.fromkeys(nodes, 0)  # outgoing edges to nodes not yet taken
     for u, v in edges:
         successors[u].append(v)
-        indegree[v] += 1
+        predecessors[v].append(u)
+        waiting[v] += 1
+        outgoing[u] += 1
     known = set(nodes)
-    seeds = [[r for r in roots if r in known], [n for n in nodes if indegree[n] == 0]]
-    seeds += [[n] for n in nodes]
+    ready: deque[Key] = deque(r for r in roots if r in known)
+    ready.extend(n for n in nodes if waiting[n] == 0)
     rank: dict[Key, int] = {}
-    for group in seeds:
-        queue: deque[Key] = deque()
-        for node in group:
-            if node not in rank:
-                rank[node] = len(rank)
-                queue.append(node)
-        while queue:
-            node = queue.popleft()
-            for child in successors[node]:
-                if child not in rank:
-                    rank[child] = len(rank)
-                    queue.append(child)
+    remaining = list(nodes)
+    while len(rank) < len(nodes):
+        if ready:
+            node = ready.popleft()
+            if node in rank:
+                continue
+        else:
+            remaining = [n for n in remaining if n not in rank]
+            node = max(remaining, key=lambda n: outgoing[n] - waiting[n])
+        rank[node] = len(rank)
+        for child in successors[node]:
+            waiting[child] -= 1
+            if child not in rank and waiting[child] == 0:
+                ready.append(child)
+        for parent in predecessors[node]:
+            outgoing[parent] -= 1
     return [(i, u, v) if rank[u] < rank[v] else (i, v, u) for i, (u, v) in enumerate(edges)]
 
 
