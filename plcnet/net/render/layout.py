@@ -1,7 +1,7 @@
 """A layered (Sugiyama-style) left-to-right layout of a directed graph, without graphviz.
 
-Steps: break cycles by reversing the back edges of a depth-first search started at the given
-roots (for a net: the initially marked places), assign longest-path layers, put dummy nodes on
+Steps: break cycles with a topological order that starts at the given roots (for a net: the
+initially marked places), assign longest-path layers, put dummy nodes on
 edges that span several layers, order each layer by barycenters (down and up sweeps, keeping the
 order with the fewest crossings), then place nodes vertically near the mean of their neighbours
 with no overlap (isotonic regression on the order). Deterministic: the same graph gives the same
