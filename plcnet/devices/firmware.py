@@ -195,6 +195,7 @@ class Firmware:
         self.changed()
 
     def changed(self) -> None:
+        self.plant.version += 1
         for listener in self.listeners:
             listener(self)
 

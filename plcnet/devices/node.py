@@ -63,9 +63,11 @@ class DeviceNode:
         self.port = BusPort(bus, Endpoint(mine, device_node(self.name)))
         self.taps: list[Tap] = []
         self.crashed = False
+        self.closed = False
         self.published = 0
         self.frame_faults: Counter[str] = Counter()  # dropped, corrupted, duplicated, delayed, babbled
         self._last_status: dict[str, Any] | None = None
+        self._seen_version = -1
         self._tasks: list[Task] = []
         firmware.listeners.append(lambda _fw: self.publish())
 
@@ -86,7 +88,9 @@ class DeviceNode:
     def start(self) -> None:
         every = self.scheduler.every
         self._tasks.append(every(self.cycle_s, self.cycle, f"{self.name}.cycle"))
-        self._tasks.append(every(self.status_cycle_s, self.publish_cyclic, f"{self.name}.status"))
+        # the first cycle publishes the first Status (it differs from none); the cyclic ones follow
+        first = self.scheduler.now() + self.status_cycle_s
+        self._tasks.append(every(self.status_cycle_s, self.publish_cyclic, f"{self.name}.status", first))
         plan = self.faults
         if plan.crash_at is not None:
             self._tasks.append(self.scheduler.at(plan.crash_at, self.crash, f"{self.name}.crash"))
@@ -106,9 +110,10 @@ class DeviceNode:
 
     def close(self) -> None:
         self._cancel()
-        if not self.crashed:
-            self.port.close()
-        self.crashed = True
+        if not self.closed:
+            self.closed = True
+            if not self.crashed:
+                self.port.close()
 
     def _cancel(self) -> None:
         for task in self._tasks:
@@ -124,14 +129,17 @@ class DeviceNode:
                 tap(self.name, "rx", item.message, now)
             if isinstance(item, Frame) and item.name == self.command_name:
                 self.firmware.command(item.signals)
-        if self.firmware.status() != self._last_status:
-            self.publish()
+        version = self.firmware.plant.version
+        if version != self._seen_version:  # another machine changed the world: maybe my sensors
+            self._seen_version = version
+            if self.firmware.status() != self._last_status:
+                self.publish()
 
     def publish_cyclic(self) -> None:
         self.publish()
 
     def publish(self) -> None:
-        if self.crashed:
+        if self.crashed or self.closed:
             return
         status = self.firmware.status()
         self._last_status = status
@@ -161,7 +169,7 @@ class DeviceNode:
         self._send(msg)
 
     def _send(self, msg: can.Message) -> None:
-        if self.crashed:
+        if self.crashed or self.closed:
             return
         now = self.scheduler.now()
         if self.port.send_raw(_copy(msg, msg.data), self.status_name):

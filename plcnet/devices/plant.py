@@ -75,6 +75,7 @@ class Plant:
         self._ids = itertools.count(1)
         self.created = 0
         self.exited: list[tuple[int, str, float]] = []  # (workpiece id, conveyor, time)
+        self.version = 0  # advanced by every firmware state change (which is when the world changes)
 
     # --- sensors -------------------------------------------------------------------------------
     def part_at(self, workplace: str) -> Workpiece | None:

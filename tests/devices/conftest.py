@@ -51,11 +51,12 @@ PAPER_SEQUENCE: list[tuple[str, str, dict[str, Any]]] = [
 class Driver:
     """Sends `<M>_Command` frames and keeps the latest `<M>_Status` of every machine."""
 
-    def __init__(self, cell: Cell, scheduler: Scheduler, channel: str) -> None:
+    def __init__(self, cell: Cell, scheduler: Scheduler, channel: str = "", bus: can.BusABC | None = None):
         self.cell = cell
         self.scheduler = scheduler
         self.database = cell_database(cell)
-        self.port = BusPort(can.Bus(interface="virtual", channel=channel), Endpoint(self.database))
+        bus = bus if bus is not None else can.Bus(interface="virtual", channel=channel)
+        self.port = BusPort(bus, Endpoint(self.database))
         self.seq: dict[str, int] = {}
         self.status: dict[str, dict[str, Any]] = {}
         self.statuses: list[tuple[float, str, dict[str, Any]]] = []
