@@ -9,8 +9,11 @@ are ordered inside it by the rule:
 - PRIORITY: `Transition.priority` highest first, ties by listed order;
 - ROTATION: round robin, starting after the member that won last (initially the first listed).
 
-A transition listed in several rules is governed by the first rule that lists it. Ranks are small
-ints in a list, so the scan sorts its candidates with `rank.__getitem__` and nothing else.
+A transition listed in several rules is governed by the first rule that lists it.
+
+The arbiter numbers transitions by their initial rank (`order[k]` is the net declaration index of
+transition number k), so while no rule rotates, a transition's number is its rank and the scan
+sorts its candidates as plain ints. Rotation changes `rank`, a list indexed by number.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from plcnet.net.model import Arbitration, Net
 class _RotationBlock:
     """A ROTATION rule's members (transition indices, listed order) and its rank range."""
 
-    members: tuple[int, ...]
+    members: tuple[int, ...]  # transition numbers, in the rule's listed order
     base: int
     last_winner: int = -1  # position in `members` of the last winner; -1 before any
 
@@ -62,21 +65,18 @@ class Arbiter:
             units.append((min(block), ordered, number if rule is Arbitration.ROTATION else None))
         units.sort(key=lambda unit: unit[0])
 
-        self.rank: list[int] = [0] * len(net.transitions)
+        self.order: tuple[int, ...] = tuple(j for _, ordered, _ in units for j in ordered)
+        self.rank: list[int] = list(range(len(self.order)))
         self._blocks: list[_RotationBlock] = []
         self._block_of: dict[int, tuple[_RotationBlock, int]] = {}
         position = 0
         for _, ordered, rotation in units:
             if rotation is not None:
-                block = _RotationBlock(tuple(ordered), position)
+                block = _RotationBlock(tuple(range(position, position + len(ordered))), position)
                 self._blocks.append(block)
-                for k, j in enumerate(ordered):
-                    self._block_of[j] = (block, k)
-            for j in ordered:
-                self.rank[j] = position
-                position += 1
-        for block in self._blocks:
-            self._rerank(block)
+                for k, number in enumerate(block.members):
+                    self._block_of[number] = (block, k)
+            position += len(ordered)
 
     @property
     def rotates(self) -> bool:
@@ -84,11 +84,11 @@ class Arbiter:
         return bool(self._blocks)
 
     def choose(self, candidates: Iterable[int]) -> int | None:
-        """The winner among `candidates` (transition indices), or None when there are none."""
+        """The winner among `candidates` (transition numbers), or None when there are none."""
         return min(candidates, key=self.rank.__getitem__, default=None)
 
     def fired(self, j: int) -> None:
-        """Record that transition `j` fired on its own: its rotation turns past it."""
+        """Record that transition number `j` fired on its own: its rotation turns past it."""
         entry = self._block_of.get(j)
         if entry is not None:
             block, k = entry

@@ -12,9 +12,10 @@ grows. So, as in the paper's four steps, a change re-evaluates only the transiti
 - per transition, the counter changes its firing causes are precomputed; per place, the changes
   a token put or taken causes; per signal, the gates it drives. A gate event is O(its gates).
 
-The enabled and fireable sets are kept as sets of transition indices and turned into names only
-when asked for. `Firing.marking` is decoded from the marking bits on first use, so a scan allocates
-nothing per firing beyond its `Firing`.
+Transitions are numbered internally in arbitration order (see `plcnet.net.arbitration`), and the
+enabled and fireable sets are sets of those numbers, turned into names only when asked for.
+`Firing.marking` is decoded from the marking bits on first use, so a scan allocates nothing per
+firing beyond its `Firing`.
 
 Safe nets only: the output-empty rule of axiom 1 and one token a place. A self-loop place (input
 and output of the same transition) must be marked and stays marked.
@@ -29,7 +30,7 @@ from typing import Any
 
 from plcnet.errors import NetError
 from plcnet.net.arbitration import Arbiter
-from plcnet.net.model import Command, Net
+from plcnet.net.model import Command, Net, Place
 
 __all__ = ["Engine", "Firing", "decode_marking"]
 
@@ -85,9 +86,7 @@ def _firing(template: dict[str, Any], bits: int) -> Firing:
 class Engine:
     """A safe net being played: marking, gate signals, and the enabled and fireable sets."""
 
-    def __init__(
-        self, net: Net, signals: Mapping[str, bool] | None = None, gates_free: bool = False
-    ) -> None:
+    def __init__(self, net: Net, signals: Mapping[str, bool] | None = None, gates_free: bool = False) -> None:
         if not net.is_ordinary:
             raise NetError(
                 "the engine plays safe nets only: arc weights and initial tokens above one "
@@ -98,92 +97,90 @@ class Engine:
         self.gates_free = gates_free
         self._arbiter = Arbiter(net)
         places = net.places
-        self._place_names: tuple[str, ...] = tuple(p.name for p in places)
-        self._names: tuple[str, ...] = tuple(t.name for t in net.transitions)
         pindex = net.place_index
-        self._signals: dict[str, bool] = {}
+        # Transition number k is net.transitions[order[k]] (arbitration order).
+        transitions = [net.transitions[j] for j in self._arbiter.order]
+        self._transitions = transitions
+        self._names: tuple[str, ...] = tuple(t.name for t in transitions)
+        self._number: dict[str, int] = {name: k for k, name in enumerate(self._names)}
+        self._place_names: tuple[str, ...] = tuple(p.name for p in places)
 
-        # Masks per transition: pre (must be marked, self-loops included), post, self-loop,
-        # output-only (must be empty), flip (what firing toggles), touch (every place it names).
+        # Masks per transition: `pre` input places (self-loops included: they must be marked),
+        # `out_only` output places that are not inputs (they must be empty), `touch` every place
+        # it names, `flip` what firing toggles (inputs emptied, output-only places marked).
         self._pre: list[int] = []
-        self._post: list[int] = []
-        self._loop: list[int] = []
         self._out_only: list[int] = []
-        self._flip: list[int] = []
+        self._loop: list[int] = []
         self._touch: list[int] = []
-        need_marked: list[list[int]] = [[] for _ in places]
-        need_empty: list[list[int]] = [[] for _ in places]
-        for j, transition in enumerate(net.transitions):
+        self._flip: list[int] = []
+        needs_marked: list[list[int]] = [[] for _ in places]
+        needs_empty: list[list[int]] = [[] for _ in places]
+        for k, transition in enumerate(transitions):
             pre = sum(1 << pindex[p] for p in transition.input_places)
             post = sum(1 << pindex[p] for p in transition.output_places)
             self._pre.append(pre)
-            self._post.append(post)
-            self._loop.append(pre & post)
             self._out_only.append(post & ~pre)
-            self._flip.append(pre ^ post)
+            self._loop.append(pre & post)
             self._touch.append(pre | post)
+            self._flip.append(pre ^ post)
             for p in transition.input_places:
-                need_marked[pindex[p]].append(j)
+                needs_marked[pindex[p]].append(k)
             for p in transition.output_places:
                 if not pre >> pindex[p] & 1:
-                    need_empty[pindex[p]].append(j)
+                    needs_empty[pindex[p]].append(k)
 
-        # Place -> transitions touching it, and the counter changes a token arriving causes.
+        # Place -> the transitions touching it, and the counter changes a token arriving causes
+        # (a token leaving causes the opposite ones).
         self._touching: tuple[frozenset[str], ...] = tuple(
-            frozenset(self._names[j] for j in (*need_marked[i], *need_empty[i]))
-            for i in range(len(places))
+            frozenset(self._names[k] for k in (*needs_marked[i], *needs_empty[i])) for i in range(len(places))
         )
-        self._on_mark: tuple[tuple[tuple[int, int], ...], ...] = tuple(
-            _net_changes([(j, -1) for j in need_marked[i]] + [(j, 1) for j in need_empty[i]])
-            for i in range(len(places))
-        )
-        self._on_unmark: tuple[tuple[tuple[int, int], ...], ...] = tuple(
-            tuple((j, -d) for j, d in changes) for changes in self._on_mark
-        )
-        # Transition -> the counter changes its own firing causes (emptied and marked places).
-        self._on_fire: list[tuple[tuple[int, int], ...]] = []
+        on_mark = [
+            [(k, -1) for k in needs_marked[i]] + [(k, 1) for k in needs_empty[i]] for i in range(len(places))
+        ]
+        self._on_mark = [_split(changes) for changes in on_mark]
+        self._on_unmark = [(up, down) for down, up in self._on_mark]
+        # Transition -> the counter changes its own firing causes (as transitions whose counter
+        # goes down by one and up by one, repeated for larger steps), and its Firing's fields.
+        self._down: list[tuple[int, ...]] = []
+        self._up: list[tuple[int, ...]] = []
         self._templates: list[dict[str, Any]] = []
-        for j, transition in enumerate(net.transitions):
+        for k, transition in enumerate(transitions):
             changes: list[tuple[int, int]] = []
-            emptied, marked = [], []
+            emptied: list[Place] = []
+            marked: list[Place] = []
             for i, place in enumerate(places):
-                if self._flip[j] >> i & 1:
-                    if self._pre[j] >> i & 1:
-                        changes += self._on_unmark[i]
-                        emptied.append(place.name)
+                if self._flip[k] >> i & 1:
+                    if self._pre[k] >> i & 1:
+                        changes += [(t, -change) for t, change in on_mark[i]]
+                        emptied.append(place)
                     else:
-                        changes += self._on_mark[i]
+                        changes += on_mark[i]
                         marked.append(place)
-            self._on_fire.append(_net_changes(changes))
+            down, up = _split(changes)
+            self._down.append(down)
+            self._up.append(up)
             self._templates.append(
                 {
                     "transition": transition.name,
-                    "emptied": tuple(emptied),
+                    "emptied": tuple(p.name for p in emptied),
                     "marked": tuple(p.name for p in marked),
                     "commands": tuple(c for p in marked for c in p.commands),
                     "place_names": self._place_names,
                 }
             )
 
-        # Signal -> its gates as (transition, internal, reads-blocking-when), and who it gates.
+        # Signal -> its gates as (transition, internal, the value that stops it), and who it gates.
         self._gates: dict[str, list[tuple[int, bool, bool]]] = {}
         if not gates_free:
-            for j, transition in enumerate(net.transitions):
+            for k, transition in enumerate(transitions):
                 for gate in transition.gates:
-                    entry = (j, gate.kind.internal, not gate.kind.permissive)
+                    entry = (k, gate.kind.internal, not gate.kind.permissive)
                     self._gates.setdefault(gate.signal, []).append(entry)
         self._gated: dict[str, frozenset[str]] = {
-            signal: frozenset(self._names[j] for j, _, _ in gates)
-            for signal, gates in self._gates.items()
+            signal: frozenset(self._names[k] for k, _, _ in gates) for signal, gates in self._gates.items()
         }
-
+        self._signals: dict[str, bool] = {name: bool(value) for name, value in (signals or {}).items()}
         self._marking = sum(1 << pindex[p] for p in net.initial_marking)
-        for name, value in (signals or {}).items():
-            self._signals[name] = bool(value)
-        self._blocked: list[int] = []
-        self._external: list[int] = []
-        self._enabled: set[int] = set()
-        self._fireable: set[int] = set()
         self._evaluate_all()
 
     # -- reading ---------------------------------------------------------------------------
@@ -200,12 +197,12 @@ class Engine:
     @property
     def enabled(self) -> frozenset[str]:
         """Transitions enabled by axiom 1."""
-        return frozenset(self._names[j] for j in self._enabled)
+        return frozenset(self._names[k] for k in self._enabled)
 
     @property
     def fireable(self) -> frozenset[str]:
         """Enabled transitions that axiom 2 also lets fire."""
-        return frozenset(self._names[j] for j in self._fireable)
+        return frozenset(self._names[k] for k in self._fireable)
 
     def is_enabled(self, name: str) -> bool:
         return self._index(name) in self._enabled
@@ -222,26 +219,26 @@ class Engine:
         marked = set(marking)
         return [name for name in self._place_names if name in marked]
 
+    def format_marking(self, marking: Iterable[str] | None = None) -> str:
+        """`{1,8,9}`: the marked places in net order."""
+        shown = self.places_in_order(self.marking if marking is None else marking)
+        return "{" + ",".join(shown) + "}"
+
     def why_not(self, name: str) -> tuple[str, ...]:
         """Why the transition is not fireable now, one reason per broken condition."""
-        j = self._index(name)
-        transition = self.net.transitions[j]
+        k = self._index(name)
         reasons = []
         for i, place in enumerate(self._place_names):
-            if self._pre[j] >> i & 1 and not self._marking >> i & 1:
+            if self._pre[k] >> i & 1 and not self._marking >> i & 1:
                 reasons.append(f"input place {place!r} is empty")
-            elif self._out_only[j] >> i & 1 and self._marking >> i & 1:
+            elif self._out_only[k] >> i & 1 and self._marking >> i & 1:
                 reasons.append(f"output place {place!r} is marked")
         if not self.gates_free:
-            for gate in transition.gates:
+            for gate in self._transitions[k].gates:
                 value = self.signal(gate.signal)
                 if not gate.allows(value):
                     reasons.append(f"{gate.kind.value} gate {gate.signal!r} reads {int(value)}")
         return tuple(reasons)
-
-    def format_marking(self, marking: Iterable[str] | None = None) -> str:
-        """`{1,8,9}`: the marked places in net order."""
-        return "{" + ",".join(self.places_in_order(self.marking if marking is None else marking)) + "}"
 
     # -- input image -----------------------------------------------------------------------
 
@@ -255,12 +252,12 @@ class Engine:
         gates = self._gates.get(name)
         if not gates:
             return frozenset()
-        for j, internal, blocks_when in gates:
-            change = 1 if value is blocks_when else -1
+        for k, internal, stopping in gates:
+            change = 1 if value is stopping else -1
             if internal:
-                self._bump_blocked(j, change)
+                self._bump_blocked(k, change)
             else:
-                self._bump_external(j, change)
+                self._bump_external(k, change)
         return self._gated[name]
 
     def set_signals(self, signals: Mapping[str, bool]) -> frozenset[str]:
@@ -282,7 +279,7 @@ class Engine:
                 where=f"net {self.net.name}",
             )
         self._marking |= 1 << i
-        self._apply(self._on_mark[i])
+        self._apply(*self._on_mark[i])
         return self._touching[i]
 
     def take(self, place: str) -> frozenset[str]:
@@ -291,24 +288,24 @@ class Engine:
         if not self._marking >> i & 1:
             raise NetError(f"place {place!r} holds no token to take", where=f"net {self.net.name}")
         self._marking &= ~(1 << i)
-        self._apply(self._on_unmark[i])
+        self._apply(*self._on_unmark[i])
         return self._touching[i]
 
     # -- firing ----------------------------------------------------------------------------
 
     def fire(self, name: str) -> Firing:
         """Fire one fireable transition (axiom 3); anything else is a `NetError` saying why."""
-        j = self._index(name)
-        if j not in self._fireable:
+        k = self._index(name)
+        if k not in self._fireable:
             raise NetError(
                 f"transition {name!r} is not fireable in marking {self.format_marking()}: "
                 + "; ".join(self.why_not(name)),
                 where=f"net {self.net.name}",
             )
-        self._marking ^= self._flip[j]
-        self._apply(self._on_fire[j])
-        self._arbiter.fired(j)
-        return _firing(self._templates[j], self._marking)
+        self._marking ^= self._flip[k]
+        self._apply(self._down[k], self._up[k])
+        self._arbiter.fired(k)
+        return _firing(self._templates[k], self._marking)
 
     def choose(self, candidates: Iterable[str]) -> str | None:
         """The arbitration decision alone: which of `candidates` the net's rules prefer."""
@@ -329,41 +326,54 @@ class Engine:
         fireable = self._fireable
         if not fireable:
             return []
-        candidates = sorted(fireable, key=self._arbiter.rank.__getitem__)
-        skip = {self._index(name) for name in exclude}
+        arbiter = self._arbiter
+        candidates = sorted(fireable, key=arbiter.rank.__getitem__) if arbiter.rotates else sorted(fireable)
         used = 0
-        for name in reserved:
-            j = self._index(name)
-            skip.add(j)
-            used |= self._touch[j]
-        touch, flip, on_fire, templates = self._touch, self._flip, self._on_fire, self._templates
+        skip: set[int] = set()
+        if exclude or reserved:
+            skip = {self._index(name) for name in exclude}
+            for name in reserved:
+                k = self._index(name)
+                skip.add(k)
+                used |= self._touch[k]
+        touch, flip, downs, ups = self._touch, self._flip, self._down, self._up
+        templates = self._templates
         blocked, external, enabled = self._blocked, self._external, self._enabled
         marking = self._marking
         firings: list[Firing] = []
-        fired: list[int] = []
-        for j in candidates:
-            if skip and j in skip:
+        append = firings.append
+        for k in candidates:
+            if skip and k in skip:
                 continue
-            places = touch[j]
+            places = touch[k]
             if places & used:
                 continue
             used |= places
-            marking ^= flip[j]
-            for t, change in on_fire[j]:
-                count = blocked[t] + change
+            marking ^= flip[k]
+            # _apply(downs[k], ups[k]), inlined like the rest of this loop: the hot path.
+            for t in downs[k]:
+                count = blocked[t] - 1
                 blocked[t] = count
-                if count == 0:
+                if not count:
                     enabled.add(t)
                     if not external[t]:
                         fireable.add(t)
-                elif count == change:
+            for t in ups[k]:
+                count = blocked[t]
+                blocked[t] = count + 1
+                if not count:
                     enabled.discard(t)
                     fireable.discard(t)
-            firings.append(_firing(templates[j], marking))
-            fired.append(j)
+            # _firing(templates[k], marking), inlined.
+            firing = _new(Firing)
+            fields = firing.__dict__
+            fields.update(templates[k])
+            fields["marking_bits"] = marking
+            append(firing)
         self._marking = marking
-        if self._arbiter.rotates:
-            self._arbiter.scan_fired(fired)
+        if arbiter.rotates:
+            number = self._number
+            arbiter.scan_fired(number[f.transition] for f in firings)
         return firings
 
     # -- internals -------------------------------------------------------------------------
@@ -371,10 +381,10 @@ class Engine:
     def _evaluate_all(self) -> None:
         """Axioms 1 and 2 for every transition, from scratch (construction only)."""
         marking = self._marking
-        self._blocked = []
-        self._external = []
-        for j, transition in enumerate(self.net.transitions):
-            blocked = (~marking & self._pre[j]).bit_count() + (marking & self._out_only[j]).bit_count()
+        self._blocked: list[int] = []
+        self._external: list[int] = []
+        for k, transition in enumerate(self._transitions):
+            blocked = (~marking & self._pre[k]).bit_count() + (marking & self._out_only[k]).bit_count()
             external = 0
             if not self.gates_free:
                 for gate in transition.gates:
@@ -385,37 +395,39 @@ class Engine:
                             external += 1
             self._blocked.append(blocked)
             self._external.append(external)
-        self._enabled = {j for j, b in enumerate(self._blocked) if not b}
-        self._fireable = {j for j in self._enabled if not self._external[j]}
+        self._enabled: set[int] = {k for k, b in enumerate(self._blocked) if not b}
+        self._fireable: set[int] = {k for k in self._enabled if not self._external[k]}
 
-    def _apply(self, changes: tuple[tuple[int, int], ...]) -> None:
-        for j, change in changes:
-            self._bump_blocked(j, change)
+    def _apply(self, down: tuple[int, ...], up: tuple[int, ...]) -> None:
+        for k in down:
+            self._bump_blocked(k, -1)
+        for k in up:
+            self._bump_blocked(k, 1)
 
-    def _bump_blocked(self, j: int, change: int) -> None:
-        count = self._blocked[j] + change
-        self._blocked[j] = count
+    def _bump_blocked(self, k: int, change: int) -> None:
+        count = self._blocked[k] + change
+        self._blocked[k] = count
         if count == 0:
-            self._enabled.add(j)
-            if not self._external[j]:
-                self._fireable.add(j)
-        elif count == change:
-            self._enabled.discard(j)
-            self._fireable.discard(j)
+            self._enabled.add(k)
+            if not self._external[k]:
+                self._fireable.add(k)
+        elif count == change:  # it was 0
+            self._enabled.discard(k)
+            self._fireable.discard(k)
 
-    def _bump_external(self, j: int, change: int) -> None:
-        count = self._external[j] + change
-        self._external[j] = count
-        if self._blocked[j]:
+    def _bump_external(self, k: int, change: int) -> None:
+        count = self._external[k] + change
+        self._external[k] = count
+        if self._blocked[k]:
             return
         if count == 0:
-            self._fireable.add(j)
-        elif count == change:
-            self._fireable.discard(j)
+            self._fireable.add(k)
+        elif count == change:  # it was 0
+            self._fireable.discard(k)
 
     def _index(self, name: str) -> int:
         try:
-            return self.net.transition_index[name]
+            return self._number[name]
         except KeyError:
             raise NetError(f"unknown transition {name!r}", where=f"net {self.net.name}") from None
 
@@ -426,9 +438,12 @@ class Engine:
             raise NetError(f"unknown place {name!r}", where=f"net {self.net.name}") from None
 
 
-def _net_changes(changes: Iterable[tuple[int, int]]) -> tuple[tuple[int, int], ...]:
-    """Sum counter changes per transition, dropping those that cancel, in first-seen order."""
+def _split(changes: Iterable[tuple[int, int]]) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """Sum counter changes per transition (dropping those that cancel) and list the transitions
+    going down and up, one entry per unit of change."""
     total: dict[int, int] = {}
-    for j, change in changes:
-        total[j] = total.get(j, 0) + change
-    return tuple((j, change) for j, change in total.items() if change)
+    for k, change in changes:
+        total[k] = total.get(k, 0) + change
+    down = tuple(k for k, change in total.items() for _ in range(-change))
+    up = tuple(k for k, change in total.items() for _ in range(change))
+    return down, up

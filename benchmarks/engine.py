@@ -1,0 +1,152 @@
+"""Benchmark: the incremental engine against a plain-Python token game, and gate-event cost.
+
+Run: `python benchmarks/engine.py [--seconds S]`. Prints firings per second of
+
+- plain: frozenset markings, every transition re-tested against the axioms at every step, one
+  firing per step (the baseline of DESIGN.md's performance table), and
+- engine: `Engine.scan()` with gates free, the call a controller's PLC scan makes,
+
+on the same cell-shaped safe nets (1,000 and 52 transitions), with the ratio; then the time of one
+gate event (`set_signal` flipping a gate) on a net and on one ten times larger, with the ratio,
+which must stay near 1 (the event costs its gates, not the net).
+
+The nets: many machines, each cycling raw -> loading -> processing -> unloading -> raw, and a
+robot per five machines, held from the start of loading to its end and from the start of
+unloading to its end (a resource place, like the paper's place 7). Every machine has gates of all
+four kinds. The nets are live and safe, so both games run as long as asked.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from plcnet.net.engine import Engine
+from plcnet.net.model import Arc, Command, Gate, GateKind, Net, Place, Transition
+
+MACHINES_PER_ROBOT = 5
+
+
+def cell_net(machines: int) -> Net:
+    """A cell of `machines` machine cycles (4 transitions each) sharing robots."""
+    places: list[Place] = []
+    transitions: list[Transition] = []
+    robots = (machines + MACHINES_PER_ROBOT - 1) // MACHINES_PER_ROBOT
+    for r in range(robots):
+        places.append(Place(f"R{r}.free", 1))
+    for m in range(machines):
+        robot = f"R{m // MACHINES_PER_ROBOT}.free"
+        raw, load, proc, unload = (f"M{m}.{s}" for s in ("raw", "load", "proc", "unload"))
+        places += [
+            Place(raw, 1),
+            Place(load, commands=(Command.of(f"R{m // MACHINES_PER_ROBOT}", "load", {"m": m}),)),
+            Place(proc, commands=(Command.of(f"M{m}", "process"),)),
+            Place(unload, commands=(Command.of(f"R{m // MACHINES_PER_ROBOT}", "unload", {"m": m}),)),
+        ]
+
+        def t(name: str, ins: tuple[str, ...], outs: tuple[str, ...], gate: Gate) -> Transition:
+            return Transition(name, tuple(map(Arc, ins)), tuple(map(Arc, outs)), (gate,))
+
+        transitions += [
+            t(f"M{m}.load", (raw, robot), (load,), Gate(f"M{m}.part", GateKind.INTERNAL_PERMISSIVE)),
+            t(f"M{m}.start", (load,), (proc, robot), Gate(f"M{m}.clamped", GateKind.EXTERNAL_PERMISSIVE)),
+            t(f"M{m}.unload", (proc, robot), (unload,), Gate(f"M{m}.fault", GateKind.INTERNAL_INHIBITIVE)),
+            t(f"M{m}.out", (unload,), (raw, robot), Gate(f"M{m}.jam", GateKind.EXTERNAL_INHIBITIVE)),
+        ]
+    return Net.build(f"cell-{machines}", places, transitions)
+
+
+class PlainGame:
+    """The baseline: frozenset markings and a full re-evaluation of the axioms at every step."""
+
+    def __init__(self, net: Net) -> None:
+        self.transitions = [
+            (t.name, frozenset(t.input_places), frozenset(t.output_places)) for t in net.transitions
+        ]
+        self.marking = net.initial_marking
+        self.steps = 0
+
+    def step(self) -> str:
+        marking = self.marking
+        enabled = [
+            (name, pre, post)
+            for name, pre, post in self.transitions
+            if pre <= marking and not (post - pre) & marking
+        ]
+        name, pre, post = enabled[self.steps % len(enabled)]
+        self.marking = (marking - pre) | post
+        self.steps += 1
+        return name
+
+
+def firings_per_second_plain(net: Net, seconds: float) -> float:
+    game = PlainGame(net)
+    fired = 0
+    start = time.perf_counter()
+    deadline = start + seconds
+    while time.perf_counter() < deadline:
+        for _ in range(100):
+            game.step()
+        fired += 100
+    return fired / (time.perf_counter() - start)
+
+
+def firings_per_second_engine(net: Net, seconds: float) -> tuple[float, float]:
+    """Firings per second and mean firings per scan of `Engine.scan()` with gates free."""
+    engine = Engine(net, gates_free=True)
+    fired = scans = 0
+    start = time.perf_counter()
+    deadline = start + seconds
+    while time.perf_counter() < deadline:
+        for _ in range(20):
+            fired += len(engine.scan())
+        scans += 20
+    return fired / (time.perf_counter() - start), fired / scans
+
+
+def gate_event_seconds(machines: int, events: int) -> float:
+    """Mean seconds of one `set_signal` that flips a gate (and so changes fireability)."""
+    net = cell_net(machines)
+    allowing = {signal: not signal.endswith((".fault", ".jam")) for signal in net.signals}
+    engine = Engine(net, allowing)
+    # Gates of machines spread over the whole net, all of transitions that are enabled now.
+    signals = [f"M{m}.part" for m in range(0, machines, max(1, machines // 50))]
+    value = False
+    start = time.perf_counter()
+    done = 0
+    while done < events:
+        for signal in signals:
+            engine.set_signal(signal, value)
+        done += len(signals)
+        value = not value
+    return (time.perf_counter() - start) / done
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
+    args = parser.parse_args()
+
+    print("token game, firings per second (same net, same process)")
+    print(f"{'net':<28}{'plain':>12}{'engine':>14}{'ratio':>9}{'target':>9}   per scan")
+    for machines, target in ((250, 50), (13, 5)):
+        net = cell_net(machines)
+        plain = firings_per_second_plain(net, args.seconds)
+        engine, per_scan = firings_per_second_engine(net, args.seconds)
+        label = f"{len(net.transitions)} transitions, {len(net.places)} places"
+        print(
+            f"{label:<28}{plain:>12,.0f}{engine:>14,.0f}{engine / plain:>8.1f}x"
+            f"{'>=' + str(target) + 'x':>9}   {per_scan:.1f}"
+        )
+
+    print()
+    print("gate event (set_signal flipping a gate), microseconds")
+    small = gate_event_seconds(250, 200_000)
+    large = gate_event_seconds(2500, 200_000)
+    print(f"  1,000 transitions: {small * 1e6:.3f} us")
+    print(f" 10,000 transitions: {large * 1e6:.3f} us")
+    print(f"  ratio large/small: {large / small:.2f} (flat is ~1)")
+
+
+if __name__ == "__main__":
+    main()
