@@ -38,11 +38,11 @@ task:
   entry: in
   exit: out
   operations:
-    - {name: carry_in, subtask: carry_in, from: in, to: S12, machines: [CV1]}
-    - {name: load, subtask: transfer, from: S12, to: S32, machines: [CV1, R, MC]}
-    - {name: process, subtask: process, at: S32, machines: [MC]}
-    - {name: unload, subtask: transfer, from: S32, to: S41, machines: [R, MC, CV2]}
-    - {name: carry_out, subtask: carry_out, from: S41, to: out, machines: [CV2]}
+    - {name: carry_in, label: carrying in, subtask: carry_in, from: in, to: S12, machines: [CV1]}
+    - {name: load, label: loading, subtask: transfer, from: S12, to: S32, machines: [CV1, R, MC]}
+    - {name: process, label: processing, subtask: process, at: S32, machines: [MC]}
+    - {name: unload, label: unloading, subtask: transfer, from: S32, to: S41, machines: [R, MC, CV2]}
+    - {name: carry_out, label: carrying out, subtask: carry_out, from: S41, to: out, machines: [CV2]}
 arbitration:
   # The robot serves loading and unloading; unloading first empties the machine sooner.
   R: {rule: priority, operations: [unload, load]}

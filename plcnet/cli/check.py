@@ -43,8 +43,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--state-limit {args.state_limit}: must be at least 1")
     path = Path(args.net)
     if _is_cell_file(path):
-        # Hook for the design layer: a cell file is checked by refining it into its nets.
-        raise InputError("cell files are checked by the design layer", str(path))
+        # A cell file is checked by refining it into its nets (plcnet.cli.design).
+        from plcnet.cli.design import check_cell
+
+        return check_cell(path, args.json)
     net = load_net(path)
     report = analyse(net, state_limit=args.state_limit, invariants=not args.no_invariants)
     if args.json:

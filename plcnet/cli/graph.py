@@ -74,12 +74,11 @@ def is_cell_file(path: str) -> bool:
 # passing highlight={transition name: "G1", ...} from the generated coordinator table, e.g.
 #   net, tags = design_pictures(load_cell(path), level); return draw(net, renderer, tags, title)
 def render_cell(path: str, level: str | None, renderer: Renderer, title: str | None) -> str:
-    """The picture of a cell file at a refinement level (filled in by the design layer)."""
-    raise InputError(
-        f"drawing a cell at the {level or 'conceptual'} level needs the design layer, "
-        "which cannot refine cells yet; draw a net file instead",
-        path,
-    )
+    """The picture of a cell file at a refinement level, global transitions tagged G1, G2, ..."""
+    from plcnet.cli.design import cell_picture
+
+    net, tags = cell_picture(path, level)
+    return draw(net, renderer, tags, title)
 
 
 def draw(net: Net, renderer: Renderer, highlight: Mapping[str, str] | None, title: str | None) -> str:
