@@ -45,7 +45,13 @@ def sample_frames() -> list[can.Message]:
             )
         )
     frames.append(
-        can.Message(timestamp=START + 0.305, arbitration_id=0x7FF, is_extended_id=False, is_remote_frame=True)
+        can.Message(
+            timestamp=START + 0.305,
+            arbitration_id=0x7FF,
+            is_extended_id=False,
+            is_remote_frame=True,
+            channel="vcan0",
+        )
     )
     return frames
 
