@@ -18,6 +18,8 @@ CASES: list[tuple[str, list[Step], Step, str]] = [
     ("carry_in with a part already at S12", steps(("CV1", "carry_in")), ("CV1", "carry_in", {}),
      "part_present"),
     ("carry_out with nothing on S41", [], ("CV2", "carry_out", {}), "no_part"),
+    ("carry_in on the exit conveyor", [], ("CV2", "carry_in", {}), "no_part"),
+    ("carry_out on the entry conveyor", steps(("CV1", "carry_in")), ("CV1", "carry_out", {}), "bad_target"),
     ("grip outside a workplace", [], ("R", "grip", {}), "wrong_position"),
     ("grip with nothing there", steps(("R", "approach", {"Target": "S12"})), ("R", "grip", {}), "no_part"),
     ("grip with a full gripper", PAPER_SEQUENCE[:4], ("R", "grip", {}), "gripper_full"),
