@@ -6,7 +6,8 @@ It lives in the fieldbus layer, not beside the emulated devices, because the run
 real firmware's Status the same way. Pure: no bus, no state.
 
 Names: `<M>.<state>` for each State (idle, busy, done, error, fault), `<M>.<flag>` for each 1-bit
-Status signal in snake case (PartPresent → part_present, ViceClamped → vice_clamped, ...), and for
+Status signal in snake case (PartPresent → part_present, ViceClamped → vice_clamped, ...), the
+named complements of some flags (`vice_open` = not ViceClamped), and for
 a Status with `Position`, `<M>.at_<P>` for every position and workplace of the cell (true when the
 robot is there and not moving) and `<M>.moving`.
 """
@@ -20,6 +21,8 @@ from typing import Any
 from plcnet.cell import Cell, Machine
 
 STATES = ("idle", "busy", "done", "error", "fault")
+# Flags whose negation has a name of its own in the nets (an open vice is an unclamped vice).
+COMPLEMENTS = {"ViceClamped": "vice_open"}
 _NOT_FLAGS = frozenset({"State", "Code", "Seq", "Error", "Position", "Counter", "CRC"})
 _CAMEL = re.compile(r"(?<=[a-z0-9])(?=[A-Z])")
 
@@ -44,6 +47,8 @@ def status_signals(
     for key, value in status.items():
         if key not in _NOT_FLAGS and isinstance(value, int | bool) and value in (0, 1):
             signals[f"{name}.{snake(key)}"] = bool(value)
+            if key in COMPLEMENTS:
+                signals[f"{name}.{COMPLEMENTS[key]}"] = not value
     if "Position" in status:
         where = str(status["Position"])
         still = not bool(status.get("Moving", 0))
