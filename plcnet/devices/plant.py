@@ -75,6 +75,7 @@ class Plant:
         self._ids = itertools.count(1)
         self.created = 0
         self.exited: list[tuple[int, str, float]] = []  # (workpiece id, conveyor, time)
+        self.retired: dict[int, Workpiece] = {}  # the parts that left, with their history
         self.version = 0  # advanced by every firmware state change (which is when the world changes)
 
     # --- sensors -------------------------------------------------------------------------------
@@ -123,6 +124,7 @@ class Plant:
         part.location = self.cell.exit
         part.history.append((now, self.cell.exit))
         self.exited.append((part.id, conveyor, now))
+        self.retired[part.id] = part
 
     # --- questions a test asks -----------------------------------------------------------------
     def where(self) -> dict[int, str]:
