@@ -9,7 +9,7 @@ import can
 from cantools.database.can import Database
 
 from plcnet.cell.model import Cell, Machine, MachineKind
-from plcnet.clock import Scheduler
+from plcnet.clock import Scheduler, Task
 from plcnet.devices.conveyor import Conveyor
 from plcnet.devices.faults import FaultPlan, device_random, machine_faults, parse_faults
 from plcnet.devices.firmware import Firmware
@@ -69,7 +69,9 @@ class Emulator:
             if name not in cell.machine_names:
                 raise InputError(f"faults for unknown machine {name!r}", cell.file or None)
         open_one = bus_factory or (lambda: open_bus(bus))
+        self.cycle_s = cycle_s
         self.nodes: dict[str, DeviceNode] = {}
+        self._tasks: list[Task] = []
         try:
             for machine in machines:
                 plan = self._plan(machine, overrides.get(machine.name))
@@ -91,13 +93,35 @@ class Emulator:
         return parse_faults(self.cell, machine, override)
 
     def start(self) -> Emulator:
-        if not self.started:
-            self.started = True
-            for node in self.nodes.values():
-                node.start()
+        """One cycle task runs every node's firmware cycle, one task per status period publishes.
+
+        Each node still has its own bus, endpoint and timing; sharing the scheduler entries only
+        saves the scheduler's work (the simulated clock's speed is mostly scheduler and bus work).
+        """
+        if self.started:
+            return self
+        self.started = True
+        nodes = list(self.nodes.values())
+        for node in nodes:
+            node.start(cyclic=False)
+        if not nodes:
+            return self
+        every, now = self.scheduler.every, self.scheduler.now()
+        self._tasks.append(every(self.cycle_s, lambda: [n.cycle() for n in nodes], "devices.cycle"))
+        periods: dict[float, list[DeviceNode]] = {}
+        for node in nodes:
+            periods.setdefault(node.status_cycle_s, []).append(node)
+        for period, group in periods.items():
+            self._tasks.append(every(
+                period, lambda group=group: [n.publish_cyclic() for n in group], "devices.status",
+                now + period,
+            ))
         return self
 
     def close(self) -> None:
+        for task in self._tasks:
+            task.cancel()
+        self._tasks.clear()
         for node in self.nodes.values():
             node.close()
 

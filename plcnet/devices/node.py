@@ -85,12 +85,15 @@ class DeviceNode:
         return sum(self.endpoint.rejected.values())
 
     # --- life ---------------------------------------------------------------------------------
-    def start(self) -> None:
+    def start(self, cyclic: bool = True) -> None:
+        """Schedule the node's tasks; `cyclic=False` leaves the cycle and cyclic Status to a caller
+        that runs several nodes' cycles in one task (the emulator: fewer scheduler entries)."""
         every = self.scheduler.every
-        self._tasks.append(every(self.cycle_s, self.cycle, f"{self.name}.cycle"))
-        # the first cycle publishes the first Status (it differs from none); the cyclic ones follow
-        first = self.scheduler.now() + self.status_cycle_s
-        self._tasks.append(every(self.status_cycle_s, self.publish_cyclic, f"{self.name}.status", first))
+        if cyclic:
+            self._tasks.append(every(self.cycle_s, self.cycle, f"{self.name}.cycle"))
+            # the first cycle publishes the first Status (it differs from none); cyclic ones follow
+            first = self.scheduler.now() + self.status_cycle_s
+            self._tasks.append(every(self.status_cycle_s, self.publish_cyclic, f"{self.name}.status", first))
         plan = self.faults
         if plan.crash_at is not None:
             self._tasks.append(self.scheduler.at(plan.crash_at, self.crash, f"{self.name}.crash"))
@@ -123,6 +126,8 @@ class DeviceNode:
     # --- cycle --------------------------------------------------------------------------------
     def cycle(self) -> None:
         """Drain the bus, execute accepted commands, publish Status if the plant changed it."""
+        if self.crashed or self.closed:
+            return
         for item in self.port.receive(MAX_FRAMES_PER_CYCLE):
             now = self.scheduler.now()
             for tap in self.taps:
