@@ -60,7 +60,7 @@ def group_keys(keys: np.ndarray) -> Groups:
     starts_flag = np.empty(len(keys), dtype=bool)
     if len(keys):
         starts_flag[0] = True
-        np.not_equal(ordered[1:], ordered[:-1], out=starts_flag[1:])
+        starts_flag[1:] = ordered[1:] != ordered[:-1]
     starts = np.flatnonzero(starts_flag)
     first = np.minimum.reduceat(order, starts) if len(keys) else order
     inverse = np.empty(len(keys), dtype=np.int64)
