@@ -224,15 +224,28 @@ def _thaw(value: Any) -> Any:
     return value
 
 
-def _located(cell: Cell, machine: Machine, key: str, message: str) -> InputError:
-    """The error at the line of `machines.<M>.faults.<key>` in the cell file when it can be found."""
+def _located(cell: Cell, machine: Machine, key: str, message: str, section: str = "faults") -> InputError:
+    """The error at the line of `machines.<M>.<section>.<key>` in the cell file if it can be found."""
     if not cell.file:
         return InputError(message)
     try:
         node = parse(read_text(cell.file), cell.file)
-        for step in ("machines", machine.name, "faults"):
+        for step in ("machines", machine.name, section):
             node = dict(node.items())[step]
         node = dict(node.items()).get(key, node)
     except (InputError, KeyError):
         return InputError(message, cell.file)
     return node.error(message)
+
+
+def check_timings(cell: Cell, machine: Machine, known: Mapping[str, float]) -> None:
+    """A timing the firmware does not have is a typo in the cell file: say so at its line."""
+    for key in machine.timing_dict:
+        if key not in known:
+            expected = ", ".join(known)
+            raise _located(
+                cell, machine, key,
+                f"machine {machine.name!r}: unknown timing {key!r} for a {machine.kind.value} "
+                f"(expected {expected})",
+                "timings",
+            )

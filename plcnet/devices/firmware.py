@@ -18,7 +18,7 @@ from typing import Any, ClassVar
 
 from plcnet.cell.model import Cell, Machine, MachineKind
 from plcnet.clock import Scheduler, Task
-from plcnet.devices.faults import FaultPlan
+from plcnet.devices.faults import FaultPlan, check_timings
 from plcnet.devices.plant import Plant
 from plcnet.devices.vocabulary import CODES, DEFAULT_TIMINGS, NONE, RESET, Error, State
 
@@ -65,6 +65,7 @@ class Firmware:
     ) -> None:
         if machine.kind is not self.kind:
             raise ValueError(f"{machine.name} is a {machine.kind.value}, not a {self.kind.value}")
+        check_timings(cell, machine, DEFAULT_TIMINGS[self.kind])
         self.cell = cell
         self.machine = machine
         self.name = machine.name

@@ -2,7 +2,16 @@
 
 from __future__ import annotations
 
-from conftest import PAPER_SEQUENCE, Rig
+from pathlib import Path
+from typing import Any
+
+import pytest
+from conftest import CELL_FILE, PAPER_SEQUENCE, Rig
+
+from plcnet.cell import MachineKind
+from plcnet.cell.load import load_cell
+from plcnet.devices.vocabulary import DEFAULT_TIMINGS
+from plcnet.errors import InputError
 
 
 def test_one_workpiece_goes_through_the_cell_and_out_of_cv2(rig: Rig) -> None:
@@ -67,3 +76,27 @@ def test_status_is_sent_at_its_cycle_time_when_nothing_changes(rig: Rig) -> None
     rig.driver.settle(1.0)
     per_machine = {m: sum(1 for _, who, _ in rig.driver.statuses if who == m) for m in rig.cell.machine_names}
     assert per_machine == {"CV1": 20, "R": 20, "MC": 20, "CV2": 20}  # GenMsgCycleTime 50 ms
+
+
+def test_missing_timings_take_the_documented_defaults(rig_factory: Any, tmp_path: Path) -> None:
+    text = CELL_FILE.read_text().replace(
+        "timings: {move_s: 0.4, approach_s: 0.2, retreat_s: 0.2, grip_s: 0.1, release_s: 0.1}",
+        "timings: {approach_s: 0.2}",
+    )
+    path = tmp_path / "cell.yaml"
+    path.write_text(text)
+    rig = rig_factory(load_cell(path))
+    start = rig.scheduler.now()
+    assert rig.driver.do("R", "move", Target="S31")["State"] == "done"
+    assert DEFAULT_TIMINGS[MachineKind.ROBOT]["move_s"] <= rig.scheduler.now() - start <= 0.505
+
+
+def test_an_unknown_timing_is_an_error_at_its_line(rig_factory: Any, tmp_path: Path) -> None:
+    path = tmp_path / "cell.yaml"
+    path.write_text(CELL_FILE.read_text().replace("{carry_s: 1.0}", "{carry_s: 1.0, cary_s: 2}", 1))
+    with pytest.raises(InputError) as caught:
+        rig_factory(load_cell(path))
+    text = str(caught.value)
+    assert "unknown timing 'cary_s' for a conveyor (expected carry_s)" in text
+    line = int(text.split(":")[1])
+    assert "cary_s" in path.read_text().splitlines()[line - 1]
