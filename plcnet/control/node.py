@@ -106,7 +106,10 @@ class ControllerNode:
         lateness = task.last_lateness if task else 0.0
         now = self.scheduler.now()
         frames: list[Frame] = []
-        for item in self.port.receive():
+        received = self.port.receive()
+        if received:
+            self.observer.inputs(now, self.name, [item.message for item in received])
+        for item in received:
             if isinstance(item, Rejected):
                 self.observer.rejected(now, self.name, item.message, str(item.reason), item.detail)
             else:

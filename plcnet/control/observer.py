@@ -15,6 +15,9 @@ from plcnet.net.engine import Firing
 
 
 class Observer(Protocol):
+    """`inputs` gives every frame a controller's scan read (its input image, raw), so a replay
+    can feed a controller exactly what it saw, scan by scan."""
+
     def firing(self, time: float, node: str, firing: Firing, gid: str | None) -> None: ...
 
     def gate(self, time: float, node: str, signal: str, value: bool) -> None: ...
@@ -24,6 +27,8 @@ class Observer(Protocol):
     def frame(self, time: float, node: str, direction: str, msg: can.Message) -> None: ...
 
     def rejected(self, time: float, node: str, msg: can.Message, reason: str, detail: str) -> None: ...
+
+    def inputs(self, time: float, node: str, messages: list[can.Message]) -> None: ...
 
     def scan_stats(self, time: float, summary: ScanSummary) -> None: ...
 
@@ -44,6 +49,9 @@ class NullObserver:
         pass
 
     def rejected(self, time: float, node: str, msg: can.Message, reason: str, detail: str) -> None:
+        pass
+
+    def inputs(self, time: float, node: str, messages: list[can.Message]) -> None:
         pass
 
     def scan_stats(self, time: float, summary: ScanSummary) -> None:
@@ -75,6 +83,10 @@ class FanOut:
     def rejected(self, time: float, node: str, msg: can.Message, reason: str, detail: str) -> None:
         for o in self.observers:
             o.rejected(time, node, msg, reason, detail)
+
+    def inputs(self, time: float, node: str, messages: list[can.Message]) -> None:
+        for o in self.observers:
+            o.inputs(time, node, messages)
 
     def scan_stats(self, time: float, summary: ScanSummary) -> None:
         for o in self.observers:

@@ -59,6 +59,11 @@ class RecordingObserver:
     def rejected(self, time: float, node: str, msg: can.Message, reason: str, detail: str) -> None:
         self.recorder.record_rejected(msg, node=node, reason=reason, detail=detail, log_time=time)
 
+    def inputs(self, time: float, node: str, messages: list[can.Message]) -> None:
+        record = getattr(self.recorder, "record_inputs", None)  # the replay topic, being added
+        if record is not None:
+            record(node, messages, log_time=time)
+
     def scan_stats(self, time: float, summary: ScanSummary) -> None:
         self.recorder.record_scan_stats(
             summary.node, cycle_s=summary.cycle_s, scans=summary.scans,

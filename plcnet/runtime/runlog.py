@@ -60,6 +60,9 @@ class RunLog:
     def rejected(self, time: float, node: str, msg: can.Message, reason: str, detail: str) -> None:
         self.rejections[(node, reason)] += 1
 
+    def inputs(self, time: float, node: str, messages: list[can.Message]) -> None:
+        pass
+
     def scan_stats(self, time: float, summary: ScanSummary) -> None:
         self.scan_summaries[summary.node] = summary
 
