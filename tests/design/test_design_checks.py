@@ -93,3 +93,13 @@ def test_a_subnet_that_cannot_finish_is_caught_as_not_live(cell_dir):
     assert (caught.value.step, caught.value.substitution.library) == (2, "pick")
     assert caught.value.check.report.safe and not caught.value.check.report.live
     assert "deadlock" in str(caught.value)
+
+
+def test_every_signal_used_is_documented(paper, two_robots):
+    doc = (ROOT / "docs" / "design.md").read_text(encoding="utf-8")
+    for design in (paper, two_robots):
+        for net in design.local.values():
+            for signal in net.signals:
+                status = signal.partition(".")[2]
+                documented = status if not status.startswith("at_") else "at_<position>"
+                assert f".{documented}`" in doc, signal
