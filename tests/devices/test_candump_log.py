@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import can
-from conftest import PAPER_SEQUENCE, Rig
+from devicerig import PAPER_SEQUENCE, Rig
 
 REPO = Path(__file__).resolve().parents[2]
 

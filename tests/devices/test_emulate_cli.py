@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import CELL_FILE, Driver
+from devicerig import CELL_FILE, Driver
 
 from plcnet.cell.load import load_cell
 from plcnet.cli import main

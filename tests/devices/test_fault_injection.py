@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import PAPER_SEQUENCE, Rig, cell_with_faults
+from devicerig import PAPER_SEQUENCE, Rig, cell_with_faults
 
 from plcnet.devices import FaultPlan, machine_faults
 from plcnet.devices.faults import CommandFault

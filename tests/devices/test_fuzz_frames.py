@@ -13,7 +13,7 @@ from typing import Any
 
 import can
 import pytest
-from conftest import CELL_FILE, Rig
+from devicerig import CELL_FILE, Rig
 from hypothesis import given, settings
 from hypothesis import strategies as st
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import pytest
-from conftest import PAPER_SEQUENCE, Rig
+from devicerig import PAPER_SEQUENCE, Rig
 
 Step = tuple[str, str, dict[str, Any]]
 TAKE_FROM_S12 = PAPER_SEQUENCE[:5]  # carry_in, move S11, approach S12, grip, retreat

@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import CELL_FILE, PAPER_SEQUENCE, Rig
+from devicerig import CELL_FILE, PAPER_SEQUENCE, Rig
 
 from plcnet.cell import MachineKind
 from plcnet.cell.load import load_cell

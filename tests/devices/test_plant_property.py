@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from conftest import CELL_FILE, PAPER_SEQUENCE
+from devicerig import CELL_FILE, PAPER_SEQUENCE
 from hypothesis import given, settings
 from hypothesis import strategies as st
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from conftest import PAPER_SEQUENCE, Rig
+from devicerig import PAPER_SEQUENCE, Rig
 
 from plcnet.fieldbus.signals import snake, status_signals
 
