@@ -107,9 +107,10 @@ class _ChannelInfo:
 class _Batch(list[TraceMessage]):
     """The wanted messages of one chunk (or of one message outside chunks)."""
 
-    def __init__(self, messages: list[TraceMessage], chunked: bool) -> None:
+    def __init__(self, messages: list[TraceMessage], chunked: bool, ordered: bool) -> None:
         super().__init__(messages)
         self.chunked = chunked
+        self.ordered = ordered  # log times never decrease within the batch
 
 
 class TraceReader:
@@ -144,17 +145,23 @@ class TraceReader:
         chunks_read = 0
         for batch in self._batches(wanted):
             chunks_read += batch.chunked
-            held.extend(batch)
+            if batch:
+                overlaps = bool(held) and batch[0][1] < held[-1][1]
+                held.extend(batch)
+                if overlaps or not batch.ordered:
+                    held.sort(key=by_time)
             if not held:
                 continue
-            held.sort(key=by_time)
             # Unknown chunks (more than the index listed, or unchunked messages) hold everything.
             watermark = later[chunks_read] if batch.chunked and chunks_read < len(later) else -1
+            if watermark > held[-1][1]:
+                yield from held
+                held = []
+                continue
             cut = bisect_left(held, watermark, key=by_time)
             if cut:
                 yield from held[:cut]
                 del held[:cut]
-        held.sort(key=by_time)
         yield from held
 
     def first_log_time_ns(self) -> int | None:
@@ -207,19 +214,21 @@ class TraceReader:
             try:
                 for record in records:
                     if isinstance(record, Chunk):
-                        batch, read = self._decode(breakup_chunk(record, validate_crc=True), channels, wanted)
+                        batch, read, ordered = self._decode(
+                            breakup_chunk(record, validate_crc=True), channels, wanted
+                        )
                         count += read
                         if first_ns is None or record.message_start_time < first_ns:
                             first_ns = record.message_start_time
                         last_chunk_ns = record.message_end_time
-                        yield _Batch(batch, chunked=True)
+                        yield _Batch(batch, chunked=True, ordered=ordered)
                     elif isinstance(record, Message):
-                        batch, _ = self._decode([record], channels, wanted)
+                        batch, _, _ = self._decode([record], channels, wanted)
                         count += 1
                         if first_ns is None or record.log_time < first_ns:
                             first_ns = record.log_time
                         last_chunk_ns = record.log_time
-                        yield _Batch(batch, chunked=False)
+                        yield _Batch(batch, chunked=False, ordered=True)
                     elif isinstance(record, Channel):
                         channels[record.id] = self._channel(record, wanted)
                     elif isinstance(record, Footer):
@@ -253,23 +262,31 @@ class TraceReader:
     @staticmethod
     def _decode(
         records: list[Any], channels: dict[int, _ChannelInfo | None], wanted: frozenset[str] | None
-    ) -> tuple[list[TraceMessage], int]:
-        """The wanted messages among a chunk's records, and how many messages it held."""
+    ) -> tuple[list[TraceMessage], int, bool]:
+        """The wanted messages among a chunk's records, how many messages it held, and whether
+        the wanted ones are in log-time order already."""
         out: list[TraceMessage] = []
         append = out.append
         decode = _JSON.decode
+        make = tuple.__new__  # TraceMessage(...) without NamedTuple's Python-level __new__
         count = 0
+        latest = -1
+        ordered = True
         for record in records:
             kind = type(record)
             if kind is Message:
                 count += 1
                 info = channels[record.channel_id]
                 if info is not None:
+                    stamp = record.log_time
+                    if stamp < latest:
+                        ordered = False
+                    latest = stamp
                     data = decode(record.data.decode()) if info.is_json else record.data
-                    append(TraceMessage(info.topic, record.log_time, data))
+                    append(make(TraceMessage, (info.topic, stamp, data)))
             elif kind is Channel:
                 channels[record.id] = TraceReader._channel(record, wanted)
-        return out, count
+        return out, count, ordered
 
     # -- attachments and metadata ------------------------------------------------------------
 

@@ -50,7 +50,7 @@ from mcap.writer import CompressionType, Writer
 from plcnet import __version__
 from plcnet.errors import InputError
 from plcnet.trace import schemas
-from plcnet.trace.frames import NS_PER_S, FrameEncoder, frame_fields, split_time, time_json
+from plcnet.trace.frames import NS_PER_S, FrameEncoder, frame_fields, split_time
 
 METADATA_NAME = "plcnet"
 TRACE_FORMAT = "plcnet-trace/1"
@@ -125,6 +125,7 @@ class Recorder:
         self._file.flush()  # a run killed before its first chunk still leaves a recognisable MCAP file
         self._frames_channel = self._channels[schemas.CAN_FRAMES.topic]
         self._encoder = FrameEncoder()
+        self._json = json.JSONEncoder(separators=(",", ":"), default=_jsonable).encode
         self._stop = threading.Event()
         self._flusher = threading.Thread(
             target=self._flush_periodically, args=(flush_interval_s,), name="plcnet-recorder", daemon=True
@@ -276,10 +277,9 @@ class Recorder:
             self._writer.add_attachment(now_ns, now_ns, name, media_type, data)
 
     def _record(self, topic: schemas.Topic, log_time: float | None, body: dict[str, Any]) -> None:
-        seconds = self._clock() if log_time is None else log_time
-        message = {"timestamp": time_json(seconds), **body}
-        data = json.dumps(message, separators=(",", ":"), default=_jsonable).encode()
-        stamp = message["timestamp"]["sec"] * NS_PER_S + message["timestamp"]["nsec"]
+        sec, nsec = split_time(self._clock() if log_time is None else log_time)
+        data = self._json({"timestamp": {"sec": sec, "nsec": nsec}, **body}).encode()
+        stamp = sec * NS_PER_S + nsec
         with self._lock:
             if self._closed:
                 raise ValueError("the recorder is closed")
