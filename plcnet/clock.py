@@ -113,6 +113,18 @@ class Scheduler:
         heapq.heappush(self._heap, _Entry(origin, next(self._seq), task))
         return task
 
+    def cyclic(
+        self,
+        period: float,
+        callback: Callable[[], bool],
+        name: str = "",
+        start: float | None = None,
+        on_demand: bool | None = None,
+    ) -> CyclicTask:
+        """A cyclic task (see `CyclicTask`); on demand by default on the simulated clock."""
+        demand = (not self.clock.realtime) if on_demand is None else on_demand
+        return CyclicTask(self, period, callback, name, start, demand)
+
     def stop(self) -> None:
         """Make `run` return after the callback that is running now."""
         self._stopped = True
@@ -151,3 +163,76 @@ class Scheduler:
             task.callback()
             if stop is not None and stop():
                 return
+
+
+class CyclicTask:
+    """A cyclic task on the grid start + k·period that can run only when there is work.
+
+    On the real clock it runs every cycle, like a PLC task. On the simulated clock (`on_demand`)
+    it runs at the next grid point after `wake()`, and again at the following one while its
+    callback returns True ("I did something, look again"). A scan that would find nothing new
+    changes nothing, so skipping it keeps the scan semantics and saves the work; where a frame
+    and a grid point fall on the same instant, the frame is read in that scan.
+    """
+
+    def __init__(
+        self,
+        scheduler: Scheduler,
+        period: float,
+        callback: Callable[[], bool],
+        name: str = "",
+        start: float | None = None,
+        on_demand: bool = False,
+    ) -> None:
+        self.scheduler = scheduler
+        self.period = period
+        self.callback = callback
+        self.name = name
+        self.on_demand = on_demand
+        self.origin = scheduler.now() if start is None else start
+        self._last_index = -1
+        self._armed: Task | None = None
+        self._periodic: Task | None = None
+        if on_demand:
+            self.wake()
+        else:
+            self._periodic = scheduler.every(period, self._run_periodic, name, self.origin)
+
+    @property
+    def last_lateness(self) -> float:
+        return self._periodic.last_lateness if self._periodic else 0.0
+
+    @property
+    def skipped(self) -> int:
+        return self._periodic.skipped if self._periodic else 0
+
+    def wake(self) -> None:
+        """Make sure the task runs at the next grid point (now, if now is one not yet run)."""
+        if not self.on_demand or self._armed is not None:
+            return
+        now = self.scheduler.now()
+        index = max(self._last_index + 1, _ceil_index(now - self.origin, self.period))
+        self._armed = self.scheduler.at(self.origin + index * self.period, self._run_armed, self.name)
+
+    def cancel(self) -> None:
+        for task in (self._armed, self._periodic):
+            if task is not None:
+                task.cancel()
+        self._armed = None
+
+    def _run_periodic(self) -> None:
+        self.callback()
+
+    def _run_armed(self) -> None:
+        self._armed = None
+        self._last_index = _ceil_index(self.scheduler.now() - self.origin, self.period)
+        if self.callback():
+            self.wake()
+
+
+def _ceil_index(offset: float, period: float) -> int:
+    """The first k with k·period >= offset, tolerant of float rounding."""
+    k = int(offset // period)
+    if offset - k * period > period * 1e-9:
+        k += 1
+    return max(0, k)

@@ -52,6 +52,19 @@ class MachineController(ControllerNode):
     def heartbeat_sender(self) -> str:
         return controller_node(self.name)
 
+    def interest(self) -> set[str]:
+        """Decisions, peers' sync frames, and the status of every machine the net's gates read."""
+        read = {self.name} | {
+            g.signal.split(".", 1)[0] for t in self.me.net.transitions for g in t.gates
+        }
+        machines = [m for m in self.plan.cell.machine_names if m in read]
+        peers = [c.name for c in self.plan.controllers if c.name not in (self.name, "system")]
+        return (
+            {"SYS_Fire", "SYS_Release"}
+            | {f"{m}_Status" for m in machines}
+            | {f"{controller_node(p)}_Sync" for p in peers}
+        )
+
     # -- input image -------------------------------------------------------------------------
 
     def _read(self, now: float, frames: list[Frame]) -> tuple[list, list, list]:

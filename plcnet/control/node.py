@@ -11,12 +11,13 @@ from __future__ import annotations
 import time
 from enum import Enum
 
-from plcnet.clock import Scheduler, Task
+from plcnet.clock import CyclicTask, Scheduler, Task
 from plcnet.control.conformance import Conformance
 from plcnet.control.observer import NullObserver, Observer
 from plcnet.control.plan import CellPlan, ControllerPlan
 from plcnet.control.stats import ScanStats
 from plcnet.fieldbus import BusPort, Frame, Rejected
+from plcnet.fieldbus.wire import Wire
 from plcnet.net.engine import Engine, Firing
 
 
@@ -61,19 +62,38 @@ class ControllerNode:
         self.numbers = {g.gid: g.number for g in plan.globals}
         self.faults: list[str] = []
         self.suspended = False  # a crashed node: silent until resumed
-        self._scan_task: Task | None = None
+        self._scan_task: CyclicTask | None = None
         self._heartbeat_task: Task | None = None
+        self._activity = 0  # frames sent and transitions fired; a busy scan looks again next cycle
         self._heartbeat_name = f"{self.heartbeat_sender}_Heartbeat"
 
     @property
     def heartbeat_sender(self) -> str:
         raise NotImplementedError
 
+    def interest(self) -> set[str]:
+        """The messages whose arrival should wake this node's scan on the simulated clock."""
+        raise NotImplementedError
+
+    def attach(self, wire: Wire) -> None:
+        """Take part in in-process wake-ups (event-driven scans on the simulated clock)."""
+        self.port.wire = wire
+        database = self.port.endpoint.database
+        ids = {database.get_message_by_name(name).frame_id for name in self.interest()}
+        wire.listen(ids, self.wake)
+
+    def wake(self) -> None:
+        if self._scan_task is not None:
+            self._scan_task.wake()
+
     # -- life cycle --------------------------------------------------------------------------
 
     def start(self, at: float | None = None) -> None:
         self.state = NodeState.RUN
-        self._scan_task = self.scheduler.every(self.me.cycle_s, self._scan, f"{self.name} scan", at)
+        on_demand = None if self.port.wire is not None else False
+        self._scan_task = self.scheduler.cyclic(
+            self.me.cycle_s, self._scan, f"{self.name} scan", at, on_demand
+        )
         self._heartbeat_task = self.scheduler.every(
             self.heartbeat_s, self._heartbeat, f"{self.name} heartbeat", at
         )
@@ -98,9 +118,11 @@ class ControllerNode:
 
     # -- the scan ----------------------------------------------------------------------------
 
-    def _scan(self) -> None:
+    def _scan(self) -> bool:
+        """One scan; True when it did something (so the next cycle must look again)."""
         if self.suspended:
-            return
+            return False
+        activity = self._activity
         started = time.perf_counter()
         task = self._scan_task
         lateness = task.last_lateness if task else 0.0
@@ -119,6 +141,7 @@ class ControllerNode:
         self.stats.add(lateness, execution, task.skipped if task else 0)
         if lateness > self.watchdog_s and self.state is NodeState.RUN:
             self.fault("scan_overrun", f"scan started {lateness * 1e3:.1f} ms late")
+        return bool(received) or self._activity != activity
 
     def scan(self, now: float, frames: list[Frame]) -> None:
         """One scan over the frames of the input image; subclasses evaluate their nets here."""
@@ -126,14 +149,16 @@ class ControllerNode:
 
     # -- outputs -----------------------------------------------------------------------------
 
-    def send(self, name: str, signals: dict) -> None:
-        msg = self.port.send(name, signals)
+    def send(self, name: str, signals: dict, wake: bool = True) -> None:
+        self._activity += 1
+        msg = self.port.send(name, signals, wake)
         if msg is not None:
             self.observer.frame(self.scheduler.now(), self.name, "tx", msg)
 
     def fired(self, firing: Firing, gid: str | None = None) -> None:
         """After every firing: record it and check the place invariants."""
         now = self.scheduler.now()
+        self._activity += 1
         self.observer.firing(now, self.name, firing, gid)
         problem = self.conformance.violation(firing.marking)
         if problem:
@@ -157,4 +182,6 @@ class ControllerNode:
             self._heartbeat_name,
             {"State": self.state.value, "Lateness": round(summary_late, 1),
              "Overruns": min(self.stats.overruns, 255)},
+            wake=False,
         )
+        self.wake()  # time-based checks (silence, retries) run at least once a heartbeat

@@ -17,7 +17,7 @@ from plcnet.control.commit import commit
 from plcnet.control.node import ControllerNode, NodeState
 from plcnet.control.plan import SYSTEM
 from plcnet.control.protocol import CoordinatorSide
-from plcnet.fieldbus import SYSTEM_NODE, Frame
+from plcnet.fieldbus import SYSTEM_NODE, Frame, controller_node
 
 SILENT_HEARTBEATS = 3
 
@@ -44,6 +44,11 @@ class SystemController(ControllerNode):
     @property
     def heartbeat_sender(self) -> str:
         return SYSTEM_NODE
+
+    def interest(self) -> set[str]:
+        """Reports and fault frames; heartbeats are read at the next scan, whenever it is."""
+        names = {controller_node(m) for m in self.machines}
+        return {f"{n}_Report" for n in names} | {f"{n}_Fault" for n in names}
 
     def start(self, at: float | None = None) -> None:
         super().start(at)

@@ -14,6 +14,7 @@ from cantools.database.can import Database
 
 from plcnet.fieldbus.bus import open_bus, send_with_timeout
 from plcnet.fieldbus.endpoint import Endpoint, Frame, Rejected, Value
+from plcnet.fieldbus.wire import Wire
 
 DEFAULT_SEND_TIMEOUT = 0.05  # seconds; a healthy bus takes microseconds
 
@@ -35,6 +36,7 @@ class BusPort:
         self.failed_sends: Counter[str] = Counter()  # message name -> frames that did not go out
         self.last_send_error: str | None = None
         self.sent = 0
+        self.wire: Wire | None = None  # in-process wake-ups (plcnet.fieldbus.wire), if any
 
     @classmethod
     def open(
@@ -50,12 +52,17 @@ class BusPort:
         endpoint = Endpoint(database, node, counter_gap)
         return cls(open_bus(spec, **bus_kwargs), endpoint, send_timeout)
 
-    def send(self, name: str, signals: dict[str, Value] | None = None) -> can.Message | None:
-        """Encode and send message `name`; the frame sent, or None when it could not be sent."""
-        msg = self.endpoint.encode(name, signals)
-        return msg if self.send_raw(msg, name) else None
+    def send(
+        self, name: str, signals: dict[str, Value] | None = None, wake: bool = True
+    ) -> can.Message | None:
+        """Encode and send message `name`; the frame sent, or None when it could not be sent.
 
-    def send_raw(self, msg: can.Message, name: str = "raw") -> bool:
+        `wake=False` for frames that only refresh what receivers know (see `plcnet.fieldbus.wire`).
+        """
+        msg = self.endpoint.encode(name, signals)
+        return msg if self.send_raw(msg, name, wake) else None
+
+    def send_raw(self, msg: can.Message, name: str = "raw", wake: bool = True) -> bool:
         """Send a frame as it is (replay, fault injection); False, counted, when it did not go."""
         error = send_with_timeout(self.bus, msg, self.send_timeout)
         if error is not None:
@@ -63,6 +70,8 @@ class BusPort:
             self.last_send_error = error
             return False
         self.sent += 1
+        if wake and self.wire is not None:
+            self.wire.sent(msg)
         return True
 
     def receive(self, limit: int | None = None) -> list[Frame | Rejected]:

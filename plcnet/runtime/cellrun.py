@@ -22,6 +22,7 @@ from plcnet.control.system import SystemController
 from plcnet.devices.emulator import Emulator
 from plcnet.errors import InputError
 from plcnet.fieldbus import SYSTEM_NODE, BusPort, Endpoint, cell_database, controller_node, open_bus
+from plcnet.fieldbus.wire import Wire
 from plcnet.runtime.runlog import RunLog
 
 
@@ -64,14 +65,20 @@ class CellRun:
                                  self.cell.file or None)
         self.controllers: dict[str, ControllerNode] = {}
         self.emulator: Emulator | None = None
+        # On the simulated clock, nodes scan only when a frame for them arrived (same run, faster).
+        self.wire = Wire() if clock == "sim" else None
         try:
             for name in selected:
                 self.controllers[name] = self._controller(name, retry_s)
+                if self.wire is not None:
+                    self.controllers[name].attach(self.wire)
             machines = self.cell.machine_names if emulate is None else tuple(emulate)
             if machines:
                 self.emulator = Emulator(self.cell, self.scheduler, bus=bus, only=machines,
                                          faults=faults, database=self.database)
                 self.emulator.add_tap(self._device_tap)
+                for device in self.emulator.nodes.values():
+                    device.port.wire = self.wire
         except BaseException:
             self.close()
             raise
@@ -152,6 +159,7 @@ class CellRun:
         for node in self.controllers.values():
             if isinstance(node, MachineController):
                 node.request_reset()
+                node.wake()
         system = self.system
         if system is not None:
             self.scheduler.after(4 * self.plan.heartbeat_s, system.request_reset)
