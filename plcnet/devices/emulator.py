@@ -32,6 +32,8 @@ def select_machines(cell: Cell, only: Iterable[str] | None) -> tuple[Machine, ..
     if only is None:
         return cell.machines
     names = [name.strip() for name in only if name.strip()]
+    if not names:
+        raise InputError("--only names no machine", cell.file or None)
     for name in names:
         if name not in cell.machine_names:
             known = ", ".join(cell.machine_names)

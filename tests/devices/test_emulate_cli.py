@@ -100,6 +100,7 @@ def test_a_simulated_run_ends_after_its_duration(capsys: pytest.CaptureFixture[s
     ("argv", "message"),
     [
         (["--only", "CV1,X"], "unknown machine 'X'"),
+        (["--only", ","], "names no machine"),
         (["--bus", "nonsense:x"], "unknown interface 'nonsense'"),
         (["--clock", "sim"], "needs --duration"),
         (["--duration", "-1"], "must not be negative"),
