@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import random
+import threading
+from collections import Counter
 from pathlib import Path
 
 import can
@@ -213,3 +215,31 @@ def test_recorder_refuses_use_after_close_and_bad_arguments(tmp_path: Path) -> N
     with pytest.raises(ValueError, match="closed"):
         recorder.record_frame(can.Message())
     assert list(TraceReader(tmp_path / "closed.mcap").messages()) == []
+
+
+def test_recording_from_several_threads_loses_nothing(tmp_path: Path) -> None:
+    path = tmp_path / "threads.mcap"
+    with Recorder(path, flush_interval_s=0.01, chunk_size=4096) as recorder:
+
+        def work(thread: int) -> None:
+            for i in range(2000):
+                if i % 2:
+                    recorder.record_gate(f"c{thread}", "s", i, log_time=START + i * 1e-4)
+                else:
+                    frame = can.Message(
+                        timestamp=START + i * 1e-4, arbitration_id=thread, data=i.to_bytes(2, "big")
+                    )
+                    recorder.record_frame(frame, node=f"n{thread}")
+
+        threads = [threading.Thread(target=work, args=(t,)) for t in range(4)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+    assert not recorder._flusher.is_alive()
+    reader = TraceReader(path)
+    gates = Counter(m.data["controller"] for m in reader.messages(["/net/gates"]))
+    frames = Counter((f.arbitration_id, int.from_bytes(f.data, "big")) for f in reader.frames())
+    assert gates == {f"c{t}": 1000 for t in range(4)}
+    assert frames == Counter((t, i) for t in range(4) for i in range(0, 2000, 2))
+    assert reader.truncation is None and reader.message_count == 8000
