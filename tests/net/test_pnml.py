@@ -27,7 +27,7 @@ from plcnet.net.model import (
     Transition,
 )
 
-CORPUS = Path(os.environ.get("PLCNET_PNML_CORPUS", "/work/shared/pnml"))
+CORPUS = Path(os.environ.get("PLCNET_PNML_CORPUS") or Path(__file__).parents[1] / "data" / "pnml")
 CORPUS_FILES = sorted(CORPUS.glob("*/*.pnml"))
 NS = {"p": PNML_NAMESPACE}
 
