@@ -79,47 +79,67 @@ class PlainGame:
         return name
 
 
+def best_rate(run_round, seconds: float, rounds: int = 5) -> float:
+    """The best of `rounds` rates (count / second) of `run_round`, each lasting `seconds / rounds`.
+
+    The machine is shared; the best round is the one least disturbed, for both games alike.
+    """
+    best = 0.0
+    for _ in range(rounds):
+        count = 0
+        start = time.perf_counter()
+        deadline = start + seconds / rounds
+        while time.perf_counter() < deadline:
+            count += run_round()
+        best = max(best, count / (time.perf_counter() - start))
+    return best
+
+
 def firings_per_second_plain(net: Net, seconds: float) -> float:
     game = PlainGame(net)
-    fired = 0
-    start = time.perf_counter()
-    deadline = start + seconds
-    while time.perf_counter() < deadline:
+
+    def hundred_steps() -> int:
         for _ in range(100):
             game.step()
-        fired += 100
-    return fired / (time.perf_counter() - start)
+        return 100
+
+    return best_rate(hundred_steps, seconds)
 
 
 def firings_per_second_engine(net: Net, seconds: float) -> tuple[float, float]:
     """Firings per second and mean firings per scan of `Engine.scan()` with gates free."""
     engine = Engine(net, gates_free=True)
-    fired = scans = 0
-    start = time.perf_counter()
-    deadline = start + seconds
-    while time.perf_counter() < deadline:
+    scans = fired = 0
+
+    def twenty_scans() -> int:
+        nonlocal scans, fired
+        count = 0
         for _ in range(20):
-            fired += len(engine.scan())
+            count += len(engine.scan())
         scans += 20
-    return fired / (time.perf_counter() - start), fired / scans
+        fired += count
+        return count
+
+    return best_rate(twenty_scans, seconds), fired / scans
 
 
-def gate_event_seconds(machines: int, events: int) -> float:
-    """Mean seconds of one `set_signal` that flips a gate (and so changes fireability)."""
+def gate_event_seconds(machines: int, seconds: float) -> float:
+    """Seconds of one `set_signal` that flips a gate (and so changes fireability), best round."""
     net = cell_net(machines)
     allowing = {signal: not signal.endswith((".fault", ".jam")) for signal in net.signals}
     engine = Engine(net, allowing)
     # Gates of machines spread over the whole net, all of transitions that are enabled now.
     signals = [f"M{m}.part" for m in range(0, machines, max(1, machines // 50))]
     value = False
-    start = time.perf_counter()
-    done = 0
-    while done < events:
+
+    def one_flip_each() -> int:
+        nonlocal value
+        value = not value
         for signal in signals:
             engine.set_signal(signal, value)
-        done += len(signals)
-        value = not value
-    return (time.perf_counter() - start) / done
+        return len(signals)
+
+    return 1 / best_rate(one_flip_each, seconds)
 
 
 def main() -> None:
@@ -141,8 +161,8 @@ def main() -> None:
 
     print()
     print("gate event (set_signal flipping a gate), microseconds")
-    small = gate_event_seconds(250, 200_000)
-    large = gate_event_seconds(2500, 200_000)
+    small = gate_event_seconds(250, args.seconds)
+    large = gate_event_seconds(2500, args.seconds)
     print(f"  1,000 transitions: {small * 1e6:.3f} us")
     print(f" 10,000 transitions: {large * 1e6:.3f} us")
     print(f"  ratio large/small: {large / small:.2f} (flat is ~1)")

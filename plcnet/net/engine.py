@@ -230,7 +230,8 @@ class Engine:
         reasons = []
         for i, place in enumerate(self._place_names):
             if self._pre[k] >> i & 1 and not self._marking >> i & 1:
-                reasons.append(f"input place {place!r} is empty")
+                role = "self-loop" if self._loop[k] >> i & 1 else "input"
+                reasons.append(f"{role} place {place!r} is empty")
             elif self._out_only[k] >> i & 1 and self._marking >> i & 1:
                 reasons.append(f"output place {place!r} is marked")
         if not self.gates_free:

@@ -156,7 +156,8 @@ def test_sink_transition_consumes_and_marks_nothing():
 
 def test_self_loop_place_must_be_marked_and_stays_marked():
     engine = Engine(net_of({"t": ("ab", "bc")}, marked="a"))
-    assert not engine.is_enabled("t")  # the self-loop place b is empty
+    assert not engine.is_enabled("t")
+    assert engine.why_not("t") == ("self-loop place 'b' is empty",)
     engine.put("b")
     assert engine.is_enabled("t")  # b is an output too, but marked: the empty rule skips it
     firing = engine.fire("t")
