@@ -82,15 +82,6 @@ def instantiate(
     for t in all_transitions:
         inputs = tuple(p for p in t.inputs if p in names)
         outputs = tuple(p for p in t.outputs if p in names)
-        for side in (inputs, outputs):
-            roles = [owner[p] for p in side]
-            if len(set(roles)) != len(roles):
-                raise InputError(
-                    f"transition {t.name!r}: one machine has two places on one side "
-                    "(each role must be a sequence of places)",
-                    net.file,
-                    t.where,
-                )
         if t.name not in (BEGIN, END) and (not inputs or not outputs):
             raise InputError(
                 f"transition {t.name!r} has no {'input' if not inputs else 'output'} place "
