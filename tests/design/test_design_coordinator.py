@@ -137,3 +137,16 @@ def test_second_cell_synchronizes_both_robots(two_robots):
     assert all(g.via == DIRECT for g in robots_only)
     gids = [g.gid for g in two_robots.globals]
     assert gids == [f"G{i}" for i in range(1, len(gids) + 1)]
+
+
+def test_role_variants_follow_the_bound_machines_commands(paper):
+    owners = paper.owners
+    load_target = sorted(p for p, o in owners.items() if p.startswith("load.") and o == "MC")
+    assert load_target == ["load.ready", "load.receiving", "load.securing"]
+    unload_target = [p for p, o in owners.items() if p.startswith("unload.") and o == "CV2"]
+    assert unload_target == ["unload.waiting"]
+    assert owners["load.holding"] == "CV1" and owners["unload.opening"] == "MC"
+    commands = {p.name: p.commands for p in paper.detailed.places}
+    assert [c.code for c in commands["load.securing"]] == ["clamp"]
+    assert [c.code for c in commands["unload.opening"]] == ["unclamp"]
+    assert commands["load.holding"] == ()
