@@ -60,9 +60,7 @@ class RecordingObserver:
         self.recorder.record_rejected(msg, node=node, reason=reason, detail=detail, log_time=time)
 
     def inputs(self, time: float, node: str, messages: list[can.Message]) -> None:
-        record = getattr(self.recorder, "record_inputs", None)  # the replay topic, being added
-        if record is not None:
-            record(node, messages, log_time=time)
+        self.recorder.record_inputs(node, messages, log_time=time)
 
     def scan_stats(self, time: float, summary: ScanSummary) -> None:
         self.recorder.record_scan_stats(

@@ -22,6 +22,9 @@ chunks. Every channel is JSON with a JSON schema (see `plcnet.trace.schemas`). T
 - `/device/state`: `machine`, `state` (what the firmware reports, as an object).
 - `/cell/workpieces`: `workpiece` (id), `position` (its positional state).
 - `/cell/events`: `kind` (start, stop, fault, hold, resume, reset, info), `node`, `text`, `fields`.
+- `/control/inputs`: `node` (a controller) and `frames`, every raw frame one of its scans drained
+  from its port (accepted or rejected, in order; each with the frame fields), at the scan's time:
+  what `plcnet replay --verify` feeds the controller again.
 
 Each message also carries its log time as `timestamp`. Every method takes `log_time` in float
 seconds; without it a frame uses its own timestamp and everything else the recorder's clock.
@@ -268,6 +271,14 @@ class Recorder:
             raise ValueError(f"event kind must be one of {', '.join(schemas.EVENT_KINDS)}, not {kind!r}")
         self._record(
             schemas.CELL_EVENTS, log_time, {"kind": kind, "node": node, "text": text, "fields": fields}
+        )
+
+    def record_inputs(
+        self, node: str, messages: Iterable[can.Message], *, log_time: float | None = None
+    ) -> None:
+        """The raw frames one scan of controller `node` read, in the order it read them."""
+        self._record(
+            schemas.CONTROL_INPUTS, log_time, {"node": node, "frames": [frame_fields(m) for m in messages]}
         )
 
     def add_attachment(self, name: str, media_type: str, data: bytes) -> None:

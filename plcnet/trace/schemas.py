@@ -180,6 +180,23 @@ CELL_WORKPIECES = Topic(
         {"timestamp": TIME, "workpiece": {"type": ["string", "integer"]}, "position": NAME},
     ),
 )
+CONTROL_INPUTS = Topic(
+    "/control/inputs",
+    "plcnet.ControlInputs",
+    _object(
+        "plcnet.ControlInputs",
+        "The raw frames one scan of a controller read (its input image), at the scan's time",
+        {
+            "timestamp": TIME,
+            "node": {**NAME, "description": "the controller that scanned"},
+            "frames": {
+                "type": "array",
+                "items": {"type": "object", "properties": FRAME_FIELDS, "required": list(FRAME_FIELDS)},
+                "description": "every frame the scan drained from its port, accepted or rejected, in order",
+            },
+        },
+    ),
+)
 EVENT_KINDS = ("start", "stop", "fault", "hold", "resume", "reset", "info")
 CELL_EVENTS = Topic(
     "/cell/events",
@@ -207,5 +224,6 @@ TOPICS: tuple[Topic, ...] = (
     DEVICE_STATE,
     CELL_WORKPIECES,
     CELL_EVENTS,
+    CONTROL_INPUTS,
 )
 TOPIC_BY_NAME: dict[str, Topic] = {topic.topic: topic for topic in TOPICS}

@@ -24,7 +24,7 @@ def test_json_summary_counts_what_was_recorded(sample: Path, capsys: pytest.Capt
     assert (code, err) == (0, "")
     s = json.loads(out)
     frames = sample_frames()
-    assert s["messages"] == 55 and s["frames"] == 31 and s["error_frames"] == 0
+    assert s["messages"] == 56 and s["frames"] == 31 and s["error_frames"] == 0
     assert s["duration_s"] == pytest.approx(0.305, abs=1e-6)
     expected_ids = Counter(
         f"0x{f.arbitration_id:08X}" if f.is_extended_id else f"0x{f.arbitration_id:03X}" for f in frames
@@ -55,7 +55,7 @@ def test_json_summary_counts_what_was_recorded(sample: Path, capsys: pytest.Capt
 def test_text_summary_names_every_section(sample: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = _run(capsys, str(sample))
     assert code == 0
-    assert out.splitlines()[0] == f"{sample}: 0.305 s, 55 messages"
+    assert out.splitlines()[0] == f"{sample}: 0.305 s, 56 messages"
     for line in (
         "frames: 31",
         "    0x101              9",

@@ -34,7 +34,7 @@ def test_pymcap_doctor_finds_no_error_or_warning(sample: Path) -> None:
     summary = next(record for record in records if record["type"] == "summary")
     problems = [r for r in records if r["type"] == "finding" and r["severity"] in ("error", "warning")]
     assert problems == [] and result.returncode == 0, result.stdout + result.stderr
-    assert (summary["errors"], summary["warnings"], summary["messages"]) == (0, 0, 55)
+    assert (summary["errors"], summary["warnings"], summary["messages"]) == (0, 0, 56)
 
 
 @needs_pymcap
@@ -49,4 +49,4 @@ def test_pymcap_cat_decodes_the_same_messages(sample: Path) -> None:
         (message.log_time_ns, message.topic, json.dumps(message.data, sort_keys=True))
         for message in TraceReader(sample).messages()
     )
-    assert len(ours) == 55 and theirs == ours
+    assert len(ours) == 56 and theirs == ours

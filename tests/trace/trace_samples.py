@@ -120,6 +120,7 @@ def write_sample(path: Path, **recorder_options: object) -> list[can.Message]:
         recorder.record_event("fault", "MC", "vice did not clamp", code=7, log_time=START + 0.21)
         recorder.record_event("hold", None, "cell on hold: MC fault", log_time=START + 0.22)
         recorder.record_event("reset", "system", "operator reset", log_time=START + 0.26)
+        recorder.record_inputs("R", frames[:2], log_time=START + 0.27)
     return frames
 
 
