@@ -9,7 +9,7 @@ import can
 from cantools.database.can import Database
 
 from plcnet.cell.model import Cell, Machine, MachineKind
-from plcnet.clock import Scheduler, Task
+from plcnet.clock import CyclicTask, Scheduler, Task
 from plcnet.devices.conveyor import Conveyor
 from plcnet.devices.faults import FaultPlan, device_random, machine_faults, parse_faults
 from plcnet.devices.firmware import Firmware
@@ -19,6 +19,7 @@ from plcnet.devices.plant import Plant
 from plcnet.devices.robot import Robot
 from plcnet.errors import InputError
 from plcnet.fieldbus import cell_database, open_bus
+from plcnet.fieldbus.wire import Wire
 
 FIRMWARE: dict[MachineKind, type[Firmware]] = {
     MachineKind.CONVEYOR: Conveyor,
@@ -60,8 +61,10 @@ class Emulator:
         database: Database | None = None,
         plant: Plant | None = None,
         bus_factory: Callable[[], can.BusABC] | None = None,
+        wire: Wire | None = None,
     ) -> None:
         self.cell = cell
+        self.wire = wire  # in-process wake-ups: on the simulated clock, cycle only when there is work
         self.scheduler = scheduler
         self.database = database if database is not None else cell_database(cell)
         self.plant = plant if plant is not None else Plant(cell)
@@ -73,7 +76,7 @@ class Emulator:
         open_one = bus_factory or (lambda: open_bus(bus))
         self.cycle_s = cycle_s
         self.nodes: dict[str, DeviceNode] = {}
-        self._tasks: list[Task] = []
+        self._tasks: list[Task | CyclicTask] = []
         try:
             for machine in machines:
                 plan = self._plan(machine, overrides.get(machine.name))
@@ -109,7 +112,19 @@ class Emulator:
         if not nodes:
             return self
         every, now = self.scheduler.every, self.scheduler.now()
-        self._tasks.append(every(self.cycle_s, lambda: [n.cycle() for n in nodes], "devices.cycle"))
+
+        def cycle_all() -> bool:
+            return any([n.cycle() for n in nodes])  # every node cycles; no short-circuit
+
+        on_demand = None if self.wire is not None else False
+        cycle = self.scheduler.cyclic(self.cycle_s, cycle_all, "devices.cycle", now, on_demand)
+        self._tasks.append(cycle)
+        if self.wire is not None:
+            self.wire.listen({n.port.endpoint.database.get_message_by_name(n.command_name).frame_id
+                              for n in nodes}, cycle.wake)
+            for node in nodes:
+                node.port.wire = self.wire
+                node.firmware.listeners.append(lambda _fw: cycle.wake())
         periods: dict[float, list[DeviceNode]] = {}
         for node in nodes:
             periods.setdefault(node.status_cycle_s, []).append(node)

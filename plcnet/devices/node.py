@@ -124,35 +124,43 @@ class DeviceNode:
         self._tasks.clear()
 
     # --- cycle --------------------------------------------------------------------------------
-    def cycle(self) -> None:
-        """Drain the bus, execute accepted commands, publish Status if the plant changed it."""
+    def cycle(self) -> bool:
+        """Drain the bus, execute accepted commands, publish Status if the plant changed it.
+
+        True when it did something (frames came in or the world changed), so that an event-driven
+        emulator looks again at its next cycle.
+        """
         if self.crashed or self.closed:
-            return
-        for item in self.port.receive(MAX_FRAMES_PER_CYCLE):
+            return False
+        received = self.port.receive(MAX_FRAMES_PER_CYCLE)
+        for item in received:
             now = self.scheduler.now()
             for tap in self.taps:
                 tap(self.name, "rx", item.message, now)
             if isinstance(item, Frame) and item.name == self.command_name:
                 self.firmware.command(item.signals)
         version = self.firmware.plant.version
-        if version != self._seen_version:  # another machine changed the world: maybe my sensors
+        changed = version != self._seen_version
+        if changed:  # another machine changed the world: maybe my sensors
             self._seen_version = version
             if self.firmware.status() != self._last_status:
                 self.publish()
+        return bool(received) or changed
 
     def publish_cyclic(self) -> None:
-        self.publish()
+        """The periodic Status: it only refreshes what receivers know, so it wakes nobody."""
+        self.publish(wake=False)
 
-    def publish(self) -> None:
+    def publish(self, wake: bool = True) -> None:
         if self.crashed or self.closed:
             return
         status = self.firmware.status()
         self._last_status = status
         self.published += 1
-        self._transmit(self.port.endpoint.encode(self.status_name, status))
+        self._transmit(self.port.endpoint.encode(self.status_name, status), wake)
 
     # --- the wire, with injected faults ---------------------------------------------------------
-    def _transmit(self, msg: can.Message) -> None:
+    def _transmit(self, msg: can.Message, wake: bool = True) -> None:
         plan = self.faults
         if plan.touches_frames:
             rng = self.rng
@@ -166,18 +174,18 @@ class DeviceNode:
                 self.frame_faults["corrupted"] += 1
             if plan.delay and rng.random() < plan.delay:
                 self.frame_faults["delayed"] += 1
-                self.scheduler.after(plan.delay_s, lambda: self._send(msg), f"{self.name}.delayed")
+                self.scheduler.after(plan.delay_s, lambda: self._send(msg, wake), f"{self.name}.delayed")
                 return
             if plan.duplicate and rng.random() < plan.duplicate:
                 self.frame_faults["duplicated"] += 1
-                self._send(msg)
-        self._send(msg)
+                self._send(msg, wake)
+        self._send(msg, wake)
 
-    def _send(self, msg: can.Message) -> None:
+    def _send(self, msg: can.Message, wake: bool = True) -> None:
         if self.crashed or self.closed:
             return
         now = self.scheduler.now()
-        if self.port.send_raw(_copy(msg, msg.data), self.status_name):
+        if self.port.send_raw(_copy(msg, msg.data), self.status_name, wake):
             for tap in self.taps:
                 tap(self.name, "tx", msg, now)
 

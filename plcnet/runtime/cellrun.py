@@ -75,10 +75,8 @@ class CellRun:
             machines = self.cell.machine_names if emulate is None else tuple(emulate)
             if machines:
                 self.emulator = Emulator(self.cell, self.scheduler, bus=bus, only=machines,
-                                         faults=faults, database=self.database)
+                                         faults=faults, database=self.database, wire=self.wire)
                 self.emulator.add_tap(self._device_tap)
-                for device in self.emulator.nodes.values():
-                    device.port.wire = self.wire
         except BaseException:
             self.close()
             raise
