@@ -85,7 +85,7 @@ long ptrace(enum __ptrace_request request, ...)
 		size_t full = xsave_size(pid);
 		if (full > iov->iov_len && full <= sizeof(padded) && iov->iov_len > XSTATE_BV_OFFSET + 8) {
 			uint64_t bv;
-			/* The tail beyond iov_len stays zero: components the XSTATE_BV below leaves out. */
+			/* Components past iov_len leave XSTATE_BV, so the host ignores what the tail holds. */
 			memcpy(padded, iov->iov_base, iov->iov_len);
 			memcpy(&bv, padded + XSTATE_BV_OFFSET, sizeof(bv));
 			bv &= components_within(iov->iov_len);
