@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
 
 from plcnet.net.engine import Engine
 from plcnet.net.model import Arc, Command, Gate, GateKind, Net, Place, Transition
@@ -79,23 +80,28 @@ class PlainGame:
         return name
 
 
-def best_rate(run_round, seconds: float, rounds: int = 5) -> float:
-    """The best of `rounds` rates (count / second) of `run_round`, each lasting `seconds / rounds`.
+Round = Callable[[], int]
 
-    The machine is shared; the best round is the one least disturbed, for both games alike.
+
+def best_rates(games: list[Round], seconds: float, rounds: int = 8) -> list[float]:
+    """The best rate (count / second) of each game over `rounds` rounds, the games taking turns.
+
+    The machine is shared: taking turns lets every game see the same disturbances, and the best
+    round of each is the one least disturbed.
     """
-    best = 0.0
+    best = [0.0] * len(games)
     for _ in range(rounds):
-        count = 0
-        start = time.perf_counter()
-        deadline = start + seconds / rounds
-        while time.perf_counter() < deadline:
-            count += run_round()
-        best = max(best, count / (time.perf_counter() - start))
+        for i, game in enumerate(games):
+            count = 0
+            start = time.perf_counter()
+            deadline = start + seconds / rounds / len(games)
+            while time.perf_counter() < deadline:
+                count += game()
+            best[i] = max(best[i], count / (time.perf_counter() - start))
     return best
 
 
-def firings_per_second_plain(net: Net, seconds: float) -> float:
+def plain_round(net: Net) -> Round:
     game = PlainGame(net)
 
     def hundred_steps() -> int:
@@ -103,11 +109,11 @@ def firings_per_second_plain(net: Net, seconds: float) -> float:
             game.step()
         return 100
 
-    return best_rate(hundred_steps, seconds)
+    return hundred_steps
 
 
-def firings_per_second_engine(net: Net, seconds: float) -> tuple[float, float]:
-    """Firings per second and mean firings per scan of `Engine.scan()` with gates free."""
+def engine_round(net: Net) -> tuple[Round, Callable[[], float]]:
+    """Twenty `Engine.scan()`s with gates free, and the mean firings per scan so far."""
     engine = Engine(net, gates_free=True)
     scans = fired = 0
 
@@ -120,15 +126,15 @@ def firings_per_second_engine(net: Net, seconds: float) -> tuple[float, float]:
         fired += count
         return count
 
-    return best_rate(twenty_scans, seconds), fired / scans
+    return twenty_scans, lambda: fired / scans
 
 
-def gate_event_seconds(machines: int, seconds: float) -> float:
-    """Seconds of one `set_signal` that flips a gate (and so changes fireability), best round."""
+def gate_event_round(machines: int) -> Round:
+    """`set_signal` flipping gates (each changes a transition's enabling) spread over the net."""
     net = cell_net(machines)
     allowing = {signal: not signal.endswith((".fault", ".jam")) for signal in net.signals}
     engine = Engine(net, allowing)
-    # Gates of machines spread over the whole net, all of transitions that are enabled now.
+    # The part-present gates of 50 machines spread over the net, all of enabled transitions.
     signals = [f"M{m}.part" for m in range(0, machines, max(1, machines // 50))]
     value = False
 
@@ -139,20 +145,21 @@ def gate_event_seconds(machines: int, seconds: float) -> float:
             engine.set_signal(signal, value)
         return len(signals)
 
-    return 1 / best_rate(one_flip_each, seconds)
+    return one_flip_each
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
+    parser.add_argument("--seconds", type=float, default=2.0, help="time per game measured")
     args = parser.parse_args()
 
     print("token game, firings per second (same net, same process)")
     print(f"{'net':<28}{'plain':>12}{'engine':>14}{'ratio':>9}{'target':>9}   per scan")
     for machines, target in ((250, 50), (13, 5)):
         net = cell_net(machines)
-        plain = firings_per_second_plain(net, args.seconds)
-        engine, per_scan = firings_per_second_engine(net, args.seconds)
+        scans, per_scan_so_far = engine_round(net)
+        plain, engine = best_rates([plain_round(net), scans], 2 * args.seconds)
+        per_scan = per_scan_so_far()
         label = f"{len(net.transitions)} transitions, {len(net.places)} places"
         print(
             f"{label:<28}{plain:>12,.0f}{engine:>14,.0f}{engine / plain:>8.1f}x"
@@ -161,8 +168,8 @@ def main() -> None:
 
     print()
     print("gate event (set_signal flipping a gate), microseconds")
-    small = gate_event_seconds(250, args.seconds)
-    large = gate_event_seconds(2500, args.seconds)
+    small_rate, large_rate = best_rates([gate_event_round(250), gate_event_round(2500)], args.seconds)
+    small, large = 1 / small_rate, 1 / large_rate
     print(f"  1,000 transitions: {small * 1e6:.3f} us")
     print(f" 10,000 transitions: {large * 1e6:.3f} us")
     print(f"  ratio large/small: {large / small:.2f} (flat is ~1)")
