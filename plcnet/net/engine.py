@@ -330,13 +330,13 @@ class Engine:
         arbiter = self._arbiter
         candidates = sorted(fireable, key=arbiter.rank.__getitem__) if arbiter.rotates else sorted(fireable)
         used = 0
-        skip: set[int] = set()
         if exclude or reserved:
             skip = {self._index(name) for name in exclude}
             for name in reserved:
                 k = self._index(name)
                 skip.add(k)
                 used |= self._touch[k]
+            candidates = [k for k in candidates if k not in skip]
         touch, flip, downs, ups = self._touch, self._flip, self._down, self._up
         templates = self._templates
         blocked, external, enabled = self._blocked, self._external, self._enabled
@@ -344,8 +344,6 @@ class Engine:
         firings: list[Firing] = []
         append = firings.append
         for k in candidates:
-            if skip and k in skip:
-                continue
             places = touch[k]
             if places & used:
                 continue
