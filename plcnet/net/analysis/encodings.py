@@ -15,7 +15,7 @@ import numpy as np
 from plcnet.net.analysis.compiled import CompiledNet
 
 # Elements of one (frontier rows x transitions) temporary: bounds the memory of a chunk.
-CHUNK_ELEMENTS = 1 << 20
+CHUNK_ELEMENTS = 1 << 18
 
 
 class NeedCounting(Exception):
@@ -64,6 +64,7 @@ class BitEncoding:
         self.post = _pack_bits(post[keep], self.width)
         self.pure_post = _pack_bits(pure_post[keep], self.width)
         self.not_pre = ~self.pre
+        self.pre_or_pure = self.pre | self.pure_post
         self.paper_rule = compiled.safe_semantics
         self.chunk = max(1, CHUNK_ELEMENTS // max(1, len(self.transitions) * self.width))
 
@@ -76,25 +77,30 @@ class BitEncoding:
         return bits[:, : self.n_places].astype(np.int64)
 
     def expand(self, rows: np.ndarray, want_witness: bool) -> Expansion:
-        n = len(rows)
-        inputs_ok = np.ones((n, len(self.transitions)), dtype=bool)
-        outputs_free = np.ones_like(inputs_ok)
-        for w in range(self.width):
-            column = rows[:, w : w + 1]
-            inputs_ok &= (column & self.pre[:, w]) == self.pre[:, w]
-            outputs_free &= (column & self.pure_post[:, w]) == 0
+        # Pre and pure post are disjoint, so "inputs marked and pure outputs empty" is one
+        # test: the marking masked by both equals the pre mask.
+        free = self._test(rows, self.pre_or_pure, self.pre)
         witness = None
         if self.paper_rule:
-            enabled = inputs_ok & outputs_free
+            enabled = free
             if want_witness:
-                witness = self._witness(rows, inputs_ok & ~outputs_free)
+                inputs_ok = self._test(rows, self.pre, self.pre)
+                if np.count_nonzero(inputs_ok) != np.count_nonzero(free):
+                    witness = self._witness(rows, inputs_ok & ~free)
         else:
-            if not np.all(outputs_free[inputs_ok]):
+            enabled = self._test(rows, self.pre, self.pre)
+            if np.count_nonzero(enabled) != np.count_nonzero(free):
                 raise NeedCounting
-            enabled = inputs_ok
         source, column_index = np.nonzero(enabled)
         successors = (rows[source] & self.not_pre[column_index]) | self.post[column_index]
         return Expansion(source, self.transitions[column_index], successors, witness)
+
+    def _test(self, rows: np.ndarray, mask: np.ndarray, expect: np.ndarray) -> np.ndarray:
+        """(rows x transitions) bool: row & mask == expect in every word."""
+        result = (rows[:, 0:1] & mask[:, 0]) == expect[:, 0]
+        for w in range(1, self.width):
+            result &= (rows[:, w : w + 1] & mask[:, w]) == expect[:, w]
+        return result
 
     def _witness(self, rows: np.ndarray, overflowing: np.ndarray) -> tuple[int, int, int] | None:
         hits = np.argwhere(overflowing)
