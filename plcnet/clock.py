@@ -55,6 +55,7 @@ Clock = SimClock | RealClock
 @dataclass(order=True)
 class _Entry:
     due: float
+    rank: int
     seq: int
     task: Task = field(compare=False)
 
@@ -72,6 +73,7 @@ class Task:
     skipped: int = 0  # deadlines missed entirely because a run overran (real clock only)
     cancelled: bool = False
     last_lateness: float = 0.0
+    rank: int = 0  # order among the tasks due at one instant (0: one-shot timers, first)
 
     def cancel(self) -> None:
         self.cancelled = True
@@ -80,7 +82,9 @@ class Task:
 class Scheduler:
     """Runs callbacks at absolute deadlines, in (deadline, scheduling order) order.
 
-    Ties run in the order they were scheduled, which makes simulated runs deterministic.
+    Tasks due at the same instant run one-shot timers first, then periodic and cyclic tasks in
+    the order they were created (a PLC's fixed task order), then by scheduling order; this makes
+    simulated runs deterministic, and the same whether a cyclic task ran every cycle or on demand.
     A callback may schedule or cancel tasks. `lateness` of a task run is how much later than its
     deadline it started (always 0 on the simulated clock).
     """
@@ -89,28 +93,38 @@ class Scheduler:
         self.clock = clock
         self._heap: list[_Entry] = []
         self._seq = itertools.count()
+        self._ranks = itertools.count(1)
         self._stopped = False
+        self.running_rank = 0  # the rank of the task whose callback is running
 
     def now(self) -> float:
         return self.clock.now()
 
-    def at(self, when: float, callback: Callable[[], None], name: str = "") -> Task:
-        task = Task(callback, None, name, when)
-        heapq.heappush(self._heap, _Entry(when, next(self._seq), task))
+    def new_rank(self) -> int:
+        return next(self._ranks)
+
+    def at(self, when: float, callback: Callable[[], None], name: str = "", rank: int = 0) -> Task:
+        task = Task(callback, None, name, when, rank=rank)
+        heapq.heappush(self._heap, _Entry(when, rank, next(self._seq), task))
         return task
 
     def after(self, delay: float, callback: Callable[[], None], name: str = "") -> Task:
         return self.at(self.now() + max(0.0, delay), callback, name)
 
     def every(
-        self, period: float, callback: Callable[[], None], name: str = "", start: float | None = None
+        self,
+        period: float,
+        callback: Callable[[], None],
+        name: str = "",
+        start: float | None = None,
+        rank: int | None = None,
     ) -> Task:
         """Run `callback` at start + k·period for k = 0, 1, 2, ... (absolute deadlines)."""
         if period <= 0:
             raise ValueError("period must be positive")
         origin = self.now() if start is None else start
-        task = Task(callback, period, name, origin)
-        heapq.heappush(self._heap, _Entry(origin, next(self._seq), task))
+        task = Task(callback, period, name, origin, rank=self.new_rank() if rank is None else rank)
+        heapq.heappush(self._heap, _Entry(origin, task.rank, next(self._seq), task))
         return task
 
     def cyclic(
@@ -159,8 +173,12 @@ class Scheduler:
                     task.skipped += index - task.index
                     task.index = index
                     next_due = task.origin + index * task.period
-                heapq.heappush(self._heap, _Entry(next_due, next(self._seq), task))
-            task.callback()
+                heapq.heappush(self._heap, _Entry(next_due, task.rank, next(self._seq), task))
+            self.running_rank = task.rank
+            try:
+                task.callback()
+            finally:
+                self.running_rank = 0
             if stop is not None and stop():
                 return
 
@@ -169,10 +187,11 @@ class CyclicTask:
     """A cyclic task on the grid start + k·period that can run only when there is work.
 
     On the real clock it runs every cycle, like a PLC task. On the simulated clock (`on_demand`)
-    it runs at the next grid point after `wake()`, and again at the following one while its
-    callback returns True ("I did something, look again"). A scan that would find nothing new
-    changes nothing, so skipping it keeps the scan semantics and saves the work; where a frame
-    and a grid point fall on the same instant, the frame is read in that scan.
+    it runs at the next grid point after `wake()` (this one, if it has not run at it yet), and
+    again at the following one while its callback returns True ("I did something, look again").
+    A scan that would find nothing new changes nothing, so skipping it keeps the scan semantics
+    and saves the work. Tasks of one instant run in the order they were created (see
+    `Scheduler`), whether they were armed early or late, so skipping changes no order either.
     """
 
     def __init__(
@@ -190,13 +209,14 @@ class CyclicTask:
         self.name = name
         self.on_demand = on_demand
         self.origin = scheduler.now() if start is None else start
+        self.rank = scheduler.new_rank()
         self._last_index = -1
         self._armed: Task | None = None
         self._periodic: Task | None = None
         if on_demand:
-            self.wake()
+            self._arm(max(0, _ceil_index(scheduler.now() - self.origin, period)))
         else:
-            self._periodic = scheduler.every(period, self._run_periodic, name, self.origin)
+            self._periodic = scheduler.every(period, self._run_periodic, name, self.origin, rank=self.rank)
 
     @property
     def last_lateness(self) -> float:
@@ -207,12 +227,23 @@ class CyclicTask:
         return self._periodic.skipped if self._periodic else 0
 
     def wake(self) -> None:
-        """Make sure the task runs at the next grid point (now, if now is one not yet run)."""
+        """Make sure the task runs at the next grid point where a fixed-cycle run would scan next.
+
+        That is this instant only if, in the fixed task order, this task comes after the one that
+        is running now; otherwise it already had its scan of this instant, and the next cycle's
+        scan is the one that sees what just happened.
+        """
         if not self.on_demand or self._armed is not None:
             return
         now = self.scheduler.now()
-        index = max(self._last_index + 1, _ceil_index(now - self.origin, self.period))
-        self._armed = self.scheduler.at(self.origin + index * self.period, self._run_armed, self.name)
+        index = _ceil_index(now - self.origin, self.period)
+        if self.scheduler.running_rank >= self.rank and _on_grid(now, self.origin, index, self.period):
+            index += 1
+        self._arm(max(self._last_index + 1, index))
+
+    def _arm(self, index: int) -> None:
+        when = self.origin + index * self.period
+        self._armed = self.scheduler.at(when, self._run_armed, self.name, rank=self.rank)
 
     def cancel(self) -> None:
         for task in (self._armed, self._periodic):
@@ -228,6 +259,10 @@ class CyclicTask:
         self._last_index = _ceil_index(self.scheduler.now() - self.origin, self.period)
         if self.callback():
             self.wake()
+
+
+def _on_grid(now: float, origin: float, index: int, period: float) -> bool:
+    return abs(origin + index * period - now) <= period * 1e-9
 
 
 def _ceil_index(offset: float, period: float) -> int:

@@ -31,6 +31,8 @@ class CellRun:
 
     `nodes` names the controllers to run here ("system" and machine names; None: all);
     `emulate` the machines whose firmware is emulated here (None: all, () none).
+    `event_driven=False` makes simulated nodes scan every cycle, as on the real clock (the same
+    run, only slower: a test proves it).
     """
 
     def __init__(
@@ -45,6 +47,7 @@ class CellRun:
         observers: Iterable[Observer] = (),
         keep_frames: bool = False,
         retry_s: float = 1.0,
+        event_driven: bool = True,
     ) -> None:
         self.plan = plan
         self.cell: Cell = plan.cell
@@ -66,7 +69,7 @@ class CellRun:
         self.controllers: dict[str, ControllerNode] = {}
         self.emulator: Emulator | None = None
         # On the simulated clock, nodes scan only when a frame for them arrived (same run, faster).
-        self.wire = Wire() if clock == "sim" else None
+        self.wire = Wire() if clock == "sim" and event_driven else None
         try:
             for name in selected:
                 self.controllers[name] = self._controller(name, retry_s)
