@@ -1,0 +1,44 @@
+"""`plcnet run` from the command line: a recorded run whose every frame decodes with the DBC."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+from plcnet.cli import main
+from plcnet.trace.reader import TraceReader
+
+
+def test_a_simulated_run_records_frames_that_cantools_decodes_completely(tmp_path: Path, capsys):
+    recording = tmp_path / "run.mcap"
+    code = main(["run", "cells/robot_cell.yaml", "--clock", "sim", "--workpieces", "2",
+                 "--bus", "virtual:cli-run", "--record", str(recording)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "2 workpieces out" in out
+    frames = list(TraceReader(recording).frames())
+    assert len(frames) > 500
+    log = tmp_path / "run.log"
+    assert main(["trace", str(recording), "--export", str(log)]) == 0
+    decoded = subprocess.run(
+        [sys.executable, "-m", "cantools", "decode", "--single-line", "dbc/robot_cell.dbc"],
+        stdin=log.open(), capture_output=True, text=True, check=True,
+    ).stdout.splitlines()
+    assert len(decoded) == len(frames)
+    undecoded = [line for line in decoded if "::" not in line]
+    assert undecoded == []
+    names = {line.split("::")[1].split("(")[0].strip() for line in decoded}
+    # Every kind of frame a run puts on the bus is among them.
+    for name in ("SYS_Fire", "CV1_Report", "R_Sync", "R_Command", "MC_Status", "CV2_Heartbeat"):
+        assert name in names
+
+
+def test_an_unknown_node_is_bad_input(capsys):
+    assert main(["run", "cells/robot_cell.yaml", "--node", "R9", "--no-record"]) == 2
+    assert "unknown node 'R9'" in capsys.readouterr().err
+
+
+def test_a_missing_cell_file_is_bad_input(capsys):
+    assert main(["run", "cells/nope.yaml", "--no-record"]) == 2
+    assert "cells/nope.yaml" in capsys.readouterr().err
