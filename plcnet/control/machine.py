@@ -22,6 +22,7 @@ from plcnet.net.engine import Firing
 from plcnet.net.model import Command
 
 DEVICE_SILENCE_CYCLES = 3  # status silent this many heartbeat periods: the device is lost
+COMMAND_TIMEOUT_FACTOR = 3.0  # a command not done after 3 × the machine's timings is a stall
 
 
 def _signal_name(param: str) -> str:
@@ -35,6 +36,12 @@ class MachineController(ControllerNode):
         assert machine is not None
         self.machine = machine
         self.participant = ParticipantSide(self.name, self.me.net, self.plan.globals, retry_s)
+        self.retry_s = retry_s
+        # Whatever the command, the machine's timings in the cell bound it (at least 1 s of work).
+        self.command_timeout_s = COMMAND_TIMEOUT_FACTOR * max(1.0, sum(v for _, v in machine.timings))
+        self.command_sent_at: float | None = None  # when the command in progress was sent
+        self._command_frame: dict[str, Any] | None = None  # its signals, to send again if lost
+        self._command_resent_at = 0.0
         self.positions = position_names(self.plan.cell)
         self.status: dict[str, dict] = {}  # machine -> latest decoded Status
         self.command_seq = 0
@@ -181,11 +188,40 @@ class MachineController(ControllerNode):
         signals: dict[str, Any] = {"Code": command.code, "Seq": self.command_seq}
         for key, value in command.params:
             signals[_signal_name(key)] = value
-        self.send(f"{self.name}_Command", signals)
+        self._send_command(signals)
         self._signals[f"{self.name}.done"] = False
         self.engine.set_signal(f"{self.name}.done", False)
 
+    def _send_command(self, signals: dict[str, Any]) -> None:
+        self._command_frame = signals
+        self.command_sent_at = self._command_resent_at = self.scheduler.now()
+        self.send(f"{self.name}_Command", signals)
+
     # -- health ------------------------------------------------------------------------------
+
+    def resume(self) -> None:
+        """Back after falling silent: the device's silence and the command's time while this
+        controller was down are not the device's fault, so their clocks start again."""
+        super().resume()
+        now = self.scheduler.now()
+        self.last_status_at = now
+        if self.command_sent_at is not None:
+            self.command_sent_at = self._command_resent_at = now
+
+    def _check_command(self, now: float, own: dict | None) -> None:
+        """A command the device never took is sent again (the firmware ignores a repeat); one
+        that does not finish within `command_timeout_s` is a stall: a fault, so the cell holds."""
+        if self.command_sent_at is None or self.completed_seq == self.command_seq:
+            return
+        if now - self.command_sent_at > self.command_timeout_s:
+            code = self._command_frame.get("Code") if self._command_frame else None
+            self.fault("stall", f"{self.name} {code} not done after {now - self.command_sent_at:.3f} s")
+            return
+        taken = own is not None and own.get("Seq") == self.command_seq
+        if not taken and self._command_frame is not None and now - self._command_resent_at >= self.retry_s:
+            self._command_resent_at = now
+            self.send(f"{self.name}_Command", self._command_frame)
+            self.observer.event(now, "info", self.name, f"{self.name} command {self.command_seq} sent again")
 
     def _check_device(self, now: float) -> None:
         if self.state is not NodeState.RUN:
@@ -200,6 +236,8 @@ class MachineController(ControllerNode):
             silent_since = 0.0
         if now - silent_since > DEVICE_SILENCE_CYCLES * self.heartbeat_s and now > self.heartbeat_s * 5:
             self.fault("silent", f"{self.name} device silent for {now - silent_since:.3f} s")
+            return
+        self._check_command(now, own)
 
     def request_reset(self) -> None:
         self.reset_requested = True
@@ -211,7 +249,7 @@ class MachineController(ControllerNode):
             return
         unfinished = self.last_command if self.completed_seq != self.command_seq else None
         self.command_seq = self.command_seq % 255 + 1
-        self.send(f"{self.name}_Command", {"Code": "reset", "Seq": self.command_seq})
+        self._send_command({"Code": "reset", "Seq": self.command_seq})
         self.state = NodeState.RUN
         self.last_status_at = now
         self.observer.event(now, "reset", self.name, f"{self.name} reset")
