@@ -14,8 +14,10 @@ import numpy as np
 
 from plcnet.net.analysis.compiled import CompiledNet
 
-# Elements of one (frontier rows x transitions) temporary: bounds the memory of a chunk.
+# Elements of one (frontier rows x transitions) temporary: bounds the memory of a chunk, but a
+# chunk has at least MIN_CHUNK rows so that per-call overhead stays small on wide nets.
 CHUNK_ELEMENTS = 1 << 18
+MIN_CHUNK = 2048
 
 
 class NeedCounting(Exception):
@@ -66,7 +68,10 @@ class BitEncoding:
         self.not_pre = ~self.pre
         self.pre_or_pure = self.pre | self.pure_post
         self.paper_rule = compiled.safe_semantics
-        self.chunk = max(1, CHUNK_ELEMENTS // max(1, len(self.transitions) * self.width))
+        self.chunk = max(
+            min(MIN_CHUNK, CHUNK_ELEMENTS),
+            CHUNK_ELEMENTS // max(1, len(self.transitions) * self.width),
+        )
 
     def encode(self, tokens: np.ndarray) -> np.ndarray:
         return _pack_bits(np.atleast_2d(tokens), self.width)
@@ -133,7 +138,10 @@ class CountEncoding:
         self.delta = (compiled.post - compiled.pre)[keep]
         self.inputs = [np.flatnonzero(row) for row in self.pre]
         self.maximum = int(np.iinfo(self.dtype).max)
-        self.chunk = max(1, CHUNK_ELEMENTS // max(1, len(self.transitions) + self.n_places))
+        self.chunk = max(
+            min(MIN_CHUNK, CHUNK_ELEMENTS),
+            CHUNK_ELEMENTS // max(1, len(self.transitions) + self.n_places),
+        )
 
     def wider(self) -> CountEncoding:
         wider = _WIDER.get(self.dtype.type)
