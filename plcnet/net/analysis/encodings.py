@@ -66,7 +66,6 @@ class BitEncoding:
         self.post = _pack_bits(post[keep], self.width)
         self.pure_post = _pack_bits(pure_post[keep], self.width)
         self.not_pre = ~self.pre
-        self.pre_or_pure = self.pre | self.pure_post
         self.paper_rule = compiled.safe_semantics
         self.chunk = max(
             min(MIN_CHUNK, CHUNK_ELEMENTS),
@@ -82,22 +81,24 @@ class BitEncoding:
         return bits[:, : self.n_places].astype(np.int64)
 
     def expand(self, rows: np.ndarray, want_witness: bool) -> Expansion:
-        # Pre and pure post are disjoint, so "inputs marked and pure outputs empty" is one
-        # test: the marking masked by both equals the pre mask.
-        free = self._test(rows, self.pre_or_pure, self.pre)
+        # One mask test per transition over the whole chunk finds the (row, transition) pairs
+        # with every input marked; the pure outputs are then tested on those pairs only.
+        source, column_index = np.nonzero(self._test(rows, self.pre, self.pre))
+        marked = rows[source]
+        blocked = np.any(marked & self.pure_post[column_index], axis=1)
         witness = None
-        if self.paper_rule:
-            enabled = free
-            if want_witness:
-                inputs_ok = self._test(rows, self.pre, self.pre)
-                if np.count_nonzero(inputs_ok) != np.count_nonzero(free):
-                    witness = self._witness(rows, inputs_ok & ~free)
-        else:
-            enabled = self._test(rows, self.pre, self.pre)
-            if np.count_nonzero(enabled) != np.count_nonzero(free):
+        if blocked.any():
+            if not self.paper_rule:
                 raise NeedCounting
-        source, column_index = np.nonzero(enabled)
-        successors = (rows[source] & self.not_pre[column_index]) | self.post[column_index]
+            if want_witness:
+                first = int(np.argmax(blocked))
+                column = int(column_index[first])
+                pure = self.tokens(marked[first : first + 1] & self.pure_post[column : column + 1])
+                place = int(np.flatnonzero(pure[0])[0])
+                witness = (int(source[first]), int(self.transitions[column]), place)
+            free = ~blocked
+            source, column_index, marked = source[free], column_index[free], marked[free]
+        successors = (marked & self.not_pre[column_index]) | self.post[column_index]
         return Expansion(source, self.transitions[column_index], successors, witness)
 
     def _test(self, rows: np.ndarray, mask: np.ndarray, expect: np.ndarray) -> np.ndarray:
@@ -106,16 +107,6 @@ class BitEncoding:
         for w in range(1, self.width):
             result &= (rows[:, w : w + 1] & mask[:, w]) == expect[:, w]
         return result
-
-    def _witness(self, rows: np.ndarray, overflowing: np.ndarray) -> tuple[int, int, int] | None:
-        hits = np.argwhere(overflowing)
-        if not len(hits):
-            return None
-        row, column = (int(v) for v in hits[0])
-        marked = self.tokens(rows[row : row + 1])[0]
-        pure = self.tokens(self.pure_post[column : column + 1])[0]
-        place = int(np.flatnonzero(marked & pure)[0])
-        return row, int(self.transitions[column]), place
 
 
 _WIDER = {np.uint8: np.uint16, np.uint16: np.uint32}
