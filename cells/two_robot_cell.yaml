@@ -39,7 +39,8 @@ positions:
   S11: R1 waiting in front of CV1 (R1's home)
   S31: R1 in front of MC
   H1: R1 holding the part out at the handover point
-  H2: R2 facing H1, its gripper around the part R1 holds out
+  # The two grippers meet at H1/H2: R2 can grip there a part R1 holds out (and R1 let it go).
+  H2: {label: 'R2 facing H1, its gripper around the part R1 holds out', meets: H1}
   S42: R2 in front of CV2
   S51: R2 waiting beside CV2 (R2's home)
 workplaces:

@@ -75,11 +75,16 @@ def parse_cell(text: str, file: str) -> Cell:
     machine_names = {m.name for m in machines}
 
     positions: list[tuple[str, str]] = []
+    meets: dict[str, tuple[str, Node]] = {}
     if "positions" in top:
         for name, node in top["positions"].items():
             claim(name, node)
-            positions.append((name, "" if node.value() is None else node.text()))
+            label, partner = _position(name, node)
+            positions.append((name, label))
+            if partner is not None:
+                meets[name] = partner
     position_names = {name for name, _ in positions}
+    meeting_points = _meeting_points([name for name, _ in positions], meets)
 
     workplaces: list[Workplace] = []
     if "workplaces" in top:
@@ -134,7 +139,49 @@ def parse_cell(text: str, file: str) -> Cell:
         seed=top["seed"].integer() if "seed" in top else 0,
         label=top["label"].text() if "label" in top else "",
         file=file,
+        meeting_points=meeting_points,
     )
+
+
+def _position(name: str, node: Node) -> tuple[str, tuple[str, Node] | None]:
+    """A position entry: its label, or `{label: ..., meets: OTHER}` (the partner and its node)."""
+    if not node.is_mapping:
+        return ("" if node.value() is None else node.text()), None
+    fields = node.mapping({"label", "meets"})
+    label = fields["label"].text() if "label" in fields else ""
+    if "meets" not in fields:
+        return label, None
+    return label, (fields["meets"].text(), fields["meets"])
+
+
+def _meeting_points(
+    names: list[str], meets: dict[str, tuple[str, Node]]
+) -> tuple[tuple[str, str], ...]:
+    """The symmetric `meets` relation as pairs, file order; each position meets at most one other."""
+    partner: dict[str, str] = {}
+    for name in names:
+        if name not in meets:
+            continue
+        other, node = meets[name]
+        if other == name:
+            raise node.error(f"position {name!r} meets itself")
+        if other not in names:
+            raise node.error(f"position {name!r} meets {other!r}, which is not a robot position")
+        if other in meets and meets[other][0] != name:
+            raise node.error(
+                f"position {name!r} meets {other!r}, but {other!r} meets {meets[other][0]!r}"
+            )
+        for one, two in ((name, other), (other, name)):
+            if partner.get(one, two) != two:
+                raise node.error(
+                    f"position {name!r} meets {other!r}, but {one!r} already meets {partner[one]!r}"
+                )
+            partner[one] = two
+    pairs: list[tuple[str, str]] = []
+    for name in names:
+        if name in partner and (partner[name], name) not in pairs:
+            pairs.append((name, partner[name]))
+    return tuple(pairs)
 
 
 def _system(node: Node) -> SystemNode:

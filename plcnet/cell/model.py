@@ -128,6 +128,9 @@ class Cell:
     seed: int = 0
     label: str = ""
     file: str = ""
+    # Pairs of robot positions where the grippers of two robots meet (a handover), file order,
+    # each pair once: a physical fact of the cell, read by the emulated plant.
+    meeting_points: tuple[tuple[str, str], ...] = ()
 
     def machine(self, name: str) -> Machine:
         for machine in self.machines:
@@ -148,3 +151,12 @@ class Cell:
     @property
     def position_names(self) -> tuple[str, ...]:
         return tuple(name for name, _ in self.positions)
+
+    def meets(self, position: str) -> str | None:
+        """The position whose gripper meets a gripper at `position`, if any."""
+        for first, second in self.meeting_points:
+            if position == first:
+                return second
+            if position == second:
+                return first
+        return None

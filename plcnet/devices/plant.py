@@ -5,7 +5,8 @@ those sensors and actuators, so the robot can only grip a part that is at the wo
 the machining center sees a part when the robot has released it into its vice, and so on. A test
 asks the plant where each workpiece is and how many left the cell. Workpieces are created only at
 the entry conveyor's workplace and removed only at the exit; nothing else makes or loses one
-(`check_conservation`).
+(`check_conservation`). At a meeting point of the cell (two robot positions whose grippers meet)
+one workpiece can be held by two grippers at once: it is still one part (`held_out_at`).
 
 The plant holds mutable simulation state on purpose: it is the world, not a model object.
 """
@@ -25,11 +26,16 @@ class Workpiece:
 
     id: int
     location: str  # a workplace, a robot's name (carried outside any workplace), or the cell's exit
-    held_by: str | None = None  # the robot whose gripper holds it
+    holders: list[str] = field(default_factory=list)  # robots gripping it, first gripper first
     clamped: bool = False  # clamped in a machining center's vice
     processed: bool = False
     program: int | None = None
     history: list[tuple[float, str]] = field(default_factory=list)  # (time, location) per move
+
+    @property
+    def held_by(self) -> str | None:
+        """The robot that gripped it first of those holding it (the one carrying it)."""
+        return self.holders[0] if self.holders else None
 
 
 @dataclass
@@ -40,6 +46,7 @@ class RobotBody:
     moving: bool = False
     gripper_closed: bool = False
     holding: int | None = None  # id of the workpiece in the gripper
+    releasing: bool = False  # the gripper is opening (a release in progress)
 
 
 @dataclass
@@ -92,6 +99,14 @@ class Plant:
             if workplace in (body.inside, body.passage)
         ]
 
+    def held_out_at(self, position: str) -> tuple[str, Workpiece] | None:
+        """The robot standing still at `position` outside any workplace holding a part, and the part."""
+        for name, body in self.robots.items():
+            if (body.position == position and body.inside is None and not body.moving
+                    and not body.releasing and body.holding is not None):
+                return name, self.parts[body.holding]
+        return None
+
     def workplace_of(self, machine: str) -> Workplace | None:
         for workplace in self.cell.workplaces:
             if workplace.machine == machine:
@@ -135,15 +150,35 @@ class Plant:
         return sum(1 for _, by, _ in self.exited if conveyor is None or by == conveyor)
 
     def check_conservation(self) -> bool:
-        """No workpiece was made or lost except at the entry and the exit."""
-        return self.created == len(self.parts) + len(self.exited)
+        """No workpiece was made or lost except at the entry and the exit.
+
+        Every gripper holding a part holds one that is in the cell, the part names it among its
+        holders and back, and a part held only by grippers is where its first holder carries it
+        (a part two grippers hold counts once).
+        """
+        if self.created != len(self.parts) + len(self.exited):
+            return False
+        for name, body in self.robots.items():
+            if body.holding is not None:
+                part = self.parts.get(body.holding)
+                if part is None or name not in part.holders:
+                    return False
+        for part in self.parts.values():
+            if len(set(part.holders)) != len(part.holders):
+                return False
+            if any(self.robots[h].holding != part.id for h in part.holders):
+                return False
+            if part.location in self.robots and part.location != part.held_by:
+                return False  # outside every workplace with nobody (or someone else) holding it
+        return True
 
     def snapshot(self) -> dict[str, Any]:
         """JSON-serialisable picture of the world, for logs and recordings."""
         return {
             "parts": {
                 str(p.id): {
-                    "location": p.location, "held_by": p.held_by, "clamped": p.clamped,
+                    "location": p.location, "held_by": p.held_by, "holders": list(p.holders),
+                    "clamped": p.clamped,
                     "processed": p.processed,
                 }
                 for p in self.parts.values()

@@ -7,6 +7,12 @@ Interlocks are latched faults, checked before the arm moves: entering a workplac
 working (a running belt, a machining center processing or moving its vice), entering with a part
 where a part already is, or where another robot is (collision); pulling a gripped part out of a
 clamped vice; releasing a part outside a workplace (the gripper stays shut, nothing is dropped).
+
+Meeting points (a position `meets` another in the cell file) are where two robots' grippers meet:
+standing at one, a robot grips the part the robot standing still at the other holds out; the part
+is then held by both, and either may let go while the other holds it (a handover). Releasing
+there with nobody else holding is still a mid-air release, and moving away from the other while
+both hold the part would tear it out of the other gripper (latched like pulling it out of a vice).
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ from plcnet.cell.model import Cell, Machine, MachineKind
 from plcnet.clock import Scheduler
 from plcnet.devices.faults import FaultPlan
 from plcnet.devices.firmware import Action, Firmware, Plan, Refuse, Trip
-from plcnet.devices.plant import Plant
+from plcnet.devices.plant import Plant, Workpiece
 from plcnet.devices.vocabulary import Error
 
 
@@ -48,46 +54,101 @@ class Robot(Firmware):
                 return Refuse(Error.BAD_TARGET)
             if body.inside is not None:
                 return Refuse(Error.WRONG_POSITION)
+            if self._pinned() and target != body.position:
+                return Trip(Error.PART_CLAMPED)
             return self._travel(target, self._move_time(target))
         if code == "approach":
             if target not in self.approach_of:
                 return Refuse(Error.BAD_TARGET)
             if body.inside is not None or body.position != self.approach_of[target]:
                 return Refuse(Error.WRONG_POSITION)
+            if self._pinned():
+                return Trip(Error.PART_CLAMPED)
             return self._enter(target)
         if code == "retreat":
             if body.inside is None:
                 return Refuse(Error.WRONG_POSITION)
             return self._leave(self.approach_of.get(body.inside, body.position), 0.0)
         if code == "grip":
-            if body.inside is None:
-                return Refuse(Error.WRONG_POSITION)
-            if body.holding is not None:
-                return Refuse(Error.GRIPPER_FULL)
-            part = self.plant.part_at(body.inside)
-            if part is None or part.held_by is not None:
-                return Refuse(Error.NO_PART)
-
-            def grip() -> None:
-                body.gripper_closed, body.holding, part.held_by = True, part.id, self.name
-
-            return Action(self.duration("grip_s"), grip)
+            return self._grip()
         if code == "release":
-            if body.holding is None:
-                return Refuse(Error.GRIPPER_EMPTY)
-            if body.inside is None:
-                return Trip(Error.MID_AIR_RELEASE)
-            held = self.plant.parts[body.holding]
-
-            def release() -> None:
-                body.gripper_closed, body.holding, held.held_by = False, None, None
-
-            return Action(self.duration("release_s"), release)
+            return self._release()
         # home
+        if self._pinned() and self.home != body.position:
+            return Trip(Error.PART_CLAMPED)
         if body.inside is not None:
             approach = self.approach_of.get(body.inside, body.position)
             return self._leave(self.home, self._move_time(self.home, approach))
         return self._travel(self.home, self._move_time(self.home))
+
+    def _grip(self) -> Plan:
+        body = self.body
+        meets = self.cell.meets(body.position) if body.inside is None else None
+        if body.inside is None and meets is None:
+            return Refuse(Error.WRONG_POSITION)
+        if body.holding is not None:
+            return Refuse(Error.GRIPPER_FULL)
+        if meets is not None:
+            return self._take_over(meets)
+        assert body.inside is not None
+        part = self.plant.part_at(body.inside)
+        if part is None or part.holders:
+            return Refuse(Error.NO_PART)
+
+        def grip() -> None:
+            body.gripper_closed, body.holding = True, part.id
+            part.holders.append(self.name)
+
+        return Action(self.duration("grip_s"), grip)
+
+    def _take_over(self, meets: str) -> Plan:
+        """Grip, at a meeting point, the part the robot at the paired position holds out."""
+        body = self.body
+        offered = self.plant.held_out_at(meets)
+        if offered is None or len(offered[1].holders) != 1:
+            return Refuse(Error.NO_PART)
+        part = offered[1]
+
+        def grip() -> None:
+            body.gripper_closed = True
+            still = self.plant.held_out_at(meets)
+            if still is not None and still[1] is part and len(part.holders) == 1:
+                body.holding = part.id  # still held out there: now both hold it
+                part.holders.append(self.name)
+            # otherwise the part was taken away meanwhile: the gripper closes on nothing
+
+        return Action(self.duration("grip_s"), grip)
+
+    def _release(self) -> Plan:
+        body = self.body
+        if body.holding is None:
+            return Refuse(Error.GRIPPER_EMPTY)
+        held = self.plant.parts[body.holding]
+        if body.inside is None and not self._others_hold(held):
+            return Trip(Error.MID_AIR_RELEASE)
+
+        def start() -> None:
+            body.releasing = True
+
+        def release() -> None:
+            body.gripper_closed, body.holding, body.releasing = False, None, False
+            held.holders.remove(self.name)
+            if held.location == self.name and held.held_by is not None:
+                self.plant.move_part(held, held.held_by, self.scheduler.now())  # handed over
+
+        def abort() -> None:
+            body.releasing = False
+
+        return Action(self.duration("release_s"), release, start, abort)
+
+    def _others_hold(self, part: Workpiece) -> bool:
+        """Another gripper holds the part and is not letting go of it."""
+        return any(h != self.name and not self.plant.robots[h].releasing for h in part.holders)
+
+    def _pinned(self) -> bool:
+        """The part in the gripper is held by another gripper too: the arm must not move away."""
+        body = self.body
+        return body.holding is not None and len(self.plant.parts[body.holding].holders) > 1
 
     def _move_time(self, target: str, start: str | None = None) -> float:
         return 0.0 if target == (start or self.body.position) else self.duration("move_s")
