@@ -21,10 +21,12 @@ from plcnet.cell.load import load_cell, parse_cell
 from plcnet.clock import Scheduler, SimClock
 from plcnet.devices import FIRMWARE, Plant
 from plcnet.errors import InputError
+from plcnet.fieldbus import cell_dbc_text
 from plcnet.fieldbus.signals import status_signals
 from plcnet.testing.hil import workpiece_paths
 
-TWO_ROBOT_CELL = Path(__file__).resolve().parents[2] / "cells" / "two_robot_cell.yaml"
+ROOT = Path(__file__).resolve().parents[2]
+TWO_ROBOT_CELL = ROOT / "cells" / "two_robot_cell.yaml"
 Step = tuple[str, str, dict[str, Any]]
 
 # One workpiece from CV1 into MC, processed, out to R1 (the loading half of the local nets' sequence).
@@ -92,6 +94,12 @@ def test_the_cell_file_says_where_the_grippers_meet(two_robot_cell: Cell) -> Non
     assert labels["H2"] == "R2 facing H1, its gripper around the part R1 holds out"
     assert labels["H1"] == "R1 holding the part out at the handover point"
     assert two_robot_cell.position_names == ("S11", "S31", "H1", "H2", "S42", "S51")
+
+
+def test_shipped_two_robot_cell_dbc_equals_a_fresh_generation(two_robot_cell: Cell) -> None:
+    fix = "regenerate: plcnet dbc cells/two_robot_cell.yaml -o dbc/two_robot_cell.dbc"
+    shipped = ROOT / "dbc" / "two_robot_cell.dbc"
+    assert shipped.read_bytes() == cell_dbc_text(two_robot_cell).encode(), fix
 
 
 POSITIONS = """name: meet
