@@ -57,8 +57,8 @@ from plcnet.trace.replay import (
     OPERATOR_EVENTS,
     FiredTransition,
     NodeEvent,
-    RecordedRun,
     Record,
+    RecordedRun,
     ScanInputs,
     SentFrame,
     seconds,
@@ -328,7 +328,8 @@ class _NodeReplay:
                 self._scan(record.time_ns, (), _reset_follows(records, index))
         got = produced.popleft() if produced else None
         if got is None or not self._same(expected, got, is_beat):
-            return Divergence(expected.time, self.name, self.describe.output(expected), self.describe.output(got))
+            describe = self.describe.output
+            return Divergence(expected.time, self.name, describe(expected), describe(got))
         if is_beat:
             self.counts.heartbeats += 1
         elif expected.frame is not None:
@@ -401,7 +402,8 @@ def verify_recording(path: str | Path) -> VerifyReport:
         database = cell_database(cell, Path(folder) / "dbc")
     unknown = [n for n in run.nodes if n not in plan.names]
     if unknown:
-        raise InputError(f"recorded controller(s) {', '.join(unknown)} are not in the attached cell", run.path)
+        names = ", ".join(unknown)
+        raise InputError(f"recorded controller(s) {names} are not in the attached cell", run.path)
     describe = _Describer(database)
     starts = run.start_times_ns()
     retry_s = float(run.metadata.get("retry_s", DEFAULT_RETRY_S))
