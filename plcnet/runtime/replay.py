@@ -390,6 +390,16 @@ def _by_time(records: Iterable[Record]) -> Iterator[list[Record]]:
         yield list(group)
 
 
+def _attachment_error(exc: InputError, folder: Path, path: str) -> InputError:
+    """An error in a file rebuilt from the attachments, named as the attachment it came from."""
+    where = ""
+    if exc.file:
+        file = Path(exc.file)
+        name = file.relative_to(folder) if file.is_relative_to(folder) else file
+        where = f"attachment {name.as_posix()}" + (f":{exc.where}" if exc.where else "") + ": "
+    return InputError(f"cannot rebuild the cell from the recording: {where}{exc.message}", path)
+
+
 def verify_recording(path: str | Path) -> VerifyReport:
     """Re-execute every recorded controller of a `plcnet run` recording; the first divergence."""
     run = RecordedRun(path)
@@ -397,9 +407,12 @@ def verify_recording(path: str | Path) -> VerifyReport:
         raise InputError("the recording names no controllers (metadata 'nodes'): nothing to verify", run.path)
     with tempfile.TemporaryDirectory(prefix="plcnet-replay-") as folder:
         cell_path = run.write_files(folder)
-        cell = load_cell(str(cell_path))
-        plan = plan_for_cell(cell)
-        database = cell_database(cell, Path(folder) / "dbc")
+        try:
+            cell = load_cell(str(cell_path))
+            plan = plan_for_cell(cell)
+            database = cell_database(cell, Path(folder) / "dbc")
+        except InputError as exc:
+            raise _attachment_error(exc, Path(folder), run.path) from None
     unknown = [n for n in run.nodes if n not in plan.names]
     if unknown:
         names = ", ".join(unknown)

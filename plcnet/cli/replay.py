@@ -1,0 +1,99 @@
+"""`plcnet replay FILE`: check a recording by re-executing it, or play its frames onto a bus.
+
+- `--verify` (the default): rebuild the cell from the recording's attachments, re-execute every
+  recorded controller on the simulated clock from its recorded inputs, and compare every frame it
+  sends and every firing with the recording, in order (heartbeats: their State only).
+- `--bus INTERFACE:CHANNEL [--speed X]`: send the recorded CAN frames (`/can/frames`, the bus as
+  it was seen) onto the bus with their original timing, X times faster (absolute deadlines, like
+  can-utils' canplayer), and print how late the frames went out.
+
+Exit codes: 0 everything matches (or every frame was sent); 1 the first divergence, printed as
+one line with the time, the controller, the expected and the produced frame or firing; also 1 for
+a truncated or damaged recording, after verifying (or playing) every complete chunk, with a line
+saying where it ends; 2 bad input (not an MCAP recording, no plcnet run metadata or attachments,
+a bad --bus or --speed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+from plcnet.errors import InputError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "replay", help="verify a recording by re-execution, or play its frames onto a bus",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("file", help="MCAP recording")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--verify", action="store_true", help="re-execute and compare (the default)")
+    mode.add_argument("--bus", metavar="INTERFACE:CHANNEL", help="play the recorded frames onto this bus")
+    parser.add_argument("--speed", type=float, default=1.0, metavar="X",
+                        help="with --bus: play X times faster than recorded (default 1)")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.bus is None:
+        if args.speed != 1.0:
+            raise InputError("--speed needs --bus", args.file)
+        return _verify(args.file)
+    return _play(args.file, args.bus, args.speed)
+
+
+def _verify(path: str) -> int:
+    from plcnet.runtime.replay import verify_recording
+
+    report = verify_recording(path)
+    lines = report.lines()
+    if report.divergence is not None:
+        print(f"plcnet replay: {lines[0]}", file=sys.stderr)
+        print(lines[1])
+        return 1
+    print(lines[0])
+    if report.truncation is not None:
+        print(f"plcnet replay: {lines[1]}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _play(path: str, spec: str, speed: float) -> int:
+    from plcnet.fieldbus import open_bus
+    from plcnet.trace.playback import play
+    from plcnet.trace.reader import TraceReader
+
+    if not speed > 0 or speed == float("inf"):
+        raise InputError(f"--speed {speed}: must be a positive number", path)
+    reader = TraceReader(path)
+    bus = open_bus(spec)
+    try:
+        with _stop_on_signals() as stopped:
+            report = play(reader.frames(), bus, speed, stop=stopped)
+    finally:
+        bus.shutdown()
+    print(f"{path} -> {spec} at {speed:g}x: {report.line()}")
+    if reader.truncation is not None:
+        print(f"plcnet replay: truncated: {reader.truncation.line()}; played up to there", file=sys.stderr)
+        return 1
+    return 1 if report.failed else 0
+
+
+@contextmanager
+def _stop_on_signals() -> Iterator[Callable[[], bool]]:
+    """SIGTERM/SIGINT end the playback after the frame in flight, and the bus closes cleanly."""
+    received: list[int] = []
+    previous = {
+        sig: signal.signal(sig, lambda signum, _frame: received.append(signum))
+        for sig in (signal.SIGTERM, signal.SIGINT)
+    }
+    try:
+        yield lambda: bool(received)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
