@@ -6,6 +6,12 @@ recorded to logs/<cell>-<UTC time>.mcap. `--node` runs only the named controller
 controller, as on real hardware); the machines then run elsewhere (`plcnet emulate`) unless
 `--emulate` names them. SIGTERM and SIGINT stop it cleanly: hold, close the bus, finish the file.
 SIGUSR1 is the operator's reset (clears a hold once every node is back).
+`--record-rotate 64MB` or `--record-rotate 1h` starts a new, self-contained MCAP file
+(FILE-0001.mcap, FILE-0002.mcap, ...) whenever the current one is that big or that old.
+
+Exit codes: 0 stopped cleanly (workpieces done, --duration reached, or SIGTERM/SIGINT) with no
+fault and no hold; 1 a controller faulted or the cell was holding when it stopped; 2 bad input.
+As a service (docs/daemon.md): SIGTERM, then exit 0 or 1, never a traceback.
 """
 
 from __future__ import annotations
@@ -16,7 +22,9 @@ import signal
 import sys
 import time
 
+from plcnet.errors import InputError
 from plcnet.runtime.launch import build_run, open_recording, recording_path
+from plcnet.runtime.rotation import parse_rotation
 from plcnet.runtime.status import status_line, summary_lines
 
 
@@ -37,6 +45,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="machines to emulate here (default: all, or none with --node)")
     parser.add_argument("--record", default=None, metavar="FILE", help="MCAP file (default logs/...)")
     parser.add_argument("--no-record", action="store_true", help="do not record")
+    parser.add_argument("--record-rotate", default=None, metavar="SIZE|TIME",
+                        help="new self-contained file each SIZE (64MB, 512KiB) or TIME (30m, 1h)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="stop after S seconds of (real or simulated) time")
     parser.add_argument("--quiet", action="store_true", help="no live status line")
@@ -53,9 +63,10 @@ def run(args: argparse.Namespace) -> int:
     if workpieces is None:
         workpieces = 0 if args.node else 3
     if workpieces < 0:
-        from plcnet.errors import InputError
-
         raise InputError(f"--workpieces {workpieces}: must be 0 or more")
+    rotation = None if args.record_rotate is None else parse_rotation(args.record_rotate)
+    if rotation is not None and args.no_record:
+        raise InputError("--record-rotate needs a recording, not --no-record")
     cell_run, plan = build_run(args.cell, bus=args.bus, clock=args.clock, nodes=args.node, emulate=emulate)
     path = None if args.no_record else (args.record or recording_path(plan.cell))
     stopping = {"signal": None}
@@ -73,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     started = time.monotonic()
     live = not args.quiet and sys.stderr.isatty() and args.clock == "real"
     try:
-        with cell_run, open_recording(cell_run, path, args.bus, args.clock) as recording:
+        with cell_run, open_recording(cell_run, path, args.bus, args.clock, rotation) as recording:
             cell_run.start()
             next_status = 0.0
 
@@ -105,7 +116,11 @@ def run(args: argparse.Namespace) -> int:
         print(line)
     if stopping["signal"]:
         print(f"  stopped by {stopping['signal']}")
-    if path:
+    if rotation is not None and recording is not None:
+        paths = recording.paths
+        shown = paths if len(paths) <= 3 else [paths[0], "...", paths[-1]]
+        print(f"  recorded to {len(paths)} files: " + ", ".join(map(str, shown)))
+    elif path:
         print(f"  recorded to {path}")
     faulted = any(node.faults for node in cell_run.controllers.values())
     holding = cell_run.system is not None and cell_run.system.holding

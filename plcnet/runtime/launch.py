@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterable, Iterator
+import threading
+from collections.abc import Callable, Iterable, Iterator
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -15,7 +16,10 @@ from plcnet.fieldbus import cell_dbc_text, default_dbc_dir
 from plcnet.runtime.cellrun import CellRun, cell_files
 from plcnet.runtime.plan import plan_for_cell
 from plcnet.runtime.recording import RecordingObserver
-from plcnet.trace.recorder import Recorder
+from plcnet.runtime.rotation import Rotation, part_path
+from plcnet.trace.recorder import DEFAULT_CHUNK_SIZE, Recorder
+
+ROTATION_CHECK_S = 0.1  # how often (run time) a rotating recording looks at its size and age
 
 
 def build_run(
@@ -55,36 +59,75 @@ def attachments(cell: Cell) -> list[tuple[str, str, bytes]]:
 
 
 class Recording:
-    """A recorder attached to a run, with what a recording adds at the end."""
+    """A recorder attached to a run, with what a recording adds at the end.
 
-    def __init__(self, recorder: Recorder, run: CellRun) -> None:
+    With a `Rotation` and an `opener` (file number -> new Recorder) it starts a new file when the
+    current one is due: the old file gets the scan statistics so far and is finished in the
+    background, so the scan does not wait for its last chunk and footer.
+    """
+
+    def __init__(
+        self,
+        recorder: Recorder,
+        run: CellRun,
+        rotation: Rotation | None = None,
+        opener: Callable[[int], Recorder] | None = None,
+    ) -> None:
         self.recorder = recorder
         places = {name: tuple(p.name for p in node.me.net.places) for name, node in run.controllers.items()}
         self.observer = RecordingObserver(recorder, run.database, places)
+        self.rotation = rotation
+        self._opener = opener
+        self.paths = [Path(recorder.path)]
+        self._opened_at = run.scheduler.now()
+        self._head_bytes = recorder.file_size()  # metadata and attachments: not counted as data
+        self._closing: list[threading.Thread] = []
 
     def finish(self, run: CellRun) -> None:
         for node in run.controllers.values():
             self.observer.scan_stats(run.scheduler.now(), node.stats.summary())
 
+    def rotate_if_due(self, run: CellRun) -> bool:
+        """Start the next file if the rotation says so; True when it did."""
+        if self.rotation is None or self._opener is None:
+            return False
+        now = run.scheduler.now()
+        if not self.rotation.due(self.recorder.file_size() - self._head_bytes, now - self._opened_at):
+            return False
+        self.finish(run)
+        old, self.recorder = self.recorder, self._opener(len(self.paths) + 1)
+        self.observer.recorder = self.recorder
+        self.paths.append(Path(self.recorder.path))
+        self._opened_at = now
+        self._head_bytes = self.recorder.file_size()
+        closer = threading.Thread(target=old.close, name="plcnet-recording-close")
+        closer.start()
+        self._closing.append(closer)
+        return True
+
+    def close(self) -> None:
+        """Finish the current file and wait for the ones still being finished."""
+        self.recorder.close()
+        for closer in self._closing:
+            closer.join()
+
 
 @contextlib.contextmanager
 def open_recording(
-    run: CellRun, path: str | Path | None, bus: str | None, clock: str
+    run: CellRun, path: str | Path | None, bus: str | None, clock: str,
+    rotation: Rotation | None = None,
 ) -> Iterator[Recording | None]:
+    """Record the run to `path`; with `rotation`, to path-0001.mcap, path-0002.mcap... instead."""
     if path is None:
         yield None
         return
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    metadata = {
-        "cell": run.cell.name,
-        "cell_file": run.cell.file,
-        "bus": bus or "virtual:plcnet",
-        "clock": clock,
-        "nodes": ",".join(run.controllers),
-        "emulated": ",".join(run.emulator.nodes) if run.emulator else "",
-        "plcnet_version": __version__,
-    }
+    if rotation is not None:
+        with _rotating_recording(run, path, bus, clock, rotation) as recording:
+            yield recording
+        return
+    metadata = _metadata(run, bus, clock)
     with Recorder(path, metadata=metadata, attachments=attachments(run.cell),
                   clock=run.scheduler.now) as recorder:
         recording = Recording(recorder, run)
@@ -93,3 +136,40 @@ def open_recording(
             yield recording
         finally:
             run.remove_observer(recording.observer)
+
+
+def _metadata(run: CellRun, bus: str | None, clock: str) -> dict[str, str]:
+    return {
+        "cell": run.cell.name,
+        "cell_file": run.cell.file,
+        "bus": bus or "virtual:plcnet",
+        "clock": clock,
+        "nodes": ",".join(run.controllers),
+        "emulated": ",".join(run.emulator.nodes) if run.emulator else "",
+        "plcnet_version": __version__,
+    }
+
+
+@contextlib.contextmanager
+def _rotating_recording(
+    run: CellRun, path: Path, bus: str | None, clock: str, rotation: Rotation
+) -> Iterator[Recording]:
+    """Numbered files, each with the run's metadata (and its number) and all attachments."""
+    metadata = {**_metadata(run, bus, clock), "rotate": rotation.text}
+    files = attachments(run.cell)
+    # Small size limits need small chunks, or a file could only end every DEFAULT_CHUNK_SIZE.
+    chunk = min(DEFAULT_CHUNK_SIZE, rotation.max_bytes // 4) if rotation.max_bytes else DEFAULT_CHUNK_SIZE
+
+    def opener(index: int) -> Recorder:
+        return Recorder(part_path(path, index), metadata={**metadata, "part": str(index)},
+                        attachments=files, clock=run.scheduler.now, chunk_size=chunk)
+
+    recording = Recording(opener(1), run, rotation, opener)
+    run.add_observer(recording.observer)
+    check = run.scheduler.every(ROTATION_CHECK_S, lambda: recording.rotate_if_due(run), "record rotation")
+    try:
+        yield recording
+    finally:
+        check.cancel()
+        run.remove_observer(recording.observer)
+        recording.close()
