@@ -311,6 +311,14 @@ def test_both_letting_go_at_once_drops_nothing(rig2: Rig) -> None:
     assert rig2.plant.check_conservation()
 
 
+def test_bringing_a_part_to_an_occupied_cv2_is_a_collision_as_in_the_paper_cell(rig2: Rig) -> None:
+    _done(rig2, WHOLE[:-1])  # the first part stays on S41
+    _done(rig2, TO_R1 + MEET + HAND_OVER + TO_CV2[:2])
+    status = rig2.driver.do("R2", "approach", Target="S41")
+    assert (status["State"], status["Error"], status["Position"]) == ("fault", "collision", "S42")
+    assert rig2.plant.where() == {1: "S41", 2: "R2"} and rig2.plant.check_conservation()
+
+
 # --- conservation with two robots, whatever the commands ---------------------------------------
 
 CELL = load_cell(TWO_ROBOT_CELL)
