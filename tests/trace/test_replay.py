@@ -1,0 +1,240 @@
+"""`plcnet replay --verify`: a recorded run of the paper's cell re-executes to the same outputs.
+
+The recording is made once (simulated clock, two workpieces); each test works on a copy. A
+tampered copy changes one device Status frame where the controllers read it and where the bus
+carried it, with a valid CRC so every Endpoint accepts it: the replay must stop at that frame's
+time. A cut copy verifies what it holds and says so.
+"""
+
+from __future__ import annotations
+
+import base64
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
+from trace_samples import write_sample
+
+from plcnet.cell.load import load_cell
+from plcnet.cli import main
+from plcnet.fieldbus import cell_database, crc8_sae_j1850
+from plcnet.fieldbus.crc import data_id_state
+from plcnet.fieldbus.e2e import check_e2e_layout
+from plcnet.runtime.replay import verify_recording
+from plcnet.trace.reader import TraceReader
+from plcnet.trace.replay import RecordedRun
+
+REPO = Path(__file__).resolve().parents[2]
+CELL = REPO / "cells" / "robot_cell.yaml"
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("replay") / "paper.mcap"
+    code = main(["run", str(CELL), "--clock", "sim", "--workpieces", "2", "--record", str(path), "--quiet"])
+    assert code == 0
+    return path
+
+
+@pytest.fixture
+def copy(recording: Path, tmp_path: Path) -> Path:
+    target = tmp_path / "copy.mcap"
+    shutil.copyfile(recording, target)
+    return target
+
+
+def test_the_recording_holds_every_controllers_inputs(recording: Path) -> None:
+    run = RecordedRun(recording)
+    assert run.nodes == ("system", "CV1", "R", "MC", "CV2")
+    scanned = {m.data["node"] for m in run.reader.messages(["/control/inputs"])}
+    assert scanned == set(run.nodes)
+
+
+def test_replay_verify_passes_on_an_untouched_recording(
+    copy: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["replay", str(copy), "--verify"]) == 0
+    out = capsys.readouterr().out
+    assert "match the recording" in out
+    report = verify_recording(copy)
+    assert report.ok
+    counts = report.counts
+    # every controller was re-executed and had something to compare
+    assert all(c.scans > 0 and c.heartbeats > 0 for c in counts.values())
+    assert counts["system"].frames > 0 and counts["R"].firings > 0
+    recorded_firings = sum(1 for _ in TraceReader(copy).messages(["/net/firings"]))
+    assert sum(c.firings for c in counts.values()) == recorded_firings
+
+
+def test_verify_is_the_default_mode(copy: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["replay", str(copy)]) == 0
+    assert "match the recording" in capsys.readouterr().out
+
+
+# -- a tampered recording ----------------------------------------------------------------------
+
+
+def _status_frame_to_alter(path: Path) -> tuple[int, int, bytes]:
+    """(time, id, data) of the R_Status frame saying "done" that let R's scan fire."""
+    database = cell_database(load_cell(CELL))
+    status_id = database.get_message_by_name("R_Status").frame_id
+    firings = TraceReader(path).messages(["/net/firings"])
+    fired_at = {m.log_time_ns for m in firings if m.data["controller"] == "R"}
+    status = database.get_message_by_frame_id(status_id)
+    for message in TraceReader(path).messages(["/control/inputs"]):
+        if message.data["node"] != "R" or message.log_time_ns not in fired_at:
+            continue
+        read = [base64.b64decode(f["data"]) for f in message.data["frames"] if f["id"] == status_id]
+        if read and status.decode(read[-1])["State"] == "done":  # the last one read is the image
+            return message.log_time_ns, status_id, read[-1]
+    raise AssertionError("no scan of R read a done Status and fired")
+
+
+def _altered(data: bytes, frame_id: int) -> bytes:
+    """The same Status with another State, re-encoded with a valid E2E CRC."""
+    message = cell_database(load_cell(CELL)).get_message_by_frame_id(frame_id)
+    signals = message.decode(data, decode_choices=False)
+    signals["State"] = 1 if signals["State"] != 1 else 0  # busy (or idle)
+    signals["CRC"] = 0
+    raw = message.encode(signals)
+    skip = check_e2e_layout(message).crc_byte
+    signals["CRC"] = crc8_sae_j1850([b for i, b in enumerate(raw) if i != skip], data_id_state(frame_id))
+    return message.encode(signals)
+
+
+def _rewrite(source: Path, target: Path, frame_id: int, old: bytes, new: bytes, at_ns: int) -> int:
+    """Copy a recording with mcap's writer, replacing one frame's data in inputs and frames."""
+    old_b64, new_b64 = base64.b64encode(old).decode(), base64.b64encode(new).decode()
+    changed = 0
+    with open(source, "rb") as src, open(target, "wb") as out:
+        reader = make_reader(src)
+        writer = Writer(out, compression=CompressionType.ZSTD)
+        header = reader.get_header()
+        writer.start(profile=header.profile, library=header.library)
+        for record in reader.iter_metadata():
+            writer.add_metadata(record.name, dict(record.metadata))
+        for record in reader.iter_attachments():
+            writer.add_attachment(record.log_time, record.create_time, record.name, record.media_type,
+                                  record.data)
+        summary = reader.get_summary()
+        assert summary is not None
+        schema_ids = {
+            sid: writer.register_schema(s.name, s.encoding, s.data) for sid, s in summary.schemas.items()
+        }
+        channel_ids = {
+            cid: writer.register_channel(c.topic, c.message_encoding, schema_ids[c.schema_id])
+            for cid, c in summary.channels.items()
+        }
+        for _schema, channel, message in reader.iter_messages(log_time_order=False):
+            data = message.data
+            near = abs(message.log_time - at_ns) <= 20_000_000  # the frame was sent before the scan
+            if near and channel.topic in ("/control/inputs", "/can/frames"):
+                text = data.decode()
+                pattern = f'"id": ?{frame_id},(.*?)"data": ?"{re.escape(old_b64)}"'
+                text, n = re.subn(pattern, lambda m: m.group(0).replace(old_b64, new_b64), text)
+                changed += n
+                data = text.encode()
+            writer.add_message(channel_ids[channel.id], message.log_time, data, message.publish_time)
+        writer.finish()
+    return changed
+
+
+def test_one_altered_status_frame_fails_at_that_frame(
+    copy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    at_ns, frame_id, data = _status_frame_to_alter(copy)
+    tampered = tmp_path / "tampered.mcap"
+    changed = _rewrite(copy, tampered, frame_id, data, _altered(data, frame_id), at_ns)
+    assert changed >= 2  # the bus view and at least R's input image
+    assert main(["replay", str(tampered), "--verify"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert f"t={at_ns / 1e9:.6f} s " in err[0]
+    node = re.search(r" s (\w+): expected", err[0])
+    assert node is not None and node.group(1) in ("R", "MC", "CV1", "CV2", "system")
+    report = verify_recording(tampered)
+    assert report.divergence is not None and abs(report.divergence.time - at_ns / 1e9) < 1e-9
+
+
+def test_the_altered_copy_is_still_accepted_by_every_endpoint(copy: Path, tmp_path: Path) -> None:
+    """The tampering test is only worth something if the altered frame passes the E2E checks."""
+    _, frame_id, data = _status_frame_to_alter(copy)
+    new = _altered(data, frame_id)
+    assert new != data
+    import can
+
+    from plcnet.fieldbus import Endpoint, Frame
+
+    endpoint = Endpoint(cell_database(load_cell(CELL)))
+    decoded = endpoint.decode(can.Message(arbitration_id=frame_id, data=new, is_extended_id=False))
+    assert isinstance(decoded, Frame) and decoded.name == "R_Status"
+
+
+# -- bad and cut files -------------------------------------------------------------------------
+
+
+def test_a_cut_recording_verifies_its_complete_chunks_and_says_so(
+    copy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(copy.read_bytes()[: copy.stat().st_size // 2])
+    assert main(["replay", str(cut), "--verify"]) == 1
+    captured = capsys.readouterr()
+    assert "match the recording" in captured.out
+    assert "truncated" in captured.err and str(cut) in captured.err
+    report = verify_recording(cut)
+    assert report.divergence is None and report.truncation is not None
+    assert sum(c.scans for c in report.counts.values()) > 100
+
+
+def test_garbage_is_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    garbage = tmp_path / "garbage.mcap"
+    garbage.write_bytes(b"this is not a recording\n" * 10)
+    assert main(["replay", str(garbage)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(garbage) in err and "Traceback" not in err
+
+
+def test_a_recording_without_controllers_is_bad_input(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    sample = tmp_path / "sample.mcap"
+    write_sample(sample)
+    assert main(["replay", str(sample), "--verify"]) == 2
+    err = capsys.readouterr().err
+    assert "no controllers" in err and err.count("\n") == 1
+
+
+def test_speed_without_bus_is_bad_input(copy: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["replay", str(copy), "--speed", "2"]) == 2
+    assert "--speed needs --bus" in capsys.readouterr().err
+
+
+# -- the real clock ----------------------------------------------------------------------------
+
+
+def fast_cell(tmp_path: Path) -> Path:
+    """A copy of the paper's cell with every timing short, so a real-clock run takes about a second."""
+    folder = tmp_path / "cells"
+    shutil.copytree(CELL.parent / "library", folder / "library")
+    text = CELL.read_text(encoding="utf-8")
+    text = re.sub(r"(\w+_s): ([0-9.]+)", lambda m: f"{m.group(1)}: {float(m.group(2)) / 10:g}", text)
+    path = folder / "fast_cell.yaml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_a_real_clock_recording_verifies(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cell = fast_cell(tmp_path)
+    path = tmp_path / "real.mcap"
+    code = main(["run", str(cell), "--clock", "real", "--workpieces", "1", "--record", str(path), "--quiet"])
+    assert code == 0
+    capsys.readouterr()
+    assert RecordedRun(path).clock == "real"
+    assert main(["replay", str(path), "--verify"]) == 0
+    assert "match the recording" in capsys.readouterr().out
+    report = verify_recording(path)
+    assert report.counts["R"].firings > 5 and report.counts["system"].frames > 0
