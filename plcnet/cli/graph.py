@@ -6,11 +6,12 @@ import argparse
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
+from plcnet.cell import is_cell_file
+from plcnet.cli.design import cell_picture
 from plcnet.errors import InputError
 from plcnet.net.formats import load_net
 from plcnet.net.model import Net
 from plcnet.net.render import render_dot, render_svg
-from plcnet.yamldoc import parse, read_text
 
 Renderer = Callable[..., str]
 RENDERERS: dict[str, Renderer] = {".svg": render_svg, ".dot": render_dot}
@@ -59,24 +60,8 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def is_cell_file(path: str) -> bool:
-    """A cell file is YAML whose top level has `machines:` (a net file never has)."""
-    if Path(path).suffix.lower() not in (".yaml", ".yml"):
-        return False
-    root = parse(read_text(path), path)
-    return root.is_mapping and any(key == "machines" for key, _ in root.items())
-
-
-# HOOK(design): cell files. The design layer refines a cell into nets; route them here:
-#   conceptual -> the conceptual net (subtask and resource places),
-#   detailed   -> the net with the library's subnets substituted,
-#   local      -> the local nets, one per active component,
-# passing highlight={transition name: "G1", ...} from the generated coordinator table, e.g.
-#   net, tags = design_pictures(load_cell(path), level); return draw(net, renderer, tags, title)
 def render_cell(path: str, level: str | None, renderer: Renderer, title: str | None) -> str:
     """The picture of a cell file at a refinement level, global transitions tagged G1, G2, ..."""
-    from plcnet.cli.design import cell_picture
-
     net, tags = cell_picture(path, level)
     return draw(net, renderer, tags, title)
 
