@@ -21,7 +21,7 @@ from plcnet.fieldbus.signals import position_names, status_signals
 from plcnet.net.engine import Firing
 from plcnet.net.model import Command
 
-DEVICE_SILENCE_CYCLES = 3  # status silent this many heartbeat periods: the device is lost
+DEVICE_SILENCE_CYCLES = 3  # no Status for this many of its cycles: the device is lost
 COMMAND_TIMEOUT_FACTOR = 3.0  # a command not done after 3 × the machine's timings is a stall
 
 
@@ -53,7 +53,9 @@ class MachineController(ControllerNode):
         self._sender = controller_node(self.name)
         self._signals: dict[str, bool] = {}
         self._parts = self.participant.all_parts
-        self._by_node_id = {c.node_id: c.name for c in self.plan.controllers}
+        status = self.port.endpoint.database.get_message_by_name(f"{self.name}_Status")
+        cycle_s = (status.cycle_time or 0) / 1000 or self.heartbeat_s
+        self.device_silence_s = DEVICE_SILENCE_CYCLES * max(cycle_s, self.heartbeat_s)
 
     @property
     def heartbeat_sender(self) -> str:
@@ -231,11 +233,9 @@ class MachineController(ControllerNode):
             self.fault("refused" if own.get("State") == "error" else "interlock",
                        f"{self.name} device {own.get('State')}: {own.get('Error')}")
             return
-        silent_since = self.last_status_at
-        if silent_since is None:
-            silent_since = 0.0
-        if now - silent_since > DEVICE_SILENCE_CYCLES * self.heartbeat_s and now > self.heartbeat_s * 5:
-            self.fault("silent", f"{self.name} device silent for {now - silent_since:.3f} s")
+        seen = self.started_at if self.last_status_at is None else self.last_status_at
+        if now - seen > self.device_silence_s:
+            self.fault("silent", f"{self.name} device silent for {now - seen:.3f} s")
             return
         self._check_command(now, own)
 

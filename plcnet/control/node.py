@@ -62,6 +62,7 @@ class ControllerNode:
         self.numbers = {g.gid: g.number for g in plan.globals}
         self.faults: list[str] = []
         self.suspended = False  # a crashed node: silent until resumed
+        self.started_at = 0.0
         self._scan_task: CyclicTask | None = None
         self._heartbeat_task: Task | None = None
         self._activity = 0  # frames sent and transitions fired; a busy scan looks again next cycle
@@ -90,6 +91,7 @@ class ControllerNode:
 
     def start(self, at: float | None = None) -> None:
         self.state = NodeState.RUN
+        self.started_at = self.scheduler.now() if at is None else at
         on_demand = None if self.port.wire is not None else False
         self._scan_task = self.scheduler.cyclic(
             self.me.cycle_s, self._scan, f"{self.name} scan", at, on_demand

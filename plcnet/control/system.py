@@ -34,7 +34,6 @@ class SystemController(ControllerNode):
         self.down: set[str] = set()
         self.hold_reason: str | None = None
         self.reset_requested = False
-        self.started_at = 0.0
         self.global_firings = 0
         self._by_node = {c.node_id: c.name for c in self.plan.controllers}
         self._system_parts = {
@@ -49,10 +48,6 @@ class SystemController(ControllerNode):
         """Reports and fault frames; heartbeats are read at the next scan, whenever it is."""
         names = {controller_node(m) for m in self.machines}
         return {f"{n}_Report" for n in names} | {f"{n}_Fault" for n in names}
-
-    def start(self, at: float | None = None) -> None:
-        super().start(at)
-        self.started_at = self.scheduler.now() if at is None else at
 
     @property
     def holding(self) -> bool:
