@@ -37,7 +37,8 @@ from plcnet.net.model import Net
 from plcnet.runtime.cellrun import CellRun
 from plcnet.runtime.launch import open_recording
 from plcnet.runtime.plan import plan_for_cell
-from plcnet.runtime.runlog import FiringRecord, RunLog
+from plcnet.runtime.runlog import EventRecord, FiringRecord, RunLog
+from plcnet.trace.reader import TraceReader
 
 COORDINATION = ("Report", "Fire", "Sync")  # the frames a global transition costs
 
@@ -365,23 +366,24 @@ def in_flight(log: RunLog, plan: CellPlan) -> list[str]:
 
 def global_firing_problems(
     log: RunLog, plan: CellPlan, within: float | None = 0.0, allow_in_flight: bool = False,
+    timed: bool = True,
 ) -> list[str]:
     """Every way a global transition did not fire whole, once, with all its parts.
 
     Coordinated: each machine participant fires its part once per Fire, at most `within` seconds
     after it (0: at the Fire's own time, the same scan on the simulated clock; None: any time
-    before the next Fire, for real time across processes). Direct: the responder fires, then the
-    initiator on the reply, alternately, once each per firing. `allow_in_flight`: the last firing
-    may still be half way.
+    before the next Fire). Direct: the responder fires, then the initiator on the reply,
+    alternately, once each per firing. `allow_in_flight`: the last firing may still be half way.
+    `timed=False` checks only the counts (logs of several processes, each with its own clock).
     """
     problems: list[str] = []
     fires = fire_times(log)
     for spec in plan.globals:
         if spec.via is Via.COORDINATOR:
             problems += _coordinated_problems(log, spec, fires.get(spec.gid, []), within,
-                                              allow_in_flight)
+                                              allow_in_flight, timed)
         else:
-            problems += _direct_problems(log, spec, allow_in_flight)
+            problems += _direct_problems(log, spec, allow_in_flight, timed)
     return problems
 
 
@@ -393,7 +395,7 @@ def _count_problem(what: str, expected: int, got: int, allow_in_flight: bool) ->
 
 
 def _coordinated_problems(log: RunLog, spec: GlobalSpec, times: list[float], within: float | None,
-                          allow_in_flight: bool) -> list[str]:
+                          allow_in_flight: bool, timed: bool) -> list[str]:
     problems: list[str] = []
     for machine in spec.machines:
         parts = _parts(log, spec.gid, machine)
@@ -403,7 +405,7 @@ def _coordinated_problems(log: RunLog, spec: GlobalSpec, times: list[float], wit
         count = _count_problem(f"{spec.gid} {machine}", len(times), len(parts), allow_in_flight)
         if count:
             problems.append(count)
-        for k, record in enumerate(parts[: len(times)]):
+        for k, record in enumerate(parts[: len(times)] if timed else ()):
             fired = times[k]
             latest = times[k + 1] if k + 1 < len(times) else float("inf")
             if within is not None:
@@ -415,7 +417,7 @@ def _coordinated_problems(log: RunLog, spec: GlobalSpec, times: list[float], wit
     return problems
 
 
-def _direct_problems(log: RunLog, spec: GlobalSpec, allow_in_flight: bool) -> list[str]:
+def _direct_problems(log: RunLog, spec: GlobalSpec, allow_in_flight: bool, timed: bool) -> list[str]:
     initiator, responder = spec.machines
     first = _parts(log, spec.gid, initiator)
     answer = _parts(log, spec.gid, responder)
@@ -424,13 +426,33 @@ def _direct_problems(log: RunLog, spec: GlobalSpec, allow_in_flight: bool) -> li
                            len(first), allow_in_flight)
     if count:
         problems.append(count)
-    for k, record in enumerate(first[: len(answer)]):
+    for k, record in enumerate(first[: len(answer)] if timed else ()):
         later = answer[k + 1].time if k + 1 < len(answer) else float("inf")
         if not answer[k].time - 1e-9 <= record.time <= later + 1e-9:
             problems.append(f"{spec.gid} (direct): firing {k + 1}: {responder} at "
                             f"{answer[k].time:.3f}, {initiator} at {record.time:.3f}")
             break
     return problems
+
+
+def recorded_log(paths: Iterable[str | Path]) -> RunLog:
+    """The firings and events of one or more MCAP recordings (e.g. one per process) as a RunLog.
+
+    Each process records on its own clock, so times of different files are not comparable.
+    """
+    log = RunLog()
+    for path in paths:
+        for message in TraceReader(path).messages(["/net/firings", "/cell/events"]):
+            data = message.data
+            if message.topic == "/net/firings":
+                log.firings.append(FiringRecord(message.log_time, data["controller"], data["transition"],
+                                                data.get("global"), frozenset(data["marking"])))
+            else:
+                fields = dict(data.get("fields") or {})
+                kind = fields.pop("what", data["kind"])
+                log.events.append(EventRecord(message.log_time, kind, data.get("node") or "",
+                                              data["text"], tuple(sorted(fields.items()))))
+    return log
 
 
 def firing_sequence_problem(transitions: Iterable[str], net: Net) -> str | None:
