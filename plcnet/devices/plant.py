@@ -14,6 +14,7 @@ The plant holds mutable simulation state on purpose: it is the world, not a mode
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -84,6 +85,8 @@ class Plant:
         self.exited: list[tuple[int, str, float]] = []  # (workpiece id, conveyor, time)
         self.retired: dict[int, Workpiece] = {}  # the parts that left, with their history
         self.version = 0  # advanced by every firmware state change (which is when the world changes)
+        # Called with (part, location, time) whenever a workpiece appears, moves or leaves (a recorder).
+        self.listeners: list[Callable[[Workpiece, str, float], None]] = []
 
     # --- sensors -------------------------------------------------------------------------------
     def part_at(self, workplace: str) -> Workpiece | None:
@@ -128,11 +131,13 @@ class Plant:
         part = Workpiece(next(self._ids), workplace, history=[(now, workplace)])
         self.parts[part.id] = part
         self.created += 1
+        self._moved(part, workplace, now)
         return part
 
     def move_part(self, part: Workpiece, location: str, now: float) -> None:
         part.location = location
         part.history.append((now, location))
+        self._moved(part, location, now)
 
     def remove_part(self, part: Workpiece, conveyor: str, now: float) -> None:
         del self.parts[part.id]
@@ -140,6 +145,11 @@ class Plant:
         part.history.append((now, self.cell.exit))
         self.exited.append((part.id, conveyor, now))
         self.retired[part.id] = part
+        self._moved(part, self.cell.exit, now)
+
+    def _moved(self, part: Workpiece, location: str, now: float) -> None:
+        for listener in self.listeners:
+            listener(part, location, now)
 
     # --- questions a test asks -----------------------------------------------------------------
     def where(self) -> dict[int, str]:

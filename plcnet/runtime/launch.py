@@ -11,11 +11,12 @@ from pathlib import Path
 from plcnet import __version__
 from plcnet.cell import load_cell
 from plcnet.cell.model import Cell
-from plcnet.control.plan import CellPlan
-from plcnet.fieldbus import cell_dbc_text, default_dbc_dir
+from plcnet.control.machine import MachineController
+from plcnet.control.plan import SYSTEM, CellPlan
+from plcnet.fieldbus import SYSTEM_NODE, cell_dbc_text, controller_node, default_dbc_dir, device_node
 from plcnet.runtime.cellrun import CellRun, cell_files
 from plcnet.runtime.plan import plan_for_cell
-from plcnet.runtime.recording import RecordingObserver
+from plcnet.runtime.recording import BusMonitor, RecordingObserver
 from plcnet.runtime.rotation import Rotation, part_path
 from plcnet.trace.recorder import DEFAULT_CHUNK_SIZE, Recorder
 
@@ -82,6 +83,22 @@ class Recording:
         self._opened_at = run.scheduler.now()
         self._head_bytes = recorder.file_size()  # metadata and attachments: not counted as data
         self._closing: list[threading.Thread] = []
+        # Workpiece moves from the plant; frames of nodes in other processes from a bus monitor.
+        self._plant = run.emulator.plant if run.emulator is not None else None
+        if self._plant is not None:
+            self._plant.listeners.append(self.observer.workpiece)
+        senders = local_senders(run)
+        self.monitor: BusMonitor | None = None
+        if BusMonitor.needed(run.database, senders):
+            self.monitor = BusMonitor(run.bus_spec, self.observer, run.scheduler.now, run.database, senders)
+
+    def detach(self) -> None:
+        """Stop recording what comes from outside the observer (call before the file closes)."""
+        if self.monitor is not None:
+            self.monitor.close()
+            self.monitor = None
+        if self._plant is not None and self.observer.workpiece in self._plant.listeners:
+            self._plant.listeners.remove(self.observer.workpiece)
 
     def finish(self, run: CellRun) -> None:
         for node in run.controllers.values():
@@ -136,10 +153,19 @@ def open_recording(
             yield recording
         finally:
             run.remove_observer(recording.observer)
+            recording.detach()
+
+
+def local_senders(run: CellRun) -> list[str]:
+    """The DBC nodes this process sends for: its controllers and its emulated devices."""
+    senders = [SYSTEM_NODE if name == SYSTEM else controller_node(name) for name in run.controllers]
+    if run.emulator is not None:
+        senders.extend(device_node(name) for name in run.emulator.nodes)
+    return senders
 
 
 def _metadata(run: CellRun, bus: str | None, clock: str) -> dict[str, str]:
-    return {
+    metadata = {
         "cell": run.cell.name,
         "cell_file": run.cell.file,
         "bus": bus or "virtual:plcnet",
@@ -148,6 +174,14 @@ def _metadata(run: CellRun, bus: str | None, clock: str) -> dict[str, str]:
         "emulated": ",".join(run.emulator.nodes) if run.emulator else "",
         "plcnet_version": __version__,
     }
+    # What `plcnet replay --verify` needs besides the attachments.
+    metadata["heartbeat_s"] = repr(run.plan.heartbeat_s)
+    if run.cell.file:
+        metadata["cell_attachment"] = attachments(run.cell)[0][0]  # cell_files() lists it first
+    retries = {n.participant.retry_s for n in run.controllers.values() if isinstance(n, MachineController)}
+    if len(retries) == 1:
+        metadata["retry_s"] = repr(retries.pop())
+    return metadata
 
 
 @contextlib.contextmanager
@@ -172,4 +206,5 @@ def _rotating_recording(
     finally:
         check.cancel()
         run.remove_observer(recording.observer)
+        recording.detach()
         recording.close()

@@ -2,17 +2,23 @@
 
 Every frame is recorded once, by the node that sent it (its tap), with the simulated or real time
 of the scheduler, so a recording made on the simulated clock replays exactly. Frames decoded and
-rejected are recorded by the node that received them.
+rejected are recorded by the node that received them. A device's Status that differs from its
+last one (counter and CRC aside) is also recorded as its state (`/device/state`), and every
+workpiece move the plant reports as `/cell/workpieces`. Frames of senders in other processes
+(controllers or firmware elsewhere on the bus) reach the recording through a `BusMonitor`.
 """
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import can
 from cantools.database.can import Database
 
 from plcnet.control.stats import ScanSummary
+from plcnet.fieldbus import open_monitor
 from plcnet.net.engine import Firing
 from plcnet.trace.recorder import Recorder
 from plcnet.trace.schemas import EVENT_KINDS
@@ -26,6 +32,7 @@ class RecordingObserver:
         self.database = database
         self.places = places  # controller -> its places in net order, for readable markings
         self._names: dict[int, Any] = {m.frame_id: m for m in database.messages}
+        self._device_states: dict[str, dict[str, Any]] = {}
 
     def firing(self, time: float, node: str, firing: Firing, gid: str | None) -> None:
         order = self.places.get(node, ())
@@ -43,7 +50,7 @@ class RecordingObserver:
             kind = "info"
         self.recorder.record_event(kind, node, text, log_time=time, **fields)
 
-    def frame(self, time: float, node: str, direction: str, msg: can.Message) -> None:
+    def frame(self, time: float, node: str | None, direction: str, msg: can.Message) -> None:
         self.recorder.record_frame(msg, node=node, direction=direction, log_time=time)
         message = self._names.get(msg.arbitration_id)
         if message is not None and not msg.is_extended_id:
@@ -51,10 +58,22 @@ class RecordingObserver:
                 signals = message.decode(msg.data, decode_choices=True, scaling=True)
             except Exception:  # a frame we sent always decodes; a recorder never stops a run
                 return
+            plain = {k: _plain(v) for k, v in signals.items()}
             self.recorder.record_decoded(
-                message.name, {k: _plain(v) for k, v in signals.items()},
-                frame_id=msg.arbitration_id, node=node, log_time=time,
+                message.name, plain, frame_id=msg.arbitration_id, node=node, log_time=time,
             )
+            if message.name.endswith(STATUS_SUFFIX):
+                self._device_status(time, message.name[: -len(STATUS_SUFFIX)], plain)
+
+    def _device_status(self, time: float, machine: str, signals: dict[str, Any]) -> None:
+        state = {k: v for k, v in signals.items() if k not in E2E_SIGNALS}
+        if self._device_states.get(machine) != state:
+            self._device_states[machine] = state
+            self.recorder.record_device_state(machine, state, log_time=time)
+
+    def workpiece(self, part: Any, location: str, time: float) -> None:
+        """A plant listener: a workpiece appeared, moved or left the cell."""
+        self.recorder.record_workpiece(part.id, location, log_time=time)
 
     def rejected(self, time: float, node: str, msg: can.Message, reason: str, detail: str) -> None:
         self.recorder.record_rejected(msg, node=node, reason=reason, detail=detail, log_time=time)
@@ -69,6 +88,61 @@ class RecordingObserver:
             lateness_max_s=summary.lateness_max_s, overruns=summary.overruns,
             skipped=summary.skipped, log_time=time,
         )
+
+
+STATUS_SUFFIX = "_Status"
+E2E_SIGNALS = frozenset({"Counter", "CRC"})
+
+
+class BusMonitor:
+    """Records the frames that senders in other processes put on the bus, from a listening bus.
+
+    Frames of the local nodes are recorded by their senders already, so their identifiers are
+    skipped; the rest are recorded with the DBC sender as node and direction "rx", stamped with
+    `clock()` when they arrive (a thread blocks on the bus, so the stamps follow the wire).
+    """
+
+    def __init__(
+        self,
+        spec: str | None,
+        observer: RecordingObserver,
+        clock: Callable[[], float],
+        database: Database,
+        local_senders: Iterable[str],
+    ) -> None:
+        local = frozenset(local_senders)
+        self.sender_of = {m.frame_id: (m.senders[0] if m.senders else None) for m in database.messages}
+        self.skip = frozenset(i for i, sender in self.sender_of.items() if sender in local)
+        self.observer = observer
+        self.clock = clock
+        self.frames = 0
+        self.bus = open_monitor(spec)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="plcnet-bus-monitor", daemon=True)
+        self._thread.start()
+
+    @staticmethod
+    def needed(database: Database, local_senders: Iterable[str]) -> bool:
+        """Whether any sender of the cell's DBC runs elsewhere."""
+        local = frozenset(local_senders)
+        return any(m.senders and m.senders[0] not in local for m in database.messages)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                msg = self.bus.recv(0.1)
+            except (can.CanError, OSError, ValueError):
+                return
+            if msg is None or (not msg.is_extended_id and msg.arbitration_id in self.skip):
+                continue
+            node = None if msg.is_extended_id else self.sender_of.get(msg.arbitration_id)
+            self.observer.frame(self.clock(), node, "rx", msg)
+            self.frames += 1
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.bus.shutdown()
 
 
 def _plain(value: Any) -> Any:
