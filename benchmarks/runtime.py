@@ -1,0 +1,195 @@
+"""Benchmark: the runtime on the paper's cell (cells/robot_cell.yaml).
+
+Run: `python benchmarks/runtime.py [--workpieces N] [--real-s S]`. In one process it prints:
+
+- simulated seconds per wall second for N workpieces on the simulated clock, event-driven scans
+  against scanning every cycle (the baseline, same run), target >= 1000x;
+- scan lateness p50/p99/max per node in real time at 10 ms and at 1 ms cycles (a copy of the
+  cell with scan_ms 1 for every node, timings x 0.15 so work happens in S seconds);
+- CAN frames per global firing (Report + Fire + Sync frames, attributed to their global id)
+  against the floor: one Report per machine participant and one Fire (coordinated), request and
+  reply (direct);
+- the workpiece cycle time in steady state against the one computed from the cell's timings
+  along the critical loop (see `critical_cycle`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import re
+import sys
+import tempfile
+import time
+from collections import Counter
+from pathlib import Path
+
+from plcnet.cell import load_cell
+from plcnet.cell.model import Cell, MachineKind
+from plcnet.control.plan import SYSTEM, Via
+from plcnet.runtime.cellrun import CellRun
+from plcnet.runtime.plan import plan_for_cell
+from plcnet.testing.hil import coordination_floor, fire_times, private_bus
+
+ROOT = Path(__file__).resolve().parents[1]
+CELL = ROOT / "cells" / "robot_cell.yaml"
+SPEED_TARGET = 1000.0
+
+
+def simulated_speed(workpieces: int, event_driven: bool) -> tuple[float, float, CellRun]:
+    plan = plan_for_cell(load_cell(CELL))
+    run = CellRun(plan, bus=private_bus(), clock="sim", event_driven=event_driven)
+    started = time.perf_counter()
+    run.run(workpieces=workpieces, until=workpieces * 30.0)
+    wall = time.perf_counter() - started
+    run.close()
+    return run.scheduler.now(), wall, run
+
+
+def scaled_copy(folder: Path, scale: float, scan_ms: float) -> Path:
+    """The cell with timings x scale and every node's scan cycle scan_ms."""
+    text = CELL.read_text(encoding="utf-8")
+    text = re.sub(r"(\w+_s): ([0-9.]+)", lambda m: f"{m.group(1)}: {float(m.group(2)) * scale:g}", text)
+    text = re.sub(r"scan_ms: [0-9.]+", f"scan_ms: {scan_ms:g}", text)
+    text = re.sub(r"(\n    node: \d+)", rf"\1\n    scan_ms: {scan_ms:g}", text)
+    text += f"\nlibrary: {(CELL.parent / 'library').as_posix()}\n"
+    path = folder / f"robot_cell_{scan_ms:g}ms.yaml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def lateness(folder: Path, scan_ms: float, seconds: float) -> None:
+    plan = plan_for_cell(load_cell(scaled_copy(folder, 0.15, scan_ms)))
+    run = CellRun(plan, bus=private_bus(), clock="real")
+    run.run(until=seconds)
+    run.hold_and_stop()
+    out = run.workpieces_out
+    run.close()
+    faults = [f"{name}: {fault}" for name, node in run.controllers.items() for fault in node.faults]
+    hold = run.system.hold_reason if run.system else None
+    print(f"  {scan_ms:g} ms cycle, {seconds:g} s real time, {out} workpieces out"
+          + (f", HOLD ({hold}; faults: {'; '.join(faults)})" if hold or faults else "") + ":")
+    for name, node in run.controllers.items():
+        s = node.stats.summary()
+        print(f"    {name:<7} scans {s.scans:>6}  lateness p50 {s.lateness_p50_s * 1e3:6.3f} ms  "
+              f"p99 {s.lateness_p99_s * 1e3:6.3f} ms  max {s.lateness_max_s * 1e3:7.3f} ms  "
+              f"overruns {s.overruns}  skipped {s.skipped}")
+
+
+def frames_per_firing(workpieces: int) -> None:
+    plan = plan_for_cell(load_cell(CELL))
+    run = CellRun(plan, bus=private_bus(), clock="sim", keep_frames=True)
+    run.run(workpieces=workpieces, until=workpieces * 30.0)
+    run.close()
+    by_id = {m.frame_id: m for m in run.database.messages}
+    by_number = plan.by_number()
+    frames: Counter[str] = Counter()
+    for _, _, msg in run.log.frames:
+        message = by_id.get(msg.arbitration_id)
+        if message is None or message.name.rsplit("_", 1)[-1] not in ("Report", "Fire", "Sync"):
+            continue
+        signals = message.decode(msg.data)
+        number = signals.get("GlobalId", signals.get("SyncId"))
+        frames[by_number[int(number)].gid] += 1
+    fires = Counter({gid: len(t) for gid, t in fire_times(run.log).items()})
+    for spec in plan.globals:
+        if spec.via is Via.DIRECT:
+            responder = spec.machines[1]
+            fires[spec.gid] = sum(1 for f in run.log.firings if f.gid == spec.gid and f.node == responder)
+    total_floor = coordination_floor(plan, fires)
+    print(f"  {workpieces} workpieces, {sum(fires.values())} global firings, "
+          f"{sum(frames.values())} coordination frames, floor {total_floor} "
+          f"(x{sum(frames.values()) / total_floor:.3f})")
+    for spec in plan.globals:
+        count = fires[spec.gid]
+        floor = len(spec.machines) + 1 if spec.via is Via.COORDINATOR else 2
+        per = frames[spec.gid] / count if count else float("nan")
+        who = "+".join(spec.participants)
+        print(f"    {spec.gid:<3} {spec.via.value:<11} {who:<22} {count:>4} firings  "
+              f"{per:5.2f} frames each (floor {floor}: participants {len(spec.participants)}"
+              f"{', system fires' if SYSTEM in spec.participants else ''})")
+
+
+def critical_cycle(cell: Cell) -> tuple[float, list[tuple[str, float]]]:
+    """The steady-state time per workpiece of a one-robot cell like the paper's, from its timings.
+
+    One robot serves loading (CV1 -> MC) and unloading (MC -> CV2), unloading first. The loop
+    that repeats once a workpiece runs through the machining center and the robot in series:
+    MC processes; the robot goes from home to the MC (while the vice opens), enters, grips,
+    leaves, turns to CV2, enters, releases, leaves (end of unloading); goes home; then loads the
+    next part already waiting on CV1: enters, grips, leaves, turns to the MC, enters, releases,
+    the vice clamps, leaves (end of loading), and MC processes again. The robot's way home after
+    loading, and both conveyors' carrying, overlap with that loop (checked: each conveyor's own
+    loop is shorter). Every step is a firmware command of the cell's timings; a move to where the
+    robot already is takes no time (the firmware's rule).
+    """
+    by_kind = {m.kind: m for m in cell.machines}
+    robot, mc = by_kind[MachineKind.ROBOT], by_kind[MachineKind.MACHINING_CENTER]
+    conveyors = [m for m in cell.machines if m.kind is MachineKind.CONVEYOR]
+    r, c = robot.timing, mc.timing
+    steps = [
+        ("MC process", c("process_s")),
+        ("R move home -> S31 (vice unclamps meanwhile)", max(r("move_s"), c("unclamp_s"))),
+        ("R approach S32, grip, retreat", r("approach_s") + r("grip_s") + r("retreat_s")),
+        ("R move S31 -> S42", r("move_s")),
+        ("R approach S41, release, retreat", r("approach_s") + r("release_s") + r("retreat_s")),
+        ("R home S42 -> S11", r("move_s")),
+        ("R approach S12, grip, retreat (move S11: already there)",
+         r("approach_s") + r("grip_s") + r("retreat_s")),
+        ("R move S11 -> S31", r("move_s")),
+        ("R approach S32, release", r("approach_s") + r("release_s")),
+        ("MC clamp", c("clamp_s")),
+        ("R retreat", r("retreat_s")),
+    ]
+    loop = sum(t for _, t in steps)
+    # A conveyor's own loop: carrying plus the robot's time at it; it must not be the longer one.
+    for conveyor in conveyors:
+        own = conveyor.timing("carry_s") + r("approach_s") + r("grip_s") + r("retreat_s")
+        loop = max(loop, own)
+    return loop, steps
+
+
+def cycle_time(run: CellRun) -> tuple[float, float]:
+    """Steady-state time between consecutive workpieces: the median gap of G6 (end of carrying
+    out), and the mean over the whole run."""
+    g6 = fire_times(run.log).get("G6", [])
+    gaps = sorted(b - a for a, b in itertools.pairwise(g6))
+    return gaps[len(gaps) // 2], run.scheduler.now() / max(1, run.workpieces_out)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--workpieces", type=int, default=20)
+    parser.add_argument("--real-s", type=float, default=4.0)
+    args = parser.parse_args()
+
+    print(f"simulated clock, {args.workpieces} workpieces of {CELL.name}:")
+    sim, wall, run = simulated_speed(args.workpieces, event_driven=True)
+    base_sim, base_wall, _ = simulated_speed(max(2, args.workpieces // 4), event_driven=False)
+    speed, base = sim / wall, base_sim / base_wall
+    print(f"  event-driven scans: {sim:.1f} s simulated in {wall:.2f} s wall = {speed:,.0f}x real time "
+          f"(target {SPEED_TARGET:,.0f}x: {speed / SPEED_TARGET:.2f} of it)")
+    print(f"  baseline, every scan every cycle: {base_sim:.1f} s in {base_wall:.2f} s = {base:,.0f}x; "
+          f"event-driven is {speed / base:.1f}x faster")
+
+    print("scan lateness, real clock, in-process virtual bus:")
+    with tempfile.TemporaryDirectory() as folder:
+        for scan_ms in (10.0, 1.0):
+            lateness(Path(folder), scan_ms, args.real_s)
+
+    print("CAN frames per global firing (simulated clock):")
+    frames_per_firing(min(args.workpieces, 10))
+
+    print("workpiece cycle time:")
+    computed, steps = critical_cycle(load_cell(CELL))
+    steady, mean = cycle_time(run)
+    for name, seconds in steps:
+        print(f"    {seconds:5.2f} s  {name}")
+    print(f"  computed critical loop {computed:.3f} s; measured steady state {steady:.3f} s "
+          f"(x{steady / computed:.3f}: {steady - computed:+.3f} s of scans and handshakes per "
+          f"workpiece), mean with start-up {mean:.3f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
