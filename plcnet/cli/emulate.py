@@ -37,6 +37,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--cycle-ms", type=float, default=DEFAULT_CYCLE_S * 1000, help="firmware cycle (default: 2)"
     )
     parser.add_argument("--quiet", action="store_true", help="no live status line")
+    parser.add_argument("--record", metavar="FILE",
+                        help="MCAP file (default logs/<cell>-emulate-<UTC time>.mcap)")
+    parser.add_argument("--no-record", action="store_true", help="do not record")
     parser.set_defaults(run=run)
 
 
@@ -61,7 +64,11 @@ def run(args: argparse.Namespace) -> int:
     scheduler = Scheduler(RealClock() if args.clock == "real" else SimClock())
     emulator = Emulator(cell, scheduler, bus=args.bus, only=only, cycle_s=args.cycle_ms / 1000)
     live = not args.quiet and sys.stderr.isatty()
-    with emulator, _stop_on_signals(scheduler) as stopped:
+    from plcnet.runtime.emulation import emulate_recording_path, open_emulator_recording
+
+    path = None if args.no_record else (args.record or emulate_recording_path(cell))
+    with emulator, _stop_on_signals(scheduler) as stopped, \
+            open_emulator_recording(emulator, path, args.bus, args.clock):
         for tap in recording_taps(args, emulator):
             emulator.add_tap(tap)
         if live:
@@ -74,6 +81,8 @@ def run(args: argparse.Namespace) -> int:
     if live:
         sys.stderr.write("\n")
     print(_summary(emulator), file=sys.stderr)
+    if path is not None:
+        print(f"plcnet emulate: recorded to {path}", file=sys.stderr)
     return 0
 
 

@@ -11,6 +11,8 @@ from __future__ import annotations
 import base64
 import re
 import shutil
+import threading
+from itertools import pairwise
 from pathlib import Path
 
 import pytest
@@ -238,3 +240,68 @@ def test_a_real_clock_recording_verifies(tmp_path: Path, capsys: pytest.CaptureF
     assert "match the recording" in capsys.readouterr().out
     report = verify_recording(path)
     assert report.counts["R"].firings > 5 and report.counts["system"].frames > 0
+
+
+# -- what every recording holds ----------------------------------------------------------------
+
+
+def test_a_run_recording_is_self_contained(recording: Path) -> None:
+    reader = TraceReader(recording)
+    topics = {m.topic for m in reader.messages()}
+    for topic in ("/can/frames", "/can/decoded", "/net/firings", "/net/gates", "/scan/stats",
+                  "/device/state", "/cell/workpieces", "/cell/events", "/control/inputs"):
+        assert topic in topics, topic
+    info = reader.metadata()["plcnet"]
+    assert info["clock"] == "sim" and info["bus"] == "virtual:plcnet" and info["plcnet_version"]
+    names = {a.name for a in reader.attachments()}
+    assert info["cell_attachment"] in names
+    assert {"dbc/coordination.dbc", "dbc/kinds/robot.dbc", "dbc/robot_cell.generated.dbc"} <= names
+    moves = [m.data for m in reader.messages(["/cell/workpieces"])]
+    assert [m["position"] for m in moves if m["workpiece"] == 1][-1] == "out"
+    states = [m.data for m in reader.messages(["/device/state"]) if m.data["machine"] == "R"]
+    assert len(states) > 5 and all(a["state"] != b["state"] for a, b in pairwise(states))
+
+
+def test_plcnet_emulate_records_its_machines(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "emulate.mcap"
+    assert main(["emulate", str(CELL), "--clock", "sim", "--duration", "0.5", "--quiet",
+                 "--record", str(path)]) == 0
+    reader = TraceReader(path)
+    nodes = {m.data["node"] for m in reader.messages(["/can/frames"])}
+    assert nodes == {"CV1_DEV", "R_DEV", "MC_DEV", "CV2_DEV"}
+    assert {m.data["machine"] for m in reader.messages(["/device/state"])} == {"CV1", "R", "MC", "CV2"}
+    assert reader.metadata()["plcnet"]["emulated"] == "CV1,R,MC,CV2"
+    capsys.readouterr()
+    assert main(["replay", str(path)]) == 2  # no controller ran there: nothing to re-execute
+    assert "no controllers" in capsys.readouterr().err
+
+
+def test_frames_of_machines_in_another_process_are_recorded_and_the_run_verifies(tmp_path: Path) -> None:
+    """Controllers here, firmware "elsewhere" (its own scheduler and thread): a bus monitor
+    records the firmware's frames, and the controllers still re-execute to the same outputs."""
+    from plcnet.clock import RealClock, Scheduler
+    from plcnet.devices import Emulator
+    from plcnet.runtime.launch import build_run, open_recording
+
+    cell = fast_cell(tmp_path)
+    channel = f"virtual:monitor-{tmp_path.name}"
+    path = tmp_path / "split.mcap"
+    run, _ = build_run(str(cell), bus=channel, clock="real", emulate=())
+    scheduler = Scheduler(RealClock())
+    emulator = Emulator(run.cell, scheduler, bus=channel)
+    firmware = threading.Thread(target=scheduler.run, kwargs={"until": 1.5}, daemon=True)
+    with run, emulator, open_recording(run, path, channel, "real") as recording:
+        assert recording is not None and recording.monitor is not None
+        firmware.start()
+        run.run(until=1.2)
+        run.hold_and_stop()
+        recording.finish(run)
+    firmware.join()
+    reader = TraceReader(path)
+    device_frames = [m.data for m in reader.messages(["/can/frames"]) if m.data["node"] == "R_DEV"]
+    assert device_frames and all(f["direction"] == "rx" for f in device_frames)
+    frames = reader.messages(["/can/frames"])
+    assert not any(m.data["node"] == "R" and m.data["direction"] == "rx" for m in frames)  # no doubles
+    report = verify_recording(path)
+    assert report.ok, report.lines()
+    assert report.counts["R"].frames > 0
