@@ -52,9 +52,10 @@ def test_the_cell_in_real_time_in_one_process(hil_cell, fast_cell: Path) -> None
 
 
 def _spawn(args: list[str], log: Path) -> subprocess.Popen[bytes]:
+    """A plcnet process working in the test's folder (default recordings land there)."""
     with log.open("wb") as out:
         return subprocess.Popen([sys.executable, "-m", "plcnet", *args], stdin=subprocess.DEVNULL,
-                                stdout=out, stderr=subprocess.STDOUT)
+                                stdout=out, stderr=subprocess.STDOUT, cwd=log.parent)
 
 
 def test_the_cell_as_separate_processes_over_a_remote_bus(remote_bus: str, fast_cell: Path,
