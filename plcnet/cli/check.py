@@ -11,8 +11,8 @@ import argparse
 import json
 from pathlib import Path
 
-import yaml
-
+from plcnet.cell import is_cell_file
+from plcnet.cli.design import check_cell
 from plcnet.errors import InputError
 from plcnet.net.analysis import DEFAULT_STATE_LIMIT, Report, analyse
 from plcnet.net.formats import load_net
@@ -42,11 +42,8 @@ def run(args: argparse.Namespace) -> int:
     if args.state_limit < 1:
         raise InputError(f"--state-limit {args.state_limit}: must be at least 1")
     path = Path(args.net)
-    if _is_cell_file(path):
-        # A cell file is checked by refining it into its nets (plcnet.cli.design).
-        from plcnet.cli.design import check_cell
-
-        return check_cell(path, args.json)
+    if is_cell_file(path):
+        return check_cell(path, args.json)  # refined into its nets, every level checked
     net = load_net(path)
     report = analyse(net, state_limit=args.state_limit, invariants=not args.no_invariants)
     if args.json:
@@ -55,17 +52,6 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(format_report(report, str(path)))
     return 0 if report.passed else 1
-
-
-def _is_cell_file(path: Path) -> bool:
-    """A YAML file whose top level has `machines:` describes a cell, not a net."""
-    if path.suffix.lower() not in (".yaml", ".yml") or not path.is_file():
-        return False
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (yaml.YAMLError, OSError, UnicodeDecodeError):
-        return False  # the net reader reports the problem with its line
-    return isinstance(data, dict) and "machines" in data
 
 
 def _yes(value: bool | None) -> str:

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
+from plcnet.cell import is_cell_file
 from plcnet.cli import main
-from plcnet.cli.check import _is_cell_file
 
 ROOT = Path(__file__).resolve().parents[2]
 TABLE1 = ROOT / "cells" / "paper" / "table1.yaml"
@@ -104,15 +104,15 @@ def test_cell_files_are_routed_to_the_design_layer(capsys, tmp_path: Path) -> No
     cell.write_text("name: c\nmachines:\n  R: {node: 2}\n")
     broken = tmp_path / "broken.yaml"
     broken.write_text("machines: [\n")
-    assert _is_cell_file(cell) and not _is_cell_file(broken)
-    assert not _is_cell_file(TABLE1) and not _is_cell_file(tmp_path / "missing.yaml")
+    assert is_cell_file(cell) and not is_cell_file(broken)
+    assert not is_cell_file(TABLE1) and not is_cell_file(tmp_path / "missing.yaml")
     code, _, err = run(capsys, str(cell))
     # The cell reader, not the net reader, answers (a net file would need `transitions`).
     assert code == 2 and "transitions" not in err and str(cell) in err
 
 
 def test_pnml_with_weights(capsys) -> None:
-    sample = Path("/work/shared/pnml/pnmlframework/samplePTnet.pnml")
+    sample = Path(__file__).parents[1] / "data" / "pnml" / "pnmlframework" / "samplePTnet.pnml"
     if not sample.exists():
         pytest.skip("no PNML corpus")
     code, out, _ = run(capsys, str(sample), "--json")

@@ -17,15 +17,8 @@ from plcnet.net.model import Net
 
 
 def _corpus() -> Path:
-    here = Path(__file__).resolve().parents[2]
-    for candidate in (
-        os.environ.get("PLCNET_PNML_CORPUS"),
-        here.parent / "shared" / "pnml",
-        "/work/shared/pnml",
-    ):
-        if candidate and Path(candidate).is_dir():
-            return Path(candidate)
-    return Path("/work/shared/pnml")
+    """The copy of the public corpus in tests/data/pnml (PLCNET_PNML_CORPUS overrides)."""
+    return Path(os.environ.get("PLCNET_PNML_CORPUS") or Path(__file__).parents[1] / "data" / "pnml")
 
 
 CORPUS = _corpus()
