@@ -34,7 +34,7 @@ def test_a_robot_emulated_in_another_process_is_driven_over_the_remote_bus(
     cell_file = fast_cell(tmp_path)
     process = subprocess.Popen(
         [sys.executable, "-m", "plcnet", "emulate", str(cell_file), "--bus", remote_bus,
-         "--only", "R", "--clock", "real", "--quiet"],
+         "--only", "R", "--clock", "real", "--quiet", "--record", str(tmp_path / "emulate.mcap")],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     _wait_started(process)
@@ -67,7 +67,7 @@ def test_a_robot_emulated_in_another_process_is_driven_over_the_remote_bus(
 def test_sigint_also_stops_it_cleanly(tmp_path: Path) -> None:
     process = subprocess.Popen(
         [sys.executable, "-m", "plcnet", "emulate", str(CELL_FILE), "--bus", "virtual:sigint-test",
-         "--quiet"],
+         "--quiet", "--record", str(tmp_path / "emulate.mcap")],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     try:
@@ -88,9 +88,11 @@ def _wait_started(process: subprocess.Popen[str]) -> None:
     assert line.startswith("plcnet emulate: running"), line
 
 
-def test_a_simulated_run_ends_after_its_duration(capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_simulated_run_ends_after_its_duration(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
     assert main(["emulate", str(CELL_FILE), "--bus", "virtual:cli-sim", "--clock", "sim",
-                 "--duration", "2"]) == 0
+                 "--duration", "2", "--record", str(tmp_path / "emulate.mcap")]) == 0
     stderr = capsys.readouterr().err
     assert "stopped at t=2.000s" in stderr
     assert re.search(r"CV1: 41 sent", stderr)  # 2 s / 50 ms status cycle, plus the one at t=0
