@@ -45,6 +45,9 @@ class MachineController(ControllerNode):
         self.positions = position_names(self.plan.cell)
         self.status: dict[str, dict] = {}  # machine -> latest decoded Status
         self.command_seq = 0
+        self.reports_sent = 0  # Report frames sent, for the coordinator's loss check
+        self.fires_done = 0  # coordinated parts fired on a Fire
+        self._resync = False
         self.completed_seq = 0  # the last of our commands the device reported done
         self.last_command: Command | None = None
         self.last_status_at: float | None = None
@@ -69,7 +72,7 @@ class MachineController(ControllerNode):
         machines = [m for m in self.plan.cell.machine_names if m in read]
         peers = [c.name for c in self.plan.controllers if c.name not in (self.name, "system")]
         return (
-            {"SYS_Fire", "SYS_Release"}
+            {"SYS_Fire", "SYS_Release", "SYS_Resync"}
             | {f"{m}_Status" for m in machines}
             | {f"{controller_node(p)}_Sync" for p in peers}
         )
@@ -78,6 +81,7 @@ class MachineController(ControllerNode):
 
     def _read(self, now: float, frames: list[Frame]) -> tuple[list, list, list]:
         fires, releases, syncs = [], [], []
+        self._resync = False
         for frame in frames:
             name = frame.name
             if name.endswith("_Status"):
@@ -89,6 +93,8 @@ class MachineController(ControllerNode):
                 fires.append(frame.signals)
             elif name == "SYS_Release":
                 releases.append(frame.signals)
+            elif name == "SYS_Resync" and frame.signals.get("Node") == self.me.node_id:
+                self._resync = True
             elif name.endswith("_Sync") and frame.signals.get("Peer") == self.me.node_id:
                 syncs.append((frame.sender, frame.signals))
         return fires, releases, syncs
@@ -125,7 +131,11 @@ class MachineController(ControllerNode):
             if spec is not None and self.name in spec.participants:
                 part = self.participant.on_fire(spec.gid, int(signals_["Sequence"]))
                 if part is not None:
+                    self.fires_done += 1
                     self._commit(part, spec.gid)
+        if self._resync:
+            for gid, seq in self.participant.pending_reports():
+                self._report(gid, seq)
         for signals_ in releases:
             spec = self.gids.get(int(signals_["GlobalId"]))
             if spec is not None and self.participant.on_release(spec.gid, int(signals_["Sequence"])):
@@ -143,14 +153,20 @@ class MachineController(ControllerNode):
             self._commit(part, gid)
             self._send_sync(gid, "reply", seq)
         for gid, seq in self.participant.to_announce(self.engine.fireable, now):
-            spec = self.participant.specs[gid]
-            if spec.via is Via.COORDINATOR:
-                self.send(
-                    f"{self._sender}_Report",
-                    {"State": "enabled", "GlobalId": spec.number, "Sequence": seq, "Part": 0},
-                )
+            if self.participant.specs[gid].via is Via.COORDINATOR:
+                self._report(gid, seq)
             else:
                 self._send_sync(gid, "request", seq)
+
+    def _report(self, gid: str, seq: int) -> None:
+        self.reports_sent += 1
+        self.send(
+            f"{self._sender}_Report",
+            {"State": "enabled", "GlobalId": self.numbers[gid], "Sequence": seq, "Part": 0},
+        )
+
+    def heartbeat_counts(self) -> dict[str, int]:
+        return {"Reports": self.reports_sent % 256, "Fires": self.fires_done % 256}
 
     def _on_sync(self, sender: str, signals: dict) -> None:
         spec = self.gids.get(int(signals["SyncId"]))

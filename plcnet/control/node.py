@@ -72,6 +72,10 @@ class ControllerNode:
     def heartbeat_sender(self) -> str:
         raise NotImplementedError
 
+    def heartbeat_counts(self) -> dict[str, int]:
+        """Reports sent and Fires acted on, mod 256, for the coordinator's loss check."""
+        return {"Reports": 0, "Fires": 0}
+
     def interest(self) -> set[str]:
         """The messages whose arrival should wake this node's scan on the simulated clock."""
         raise NotImplementedError
@@ -180,10 +184,7 @@ class ControllerNode:
         if self.suspended:
             return
         summary_late = min(self.stats.lateness_max_s * 1e3, 6553.5)
-        self.send(
-            self._heartbeat_name,
-            {"State": self.state.value, "Lateness": round(summary_late, 1),
-             "Overruns": min(self.stats.overruns, 255)},
-            wake=False,
-        )
+        signals = {"State": self.state.value, "Lateness": round(summary_late, 1),
+                   "Overruns": min(self.stats.overruns, 255), **self.heartbeat_counts()}
+        self.send(self._heartbeat_name, signals, wake=False)
         self.wake()  # time-based checks (silence, retries) run at least once a heartbeat

@@ -10,12 +10,16 @@ Release. Sequence numbers make a lost, repeated or stale frame harmless:
   or a stale one), so no part fires twice;
 - a report that arrives for a firing the coordinator has already done means that participant
   missed the Fire: the coordinator sends that Fire again (idempotent), so no firing stays partial;
-- a report the coordinator never got is sent again after `retry_s` without a Fire.
+- a lost report or a lost Fire costs nothing while nothing is lost: every heartbeat carries how
+  many Report frames its node has sent and how many Fires it has acted on, the coordinator
+  compares them with what it received and sent, and asks for the reports again (Resync) or sends
+  the missing Fires again. A global transition costs one frame per machine participant plus the
+  Fire, and no more.
 
 Direct synchronisation (Fig. 8) between two machine controllers needs no coordinator: the
 initiator reports to its peer with a request and reserves; the responder, once its part is
 enabled too, fires and replies; the initiator fires on the reply. The same sequence numbers make
-requests and replies idempotent.
+requests and replies idempotent; a request without a reply is repeated after `retry_s`.
 
 Both sides drop a report when a conflicting part of the same participant fired (their parts share
 an input place); the rule is structural, so participant and coordinator always agree.
@@ -86,7 +90,7 @@ class ParticipantSide:
         return set(self.parts.values())
 
     def to_announce(self, fireable: Iterable[str], now: float) -> list[tuple[str, int]]:
-        """(gid, seq) for every report or request to send now: new ones, and retries."""
+        """(gid, seq) for every report or request to send now: new ones, and direct retries."""
         fireable = set(fireable)
         out: list[tuple[str, int]] = []
         for gid, part in self.parts.items():
@@ -98,10 +102,14 @@ class ParticipantSide:
                     seq = next_seq(self.fired_seq[gid])
                     self.pending[gid] = Pending(seq, now)
                     out.append((gid, seq))
-            elif now - pending.since >= self.retry_s:
+            elif self.role(gid) == "initiator" and now - pending.since >= self.retry_s:
                 pending.since = now
                 out.append((gid, pending.seq))
         return out
+
+    def pending_reports(self) -> list[tuple[str, int]]:
+        """(gid, seq) of every coordinated report still waiting for its Fire (for a Resync)."""
+        return [(gid, p.seq) for gid, p in self.pending.items() if self.role(gid) == "participant"]
 
     def on_fire(self, gid: str, seq: int) -> str | None:
         """The part to fire for a Fire (or a direct Reply), or None when it is not ours to fire."""

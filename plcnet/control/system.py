@@ -11,6 +11,7 @@ until the node is back and an operator reset clears it.
 
 from __future__ import annotations
 
+from collections import Counter, deque
 from typing import Any
 
 from plcnet.control.commit import commit
@@ -20,6 +21,8 @@ from plcnet.control.protocol import CoordinatorSide
 from plcnet.fieldbus import SYSTEM_NODE, Frame, controller_node
 
 SILENT_HEARTBEATS = 3
+FIRE_LOG = 64  # Fires remembered per node, to send again what a heartbeat says it missed
+REFIRE_MARGIN = 4  # older Fires sent again with the missing ones (they may be the lost ones)
 
 
 class SystemController(ControllerNode):
@@ -36,6 +39,14 @@ class SystemController(ControllerNode):
         self.reset_requested = False
         self.global_firings = 0
         self._by_node = {c.node_id: c.name for c in self.plan.controllers}
+        self.node_ids = {c.name: c.node_id for c in self.plan.controllers if c.name != SYSTEM}
+        # Loss detection without retry traffic: what each node's heartbeat should count.
+        self.reports_received: Counter[str] = Counter()
+        self.fires_sent: Counter[str] = Counter()
+        self.fires_at_beat: Counter[str] = Counter()  # fires_sent when the node's last heartbeat came
+        self.fire_log: dict[str, deque[tuple[float, str, int]]] = {
+            m: deque(maxlen=FIRE_LOG) for m in self.node_ids
+        }
         self._system_parts = {
             g.part(SYSTEM): g.gid for g in self.coordinator.specs.values() if SYSTEM in g.participants
         }
@@ -75,9 +86,12 @@ class SystemController(ControllerNode):
             self.node_state[sender] = str(signals.get("State"))
             if signals.get("State") == "fault":
                 self._faulted(now, sender, "reports fault in its heartbeat")
+            if sender in self.node_ids:
+                self._check_counts(now, sender, int(signals.get("Reports", 0)), int(signals.get("Fires", 0)))
         elif name.endswith("_Fault") and sender != SYSTEM_NODE:
             self._faulted(now, sender, f"fault {signals.get('Code')}")
         elif name.endswith("_Report"):
+            self.reports_received[sender] += 1
             spec = self.gids.get(int(signals["GlobalId"]))
             if spec is None:
                 return
@@ -87,6 +101,25 @@ class SystemController(ControllerNode):
             if verdict == "refire":
                 self.send("SYS_Fire", {"GlobalId": spec.number, "Sequence": int(signals["Sequence"])})
                 self.observer.event(now, "refire", self.name, f"{spec.gid} sent again to {sender}")
+
+    def _check_counts(self, now: float, node: str, reports: int, fires: int) -> None:
+        """A heartbeat's counts against ours: ask again for lost reports, send lost Fires again."""
+        if (self.reports_received[node] - reports) % 256:
+            self.reports_received[node] = reports  # the repeated reports will count from here
+            self.send("SYS_Resync", {"Node": self.node_ids[node]})
+            self.observer.event(now, "resync", self.name, f"{node} lost a report: asked again")
+        # A heartbeat may leave before its node has read a Fire, so only the Fires that were
+        # already sent when the previous heartbeat came in must all be counted by this one.
+        due, self.fires_at_beat[node] = self.fires_at_beat[node], self.fires_sent[node]
+        lost = (due - fires) % 256
+        if lost and lost <= (self.fires_sent[node] - fires) % 256:
+            # Which ones it missed is not said (it may have acted on later ones): send the recent
+            # ones again; a participant ignores a Fire it has acted on, so extras change nothing.
+            recent = list(self.fire_log[node])
+            end = len(recent) - (self.fires_sent[node] - due)
+            for _, gid, seq in recent[max(0, end - lost - REFIRE_MARGIN):end]:
+                self.send("SYS_Fire", {"GlobalId": self.numbers[gid], "Sequence": seq})
+                self.observer.event(now, "refire", self.name, f"{gid} sent again to {node}")
 
     def _arbitrate(self, ready: list[str]) -> list[str]:
         """A maximal set of ready global transitions that do not conflict, by the cell's rules."""
@@ -110,6 +143,10 @@ class SystemController(ControllerNode):
         spec = self.coordinator.specs[gid]
         seq = self.coordinator.fired(gid)
         self.send("SYS_Fire", {"GlobalId": spec.number, "Sequence": seq})
+        now = self.scheduler.now()
+        for machine in spec.machines:
+            self.fires_sent[machine] += 1
+            self.fire_log[machine].append((now, gid, seq))
         self.global_firings += 1
         if SYSTEM in spec.participants:
             self.fired(commit(self.engine, spec.part(SYSTEM)), gid)

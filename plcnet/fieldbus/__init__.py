@@ -26,7 +26,8 @@ arbitration, so the function code is the priority class:
     0x5   0x280+n     Sync                   a machine controller to another, no coordinator
     0x6   0x300+n     Command                a machine's controller to its device (firmware)
     0x7   0x380+n     Status                 a machine's device to its controller
-    0x8-D             free for extensions
+    0x8   0x400+n     Resync                 the coordinator: "node N, repeat your reports"
+    0x9-D             free for extensions
     0xE   0x700+n     Heartbeat              every controller (CANopen's heartbeat range)
     0xF               unused
     ====  ==========  =====================  =================================================
@@ -44,7 +45,7 @@ controller) and its device (DBC node `M_DEV`, the firmware or its emulation). Th
 `M_Command`, `M_Report`, `M_Sync`, `M_Fault`, `M_Heartbeat`; the device sends only `M_Status`, so no
 two senders share an identifier. The device's cyclic `Status` is its sign of life (it has no
 Heartbeat of its own). The system controller is DBC node `SYS` and sends `SYS_Fire`, `SYS_Release`,
-`SYS_Fault`, `SYS_Heartbeat`. `controller_node(machine)`/`device_node(machine)` give the names.
+`SYS_Fault`, `SYS_Resync`, `SYS_Heartbeat`. `controller_node(machine)`/`device_node(machine)` give the names.
 
 DBC files
 ---------

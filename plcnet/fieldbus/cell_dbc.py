@@ -29,7 +29,7 @@ KINDS_DIR = "kinds"
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 # Which coordination messages each kind of node sends.
-SYSTEM_MESSAGES = ("Fire", "Release", "Fault", "Heartbeat")
+SYSTEM_MESSAGES = ("Fire", "Release", "Fault", "Resync", "Heartbeat")
 CONTROLLER_MESSAGES = ("Fault", "Report", "Sync", "Heartbeat")
 
 
@@ -200,6 +200,7 @@ def cell_database(cell: Cell, dbc_dir: str | Path | None = None) -> Database:
     builder.instance(coord["Fire"], SYSTEM_NODE, system, SYSTEM_NODE, controllers)
     builder.instance(coord["Release"], SYSTEM_NODE, system, SYSTEM_NODE, controllers)
     builder.instance(coord["Fault"], SYSTEM_NODE, system, SYSTEM_NODE, controllers)
+    builder.instance(coord["Resync"], SYSTEM_NODE, system, SYSTEM_NODE, controllers)
     builder.instance(coord["Heartbeat"], SYSTEM_NODE, system, SYSTEM_NODE, controllers, heartbeat_ms)
 
     kinds: dict[MachineKind, dict[str, Message]] = {}

@@ -21,6 +21,7 @@ class Function(IntEnum):
     SYNC = 0x5
     COMMAND = 0x6
     STATUS = 0x7
+    RESYNC = 0x8
     HEARTBEAT = 0xE
 
     @property
@@ -37,6 +38,7 @@ FUNCTION_OF_MESSAGE: dict[str, Function] = {
     "Sync": Function.SYNC,
     "Command": Function.COMMAND,
     "Status": Function.STATUS,
+    "Resync": Function.RESYNC,
     "Heartbeat": Function.HEARTBEAT,
 }
 

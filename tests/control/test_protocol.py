@@ -107,13 +107,26 @@ def test_conflicting_parts_drop_each_others_reports_on_both_sides():
     assert r.on_fire("G4", 1) is None
 
 
-def test_participant_retries_a_report_without_answer():
+def test_a_coordinated_report_goes_once_and_again_only_on_a_resync():
+    """No retry traffic: the coordinator finds a lost report by the heartbeat's count."""
     r = ParticipantSide("R", ROBOT, SPECS, retry_s=1.0)
     assert r.to_announce({"G2"}, now=0.0) == [("G2", 1)]
     assert r.to_announce({"G2"}, now=0.5) == []
-    assert r.to_announce({"G2"}, now=1.0) == [("G2", 1)]
+    assert r.to_announce({"G2"}, now=10.0) == []
+    assert r.pending_reports() == [("G2", 1)]
     assert r.on_release("G2", 1)
     assert r.reserved == set()
+    assert r.pending_reports() == []
+
+
+def test_a_direct_request_without_reply_is_repeated():
+    direct = (spec("G9", "R", "MC", via=Via.DIRECT),)
+    robot = load_yaml_net("transitions: {G9: 'b,-a'}\nmarking: [a]\n", "r.yaml")
+    r = ParticipantSide("R", robot, direct, retry_s=1.0)
+    assert r.to_announce({"G9"}, 0.0) == [("G9", 1)]
+    assert r.to_announce({"G9"}, 0.5) == []
+    assert r.to_announce({"G9"}, 1.0) == [("G9", 1)]
+    assert r.pending_reports() == []  # a request is not a report
 
 
 def test_direct_sync_request_reply_is_idempotent():

@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "dbc" / "robot_cell.dbc"
 
 # Priority classes from highest (lowest ids) to lowest, as the package docstring promises.
-PRIORITY_ORDER = ["Fire", "Release", "Fault", "Report", "Sync", "Command", "Status", "Heartbeat"]
+PRIORITY_ORDER = ["Fire", "Release", "Fault", "Report", "Sync", "Command", "Status", "Resync", "Heartbeat"]
 
 
 def _template(name: str) -> str:

@@ -125,7 +125,9 @@ def test_a_report_promised_before_the_crash_is_completed_when_the_controller_is_
     cell.resume("R")
     cell.reset()
     assert cell.settle()
-    assert [e.text for e in cell.log.events_of("refire")] == ["G7 sent again to R"]
+    # R's heartbeat says it missed a Fire: the recent settled ones go again (G7 among them);
+    # R acts on G7 only, the ones it had already acted on change nothing.
+    assert "G7 sent again to R" in [e.text for e in cell.log.events_of("refire")]
     assert cell.run_workpieces(3, timeout=120.0)
     assert cell.settle()
     assert global_firing_problems(cell.log, cell.plan, within=None) == []
