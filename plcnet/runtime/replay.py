@@ -42,7 +42,7 @@ import can
 from cantools.database.can import Database
 
 from plcnet.cell import load_cell
-from plcnet.clock import Scheduler
+from plcnet.clock import Scheduler, SimClock
 from plcnet.control.machine import MachineController
 from plcnet.control.node import ControllerNode
 from plcnet.control.observer import NullObserver
@@ -69,20 +69,8 @@ TIMER_SLACK_S = 1e-6  # a recorded time is rounded to the nanosecond; timers due
 GRID_SNAP_S = 1e-6  # a simulated-clock time this close to a scan deadline is that deadline
 
 
-class ReplayClock:
+class ReplayClock(SimClock):
     """The simulated clock of one replayed controller; the replay sets it to each recorded time."""
-
-    realtime = False
-
-    def __init__(self, start: float = 0.0) -> None:
-        self._now = start
-
-    def now(self) -> float:
-        return self._now
-
-    def sleep_until(self, when: float) -> None:
-        if when > self._now:
-            self._now = when
 
     def set(self, when: float) -> None:
         self._now = when
