@@ -3,7 +3,8 @@
 Each scan reads the input image (every frame that arrived since the last scan, decoded and
 checked, then frozen), evaluates, and writes the output image (commands, reports, fires). The scan
 is due at start + k·cycle (absolute deadlines, `plcnet.clock`); how late it started and how long
-it ran are measured, and a scan later than the watchdog limit puts the node in hold.
+it ran are measured, and a scan later than the watchdog limit is a fault of the node (the cell
+holds).
 """
 
 from __future__ import annotations
@@ -31,7 +32,10 @@ class NodeState(Enum):
     STOP = "stop"
 
 
-DEFAULT_WATCHDOG_CYCLES = 50  # a scan this many cycles late is a watchdog trip
+# A scan later than this many cycles, and at least WATCHDOG_MIN_S, trips the watchdog. The floor
+# keeps a 1 ms node from tripping on a garbage-collector pause of a loaded host.
+DEFAULT_WATCHDOG_CYCLES = 50
+WATCHDOG_MIN_S = 0.25
 
 
 class ControllerNode:
@@ -56,7 +60,9 @@ class ControllerNode:
         self.conformance = Conformance(me.net)
         self.stats = ScanStats(self.name, me.cycle_s)
         self.state = NodeState.INIT
-        self.watchdog_s = watchdog_s if watchdog_s is not None else DEFAULT_WATCHDOG_CYCLES * me.cycle_s
+        if watchdog_s is None:
+            watchdog_s = max(DEFAULT_WATCHDOG_CYCLES * me.cycle_s, WATCHDOG_MIN_S)
+        self.watchdog_s = watchdog_s
         self.heartbeat_s = plan.heartbeat_s
         self.gids = plan.by_number()
         self.numbers = {g.gid: g.number for g in plan.globals}
