@@ -59,6 +59,9 @@ def attachments(cell: Cell) -> list[tuple[str, str, bytes]]:
     return files
 
 
+STATS_PERIOD_S = 10.0  # how often a recording gets each node's scan statistics
+
+
 class Recording:
     """A recorder attached to a run, with what a recording adds at the end.
 
@@ -87,6 +90,9 @@ class Recording:
         self._plant = run.emulator.plant if run.emulator is not None else None
         if self._plant is not None:
             self._plant.listeners.append(self.observer.workpiece)
+        # Scan statistics go on record now and then, so a long daemon run shows them as it goes.
+        self._stats = run.scheduler.every(STATS_PERIOD_S, lambda: self.finish(run), "recording.stats",
+                                          run.scheduler.now() + STATS_PERIOD_S)
         senders = local_senders(run)
         self.monitor: BusMonitor | None = None
         if BusMonitor.needed(run.database, senders):
@@ -94,6 +100,7 @@ class Recording:
 
     def detach(self) -> None:
         """Stop recording what comes from outside the observer (call before the file closes)."""
+        self._stats.cancel()
         if self.monitor is not None:
             self.monitor.close()
             self.monitor = None
