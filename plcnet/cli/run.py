@@ -23,8 +23,9 @@ import sys
 import time
 
 from plcnet.errors import InputError
-from plcnet.runtime.launch import build_run, open_recording, recording_path
-from plcnet.runtime.rotation import parse_rotation
+from plcnet.runtime.cellrun import CellRun
+from plcnet.runtime.launch import Recording, build_run, open_recording, recording_path
+from plcnet.runtime.rotation import Rotation, parse_rotation
 from plcnet.runtime.status import status_line, summary_lines
 
 
@@ -106,16 +107,24 @@ def run(args: argparse.Namespace) -> int:
             cell_run.hold_and_stop()
             if recording is not None:
                 recording.finish(cell_run)
+        # Our handlers stay until the summary is out: a second SIGTERM while the recording is
+        # being finished or the summary printed changes nothing (it would kill a default handler).
+        if live:
+            print(file=sys.stderr)
+        return _report(cell_run, time.monotonic() - started, stopping["signal"], path, recording, rotation)
     finally:
         for sig, handler in previous.items():
             with contextlib.suppress(Exception):
                 signal.signal(sig, handler)
-    if live:
-        print(file=sys.stderr)
-    for line in summary_lines(cell_run, time.monotonic() - started):
+
+
+def _report(cell_run: CellRun, wall_s: float, stopped_by: str | None, path: object,
+            recording: Recording | None, rotation: Rotation | None) -> int:
+    """The summary on stdout, and the exit code: 1 if a controller faulted or the cell holds."""
+    for line in summary_lines(cell_run, wall_s):
         print(line)
-    if stopping["signal"]:
-        print(f"  stopped by {stopping['signal']}")
+    if stopped_by:
+        print(f"  stopped by {stopped_by}")
     if rotation is not None and recording is not None:
         paths = recording.paths
         shown = paths if len(paths) <= 3 else [paths[0], "...", paths[-1]]
