@@ -18,6 +18,7 @@ The cell is a copy of cells/robot_cell.yaml with timings x0.3, so work happens w
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import re
 import signal
@@ -143,8 +144,19 @@ def wait_heard(bus: can.BusABC, ids: set[int], timeout: float) -> None:
         raise SystemExit(f"runtime_vcan: never heard {sorted(hex(i) for i in missing)}")
 
 
+def promote(pid: int) -> None:
+    """Normal priority for every thread of a process that started at the lowest (root only)."""
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        with contextlib.suppress(OSError):
+            os.setpriority(os.PRIO_PROCESS, int(task.name), 0)
+
+
 def daemons(cell: Path, folder: Path, seconds: float) -> None:
-    ids = {m.name: m.frame_id for m in cell_database(load_cell(cell)).messages}
+    """Each starts at nice 19 and is raised once heard: a Python start-up (seconds of CPU on the
+    guest's one CPU) must not starve the running nodes' scans into a silence fault."""
+    plan = plan_for_cell(load_cell(cell))
+    database = cell_database(plan.cell)
+    ids = {m.name: m.frame_id for m in database.messages}
     common = ["--bus", "socketcan:vcan0", "--clock", "real", "--quiet"]
     procs: dict[str, subprocess.Popen[bytes]] = {}
     watch = can.Bus(interface="socketcan", channel="vcan0")
@@ -152,17 +164,21 @@ def daemons(cell: Path, folder: Path, seconds: float) -> None:
     def start(name: str, args: list[str]) -> None:
         procs[name] = subprocess.Popen([sys.executable, "-m", "plcnet", *args, *common,
                                         "--record", str(folder / f"{name}.mcap")],
-                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=folder)
+                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=folder,
+                                       preexec_fn=lambda: os.nice(19))
 
     try:
         started = time.monotonic()
         start("emulate", ["emulate", str(cell)])
         wait_heard(watch, {ids[f"{m}_Status"] for m in MACHINES}, 120)
+        promote(procs["emulate"].pid)
         for machine in MACHINES:
             start(machine, ["run", str(cell), "--node", machine, "--workpieces", "0"])
-        wait_heard(watch, {ids[f"{m}_Heartbeat"] for m in MACHINES}, 120)
+            wait_heard(watch, {ids[f"{machine}_Heartbeat"]}, 120)
+            promote(procs[machine].pid)
         start(SYSTEM, ["run", str(cell), "--node", SYSTEM, "--workpieces", "0"])
         wait_heard(watch, {ids["SYS_Heartbeat"]}, 120)
+        promote(procs[SYSTEM].pid)
         took = time.monotonic() - started
         print(f"  {len(procs)} processes started in {took:.1f} s; running {seconds:g} s")
         time.sleep(seconds)
@@ -176,11 +192,25 @@ def daemons(cell: Path, folder: Path, seconds: float) -> None:
                 if name in procs:
                     procs[name].wait(timeout=60)
     codes = {name: p.returncode for name, p in procs.items()}
-    system = summarise(TraceReader(folder / f"{SYSTEM}.mcap"))
-    print(f"  exit codes {codes}; global firings {sum(system.global_firings.values())} "
-          f"({', '.join(f'{g} {n}' for g, n in system.global_firings.items())})")
-    for name in (SYSTEM, *MACHINES):
-        s = summarise(TraceReader(folder / f"{name}.mcap")).scan[name]
+    summaries = {name: summarise(TraceReader(folder / f"{name}.mcap")) for name in (SYSTEM, *MACHINES)}
+    # a global firing counts once: the most any participant recorded (as `plcnet trace` counts)
+    fires: Counter[str] = Counter()
+    for summary in summaries.values():
+        for gid, count in summary.global_firings.items():
+            fires[gid] = max(fires[gid], count)
+    # every frame is in the recording of the process that sent it
+    by_id = {m.frame_id: m for m in database.messages}
+    coordination = sum(1 for name in (SYSTEM, *MACHINES)
+                       for msg in TraceReader(folder / f"{name}.mcap").frames()
+                       if msg.arbitration_id in by_id
+                       and by_id[msg.arbitration_id].name.rsplit("_", 1)[-1] in COORDINATION)
+    total, floor = sum(fires.values()), coordination_floor(plan, fires)
+    each = ", ".join(f"{g} {n}" for g, n in sorted(fires.items()))
+    print(f"  exit codes {codes}; {total} global firings ({each}): "
+          f"{coordination / total:.3f} coordination frames each (floor {floor / total:.3f}, "
+          f"x{coordination / floor:.3f})")
+    for name, summary in summaries.items():
+        s = summary.scan[name]
         print(f"    {name:<7} scans {s['scans']:>5}  lateness p50 {s['lateness_p50_s'] * 1e3:6.3f} ms  "
               f"p99 {s['lateness_p99_s'] * 1e3:7.3f} ms  max {s['lateness_max_s'] * 1e3:7.3f} ms  "
               f"overruns {s['overruns']}")
