@@ -5,11 +5,11 @@ run here (module fixture) starts `plcnet emulate` and `plcnet run --node M` for 
 and `--node system`, all daemons (--workpieces 0, real clock, recording), under `candump -L`;
 after the first workpiece `cansend` puts a frame with an unknown id and two with a wrong CRC
 byte on the bus; after the third every daemon gets SIGTERM. The tests check what that run left:
-exit codes, recordings, the capture, the rejections. A second run (the replay fixture) records
-the controllers (one process) beside `plcnet emulate`, exports their frames with `plcnet trace
---export`, keeps the Command frames (gaps x1.5, see `commands_only`) and plays them with
+exit codes, recordings, the capture, the rejections. `plcnet emulate` records the whole bus in
+one time base; the replay fixture exports that with `plcnet trace --export`, keeps the
+controllers' Command frames (each gap 80 ms longer, see `commands_only`) and plays them with
 `canplayer` to a fresh `plcnet emulate`, whose machines must report exactly what they reported
-the first time.
+in the run.
 """
 
 from __future__ import annotations
@@ -146,7 +146,9 @@ def cell_run(tmp_path_factory: pytest.TempPathFactory) -> CellRun:
         wait_for(lambda: len(watch.fired(LAST_GLOBAL)) >= WORKPIECES, RUN_S, f"{WORKPIECES} workpieces out",
                  daemons.values())
         fired = watch.fired(LAST_GLOBAL)
-        codes = stop_all(daemons, [["system"], list(MACHINES), ["emulate"]])
+        codes = stop_all(daemons, [["system"], list(MACHINES)])
+        run_until_quiet(watch, daemons["emulate"])  # the replay test compares complete histories
+        codes.update(stop_all(daemons, [["emulate"]]))
     except AssertionError as failure:
         raise AssertionError(f"{failure}\n{stopped_outputs(daemons)}") from None
     finally:
@@ -214,15 +216,11 @@ def test_candump_captured_the_run_and_cantools_decodes_every_frame(cell_run: Cel
     assert len(fires) >= len(cell_run.fired), fires[:3]
 
 
-def trace_json(path: Path) -> dict:
-    done = subprocess.run([sys.executable, "-m", "plcnet", "trace", "--json", str(path)],
-                          capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
-    return json.loads(done.stdout)
-
-
-def test_garbage_and_bad_crc_frames_are_counted_and_ignored_and_the_run_goes_on(cell_run: CellRun) -> None:
-    system = trace_json(cell_run.recording("system"))
+def test_garbage_and_bad_crc_frames_are_counted_and_ignored_and_the_run_goes_on(
+    cell_run: CellRun, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["trace", "--json", str(cell_run.recording("system"))]) == 0
+    system = json.loads(capsys.readouterr().out)
     assert system["rejected_by_reason"].get("unknown_id", 0) >= 1, system["rejected_by_reason"]
     assert system["rejected_by_reason"].get("bad_crc", 0) == 2, system["rejected_by_reason"]
     rejected = {node: [m.data for m in TraceReader(cell_run.recording(node)).messages(["/can/rejected"])]
@@ -239,25 +237,24 @@ def test_garbage_and_bad_crc_frames_are_counted_and_ignored_and_the_run_goes_on(
 # ----- canplayer: the controllers' commands played back to fresh emulated machines -------------
 
 COMMAND_IDS = {0x302, 0x303, 0x304, 0x305}  # CV1_Command .. CV2_Command
-STRETCH = 1.5  # the replay's gaps between frames, against the recorded ones
+MARGIN_S = 0.08  # what the replay adds to every gap between two recorded Command frames
 
 
 def commands_only(exported: Path, out: Path) -> int:
-    """The controllers' Command frames of a candump log, with the gaps between them stretched.
+    """The controllers' Command frames of a candump log, every gap between them MARGIN_S longer.
 
-    Each id keeps all its frames in order, so the E2E counters run on as recorded. Why stretch:
-    a controller sends a device its next command as soon as it sees the last one done, a few
-    milliseconds after; played at the recorded pace, any extra delay of the fresh emulator in
-    the guest (scans there are tens of milliseconds late now and then) would make a command
-    arrive while the device is still busy, and strict firmware refuses it. With every gap x1.5
-    an action of d seconds has 0.5 d to spare, and everything that was finished before a command
-    still is: the devices get the same commands in the same order, in the same situations.
+    Each id keeps all its frames in order, so the E2E counters run on as recorded. Why the
+    margin: a controller sends a device its next command as soon as it sees the last one done,
+    a few milliseconds after; played at the recorded pace, any extra delay of the fresh emulator
+    in the guest (its tasks run tens of milliseconds late now and then) would make a command
+    arrive while the device is still busy, and strict firmware refuses it. Gaps that only grow
+    keep every order: whatever had finished before a command was sent has finished before it
+    arrives, with MARGIN_S to spare, so the devices get the same commands in the same situations.
     """
     frames = [m for m in can.LogReader(exported) if m.arbitration_id in COMMAND_IDS]
-    start = frames[0].timestamp
     with can.CanutilsLogWriter(out, channel="vcan0") as writer:
-        for msg in frames:
-            msg.timestamp = start + (msg.timestamp - start) * STRETCH
+        for index, msg in enumerate(frames):
+            msg.timestamp += index * MARGIN_S
             writer.on_message_received(msg)
     return len(frames)
 
@@ -268,69 +265,46 @@ class Replay:
     replayed: dict[str, list[dict]]
     commands: int
     workpieces: int
-    codes: dict[str, int]
+    code: int
     dbc: Path
-    recorded: tuple[Path, Path]  # the emulators' own recordings: first run, replay
+    recording: Path  # the fresh emulator's own
 
 
 def run_until_quiet(watch: BusWatch, emulator: Daemon) -> None:
+    """Wait until no machine changed its Status for a while: every action started has ended."""
     wait_for(lambda: watch.quiet_for(QUIET_S), RUN_S, "the machines to come to rest", [emulator])
 
 
 @pytest.fixture(scope="module")
 def replay(tmp_path_factory: pytest.TempPathFactory, cell_run: CellRun) -> Replay:
+    """The run's bus as `plcnet emulate` recorded it, its Command frames played to a fresh one."""
     folder = tmp_path_factory.mktemp("replay")
-    cell, dbc = quick_cell(folder)
-    canplayer = tool("canplayer")
-    daemons: dict[str, Daemon] = {}
-    codes: dict[str, int] = {}
-    watch = BusWatch(dbc)
-    try:
-        daemons["emulate"] = plcnet_emulate(cell, folder)
-        wait_for(lambda: all(watch.seen(f"{m}_Status") for m in MACHINES), STARTUP_S,
-                 "the emulated machines' Status", daemons.values())
-        daemons["emulate"].promote()
-        daemons["controllers"] = Daemon("controllers", [
-            "run", str(cell), "--bus", "socketcan:vcan0", "--emulate", "", "--clock", "real",
-            "--workpieces", "0", "--quiet", "--record", str(folder / "controllers.mcap")], folder)
-        wait_for(lambda: watch.seen("SYS_Heartbeat"), STARTUP_S, "the controllers' heartbeats",
-                 daemons.values())
-        daemons["controllers"].promote()
-        wait_for(lambda: len(watch.fired(LAST_GLOBAL)) >= 2, RUN_S, "2 workpieces out", daemons.values())
-        codes.update(stop_all(daemons, [["controllers"]]))
-        run_until_quiet(watch, daemons["emulate"])
-        codes.update(stop_all(daemons, [["emulate"]]))
-        reference = watch.status_changes()
-        workpieces = len(watch.fired(LAST_GLOBAL))
-    except AssertionError as failure:
-        raise AssertionError(f"{failure}\n{stopped_outputs(daemons)}") from None
-    finally:
-        for daemon in daemons.values():
-            daemon.kill()
-        watch.close()
-    exported = folder / "controllers.log"
-    done = subprocess.run([sys.executable, "-m", "plcnet", "trace", str(folder / "controllers.mcap"),
-                           "--export", str(exported)], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
+    exported = folder / "bus.log"
+    assert main(["trace", str(cell_run.recording("emulate")), "--export", str(exported)]) == 0
     commands = folder / "commands.log"
     count = commands_only(exported, commands)
     fresh: dict[str, Daemon] = {}
-    watch = BusWatch(dbc)
+    watch = BusWatch(cell_run.dbc)
     try:
-        fresh["emulate"] = plcnet_emulate(cell, folder, "emulate-again")
+        fresh["emulate"] = plcnet_emulate(cell_run.cell, folder, "emulate-again")
         wait_for(lambda: all(watch.seen(f"{m}_Status") for m in MACHINES), STARTUP_S,
                  "the fresh emulated machines' Status", fresh.values())
         fresh["emulate"].promote()
-        subprocess.run([canplayer, "-I", str(commands)], check=True, timeout=RUN_S)
+        subprocess.run([tool("canplayer"), "-I", str(commands)], check=True, timeout=2 * RUN_S)
         run_until_quiet(watch, fresh["emulate"])
-        codes["emulate-again"] = stop_all(fresh, [["emulate"]])["emulate"]
+        code = stop_all(fresh, [["emulate"]])["emulate"]
         replayed = watch.status_changes()
+    except AssertionError as failure:
+        raise AssertionError(f"{failure}\n{stopped_outputs(fresh)}") from None
     finally:
         for daemon in fresh.values():
             daemon.kill()
         watch.close()
-    recorded = (folder / "emulate.mcap", folder / "emulate-again.mcap")
-    return Replay(reference, replayed, count, workpieces, codes, dbc, recorded)
+    return Replay(
+        reference=recorded_status_changes(cell_run.recording("emulate"), cell_run.dbc),
+        replayed=replayed, commands=count, workpieces=len(cell_run.fired), code=code, dbc=cell_run.dbc,
+        recording=folder / "emulate-again.mcap",
+    )
 
 
 def carried_out(changes: list[dict], dbc: Path) -> int:
@@ -349,13 +323,12 @@ def test_canplayer_replay_of_the_exported_commands_makes_the_machines_react_the_
     """"The same": for each machine, the sequence of its distinct Status contents (state, command
     code and sequence number, error, sensors, position; all but the E2E counter and CRC), from
     power-on until it came to rest, is identical; so the same workpieces came out."""
-    assert all(code == 0 for code in replay.codes.values()), replay.codes
+    assert replay.code == 0
     assert replay.commands >= 10
     for machine in MACHINES:
         assert len(replay.reference[machine]) > 2, (machine, replay.reference[machine])
         assert replay.replayed[machine] == replay.reference[machine], machine
-    # the emulators' own recordings of what they sent tell the same
-    first, again = (recorded_status_changes(path, replay.dbc) for path in replay.recorded)
-    assert first == replay.reference and again == replay.replayed
+    # what the fresh emulator recorded that it sent tells the same as the bus
+    assert recorded_status_changes(replay.recording, replay.dbc) == replay.replayed
     out = carried_out(replay.reference["CV2"], replay.dbc)
     assert carried_out(replay.replayed["CV2"], replay.dbc) == out >= replay.workpieces
