@@ -198,17 +198,21 @@ def daemons(cell: Path, folder: Path, seconds: float) -> None:
     for summary in summaries.values():
         for gid, count in summary.global_firings.items():
             fires[gid] = max(fires[gid], count)
-    # every frame is in the recording of the process that sent it
+    # each frame counted once: in the recording of the process that sent it ("tx")
     by_id = {m.frame_id: m for m in database.messages}
     coordination = sum(1 for name in (SYSTEM, *MACHINES)
                        for msg in TraceReader(folder / f"{name}.mcap").frames()
-                       if msg.arbitration_id in by_id
+                       if not msg.is_rx and msg.arbitration_id in by_id
                        and by_id[msg.arbitration_id].name.rsplit("_", 1)[-1] in COORDINATION)
     total, floor = sum(fires.values()), coordination_floor(plan, fires)
     each = ", ".join(f"{g} {n}" for g, n in sorted(fires.items()))
-    print(f"  exit codes {codes}; {total} global firings ({each}): "
-          f"{coordination / total:.3f} coordination frames each (floor {floor / total:.3f}, "
-          f"x{coordination / floor:.3f})")
+    print(f"  exit codes {codes}; {total} global firings ({each})")
+    if total:
+        print(f"  {coordination / total:.3f} coordination frames each (floor {floor / total:.3f}, "
+              f"x{coordination / floor:.3f})")
+    for name, summary in summaries.items():
+        for event in (*summary.faults, *summary.holds):
+            print(f"    {name}: {event.kind} at {event.time_s:.3f} s: {event.text}")
     for name, summary in summaries.items():
         s = summary.scan[name]
         print(f"    {name:<7} scans {s['scans']:>5}  lateness p50 {s['lateness_p50_s'] * 1e3:6.3f} ms  "
