@@ -249,8 +249,8 @@ class MachineController(ControllerNode):
             self.fault("refused" if own.get("State") == "error" else "interlock",
                        f"{self.name} device {own.get('State')}: {own.get('Error')}")
             return
-        seen = self.started_at if self.last_status_at is None else self.last_status_at
-        if now - seen > self.device_silence_s:
+        seen = self.last_status_at  # None: the device has not come up yet, which is no fault
+        if seen is not None and now - seen > self.device_silence_s:
             self.fault("silent", f"{self.name} device silent for {now - seen:.3f} s")
             return
         self._check_command(now, own)

@@ -35,6 +35,7 @@ class SystemController(ControllerNode):
         self.node_state: dict[str, str] = {}
         self.faulted: set[str] = set()
         self.down: set[str] = set()
+        self.waiting: set[str] = set()  # never heard from since the start: not up yet
         self.hold_reason: str | None = None
         self.reset_requested = False
         self.global_firings = 0
@@ -156,11 +157,24 @@ class SystemController(ControllerNode):
     # -- health ------------------------------------------------------------------------------
 
     def _watch(self, now: float) -> None:
+        """Silence of a node that was up is a hold; a node never heard from is not up yet.
+
+        A cell's processes start in any order (systemd starts them in parallel): until a node's
+        first heartbeat nothing involving it can fire anyway (it has reported nothing), so the
+        system waits for it instead of holding the cell.
+        """
         limit = SILENT_HEARTBEATS * self.heartbeat_s
-        grace = self.started_at + limit
         for machine in self.machines:
-            seen = self.last_seen.get(machine, self.started_at)
-            silent = now > grace and now - seen > limit
+            seen = self.last_seen.get(machine)
+            if seen is None:
+                if machine not in self.waiting and now - self.started_at > limit:
+                    self.waiting.add(machine)
+                    self.observer.event(now, "waiting", self.name, f"waiting for {machine} to come up")
+                continue
+            if machine in self.waiting:
+                self.waiting.discard(machine)
+                self.observer.event(now, "up", self.name, f"{machine} is up")
+            silent = now - seen > limit
             if silent and machine not in self.down:
                 self.down.add(machine)
                 self._hold(now, f"{machine} silent for {now - seen:.3f} s")

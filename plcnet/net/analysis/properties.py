@@ -7,8 +7,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
 
 from plcnet.net.analysis.reachability import ReachabilityGraph
 
@@ -52,6 +50,10 @@ def behaviour(graph: ReachabilityGraph) -> Behaviour:
 def strong_components(graph: ReachabilityGraph) -> tuple[int, np.ndarray]:
     """(number of strongly connected components, component label of every state)."""
     n = graph.states
+    # scipy loads on first use: controllers import the analysis for invariants and never need it.
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
     matrix = csr_matrix((np.ones(graph.edges, dtype=np.int8), graph.dst, graph.indptr), shape=(n, n))
     count, labels = connected_components(matrix, directed=True, connection="strong")
     return int(count), labels
