@@ -9,6 +9,8 @@ SIGUSR1 is the operator's reset (clears a hold once every node is back).
 `--record-rotate 64MB` or `--record-rotate 1h` starts a new, self-contained MCAP file
 (FILE-0001.mcap, FILE-0002.mcap, ...) whenever the current one is that big or that old.
 
+On the simulated clock a hold ends the run (there is no operator to reset it).
+
 Exit codes: 0 stopped cleanly (workpieces done, --duration reached, or SIGTERM/SIGINT) with no
 fault and no hold; 1 a controller faulted or the cell was holding when it stopped; 2 bad input.
 As a service (docs/daemon.md): SIGTERM, then exit 0 or 1, never a traceback.
@@ -97,6 +99,8 @@ def run(args: argparse.Namespace) -> int:
                     return True
                 if args.duration is not None and cell_run.scheduler.now() >= args.duration:
                     return True
+                if args.clock == "sim" and cell_run.holding:
+                    return True  # nobody can reset a simulated cell: its hold is the end of the run
                 if live and time.monotonic() >= next_status:
                     next_status = time.monotonic() + 0.5
                     print("\r" + status_line(cell_run, time.monotonic() - started), end="",

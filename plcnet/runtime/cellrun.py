@@ -110,6 +110,14 @@ class CellRun:
         return node
 
     @property
+    def holding(self) -> bool:
+        """The system controller here holds the cell (without it here: a controller here faulted)."""
+        system = self.system
+        if system is not None:
+            return system.holding
+        return any(node.faults for node in self.controllers.values())
+
+    @property
     def workpieces_out(self) -> int:
         return self.emulator.plant.out_count() if self.emulator else 0
 

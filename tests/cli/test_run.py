@@ -42,3 +42,20 @@ def test_an_unknown_node_is_bad_input(capsys):
 def test_a_missing_cell_file_is_bad_input(capsys):
     assert main(["run", "cells/nope.yaml", "--no-record"]) == 2
     assert "cells/nope.yaml" in capsys.readouterr().err
+
+
+def test_a_simulated_hold_ends_the_run_with_exit_1(tmp_path: Path, capsys):
+    """Nobody can reset a simulated cell, so its hold is the end of the run, on record."""
+    cells = Path("cells").resolve()
+    text = (cells / "robot_cell.yaml").read_text()
+    text = text.replace("    timings: {move_s:", "    faults: {stall: [grip]}\n    timings: {move_s:", 1)
+    cell = tmp_path / "stalling_cell.yaml"
+    cell.write_text(text + f"library: {cells / 'library'}\n")
+    recording = tmp_path / "stall.mcap"
+    code = main(["run", str(cell), "--clock", "sim", "--bus", "virtual:cli-stall",
+                 "--record", str(recording)])
+    out = capsys.readouterr().out
+    assert code == 1
+    assert "HOLD: R fault stall" in out and "fault: R grip not done" in out
+    kinds = [m.data["kind"] for m in TraceReader(recording).messages(["/cell/events"])]
+    assert "fault" in kinds and "hold" in kinds
