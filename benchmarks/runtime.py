@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import re
+import subprocess
 import sys
 import tempfile
 import time
@@ -161,6 +162,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workpieces", type=int, default=20)
     parser.add_argument("--real-s", type=float, default=4.0)
+    parser.add_argument("--no-vcan", action="store_true",
+                        help="skip the same figures on vcan0 (runtime_vcan.py, in a user-mode Linux guest)")
     args = parser.parse_args()
 
     print(f"simulated clock, {args.workpieces} workpieces of {CELL.name}:")
@@ -188,6 +191,12 @@ def main() -> int:
     print(f"  computed critical loop {computed:.3f} s; measured steady state {steady:.3f} s "
           f"(x{steady / computed:.3f}: {steady - computed:+.3f} s of scans and handshakes per "
           f"workpiece), mean with start-up {mean:.3f} s")
+
+    if not args.no_vcan:
+        # Lateness and frames per global firing on a real kernel CAN stack, beside the virtual bus:
+        # runtime_vcan.py boots the user-mode Linux guest with vcan0 itself when the host has none.
+        print("on SocketCAN vcan0 (benchmarks/runtime_vcan.py):", flush=True)
+        return subprocess.call([sys.executable, str(Path(__file__).with_name("runtime_vcan.py"))])
     return 0
 
 
