@@ -44,6 +44,7 @@ class MachineController(ControllerNode):
         self._command_resent_at = 0.0
         self.positions = position_names(self.plan.cell)
         self.status: dict[str, dict] = {}  # machine -> latest decoded Status
+        self._status_signals: dict[str, dict[str, bool]] = {}  # machine -> its Status as gate signals
         self.command_seq = 0
         self.reports_sent = 0  # Report frames sent, for the coordinator's loss check
         self.fires_done = 0  # coordinated parts fired on a Fire
@@ -86,7 +87,9 @@ class MachineController(ControllerNode):
             name = frame.name
             if name.endswith("_Status"):
                 machine = name[: -len("_Status")]
-                self.status[machine] = frame.signals
+                if self.status.get(machine) != frame.signals:
+                    self.status[machine] = frame.signals
+                    self._status_signals[machine] = status_signals(machine, frame.signals, self.positions)
                 if machine == self.name:
                     self.last_status_at = now
             elif name == "SYS_Fire":
@@ -101,8 +104,8 @@ class MachineController(ControllerNode):
 
     def _image_signals(self) -> dict[str, bool]:
         signals: dict[str, bool] = {}
-        for machine, status in self.status.items():
-            signals.update(status_signals(machine, status, self.positions))
+        for machine_signals in self._status_signals.values():
+            signals.update(machine_signals)
         own = self.status.get(self.name)
         done = bool(own and own.get("State") == "done" and own.get("Seq") == self.command_seq)
         if done:
