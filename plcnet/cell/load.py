@@ -47,6 +47,8 @@ def load_cell(path: str | Path) -> Cell:
 
 def parse_cell(text: str, file: str) -> Cell:
     root = parse(text, file)
+    if root.is_mapping and "transitions" in dict(root.items()) and "machines" not in dict(root.items()):
+        raise root.error("this is a net file, not a cell file (a cell has 'machines' and a 'task')")
     top = root.mapping(_TOP)
     for key in ("name", "machines", "task"):
         if key not in top:
