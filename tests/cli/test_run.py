@@ -59,3 +59,8 @@ def test_a_simulated_hold_ends_the_run_with_exit_1(tmp_path: Path, capsys):
     assert "HOLD: R fault stall" in out and "fault: R grip not done" in out
     kinds = [m.data["kind"] for m in TraceReader(recording).messages(["/cell/events"])]
     assert "fault" in kinds and "hold" in kinds
+
+
+def test_a_net_file_is_not_a_cell(capsys):
+    assert main(["run", "cells/paper/table1.yaml", "--no-record"]) == 2
+    assert "this is a net file, not a cell file" in capsys.readouterr().err
