@@ -17,7 +17,6 @@ from plcnet.devices.faults import FaultPlan
 from plcnet.devices.firmware import Action, Firmware, Plan, Refuse
 from plcnet.devices.plant import Plant
 from plcnet.devices.vocabulary import Error
-from plcnet.errors import InputError
 
 
 class Conveyor(Firmware):
@@ -28,10 +27,7 @@ class Conveyor(Firmware):
         faults: FaultPlan | None = None,
     ) -> None:
         super().__init__(cell, machine, plant, scheduler, faults)
-        workplace = plant.workplace_of(machine.name)
-        if workplace is None:
-            raise InputError(f"conveyor {machine.name!r} owns no workplace", cell.file or None)
-        self.workplace = workplace.name
+        self.workplace = self.own_workplace()
         self.belt = plant.belts[machine.name]
         # Which end of the cell the belt serves: parts come in only from the entry and leave only
         # to the exit. A conveyor the task does not tie to either end may do both.

@@ -21,6 +21,7 @@ from plcnet.clock import Scheduler, Task
 from plcnet.devices.faults import FaultPlan, check_timings
 from plcnet.devices.plant import Plant
 from plcnet.devices.vocabulary import CODES, DEFAULT_TIMINGS, NONE, RESET, Error, State
+from plcnet.errors import InputError
 
 
 def _nothing() -> None:
@@ -88,6 +89,14 @@ class Firmware:
         self._action: Action | None = None
 
     # --- the kind's part ----------------------------------------------------------------------
+
+    def own_workplace(self) -> str:
+        """The workplace this machine owns (conveyors and machining centers have one)."""
+        workplace = self.plant.workplace_of(self.name)
+        if workplace is None:
+            kind = self.kind.value.replace("_", " ")
+            raise InputError(f"{kind} {self.name!r} owns no workplace", self.cell.file or None)
+        return workplace.name
     def plan(self, code: str, signals: Mapping[str, Any]) -> Plan:
         raise NotImplementedError
 

@@ -16,7 +16,6 @@ from plcnet.devices.faults import FaultPlan
 from plcnet.devices.firmware import Action, Firmware, Plan, Refuse
 from plcnet.devices.plant import Plant
 from plcnet.devices.vocabulary import Error
-from plcnet.errors import InputError
 
 
 class MachiningCenter(Firmware):
@@ -27,10 +26,7 @@ class MachiningCenter(Firmware):
         faults: FaultPlan | None = None,
     ) -> None:
         super().__init__(cell, machine, plant, scheduler, faults)
-        workplace = plant.workplace_of(machine.name)
-        if workplace is None:
-            raise InputError(f"machining center {machine.name!r} owns no workplace", cell.file or None)
-        self.workplace = workplace.name
+        self.workplace = self.own_workplace()
         self.vice = plant.vices[machine.name]
 
     def params(self, signals: Mapping[str, Any]) -> tuple[Any, ...]:
