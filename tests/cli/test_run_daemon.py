@@ -136,7 +136,8 @@ def test_a_signal_stops_the_daemon_and_finishes_every_rotated_file(tmp_path: Pat
     assert f"recorded to {len(files)} files" in out
     for index, path in enumerate(files, start=1):
         assert_self_contained(path, index, "1s")
-    last = summarise(TraceReader(files[-1]))
-    assert last.frames > 0
+    # The signal may come right after a rotation: the last file may hold only the stop, every
+    # file before it holds a whole second of the run.
+    assert all(summarise(TraceReader(path)).frames > 0 for path in files[:-1])
     stops = [m.data for m in TraceReader(files[-1]).messages(["/cell/events"]) if m.data["kind"] == "stop"]
     assert stops, "the stop is on record in the last file"
