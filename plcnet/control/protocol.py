@@ -148,9 +148,6 @@ class ParticipantSide:
         self.requests.pop(gid, None)
         return self._fired(gid)
 
-    def local_fired(self, transition: str) -> None:
-        """A local transition fired: nothing reserved can have been taken (the engine saw to it)."""
-
     def _fired(self, gid: str) -> str:
         self.fired_seq[gid] = next_seq(self.fired_seq[gid])
         self.pending.pop(gid, None)

@@ -39,7 +39,6 @@ class SystemController(ControllerNode):
         self.hold_reason: str | None = None
         self.reset_requested = False
         self.global_firings = 0
-        self._by_node = {c.node_id: c.name for c in self.plan.controllers}
         self.node_ids = {c.name: c.node_id for c in self.plan.controllers if c.name != SYSTEM}
         # Loss detection without retry traffic: what each node's heartbeat should count.
         self.reports_received: Counter[str] = Counter()

@@ -37,7 +37,6 @@ class RunLog:
     keep_frames: bool = False
     firings: list[FiringRecord] = field(default_factory=list)
     events: list[EventRecord] = field(default_factory=list)
-    frames_by_name: Counter[str] = field(default_factory=Counter)
     frames: list[tuple[float, str, can.Message]] = field(default_factory=list)
     rejections: Counter[tuple[str, str]] = field(default_factory=Counter)  # (node, reason)
     frame_count: int = 0
