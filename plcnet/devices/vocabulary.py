@@ -34,14 +34,16 @@ class Error(StrEnum):
     WRONG_POSITION = "wrong_position"  # the robot is not where the command starts from
     VICE_OPEN = "vice_open"  # process or unclamp with the vice open
     VICE_CLAMPED = "vice_clamped"  # clamp with the vice already clamped
-    PART_PROCESSED = "part_processed"  # process a part that is already processed
+    PART_PROCESSED = "part_processed"  # process a part whose route has this operation done already
     ROBOT_IN_WORKSPACE = "robot_in_workspace"  # a conveyor or a program starts with a robot inside
     # Faults (latched): interlock violations the firmware detects before it moves.
     INTERLOCK = "interlock"  # entering a workplace whose machine is working
     MID_AIR_RELEASE = "mid_air_release"  # release outside a workplace
     COLLISION = "collision"  # entering with a part where a part already is, or where a robot is
     PART_CLAMPED = "part_clamped"  # pulling a gripped part out of a clamped vice
+    NOT_DUE = "not_due"  # process a part whose route does not have this operation next
     INJECTED = "injected"  # the default error of an injected `fail`
+    INTERNAL = "internal"  # the firmware itself failed (an emulator bug): latched like a fault
 
 
 FAULT_ERRORS = frozenset({Error.INTERLOCK, Error.MID_AIR_RELEASE, Error.COLLISION, Error.PART_CLAMPED})
