@@ -8,10 +8,10 @@ active component and the coordinator table of global transitions.
     design.globals[1].participants  # ("system", "CV1", "R", "MC")
 """
 
-from plcnet.design.checks import LevelCheck
+from plcnet.design.checks import LevelCheck, check_design
 from plcnet.design.coordinator import COORDINATOR, DIRECT, GlobalTransition
 from plcnet.design.draft import SYSTEM
-from plcnet.design.refine import Design, RefinementError, Step, Substitution, check_design, refine
+from plcnet.design.refine import Design, RefinementError, Step, Substitution, refine
 
 __all__ = [
     "COORDINATOR",

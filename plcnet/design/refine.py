@@ -12,8 +12,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from types import MappingProxyType
 
-from plcnet.cell.model import Cell, ResourcePolarity
-from plcnet.design.checks import LevelCheck, Weights, check_net
+from plcnet.cell.model import Cell
+from plcnet.design.checks import LevelCheck, check_net
 from plcnet.design.conceptual import arbitration_of, conceptual_draft
 from plcnet.design.coordinator import GlobalTransition
 from plcnet.design.draft import SYSTEM, Draft, DraftPlace, MachineRole, close
@@ -186,44 +186,3 @@ def _blame(number: int, before: Draft, done: list[tuple[Substitution, str, Insta
             raise RefinementError(number, substitution, check)
     assert last is not None
     raise RefinementError(number, *last)
-
-
-def resource_groups(design: Design, level: str, participant: str | None = None) -> list[tuple[str, Weights]]:
-    """The place sets whose weighted token sum must stay constant at each level.
-
-    Conceptual (and the system's net): a free resource place plus the subtask places of the
-    operations that use the machine holds one token; a busy one equals their sum. Detailed and
-    local nets: each machine's places (its idle place included) hold exactly one token.
-    """
-    cell = design.cell
-    if level in ("conceptual", "task") or participant == SYSTEM:
-        if level == "task":
-            return [("workpiece", dict.fromkeys((p.name for p in design.task.places), 1))]
-        n = len(cell.operations)
-        groups: list[tuple[str, Weights]] = []
-        for j, machine in enumerate(cell.machines):
-            sign = 1 if machine.resource is ResourcePolarity.FREE else -1
-            weights = {str(n + j + 1): 1}
-            for i, op in enumerate(cell.operations):
-                if machine.name in op.machines:
-                    weights[str(i + 1)] = sign
-            groups.append((f"{machine.name} {machine.resource.value}", weights))
-        return groups
-    machines = [participant] if participant else list(cell.machine_names)
-    return [
-        (f"{m} places", {p: 1 for p, owner in design.owners.items() if owner == m})
-        for m in machines
-        if m in design.local
-    ]
-
-
-def check_design(design: Design) -> tuple[LevelCheck, ...]:
-    """Every level of the design analysed: task, conceptual, detailed and each local net."""
-    checks = [
-        check_net("task", design.task, resource_groups(design, "task")),
-        check_net("conceptual", design.conceptual, resource_groups(design, "conceptual")),
-        check_net("detailed", design.detailed, resource_groups(design, "detailed")),
-    ]
-    for who, net in design.local.items():
-        checks.append(check_net(f"local {who}", net, resource_groups(design, "local", who)))
-    return tuple(checks)
