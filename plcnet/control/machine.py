@@ -48,6 +48,7 @@ class MachineController(ControllerNode):
         self.command_seq = 0
         self.reports_sent = 0  # Report frames sent, for the coordinator's loss check
         self.fires_done = 0  # coordinated parts fired on a Fire
+        self.direct_firings = 0  # direct synchronisations this controller answered (one per firing)
         self._resync = False
         self.completed_seq = 0  # the last of our commands the device reported done
         self.last_command: Command | None = None
@@ -153,6 +154,7 @@ class MachineController(ControllerNode):
         fireable = self.engine.fireable
         for gid, seq in self.participant.responder_ready(fireable):
             part = self.participant.responded(gid)
+            self.direct_firings += 1
             self._commit(part, gid)
             self._send_sync(gid, "reply", seq)
         for gid, seq in self.participant.to_announce(self.engine.fireable, now):
@@ -249,8 +251,9 @@ class MachineController(ControllerNode):
             return
         own = self.status.get(self.name)
         if own is not None and own.get("State") in ("error", "fault"):
-            self.fault("refused" if own.get("State") == "error" else "interlock",
-                       f"{self.name} device {own.get('State')}: {own.get('Error')}")
+            state, error = own.get("State"), own.get("Error")
+            code = "refused" if state == "error" else "internal" if error == "internal" else "interlock"
+            self.fault(code, f"{self.name} device {state}: {error}")
             return
         seen = self.last_status_at  # None: the device has not come up yet, which is no fault
         if seen is not None and now - seen > self.device_silence_s:
@@ -274,4 +277,5 @@ class MachineController(ControllerNode):
         self.observer.event(now, "reset", self.name, f"{self.name} reset")
         if unfinished is not None:
             # The device lost the command it was executing: give it again once it is idle.
-            self.scheduler.after(self.heartbeat_s, lambda: self._command(unfinished))
+            again = lambda: self._command(unfinished)  # noqa: E731
+            self.scheduler.after(self.heartbeat_s, lambda: self.guarded("command after reset", again))

@@ -5,18 +5,27 @@ checked, then frozen), evaluates, and writes the output image (commands, reports
 is due at start + k·cycle (absolute deadlines, `plcnet.clock`); how late it started and how long
 it ran are measured, and a scan later than the watchdog limit is a fault of the node (the cell
 holds).
+
+Whatever a controller cannot do mid-run (a frame it cannot encode or send, an exception in a scan
+or a heartbeat) is a fault of the node with code `internal`, not an exception out of the run: the
+cell holds, the node keeps answering with heartbeats, and the exception with its traceback goes on
+record in the fault event. A failure while the node is already in fault (the Fault frame itself
+cannot be sent, the same scan failing again) is recorded once, never as a new fault.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from enum import Enum
 
 from plcnet.clock import CyclicTask, Scheduler, Task
 from plcnet.control.conformance import Conformance
+from plcnet.control.failure import detail, encode_problem, exception_text
 from plcnet.control.observer import NullObserver, Observer
 from plcnet.control.plan import CellPlan, ControllerPlan
 from plcnet.control.stats import ScanStats
+from plcnet.errors import InputError
 from plcnet.fieldbus import BusPort, Frame, Rejected
 from plcnet.fieldbus.wire import Wire
 from plcnet.net.engine import Engine, Firing
@@ -36,6 +45,8 @@ class NodeState(Enum):
 # keeps a 1 ms node from tripping on a garbage-collector pause of a loaded host.
 DEFAULT_WATCHDOG_CYCLES = 50
 WATCHDOG_MIN_S = 0.25
+# Distinct failures of a node already in fault that are still put on record (no event storm).
+MAX_FAILURES_ON_RECORD = 16
 
 
 class ControllerNode:
@@ -67,6 +78,7 @@ class ControllerNode:
         self.gids = plan.by_number()
         self.numbers = {g.gid: g.number for g in plan.globals}
         self.faults: list[str] = []
+        self._failures: set[str] = set()  # internal failures already on record
         self.suspended = False  # a crashed node: silent until resumed
         self.started_at = 0.0
         self._scan_task: CyclicTask | None = None
@@ -148,7 +160,10 @@ class ControllerNode:
                 self.observer.rejected(now, self.name, item.message, str(item.reason), item.detail)
             else:
                 frames.append(item)
-        self.scan(now, frames)
+        try:
+            self.scan(now, frames)
+        except Exception as exc:  # a controller's bug holds the cell, it does not end the run
+            self.internal(f"scan failed: {exception_text(exc)}", exc)
         execution = time.perf_counter() - started if self.scheduler.clock.realtime else 0.0
         self.stats.add(lateness, execution, task.skipped if task else 0)
         if lateness > self.watchdog_s and self.state is NodeState.RUN:
@@ -162,8 +177,21 @@ class ControllerNode:
     # -- outputs -----------------------------------------------------------------------------
 
     def send(self, name: str, signals: dict, wake: bool = True) -> None:
+        """Send a frame; one that cannot be encoded or sent is an internal fault, not an exception.
+
+        A send that times out is only counted (`BusPort.failed_sends`): the protocol repeats what
+        matters (commands, reports, Fires) and heartbeats are periodic.
+        """
         self._activity += 1
-        msg = self.port.send(name, signals, wake)
+        try:
+            msg = self.port.send(name, signals, wake)
+        except InputError as exc:
+            why = encode_problem(self.port.endpoint.database, name, signals) or exception_text(exc)
+            self.internal(f"cannot encode {name}: {why}", exc)
+            return
+        except Exception as exc:
+            self.internal(f"cannot send {name}: {exception_text(exc)}", exc)
+            return
         if msg is not None:
             self.observer.frame(self.scheduler.now(), self.name, "tx", msg)
 
@@ -176,21 +204,51 @@ class ControllerNode:
         if problem:
             self.fault("internal", f"conformance: {problem}")
 
-    def fault(self, code: str, text: str) -> None:
-        """Latch a fault: heartbeat state fault, a Fault frame, an event on record."""
+    def fault(self, code: str, text: str, **fields: str) -> None:
+        """Latch a fault: heartbeat state fault, a Fault frame, an event on record.
+
+        The state is latched before anything is sent, so a Fault frame that cannot be sent is
+        a failure of a node in fault (recorded once), never a second fault or a recursion.
+        """
         if self.state is NodeState.FAULT:
             return
         self.state = NodeState.FAULT
         self.faults.append(text)
-        self.observer.event(self.scheduler.now(), "fault", self.name, text, code=code)
+        self.observer.event(self.scheduler.now(), "fault", self.name, text, code=code, **fields)
         self.send(f"{self.heartbeat_sender}_Fault", {"Node": self.me.node_id, "Code": code, "Detail": 0})
         self._heartbeat()
+
+    def internal(self, text: str, exc: BaseException) -> None:
+        """Something this controller could not do: an `internal` fault, with the exception on record.
+
+        Already in fault, a failure not seen before is recorded as information (at most
+        MAX_FAILURES_ON_RECORD of them), and one seen before is not recorded again.
+        """
+        if self.state is not NodeState.FAULT:
+            self._failures.add(text)
+            self.fault("internal", text, **detail(exc))
+            return
+        if text in self._failures or len(self._failures) >= MAX_FAILURES_ON_RECORD:
+            return
+        self._failures.add(text)
+        self.observer.event(self.scheduler.now(), "info", self.name, f"in fault: {text}",
+                            what="internal", **detail(exc))
+
+    def guarded(self, what: str, action: Callable[[], object]) -> None:
+        """Run `action` (a timer's work); an exception in it is an internal fault naming `what`."""
+        try:
+            action()
+        except Exception as exc:
+            self.internal(f"{what} failed: {exception_text(exc)}", exc)
 
     def _heartbeat(self) -> None:
         if self.suspended:
             return
-        summary_late = min(self.stats.lateness_max_s * 1e3, 6553.5)
-        signals = {"State": self.state.value, "Lateness": round(summary_late, 1),
-                   "Overruns": min(self.stats.overruns, 255), **self.heartbeat_counts()}
-        self.send(self._heartbeat_name, signals, wake=False)
-        self.wake()  # time-based checks (silence, retries) run at least once a heartbeat
+        try:
+            summary_late = min(self.stats.lateness_max_s * 1e3, 6553.5)
+            signals = {"State": self.state.value, "Lateness": round(summary_late, 1),
+                       "Overruns": min(self.stats.overruns, 255), **self.heartbeat_counts()}
+            self.send(self._heartbeat_name, signals, wake=False)
+            self.wake()  # time-based checks (silence, retries) run at least once a heartbeat
+        except Exception as exc:
+            self.internal(f"heartbeat failed: {exception_text(exc)}", exc)

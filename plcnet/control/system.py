@@ -6,7 +6,8 @@ part of G is enabled in the conceptual net) THEN send one Fire for G and fire it
 same scan. Conflicting ready global transitions are arbitrated by the conceptual net's rules
 (the cell's arbitration). A node silent for 3 heartbeat periods, or reporting a fault, stops every
 global transition: the cell goes to a hold that is latched, visible in the heartbeat and recorded,
-until the node is back and an operator reset clears it.
+until the node is back and an operator reset clears it. A fault of the system controller itself
+(its scan failed, a frame it could not encode) is a hold of the cell too.
 """
 
 from __future__ import annotations
@@ -181,6 +182,13 @@ class SystemController(ControllerNode):
                 self.down.discard(machine)
                 self.observer.event(now, "back", self.name, f"{machine} is back")
 
+    def fault(self, code: str, text: str, **fields: str) -> None:
+        """The coordinator in fault fires nothing more: the cell holds, visibly and on record."""
+        if self.state is NodeState.FAULT:
+            return
+        super().fault(code, text, **fields)
+        self._hold(self.scheduler.now(), f"system fault {code}: {text}")
+
     def _faulted(self, now: float, node: str, text: str) -> None:
         if node not in self.faulted:
             self.faulted.add(node)
@@ -208,6 +216,6 @@ class SystemController(ControllerNode):
             return
         self.faulted.clear()
         self.hold_reason = None
-        if self.state is NodeState.HOLD:
+        if self.state in (NodeState.HOLD, NodeState.FAULT):
             self.state = NodeState.RUN
         self.observer.event(now, "resume", self.name, "hold cleared, cell resumes")
