@@ -1,4 +1,10 @@
-"""`plcnet dbc CELL [-o FILE]`: the cell's DBC file, generated from the cell file and dbc/ templates."""
+"""`plcnet dbc CELL [-o FILE]`: the cell's DBC file, generated from the cell file and dbc/ templates.
+
+Every frame of the cell's bus: the coordination messages of dbc/coordination.dbc for the system
+controller and each machine controller, and each machine's Command and Status from
+dbc/kinds/<kind>.dbc, at the node ids of the cell file. Any CAN tool reads it, e.g.
+`python -m cantools decode robot_cell.dbc < candump.log`. Generated, never edited by hand.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +16,10 @@ from plcnet.fieldbus import cell_dbc_text, write_cell_dbc
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("dbc", help="generate the DBC file of a cell's bus")
+    parser = subparsers.add_parser(
+        "dbc", help="generate the DBC file of a cell's bus",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("cell", help="cell file (.yaml)")
     parser.add_argument("-o", "--output", help="write the DBC here instead of standard output")
     parser.add_argument(

@@ -1,4 +1,10 @@
-"""`plcnet tables NET`: print a net in the paper's Table 1 notation."""
+"""`plcnet tables NET`: print a net in the paper's Table 1 notation.
+
+One line per transition, `T: p,-q,...`: positive numbers are the places it marks (output places),
+negative ones the places it takes from (input places), then `marking: ...`, the initially marked
+places. The net may be YAML, PNML or Table 1 text; places and transitions keep their names. The
+notation holds the structure only: gates, output arcs and arbitration rules are not printed.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +14,10 @@ from plcnet.net.formats import format_table, load_net
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("tables", help="print a net in Table 1 notation")
+    parser = subparsers.add_parser(
+        "tables", help="print a net in Table 1 notation",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("net", help="net file (.yaml, .pnml or Table 1 text)")
     parser.set_defaults(run=run)
 
