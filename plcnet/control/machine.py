@@ -10,6 +10,7 @@ the coordinator (or requested from the peer, Fig. 8) and fire on its answer.
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 from plcnet.control.commit import commit
@@ -277,5 +278,5 @@ class MachineController(ControllerNode):
         self.observer.event(now, "reset", self.name, f"{self.name} reset")
         if unfinished is not None:
             # The device lost the command it was executing: give it again once it is idle.
-            again = lambda: self._command(unfinished)  # noqa: E731
-            self.scheduler.after(self.heartbeat_s, lambda: self.guarded("command after reset", again))
+            again = partial(self.guarded, "command after reset", partial(self._command, unfinished))
+            self.scheduler.after(self.heartbeat_s, again)

@@ -12,7 +12,7 @@ from plcnet.cell.model import Cell, Machine, MachineKind
 from plcnet.clock import CyclicTask, Scheduler, Task
 from plcnet.devices.conveyor import Conveyor
 from plcnet.devices.faults import FaultPlan, device_random, machine_faults, parse_faults
-from plcnet.devices.firmware import Firmware
+from plcnet.devices.firmware import FailureListener, Firmware
 from plcnet.devices.machining_center import MachiningCenter
 from plcnet.devices.node import DEFAULT_CYCLE_S, DeviceNode, Tap
 from plcnet.devices.plant import Plant
@@ -155,6 +155,15 @@ class Emulator:
         """See every frame each node sends ("tx") or receives ("rx"): the recorder's hook."""
         for node in self.nodes.values():
             node.taps.append(tap)
+
+    def add_failure_listener(self, listener: FailureListener) -> None:
+        """Hear every internal failure of a firmware (what failed, the traceback): to record it."""
+        for node in self.nodes.values():
+            node.firmware.failure_listeners.append(listener)
+
+    def failures(self) -> dict[str, str]:
+        """Machine -> what failed, for every firmware latched in its internal fault."""
+        return {name: node.firmware.failure for name, node in self.nodes.items() if node.firmware.failure}
 
     def status_line(self) -> str:
         """One line for a live display: each machine's state and the parts that left the cell."""

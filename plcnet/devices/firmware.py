@@ -7,10 +7,16 @@ error, a latched fault (an interlock the firmware will not break), or an `Action
 and finishes after its duration. All physical effects happen at `finish`; `start` and `abort` only
 raise and lower the "in motion" flags other machines see. Injected stalls, slow-downs and failures
 are applied here, so every kind gets them the same way.
+
+Whatever the firmware cannot do (an exception in a command, in a finishing action or in its
+status) latches State=fault with Error=internal, as real firmware goes to a safe state on an
+internal error: its controller sees a fault and the cell holds. `failure` keeps what failed and
+`failure_listeners` hear it with the traceback (the recording's hook); only a reset clears it.
 """
 
 from __future__ import annotations
 
+import traceback
 from collections import Counter
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -54,6 +60,9 @@ class Trip:
 
 Plan = Action | Refuse | Trip
 
+# (firmware, what failed as "Type: message", the traceback)
+FailureListener = Callable[["Firmware", str, str], None]
+
 
 class Firmware:
     """Common command handling; subclasses give `plan(code, signals)` and `flags()`."""
@@ -84,6 +93,8 @@ class Firmware:
         self.refused = 0
         self.repeats = 0  # frames repeating the last command, ignored
         self.listeners: list[Callable[[Firmware], None]] = []
+        self.failure: str | None = None  # what failed inside the firmware, until a reset
+        self.failure_listeners: list[FailureListener] = []
         self._last: tuple[Any, ...] | None = None
         self._task: Task | None = None
         self._action: Action | None = None
@@ -115,6 +126,13 @@ class Firmware:
     # --- commands -----------------------------------------------------------------------------
     def command(self, signals: Mapping[str, Any]) -> None:
         """Execute one decoded Command (names for enumerations, as the cell DBC's value tables)."""
+        try:
+            self._command(signals)
+        except Exception as exc:
+            code, seq = signals.get("Code", NONE), signals.get("Seq", 0)
+            self.internal(f"command {code} #{seq}", exc)
+
+    def _command(self, signals: Mapping[str, Any]) -> None:
         raw = signals.get("Code", NONE)
         code = raw if isinstance(raw, str) else int(raw)  # a number the value table does not name
         seq = int(signals.get("Seq", 0))
@@ -159,9 +177,14 @@ class Firmware:
         failure = self.faults.failure(code, run)
         delay = action.duration * self.faults.slow_factor(code)
         if failure is not None:
-            self._task = self.scheduler.after(delay, lambda: self._fail(Error(failure)), f"{self.name}.fail")
+            self._task = self.scheduler.after(
+                delay, lambda: self.guarded(f"{code} failing", lambda: self._fail(Error(failure))),
+                f"{self.name}.fail",
+            )
         else:
-            self._task = self.scheduler.after(delay, self._finish, f"{self.name}.{code}")
+            self._task = self.scheduler.after(
+                delay, lambda: self.guarded(f"{code} finishing", self._finish), f"{self.name}.{code}"
+            )
 
     def _finish(self) -> None:
         action, (code, seq) = self._end()
@@ -187,7 +210,34 @@ class Firmware:
             self._action.abort()
         self._action, self.running, self._task = None, None, None
         self.accepted += 1
+        self.failure = None
         self._set(State.DONE, RESET, seq, Error.NONE)
+
+    def guarded(self, what: str, action: Callable[[], object]) -> None:
+        """Run `action`; an exception in it latches the internal fault naming `what`."""
+        try:
+            action()
+        except Exception as exc:
+            self.internal(what, exc)
+
+    def internal(self, what: str, exc: BaseException) -> None:
+        """The firmware itself failed: drop what runs, latch State=fault, Error=internal.
+
+        Idempotent while latched, so a failure that repeats (the status that cannot be built)
+        neither storms nor recurses.
+        """
+        if self.state is State.FAULT and self.error is Error.INTERNAL:
+            return
+        message = " ".join(str(exc).split())
+        self.failure = f"{what}: {type(exc).__name__}" + (f": {message}" if message else "")
+        if self._task is not None:
+            self._task.cancel()
+        self._action, self.running, self._task = None, None, None
+        self.refused += 1
+        trace = "".join(traceback.format_exception(exc))
+        for listener in self.failure_listeners:
+            listener(self, self.failure, trace)
+        self._set(State.FAULT, self.code, self.seq, Error.INTERNAL)
 
     def halt(self) -> None:
         """The machine died (a crash): what runs never finishes, nothing more is heard."""
@@ -211,8 +261,15 @@ class Firmware:
 
     # --- status -------------------------------------------------------------------------------
     def status(self) -> dict[str, Any]:
-        """The Status signals (without E2E), enumerations as names."""
+        """The Status signals (without E2E), enumerations as names.
+
+        Flags that cannot be read are an internal fault; the status then leaves them out."""
+        try:
+            flags = self.flags()
+        except Exception as exc:
+            self.internal("status", exc)
+            flags = {}
         return {
             "State": self.state.value, "Code": self.code, "Seq": self.seq,
-            "Error": self.error.value, **self.flags(),
+            "Error": self.error.value, **flags,
         }

@@ -6,7 +6,9 @@ filter and E2E check would. A firmware cycle task (every `cycle_s`) drains the b
 accepted command to the firmware and publishes Status when it changed; Status also goes out at the
 message's cycle time (the DBC's GenMsgCycleTime) and at once when the firmware itself changes
 state. Frame faults (drop, corrupt, duplicate, delay), crashes and babbling are applied here.
-`taps` see every frame the node sends or receives (the recorder's hook).
+`taps` see every frame the node sends or receives (the recorder's hook). An exception in the
+node's cycle or in publishing its Status latches the firmware's internal fault (State=fault,
+Error=internal): the device goes on answering, its controller faults and the cell holds.
 """
 
 from __future__ import annotations
@@ -132,6 +134,13 @@ class DeviceNode:
         """
         if self.crashed or self.closed:
             return False
+        try:
+            return self._cycle()
+        except Exception as exc:  # an emulator bug is the device's internal fault, not the run's end
+            self.firmware.internal("cycle", exc)
+            return True
+
+    def _cycle(self) -> bool:
         received = self.port.receive(MAX_FRAMES_PER_CYCLE)
         for item in received:
             now = self.scheduler.now()
@@ -154,10 +163,16 @@ class DeviceNode:
     def publish(self, wake: bool = True) -> None:
         if self.crashed or self.closed:
             return
-        status = self.firmware.status()
-        self._last_status = status
-        self.published += 1
-        self._transmit(self.port.endpoint.encode(self.status_name, status), wake)
+        try:
+            status = self.firmware.status()
+            msg = self.port.endpoint.encode(self.status_name, status)
+            self._last_status = status
+            self.published += 1
+            self._transmit(msg, wake)
+        except Exception as exc:
+            # Latched once (the fault's own Status is published from here); a Status that cannot
+            # be built even then leaves the device silent, which its controller sees as well.
+            self.firmware.internal("status", exc)
 
     # --- the wire, with injected faults ---------------------------------------------------------
     def _transmit(self, msg: can.Message, wake: bool = True) -> None:

@@ -20,8 +20,17 @@ from plcnet.control.observer import FanOut, Observer
 from plcnet.control.plan import SYSTEM, CellPlan
 from plcnet.control.system import SystemController
 from plcnet.devices.emulator import Emulator
+from plcnet.devices.firmware import Firmware
 from plcnet.errors import InputError
-from plcnet.fieldbus import SYSTEM_NODE, BusPort, Endpoint, cell_database, controller_node, open_bus
+from plcnet.fieldbus import (
+    SYSTEM_NODE,
+    BusPort,
+    Endpoint,
+    cell_database,
+    controller_node,
+    device_node,
+    open_bus,
+)
 from plcnet.fieldbus.wire import Wire
 from plcnet.runtime.runlog import RunLog
 
@@ -80,6 +89,7 @@ class CellRun:
                 self.emulator = Emulator(self.cell, self.scheduler, bus=bus, only=machines,
                                          faults=faults, database=self.database, wire=self.wire)
                 self.emulator.add_tap(self._device_tap)
+                self.emulator.add_failure_listener(self._device_failure)
         except BaseException:
             self.close()
             raise
@@ -96,6 +106,12 @@ class CellRun:
     def _device_tap(self, machine: str, direction: str, msg: Any, time: float) -> None:
         if direction == "tx":
             self.observer.frame(time, f"{machine}_DEV", "tx", msg)
+
+    def _device_failure(self, firmware: Firmware, text: str, trace: str) -> None:
+        """An emulated firmware failed inside: on record as a fault of the device node."""
+        self.observer.event(self.scheduler.now(), "fault", device_node(firmware.name),
+                            f"{firmware.name} firmware failed: {text}", code="internal",
+                            error=text, traceback=trace)
 
     # -- running -----------------------------------------------------------------------------
 
