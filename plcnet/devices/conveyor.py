@@ -3,7 +3,7 @@
 The belt will not start while a robot is in (or passing into) its workplace. An entry conveyor
 (the task's operation from the entry uses it) only carries in, an exit conveyor only carries out.
 A workpiece enters the cell when carry_in finishes (it appears on the workplace) and leaves it
-when carry_out finishes.
+when carry_out finishes; both are steps of its route (`plcnet.devices.route`).
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ class Conveyor(Firmware):
                 return Refuse(Error.NO_PART)  # nothing comes in from this end of the belt
             if part is not None:
                 return Refuse(Error.PART_PRESENT)
-            return self._run(lambda: self.plant.create_part(self.workplace, self.scheduler.now()))
+            return self._run(lambda: self.plant.create_part(self.workplace, self.scheduler.now(), self.name))
         # carry_out
         if not self.drains:
             return Refuse(Error.BAD_TARGET)  # this belt does not lead out of the cell

@@ -8,35 +8,61 @@ the entry conveyor's workplace and removed only at the exit; nothing else makes 
 (`check_conservation`). At a meeting point of the cell (two robot positions whose grippers meet)
 one workpiece can be held by two grippers at once: it is still one part (`held_out_at`).
 
+Each workpiece carries its route (`plcnet.devices.route`): the operations of the task done to it,
+in task order, where, by which machines, with which program and when. The plant writes a step
+when the world shows an operation done (the part appears, is released at the operation's target
+workplace, its program finishes, it leaves), and only for the part's next due operation, so a part
+may pass several machines and the firmware can ask what is done and what is due.
+
 The plant holds mutable simulation state on purpose: it is the world, not a model object.
 """
 
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
-from plcnet.cell.model import Cell, MachineKind, Workplace
+from plcnet.cell.model import Cell, MachineKind, Operation, Workplace
+from plcnet.devices.route import RouteStep, due, in_operation_order, is_processing
 
 
 @dataclass
 class Workpiece:
-    """One part and its life: where it is, who grips it, what was done to it."""
+    """One part and its life: where it is, who grips it, what was done to it (its route)."""
 
     id: int
     location: str  # a workplace, a robot's name (carried outside any workplace), or the cell's exit
     holders: list[str] = field(default_factory=list)  # robots gripping it, first gripper first
     clamped: bool = False  # clamped in a machining center's vice
-    processed: bool = False
-    program: int | None = None
+    route: list[RouteStep] = field(default_factory=list)  # the task's operations done, in order
+    carriers: list[str] = field(default_factory=list)  # robots that gripped it since its last step
+    left: bool = False  # it left the cell
     history: list[tuple[float, str]] = field(default_factory=list)  # (time, location) per move
 
     @property
     def held_by(self) -> str | None:
         """The robot that gripped it first of those holding it (the one carrying it)."""
         return self.holders[0] if self.holders else None
+
+    @property
+    def processed(self) -> bool:
+        """Some processing operation is done to it."""
+        return any(step.processing for step in self.route)
+
+    @property
+    def program(self) -> int | None:
+        """The program of the last processing done to it."""
+        return next((step.program for step in reversed(self.route) if step.processing), None)
+
+
+class PartListener(Protocol):
+    """Told when a workpiece appears, moves or leaves (`step` None), and of every route step."""
+
+    def __call__(
+        self, part: Workpiece, location: str, time: float, step: RouteStep | None = None
+    ) -> None: ...
 
 
 @dataclass
@@ -85,8 +111,9 @@ class Plant:
         self.exited: list[tuple[int, str, float]] = []  # (workpiece id, conveyor, time)
         self.retired: dict[int, Workpiece] = {}  # the parts that left, with their history
         self.version = 0  # advanced by every firmware state change (which is when the world changes)
-        # Called with (part, location, time) whenever a workpiece appears, moves or leaves (a recorder).
-        self.listeners: list[Callable[[Workpiece, str, float], None]] = []
+        # Called with (part, location, time) whenever a workpiece appears, moves or leaves, and with
+        # the step too when its route grows (a recorder).
+        self.listeners: list[PartListener] = []
 
     # --- sensors -------------------------------------------------------------------------------
     def part_at(self, workplace: str) -> Workpiece | None:
@@ -126,12 +153,20 @@ class Plant:
         body = self.robots.get(machine)
         return body.moving if body is not None else False
 
+    def due(self, part: Workpiece) -> Operation | None:
+        """The part's next operation of the task (None: its route is complete)."""
+        return due(self.cell, part.route)
+
     # --- actuators -----------------------------------------------------------------------------
-    def create_part(self, workplace: str, now: float) -> Workpiece:
+    def create_part(self, workplace: str, now: float, conveyor: str | None = None) -> Workpiece:
+        """A part appears on `workplace` (carried in by `conveyor`, default its owner): carry_in."""
         part = Workpiece(next(self._ids), workplace, history=[(now, workplace)])
         self.parts[part.id] = part
         self.created += 1
         self._moved(part, workplace, now)
+        op = self.due(part)
+        if op is not None and op.source == self.cell.entry and op.target == workplace:
+            self._step(part, op, workplace, (conveyor or self._owner(workplace),), None, now)
         return part
 
     def move_part(self, part: Workpiece, location: str, now: float) -> None:
@@ -139,13 +174,63 @@ class Plant:
         part.history.append((now, location))
         self._moved(part, location, now)
 
+    def grip(self, part: Workpiece, robot: str) -> None:
+        """A robot's gripper closes on the part."""
+        part.holders.append(robot)
+        if robot not in part.carriers:
+            part.carriers.append(robot)
+
+    def ungrip(self, part: Workpiece, robot: str, now: float) -> None:
+        """A robot's gripper opens: the part stays with the other gripper (a handover) or where it is.
+
+        Released by its last gripper at the due transfer's (or handover's) target workplace, the
+        part has been carried there: that operation is done.
+        """
+        part.holders.remove(robot)
+        if part.location == robot and part.held_by is not None:
+            self.move_part(part, part.held_by, now)  # handed over
+            return
+        op = self.due(part)
+        if (not part.holders and op is not None and op.source != op.target
+                and op.target == part.location and _is_workplace(self.cell, op.target)):
+            machines = [self._owner(op.source), *part.carriers, self._owner(op.target)]
+            self._step(part, op, op.target, machines, None, now)
+
+    def program_finished(
+        self, part: Workpiece, operation: Operation, machine: str, program: int, now: float
+    ) -> None:
+        """A machine finished `program` on the part: the processing operation is done."""
+        if is_processing(operation) and self.due(part) == operation:
+            self._step(part, operation, operation.source, (machine,), program, now)
+
     def remove_part(self, part: Workpiece, conveyor: str, now: float) -> None:
+        """The part leaves the cell on `conveyor`: carry_out, when that is what is due."""
+        op = self.due(part)
+        if op is not None and op.target == self.cell.exit and op.source == part.location:
+            self._step(part, op, op.source, (conveyor,), None, now)
         del self.parts[part.id]
         part.location = self.cell.exit
+        part.left = True
         part.history.append((now, self.cell.exit))
         self.exited.append((part.id, conveyor, now))
         self.retired[part.id] = part
         self._moved(part, self.cell.exit, now)
+
+    def _step(
+        self, part: Workpiece, operation: Operation, workplace: str, machines: Iterable[str],
+        program: int | None, now: float,
+    ) -> None:
+        step = RouteStep(
+            operation.name, operation.subtask, workplace,
+            in_operation_order(operation, (m for m in machines if m)), program, now,
+        )
+        part.route.append(step)
+        part.carriers.clear()
+        for listener in self.listeners:
+            listener(part, part.location, now, step)
+
+    def _owner(self, workplace: str) -> str:
+        return next((w.machine for w in self.cell.workplaces if w.name == workplace), "")
 
     def _moved(self, part: Workpiece, location: str, now: float) -> None:
         for listener in self.listeners:
@@ -190,6 +275,7 @@ class Plant:
                     "location": p.location, "held_by": p.held_by, "holders": list(p.holders),
                     "clamped": p.clamped,
                     "processed": p.processed,
+                    "route": [step.operation for step in p.route],
                 }
                 for p in self.parts.values()
             },

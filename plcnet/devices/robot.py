@@ -97,7 +97,7 @@ class Robot(Firmware):
 
         def grip() -> None:
             body.gripper_closed, body.holding = True, part.id
-            part.holders.append(self.name)
+            self.plant.grip(part, self.name)
 
         return Action(self.duration("grip_s"), grip)
 
@@ -114,7 +114,7 @@ class Robot(Firmware):
             still = self.plant.held_out_at(meets)
             if still is not None and still[1] is part and len(part.holders) == 1:
                 body.holding = part.id  # still held out there: now both hold it
-                part.holders.append(self.name)
+                self.plant.grip(part, self.name)
             # otherwise the part was taken away meanwhile: the gripper closes on nothing
 
         return Action(self.duration("grip_s"), grip)
@@ -132,9 +132,7 @@ class Robot(Firmware):
 
         def release() -> None:
             body.gripper_closed, body.holding, body.releasing = False, None, False
-            held.holders.remove(self.name)
-            if held.location == self.name and held.held_by is not None:
-                self.plant.move_part(held, held.held_by, self.scheduler.now())  # handed over
+            self.plant.ungrip(held, self.name, self.scheduler.now())  # handed over, or put down
 
         def abort() -> None:
             body.releasing = False

@@ -22,7 +22,8 @@ from plcnet.fieldbus import BusPort, Endpoint, Frame, cell_database
 CELL_FILE = Path(__file__).resolve().parents[2] / "cells" / "robot_cell.yaml"
 FINAL = ("done", "error", "fault")
 
-# The paper's walk-through for one workpiece (§3), as (machine, code, parameters).
+# The paper's walk-through for one workpiece (§3), as (machine, code, parameters). The cell's
+# process operation has no params.program, so the route expects program 0.
 PAPER_SEQUENCE: list[tuple[str, str, dict[str, Any]]] = [
     ("CV1", "carry_in", {}),
     ("R", "move", {"Target": "S11"}),
@@ -34,7 +35,7 @@ PAPER_SEQUENCE: list[tuple[str, str, dict[str, Any]]] = [
     ("R", "release", {}),
     ("MC", "clamp", {}),
     ("R", "retreat", {}),
-    ("MC", "process", {"Program": 7}),
+    ("MC", "process", {"Program": 0}),
     ("R", "approach", {"Target": "S32"}),
     ("R", "grip", {}),
     ("MC", "unclamp", {}),
