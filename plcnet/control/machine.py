@@ -10,6 +10,7 @@ the coordinator (or requested from the peer, Fig. 8) and fire on its answer.
 
 from __future__ import annotations
 
+from collections import Counter
 from functools import partial
 from typing import Any
 
@@ -49,7 +50,8 @@ class MachineController(ControllerNode):
         self.command_seq = 0
         self.reports_sent = 0  # Report frames sent, for the coordinator's loss check
         self.fires_done = 0  # coordinated parts fired on a Fire
-        self.direct_firings = 0  # direct synchronisations this controller answered (one per firing)
+        # Direct synchronisations fired here, per gid (both peers fire each round once).
+        self.direct_firings: Counter[str] = Counter()
         self._resync = False
         self.completed_seq = 0  # the last of our commands the device reported done
         self.last_command: Command | None = None
@@ -155,7 +157,7 @@ class MachineController(ControllerNode):
         fireable = self.engine.fireable
         for gid, seq in self.participant.responder_ready(fireable):
             part = self.participant.responded(gid)
-            self.direct_firings += 1
+            self.direct_firings[gid] += 1
             self._commit(part, gid)
             self._send_sync(gid, "reply", seq)
         for gid, seq in self.participant.to_announce(self.engine.fireable, now):
@@ -186,6 +188,7 @@ class MachineController(ControllerNode):
         elif kind == "reply":
             part = self.participant.on_fire(spec.gid, seq)
             if part is not None:
+                self.direct_firings[spec.gid] += 1
                 self._commit(part, spec.gid)
 
     def _send_sync(self, gid: str, kind: str, seq: int) -> None:

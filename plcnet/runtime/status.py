@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from plcnet.control.machine import MachineController
 from plcnet.control.stats import ScanSummary
+from plcnet.runtime.wording import EVENT_DRIVEN_SCANS, EVERY_CYCLE_SCANS, plural
 
 if TYPE_CHECKING:
     from plcnet.runtime.cellrun import CellRun
@@ -31,18 +33,33 @@ def status_line(run: CellRun, wall_s: float, bitrate: int = 500_000) -> str:
     )
 
 
+def global_firings(run: CellRun) -> tuple[int, int]:
+    """(coordinated, direct) global firings, each firing counted once, not once per participant.
+
+    A coordinated firing is one Fire of the coordinator; a direct one is one round of a direct
+    synchronisation (both peers fire it: the more of the two sides that run here counts).
+    """
+    system = run.system
+    coordinated = system.global_firings if system is not None else 0
+    machines = [n for n in run.controllers.values() if isinstance(n, MachineController)]
+    gids = {gid for m in machines for gid in m.direct_firings}
+    direct = sum(max(m.direct_firings[gid] for m in machines) for gid in gids)
+    return coordinated, direct
+
+
 def summary_lines(run: CellRun, wall_s: float) -> list[str]:
     now = run.scheduler.now()
     out = run.workpieces_out
     lines = [
-        f"cell {run.cell.name}: {out} workpieces out in {now:.2f} s of {run.clock_name} time "
+        f"cell {run.cell.name}: {plural(out, 'workpiece')} out in {now:.2f} s of {run.clock_name} time "
         f"({wall_s:.2f} s wall)",
     ]
     if out:
         lines.append(f"  cycle time {now / out:.2f} s per workpiece, throughput {out / now * 3600:.0f}/h")
     system = run.system
     if system is not None:
-        lines.append(f"  global firings {system.global_firings}")
+        coordinated, direct = global_firings(run)
+        lines.append(f"  global firings {coordinated + direct} (coordinator {coordinated}, direct {direct})")
         if system.hold_reason:
             lines.append(f"  HOLD: {system.hold_reason}")
     frames = run.log.frame_count
@@ -51,13 +68,19 @@ def summary_lines(run: CellRun, wall_s: float) -> list[str]:
     if rejected:
         lines.append(f"  rejected frames {rejected}: " + ", ".join(
             f"{node}/{reason} {n}" for (node, reason), n in sorted(run.log.rejections.items())))
+    if run.controllers:
+        scans = EVENT_DRIVEN_SCANS if run.wire is not None else EVERY_CYCLE_SCANS
+        lines.append(f"  {scans}, scan lateness and overruns per controller:")
     for node in run.controllers.values():
         s: ScanSummary = node.stats.summary()
         lines.append(
-            f"  {s.node:<8} scans {s.scans:>7}  lateness p50 {s.lateness_p50_s * 1e3:6.2f} ms  "
+            f"    {s.node:<8} scans {s.scans:>7}  lateness p50 {s.lateness_p50_s * 1e3:6.2f} ms  "
             f"p99 {s.lateness_p99_s * 1e3:6.2f} ms  max {s.lateness_max_s * 1e3:6.2f} ms  "
             f"overruns {s.overruns}"
         )
         for fault in node.faults:
-            lines.append(f"    fault: {fault}")
+            lines.append(f"      fault: {fault}")
+    if run.emulator is not None:
+        for machine, failure in run.emulator.failures().items():
+            lines.append(f"  {machine} device internal fault: {failure}")
     return lines
