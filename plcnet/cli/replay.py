@@ -2,7 +2,9 @@
 
 - `--verify` (the default): rebuild the cell from the recording's attachments, re-execute every
   recorded controller on the simulated clock from its recorded inputs, and compare every frame it
-  sends and every firing with the recording, in order (heartbeats: their State only).
+  sends and every firing with the recording, in order (heartbeats: their State only). The totals
+  say what was compared: scans (cycles with work: the recorded scans that read frames or acted,
+  not every cycle), frames sent byte for byte, heartbeat states and firings.
 - `--bus INTERFACE:CHANNEL [--speed X]`: send the recorded CAN frames (`/can/frames`, the bus as
   it was seen) onto the bus with their original timing, X times faster (absolute deadlines, like
   can-utils' canplayer), and print how late the frames went out.

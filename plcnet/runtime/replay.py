@@ -52,6 +52,7 @@ from plcnet.errors import InputError
 from plcnet.fieldbus import SYSTEM_NODE, BusPort, Endpoint, cell_database, controller_node
 from plcnet.net.engine import Firing
 from plcnet.runtime.plan import plan_for_cell
+from plcnet.runtime.wording import CYCLES_WITH_WORK, plural
 from plcnet.trace.reader import Truncation
 from plcnet.trace.replay import (
     OPERATOR_EVENTS,
@@ -116,6 +117,9 @@ class Divergence:
 
 @dataclass
 class NodeCounts:
+    """What a replay compared: scans re-executed (the recording's scans with work), frames other
+    than heartbeats (byte for byte), heartbeats (their State) and firings."""
+
     scans: int = 0
     frames: int = 0
     heartbeats: int = 0
@@ -141,8 +145,9 @@ class VerifyReport:
         beats = sum(c.heartbeats for c in self.counts.values())
         firings = sum(c.firings for c in self.counts.values())
         head = (
-            f"{self.path}: {', '.join(self.nodes)} re-executed to t={self.end_time:.3f} s: {scans} scans, "
-            f"{frames} frames, {beats} heartbeat states, {firings} firings"
+            f"{self.path}: {', '.join(self.nodes)} re-executed to t={self.end_time:.3f} s: "
+            f"{plural(scans, 'scan')} ({CYCLES_WITH_WORK}), {plural(frames, 'frame')} sent byte for byte, "
+            f"{plural(beats, 'heartbeat state')}, {plural(firings, 'firing')}"
         )
         if self.divergence is not None:
             return [f"{self.path}: divergence at {self.divergence.line()}", head + " before it"]
