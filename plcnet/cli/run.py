@@ -11,9 +11,16 @@ SIGUSR1 is the operator's reset (clears a hold once every node is back).
 
 On the simulated clock a hold ends the run (there is no operator to reset it).
 
+Whatever fails once the run has started is a fault, never bad input: a frame a controller cannot
+encode or an exception in its scan is an `internal` fault of that controller (the cell holds), an
+exception in emulated firmware latches the device's internal fault, and anything else stops the
+run as failed; the summary is printed, the recording is closed and holds the fault (with the
+exception's traceback), and the exit code is 1.
+
 Exit codes: 0 stopped cleanly (workpieces done, --duration reached, or SIGTERM/SIGINT) with no
-fault and no hold; 1 a controller faulted or the cell was holding when it stopped; 2 bad input.
-As a service (docs/daemon.md): SIGTERM, then exit 0 or 1, never a traceback.
+fault and no hold; 1 a controller or device faulted, the run failed, or the cell was holding when
+it stopped; 2 bad input, found before the run starts. As a service (docs/daemon.md): SIGTERM,
+then exit 0 or 1, never a traceback.
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ from plcnet.runtime.cellrun import CellRun
 from plcnet.runtime.launch import Recording, build_run, open_recording, recording_path
 from plcnet.runtime.rotation import Rotation, parse_rotation
 from plcnet.runtime.status import status_line, summary_lines
+from plcnet.runtime.wording import plural
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -39,7 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("cell", help="cell file (.yaml)")
     parser.add_argument("--bus", default=None, metavar="INTERFACE:CHANNEL",
                         help="python-can bus (default virtual:plcnet, or CAN_INTERFACE/CAN_CHANNEL)")
-    parser.add_argument("--clock", choices=("real", "sim"), default="real")
+    parser.add_argument("--clock", choices=("real", "sim"), default="real",
+                        help="real: scans at their cycle in real time (default); sim: simulated "
+                        "time, event-driven scans, as fast as the CPU allows, ends at a hold")
     parser.add_argument("--workpieces", type=int, default=None, metavar="N",
                         help="stop after N workpieces came out (default 3; 0 = run until stopped)")
     parser.add_argument("--node", action="append", default=None, metavar="NAME",
@@ -107,7 +117,10 @@ def run(args: argparse.Namespace) -> int:
                           file=sys.stderr, flush=True)
                 return False
 
-            cell_run.run(until=args.duration, stop=stop)
+            try:
+                cell_run.run(until=args.duration, stop=stop)
+            except Exception as exc:  # mid-run nothing is bad input: a failure, on record, exit 1
+                cell_run.failed(exc)
             cell_run.hold_and_stop()
             if recording is not None:
                 recording.finish(cell_run)
@@ -132,9 +145,10 @@ def _report(cell_run: CellRun, wall_s: float, stopped_by: str | None, path: obje
     if rotation is not None and recording is not None:
         paths = recording.paths
         shown = paths if len(paths) <= 3 else [paths[0], "...", paths[-1]]
-        print(f"  recorded to {len(paths)} files: " + ", ".join(map(str, shown)))
+        print(f"  recorded to {plural(len(paths), 'file')}: " + ", ".join(map(str, shown)))
     elif path:
         print(f"  recorded to {path}")
     faulted = any(node.faults for node in cell_run.controllers.values())
+    devices = cell_run.emulator is not None and bool(cell_run.emulator.failures())
     holding = cell_run.system is not None and cell_run.system.holding
-    return 1 if (faulted or holding) else 0
+    return 1 if (faulted or devices or holding or cell_run.failure) else 0

@@ -14,6 +14,7 @@ from typing import Any
 
 from plcnet.cell.model import Cell
 from plcnet.clock import RealClock, Scheduler, SimClock
+from plcnet.control.failure import MAX_TRACEBACK, detail, exception_text
 from plcnet.control.machine import MachineController
 from plcnet.control.node import ControllerNode
 from plcnet.control.observer import FanOut, Observer
@@ -94,6 +95,7 @@ class CellRun:
             self.close()
             raise
         self.started = False
+        self.failure: str | None = None  # what failed in the run outside every node, if anything
 
     def _controller(self, name: str, retry_s: float) -> ControllerNode:
         me = self.plan.controller(name)
@@ -111,7 +113,14 @@ class CellRun:
         """An emulated firmware failed inside: on record as a fault of the device node."""
         self.observer.event(self.scheduler.now(), "fault", device_node(firmware.name),
                             f"{firmware.name} firmware failed: {text}", code="internal",
-                            error=text, traceback=trace)
+                            error=text, traceback=trace[-MAX_TRACEBACK:])
+
+    def failed(self, exc: BaseException) -> None:
+        """Something outside every node failed mid-run (the nodes catch their own): on record as a
+        fault of the run, with the traceback, so the run can still stop cleanly and say so."""
+        self.failure = exception_text(exc)
+        self.observer.event(self.scheduler.now(), "fault", "run", f"run failed: {self.failure}",
+                            code="internal", **detail(exc))
 
     # -- running -----------------------------------------------------------------------------
 

@@ -83,4 +83,6 @@ def summary_lines(run: CellRun, wall_s: float) -> list[str]:
     if run.emulator is not None:
         for machine, failure in run.emulator.failures().items():
             lines.append(f"  {machine} device internal fault: {failure}")
+    if run.failure:
+        lines.append(f"  run failed: {run.failure} (the traceback is in the recording's fault event)")
     return lines
