@@ -304,3 +304,60 @@ def test_invariant_size_limit_is_reported() -> None:
         "place invariants: 11 candidate rows exceed the limit of 3 (1 of 6 columns eliminated);"
         " not computed"
     ]
+
+
+# Two workpieces share a robot with a busy place: each start marks "busy", each end clears it.
+BUSY_ARCS = {
+    "start1": (["a1"], ["w1", "busy"]),
+    "start2": (["a2"], ["w2", "busy"]),
+    "end1": (["w1", "busy"], ["d1"]),
+    "end2": (["w2", "busy"], ["d2"]),
+}
+
+
+def test_a_marked_guard_place_blocks_by_design_and_is_a_contact_not_unsafe() -> None:
+    shared = net(BUSY_ARCS, ["a1", "a2"])
+    plain = analyse(shared)
+    assert plain.safe is False and plain.contacts == ()
+    assert (plain.unsafe.path, plain.unsafe.transition, plain.unsafe.place) == (("start1",), "start2", "busy")
+    guarded = analyse(shared, guards={"busy"})
+    assert guarded.safe is True and guarded.unsafe is None
+    # After start1, start2 waits for the robot, and after start2, start1 does: two contacts.
+    (contact,) = guarded.contacts
+    assert (contact.place, contact.transition, contact.path) == ("busy", "start2", ("start1",))
+    assert contact.count == 2
+    # Guards change the verdict, never the graph.
+    assert (guarded.states, guarded.edges, guarded.deadlocks) == (plain.states, plain.edges, plain.deadlocks)
+    assert guarded.to_json()["contacts"] == [
+        {"place": "busy", "transition": "start2", "path": ["start1"], "count": 2}
+    ]
+    assert guarded.to_json()["safe"] is True and plain.to_json()["contacts"] == []
+
+
+def test_a_contact_on_a_place_that_is_no_guard_is_still_unsafe() -> None:
+    # Both starts also mark "x", which is no guard: the blocked start2 would put a second token there.
+    arcs = dict(BUSY_ARCS, start1=(["a1"], ["w1", "busy", "x"]), start2=(["a2"], ["w2", "busy", "x"]),
+                end1=(["w1", "busy", "x"], ["d1"]), end2=(["w2", "busy", "x"], ["d2"]))
+    report = analyse(net(arcs, ["a1", "a2"]), guards={"busy"})
+    assert report.safe is False and not report.passed
+    assert (report.unsafe.path, report.unsafe.transition, report.unsafe.place) == (("start1",), "start2", "x")
+    assert report.contacts == ()  # blocked by x as well: not a guard contact
+    # Guarding a place that never blocks changes nothing: the busy contact is still unsafe.
+    other = analyse(net(BUSY_ARCS, ["a1", "a2"]), guards={"d1"})
+    assert other.safe is False and other.unsafe.place == "busy" and other.contacts == ()
+
+
+def test_a_guard_contact_does_not_hide_a_later_unsafe_firing() -> None:
+    # The busy contact comes first (after start1); "y" overflows only after end1.
+    arcs = dict(BUSY_ARCS, end1=(["w1", "busy"], ["d1", "y"]), late=(["d1"], ["y"]))
+    report = analyse(net(arcs, ["a1", "a2"]), guards={"busy"})
+    assert report.safe is False
+    assert (report.unsafe.transition, report.unsafe.place) == ("late", "y")
+    assert [c.place for c in report.contacts] == ["busy"]
+
+
+def test_guards_must_be_places_of_a_safe_net() -> None:
+    with pytest.raises(ValueError, match="'nowhere' is not a place"):
+        analyse(net(BUSY_ARCS, ["a1", "a2"]), guards={"nowhere"})
+    with pytest.raises(ValueError, match="P/T"):
+        analyse(net(BUSY_ARCS, ["a1", "a2"], Semantics.PT), guards={"busy"})

@@ -1,5 +1,6 @@
 """The vectorised search against the plain one-state-at-a-time search on random nets: the same
-markings in the same order, the same edges, deadlocks and first unsafe firing."""
+markings in the same order, the same edges, deadlocks and first unsafe firing, and with guard
+places the same contacts."""
 
 from __future__ import annotations
 
@@ -18,8 +19,10 @@ LIMIT = 400
 
 
 @st.composite
-def random_nets(draw, max_places: int = 8, min_places: int = 1, max_transitions: int = 8) -> Net:
-    semantics = draw(st.sampled_from([Semantics.SAFE, Semantics.PT]))
+def random_nets(
+    draw, max_places: int = 8, min_places: int = 1, max_transitions: int = 8, safe_only: bool = False
+) -> Net:
+    semantics = Semantics.SAFE if safe_only else draw(st.sampled_from([Semantics.SAFE, Semantics.PT]))
     n_places = draw(st.integers(min_places, max_places))
     names = [f"p{i}" for i in range(n_places)]
     top = 1 if semantics is Semantics.SAFE else 2
@@ -124,3 +127,55 @@ def test_hash_collisions_fall_back_to_exact_keys() -> None:
     assert False in calls and True in calls
     # Two tokens chasing each other round 70 places: 70*69/2 pairs of positions.
     assert report.states == 70 * 69 // 2 and report.live and report.reversible
+
+
+def naive_contacts(
+    net: Net, plain: PlainGraph, guards: set[str]
+) -> tuple[tuple[int, int] | None, dict[str, tuple[int, int, int]]]:
+    """The first (state, transition) blocked by a place that is no guard, and per guard place
+    (first state, first transition, number of blocked pairs), found by looking at every pair."""
+    overflow = None
+    contacts: dict[str, tuple[int, int, int]] = {}
+    for state, marking in enumerate(plain.markings):
+        for i, t in enumerate(net.transitions):
+            hit = (set(t.output_places) - set(t.input_places)) & marking
+            if not set(t.input_places) <= marking or not hit:
+                continue
+            if hit - guards:
+                overflow = overflow or (state, i)
+                continue
+            for place in hit:
+                first_state, first_t, count = contacts.get(place, (state, i, 0))
+                contacts[place] = (first_state, first_t, count + 1)
+    return overflow, contacts
+
+
+@settings(max_examples=150, deadline=None)
+@given(random_nets(safe_only=True), st.data())
+def test_guard_contacts_equal_a_naive_count(net: Net, data) -> None:
+    names = [p.name for p in net.places]
+    guards = set(data.draw(st.lists(st.sampled_from(names), max_size=len(names), unique=True)))
+    plain = plain_reachability(net, LIMIT)
+    graph = explore(net, LIMIT, guards)
+    unguarded = explore(net, LIMIT)
+    assert np.array_equal(graph.rows, unguarded.rows) and np.array_equal(graph.dst, unguarded.dst)
+    if not plain.complete:
+        return
+    overflow, contacts = naive_contacts(net, plain, guards)
+    got = None if graph.overflow is None else (graph.overflow.state, graph.overflow.transition)
+    assert got == overflow
+    if graph.overflow is not None:
+        assert net.places[graph.overflow.place].name not in guards
+    found = {net.places[c.place].name: (c.state, c.transition, c.count) for c in graph.contacts}
+    assert found == contacts
+
+
+@settings(max_examples=40, deadline=None)
+@given(random_nets(safe_only=True), st.data())
+def test_guard_contacts_do_not_depend_on_the_chunk_size(net: Net, data) -> None:
+    names = [p.name for p in net.places]
+    guards = set(data.draw(st.lists(st.sampled_from(names), max_size=len(names), unique=True)))
+    whole = explore(net, LIMIT, guards)
+    with mock.patch("plcnet.net.analysis.encodings.CHUNK_ELEMENTS", 3):
+        chunked = explore(net, LIMIT, guards)
+    assert chunked.contacts == whole.contacts and chunked.overflow == whole.overflow

@@ -1,5 +1,6 @@
 """Analysis of nets (paper §3, last paragraphs): reachability graph with gates as free inputs,
-safeness, deadlocks, liveness, reversibility, invariants, conservativeness, capacity control.
+safeness (contacts on guard places, such as a busy place, apart), deadlocks, liveness,
+reversibility, invariants, conservativeness, capacity control.
 
 The reachability search is vectorised over whole frontiers with numpy (`reachability.py`); the
 plain one-state-at-a-time search in `plain.py` is the reference it is tested and measured against.
@@ -20,10 +21,11 @@ from plcnet.net.analysis.reachability import (
     explore,
     reachable_markings,
 )
-from plcnet.net.analysis.report import Report, Unsafe, analyse
+from plcnet.net.analysis.report import Contact, Report, Unsafe, analyse
 
 __all__ = [
     "DEFAULT_STATE_LIMIT",
+    "Contact",
     "Invariant",
     "InvariantLimit",
     "ReachabilityGraph",

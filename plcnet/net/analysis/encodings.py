@@ -36,6 +36,8 @@ class Expansion:
     transition: np.ndarray  # transition index
     successors: np.ndarray  # (edges, width) uint64
     would_overflow: tuple[int, int, int] | None = None  # (row, transition, place), safe nets
+    # Pairs blocked only by marked guard places: (rows, transitions, (pairs, width) marked guards).
+    contacts: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def _pack_bits(vectors: np.ndarray, width: int) -> np.ndarray:
@@ -49,11 +51,15 @@ def _pack_bits(vectors: np.ndarray, width: int) -> np.ndarray:
 
 
 class BitEncoding:
-    """Markings as bitsets. Safe nets use the paper's rule, P/T nets the standard one."""
+    """Markings as bitsets. Safe nets use the paper's rule, P/T nets the standard one.
+
+    `guards` (one bool per place, safe nets only) marks the places whose being marked is meant
+    to block a transition: a pair blocked by guards alone is a contact, not an overflow.
+    """
 
     name = "bits"
 
-    def __init__(self, compiled: CompiledNet) -> None:
+    def __init__(self, compiled: CompiledNet, guards: np.ndarray | None = None) -> None:
         self.compiled = compiled
         self.n_places = compiled.n_places
         self.width = max(1, (self.n_places + 63) // 64)
@@ -67,6 +73,9 @@ class BitEncoding:
         self.pure_post = _pack_bits(pure_post[keep], self.width)
         self.not_pre = ~self.pre
         self.paper_rule = compiled.safe_semantics
+        guard = np.zeros(self.n_places, dtype=bool) if guards is None else np.asarray(guards, dtype=bool)
+        self.guarded = bool(guard.any())
+        self.not_guard = ~_pack_bits(guard[None, :], self.width)[0]
         self.chunk = max(
             min(MIN_CHUNK, CHUNK_ELEMENTS),
             CHUNK_ELEMENTS // max(1, len(self.transitions) * self.width),
@@ -86,20 +95,38 @@ class BitEncoding:
         source, column_index = np.nonzero(self._test(rows, self.pre, self.pre))
         marked = rows[source]
         blocked = np.any(marked & self.pure_post[column_index], axis=1)
-        witness = None
+        witness = contacts = None
         if blocked.any():
             if not self.paper_rule:
                 raise NeedCounting
-            if want_witness:
-                first = int(np.argmax(blocked))
+            overflowing = blocked
+            if self.guarded:
+                overflowing, contacts = self._split(source, column_index, marked, blocked)
+            if want_witness and overflowing.any():
+                first = int(np.argmax(overflowing))
                 column = int(column_index[first])
-                pure = self.tokens(marked[first : first + 1] & self.pure_post[column : column + 1])
-                place = int(np.flatnonzero(pure[0])[0])
+                hit = marked[first : first + 1] & self.pure_post[column : column + 1] & self.not_guard
+                place = int(np.flatnonzero(self.tokens(hit)[0])[0])
                 witness = (int(source[first]), int(self.transitions[column]), place)
             free = ~blocked
             source, column_index, marked = source[free], column_index[free], marked[free]
         successors = (marked & self.not_pre[column_index]) | self.post[column_index]
-        return Expansion(source, self.transitions[column_index], successors, witness)
+        return Expansion(source, self.transitions[column_index], successors, witness, contacts)
+
+    def _split(
+        self, source: np.ndarray, column_index: np.ndarray, marked: np.ndarray, blocked: np.ndarray
+    ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
+        """The blocked pairs that overflow a non-guard place, and the contacts on guards alone."""
+        at = np.flatnonzero(blocked)
+        hits = marked[at] & self.pure_post[column_index[at]]
+        beyond = np.any(hits & self.not_guard, axis=1)
+        guarded = at[~beyond]
+        if not len(guarded):
+            return blocked, None
+        overflowing = blocked.copy()
+        overflowing[guarded] = False
+        contacts = (source[guarded], self.transitions[column_index[guarded]], hits[~beyond])
+        return overflowing, contacts
 
     def _test(self, rows: np.ndarray, mask: np.ndarray, expect: np.ndarray) -> np.ndarray:
         """(rows x transitions) bool: row & mask == expect in every word."""

@@ -7,12 +7,13 @@ those of the plain one-state-at-a-time search (`plain.py`), which the tests chec
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Collection, Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
 from plcnet.net.analysis.compiled import CompiledNet
+from plcnet.net.analysis.contacts import ContactTally, GuardContact
 from plcnet.net.analysis.encodings import BitEncoding, CountEncoding, NeedCounting, NeedWider
 from plcnet.net.analysis.visited import GrowableArray, VisitedSet, group_keys, row_keys
 from plcnet.net.model import Net
@@ -54,6 +55,7 @@ class ReachabilityGraph:
     parent_transition: np.ndarray  # (states,) int32
     complete: bool
     overflow: Overflow | None
+    contacts: tuple[GuardContact, ...] = ()  # per guard place that blocked some transition
 
     @property
     def states(self) -> int:
@@ -100,17 +102,25 @@ class ReachabilityGraph:
         return int(self.tokens().max(initial=0))
 
 
-def explore(net: Net | CompiledNet, state_limit: int = DEFAULT_STATE_LIMIT) -> ReachabilityGraph:
-    """Build the reachability graph (gates free), choosing and switching encodings as needed."""
+def explore(
+    net: Net | CompiledNet, state_limit: int = DEFAULT_STATE_LIMIT, guards: Collection[str] = ()
+) -> ReachabilityGraph:
+    """Build the reachability graph (gates free), choosing and switching encodings as needed.
+
+    `guards` names places of a safe net that block on purpose (a busy place): a transition
+    blocked by marked guards alone is a contact (`graph.contacts`), not an overflow. The graph
+    itself does not depend on them.
+    """
     compiled = net if isinstance(net, CompiledNet) else CompiledNet.of(net)
     if state_limit < 1:
         raise ValueError("the state limit must be at least 1")
+    guard = guard_mask(compiled, guards)
     encoding: BitEncoding | CountEncoding
-    encoding = BitEncoding(compiled) if compiled.ordinary else CountEncoding(compiled)
+    encoding = BitEncoding(compiled, guard) if compiled.ordinary else CountEncoding(compiled)
     exact = False
     while True:
         try:
-            return _search(compiled, encoding, state_limit, exact)
+            return _search(compiled, encoding, state_limit, exact, guard)
         except NeedCounting:
             encoding = CountEncoding(compiled)
         except NeedWider:
@@ -119,8 +129,27 @@ def explore(net: Net | CompiledNet, state_limit: int = DEFAULT_STATE_LIMIT) -> R
             exact = True
 
 
+def guard_mask(compiled: CompiledNet, guards: Collection[str]) -> np.ndarray:
+    """One bool per place; a name that is no place, or guards on a P/T net, is a ValueError."""
+    mask = np.zeros(compiled.n_places, dtype=bool)
+    if not guards:
+        return mask
+    if not compiled.safe_semantics:
+        raise ValueError(f"guard places need the paper's rule; net {compiled.net.name} has P/T semantics")
+    index = compiled.net.place_index
+    for name in guards:
+        if name not in index:
+            raise ValueError(f"guard place {name!r} is not a place of net {compiled.net.name}")
+        mask[index[name]] = True
+    return mask
+
+
 def _search(
-    compiled: CompiledNet, encoding: BitEncoding | CountEncoding, state_limit: int, exact: bool
+    compiled: CompiledNet,
+    encoding: BitEncoding | CountEncoding,
+    state_limit: int,
+    exact: bool,
+    guard: np.ndarray,
 ) -> ReachabilityGraph:
     start = encoding.encode(compiled.initial)
     rows = GrowableArray(np.uint64, encoding.width)
@@ -136,6 +165,7 @@ def _search(
     start_key, _ = row_keys(start, exact)
     visited.add(start_key, np.zeros(1, dtype=np.int64))
     overflow = _initial_overflow(compiled, encoding)
+    tally = ContactTally(guard)
     complete = True
     lo = 0
     while lo < len(rows) and complete:
@@ -145,6 +175,8 @@ def _search(
         if overflow is None and expansion.would_overflow is not None:
             row, transition, place = expansion.would_overflow
             overflow = Overflow(lo + row, transition, place)
+        if expansion.contacts is not None:
+            tally.add(lo, expansion.contacts, encoding.tokens)
         successors = expansion.successors
         targets, new_first, complete = _resolve(successors, rows, visited, exact, state_limit)
         if len(new_first):
@@ -176,6 +208,7 @@ def _search(
         parent_transition=parent_t.finish(),
         complete=complete,
         overflow=overflow,
+        contacts=tally.finish(),
     )
 
 

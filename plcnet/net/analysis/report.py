@@ -5,6 +5,10 @@ are unsafe when some reachable marking has a transition with its inputs marked b
 already marked (the standard rule would put a second token there). P/T nets are explored under
 the standard rule and are unsafe when a reachable marking has two tokens in a place.
 
+Guard places (`guards=`, safe nets) are places marked to block on purpose, like a machine's busy
+place: a transition blocked by marked guards alone is a contact, listed in `contacts`, and does
+not make the net unsafe. A contact on any other place still does.
+
 A state limit that cuts the search short gives `complete: False`: states, edges and deadlocks
 are then lower bounds, properties the part seen cannot decide are None, and the report does not
 pass.
@@ -12,6 +16,7 @@ pass.
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass, field
 
 from plcnet.net.analysis.compiled import CompiledNet
@@ -43,6 +48,22 @@ class Unsafe:
 
 
 @dataclass(frozen=True)
+class Contact:
+    """Guard place `place` blocked `count` distinct (marking, transition) pairs; the first found
+    is `transition` after `path`. Blocked by design, so not unsafe.
+    """
+
+    place: str
+    transition: str
+    path: tuple[str, ...]
+    count: int
+
+    def to_json(self) -> dict:
+        return {"place": self.place, "transition": self.transition, "path": list(self.path),
+                "count": self.count}
+
+
+@dataclass(frozen=True)
 class Report:
     """The analysis of one net. `graph` holds the arrays for further questions (not in JSON)."""
 
@@ -65,6 +86,7 @@ class Report:
     place_invariants: tuple[Invariant, ...] | None
     transition_invariants: tuple[Invariant, ...] | None
     notes: tuple[str, ...] = ()
+    contacts: tuple[Contact, ...] = ()
     graph: ReachabilityGraph | None = field(default=None, compare=False, repr=False)
 
     @property
@@ -87,6 +109,7 @@ class Report:
             "state_limit": self.state_limit,
             "safe": self.safe,
             "unsafe": None if self.unsafe is None else self.unsafe.to_json(),
+            "contacts": [c.to_json() for c in self.contacts],
             "bound": self.bound,
             "deadlocks": self.deadlocks,
             "deadlock_path": None if self.deadlock_path is None else list(self.deadlock_path),
@@ -105,10 +128,14 @@ def analyse(
     state_limit: int = DEFAULT_STATE_LIMIT,
     invariants: bool = True,
     invariant_limit: int = DEFAULT_ROW_LIMIT,
+    guards: Collection[str] = (),
 ) -> Report:
-    """Reachability graph, safeness, deadlocks, liveness, reversibility and invariants."""
+    """Reachability graph, safeness, deadlocks, liveness, reversibility and invariants.
+
+    `guards`: places of a safe net whose contacts are blocked by design (see the module).
+    """
     compiled = CompiledNet.of(net)
-    graph = explore(compiled, state_limit)
+    graph = explore(compiled, state_limit, guards)
     found = behaviour(graph)
     t_names = compiled.transition_names()
     p_names = compiled.place_names()
@@ -127,6 +154,11 @@ def analyse(
             p_names[o.place],
         )
     safe = False if unsafe else (True if graph.complete else None)
+    contacts = tuple(
+        Contact(p_names[c.place], t_names[c.transition], tuple(t_names[t] for t in graph.path(c.state)),
+                c.count)
+        for c in graph.contacts
+    )
     deadlock_path = None
     if len(found.deadlock_states):
         deadlock_path = tuple(t_names[t] for t in graph.path(int(found.deadlock_states[0])))
@@ -162,5 +194,6 @@ def analyse(
         place_invariants=p_invariants,
         transition_invariants=t_invariants,
         notes=tuple(notes),
+        contacts=contacts,
         graph=graph,
     )
