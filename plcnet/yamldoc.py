@@ -119,6 +119,26 @@ def parse(text: str, file: str) -> Node:
     return Node(node, file)
 
 
+def locate(file: str, *keys: str) -> str | None:
+    """line:column of the value at `keys` (mapping keys, outermost first) in a YAML file.
+
+    For errors found on a model object that no longer holds its nodes: the place as deep as the
+    keys lead (the last key that exists), None when the file cannot be read.
+    """
+    try:
+        node = load(file)
+    except InputError:
+        return None
+    for key in keys:
+        if not node.is_mapping:
+            break
+        found = dict(node.items()).get(key)
+        if found is None:
+            break
+        node = found
+    return node.where
+
+
 def load(path: str | Path) -> Node:
     """Read and parse a YAML file; a missing or unreadable file is an `InputError`."""
     return parse(read_text(path), str(path))

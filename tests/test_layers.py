@@ -19,8 +19,10 @@ ALLOWED: dict[str, set[str]] = {
     "devices": BASE | {"cell", "fieldbus"},
     "control": BASE | {"net", "cell", "fieldbus"},
     "trace": BASE,
-    "runtime": BASE | {"net", "cell", "design", "control", "fieldbus", "devices", "trace"},
-    "testing": BASE | {"net", "cell", "design", "control", "fieldbus", "devices", "trace", "runtime"},
+    "rulebook": BASE | {"net", "cell", "design", "fieldbus", "devices"},
+    "runtime": BASE | {"net", "cell", "design", "control", "fieldbus", "devices", "trace", "rulebook"},
+    "testing": BASE | {"net", "cell", "design", "control", "fieldbus", "devices", "trace", "runtime",
+                       "rulebook"},
     "cli": None,  # the top: anything
 }
 

@@ -3,7 +3,8 @@ name: approach
 label: approach a workplace
 roles:
   actor: {label: the robot}
-params: [target]
+params:
+  target: {type: workplace}
 places:
   approaching:
     role: actor

@@ -11,7 +11,9 @@ roles:
   taker: {infer: {kind: robot}, label: the robot that takes over and places}
   source: {infer: {owner: from}, label: "the machine holding the workpiece at {from}"}
   target: {infer: {owner: to}, label: "the machine receiving it at {to}"}
-params: [giver_at, taker_at]
+params:
+  giver_at: {type: position, label: where the giver holds the workpiece out}
+  taker_at: {type: position, meets: giver_at, label: where the taker's gripper meets the giver's}
 places:
   g_to_source: {role: giver, refine: move, with: {target: "{from.approach}"}}
   g_picking: {role: giver, refine: pick, with: {at: "{from}"}}

@@ -3,7 +3,8 @@ name: move
 label: move to a position
 roles:
   actor: {label: the robot}
-params: [target]
+params:
+  target: {type: position}
 places:
   moving:
     role: actor

@@ -4,7 +4,8 @@ name: pick
 label: pick a workpiece
 roles:
   actor: {label: the robot}
-params: [at]
+params:
+  at: {type: workplace}
 places:
   approaching:
     role: actor

@@ -4,7 +4,8 @@ name: place
 label: place a workpiece
 roles:
   actor: {label: the robot}
-params: [at]
+params:
+  at: {type: workplace}
 places:
   approaching:
     role: actor

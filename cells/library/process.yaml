@@ -4,6 +4,8 @@ name: process
 label: process a workpiece
 roles:
   processor: {infer: {owner: from}, label: "the machine that owns {from}"}
+params:
+  program: {type: integer, label: the NC program to run}
 defaults: {program: 0}
 places:
   processing:

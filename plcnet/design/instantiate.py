@@ -12,11 +12,10 @@ from typing import Any
 from plcnet.cell.model import Cell
 from plcnet.design.draft import DraftPlace, DraftTransition, OwnedGate, Refinement
 from plcnet.design.library import BEGIN, END, Condition, LibPlace, Library, LibraryNet, LibTransition
+from plcnet.design.params import RULE, check_meeting, check_value, value_problem
 from plcnet.design.template import Spot, render
 from plcnet.errors import InputError
 from plcnet.net.model import Command, Gate, GateKind
-
-POSITION_PARAMS = ("target",)
 
 
 @dataclass(frozen=True)
@@ -49,9 +48,13 @@ def instantiate(
     ctx: dict[str, Any] = dict(net.defaults)
     ctx.update(context)
     ctx.update(bindings)
-    for param in net.params:
-        if param not in ctx:
-            raise InputError(f"operation {operation!r}: {net.name!r} needs the parameter {param!r}", net.file)
+    for spec in net.params:
+        if spec.name not in ctx:
+            raise InputError(f"{net.name!r} needs the parameter {spec.name!r}", where=spec.where)
+        check_value(spec.name, spec.type, ctx[spec.name], cell, spec.where)
+    for spec in net.params:
+        if spec.meets is not None:
+            check_meeting(spec.name, spec.meets, ctx, cell, spec.where)
     kept = [p for p in net.places if _holds(p.when, ctx, cell, library, net)]
     single = len(kept) == 1
     names = {p.name: (prefix if single else f"{prefix}.{p.name}") for p in kept}
@@ -170,13 +173,13 @@ def _commands(place: LibPlace, machine: str, ctx: Mapping[str, Any], where: str,
         raise InputError(
             f"command {code!r} takes parameters {sorted(expected)}, not {sorted(params)}", where=where
         )
-    known = set(cell.position_names) | {w.name for w in cell.workplaces}
-    for name in POSITION_PARAMS:
-        if name in params:
-            params[name] = str(params[name])
-            if params[name] not in known:
-                raise InputError(f"command {code!r}: {params[name]!r} is no position of the cell",
-                                 where=where)
+    for name, value in params.items():
+        type_ = vocabulary.param_type(code, name)
+        problem = value_problem(type_, value, cell)
+        if problem:
+            raise InputError(f"command {code!r} of {machine}: {name} {problem}", where=where, rule=RULE)
+        if type_ in ("position", "workplace"):
+            params[name] = str(value)
     return (Command.of(machine, code, params),)
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from plcnet.design.vocabulary import VOCABULARY_FILE, Vocabulary, load_vocabulary
+from plcnet.design.vocabulary import PARAM_TYPES, VOCABULARY_FILE, Vocabulary, load_vocabulary
 from plcnet.errors import InputError
 from plcnet.yamldoc import Node, load
 
@@ -68,6 +68,21 @@ class LibTransition:
 
 
 @dataclass(frozen=True)
+class ParamSpec:
+    """A parameter the net takes from the operation (or from `with:` above it).
+
+    `type` is one of `plcnet.design.vocabulary.PARAM_TYPES` (None: any value); `meets` names
+    another parameter whose robot position this one's must meet (a handover's two poses).
+    """
+
+    name: str
+    type: str | None = None
+    meets: str | None = None
+    label: str = ""
+    where: str = ""
+
+
+@dataclass(frozen=True)
 class RoleSpec:
     """A role and how to bind it when the operation does not: `{kind: robot}`, `{owner: from}`."""
 
@@ -85,7 +100,7 @@ class LibraryNet:
     transitions: tuple[LibTransition, ...]  # internal ones, without begin and end
     entry: tuple[str, ...]  # the places `begin` marks
     exit: tuple[str, ...]  # the places `end` takes
-    params: tuple[str, ...] = ()
+    params: tuple[ParamSpec, ...] = ()
     defaults: tuple[tuple[str, Any], ...] = ()
     label: str = ""
     where: str = ""
@@ -93,6 +108,16 @@ class LibraryNet:
     @property
     def role_names(self) -> tuple[str, ...]:
         return tuple(role.name for role in self.roles)
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return tuple(param.name for param in self.params)
+
+    def param(self, name: str) -> ParamSpec | None:
+        for param in self.params:
+            if param.name == name:
+                return param
+        return None
 
 
 @dataclass
@@ -154,7 +179,7 @@ def load_library_net(path: Path) -> LibraryNet:
     for place in places:
         if place.name not in used:
             raise InputError(f"place {place.name!r} is on no transition", str(path), place.where)
-    params = tuple(item.text() for item in top["params"].sequence()) if "params" in top else ()
+    params = _params(top["params"]) if "params" in top else ()
     defaults_raw = top["defaults"].value() if "defaults" in top else {}
     if not isinstance(defaults_raw, dict):
         raise top["defaults"].error("defaults must be a mapping")
@@ -171,6 +196,32 @@ def load_library_net(path: Path) -> LibraryNet:
         label=top["label"].text() if "label" in top else "",
         where=root.where,
     )
+
+
+def _params(node: Node) -> tuple[ParamSpec, ...]:
+    """`[target]`, or `{giver_at: {type: position}, taker_at: {type: position, meets: giver_at}}`."""
+    if node.is_sequence:
+        return tuple(ParamSpec(item.text(), where=f"{node.file}:{item.where}") for item in node.sequence())
+    specs = []
+    names = {name for name, _ in node.items()}
+    for name, value in node.items():
+        where = f"{value.file}:{value.where}"
+        if value.value() is None:
+            specs.append(ParamSpec(name, where=where))
+            continue
+        fields = value.mapping({"type", "meets", "label"})
+        type_ = fields["type"].text() if "type" in fields else None
+        if type_ is not None and type_ not in PARAM_TYPES:
+            known = ", ".join(PARAM_TYPES)
+            raise fields["type"].error(f"parameter {name!r}: type {type_!r} is none of {known}")
+        meets = fields["meets"].text() if "meets" in fields else None
+        if meets is not None and (meets not in names or meets == name):
+            raise fields["meets"].error(f"parameter {name!r} meets {meets!r}, which is no other parameter")
+        if meets is not None and type_ != "position":
+            raise fields["meets"].error(f"parameter {name!r}: only a position can meet another")
+        label = fields["label"].text() if "label" in fields else ""
+        specs.append(ParamSpec(name, type_, meets, label, where))
+    return tuple(specs)
 
 
 def _role(name: str, node: Node) -> RoleSpec:

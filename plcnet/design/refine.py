@@ -8,17 +8,17 @@ coordinator table.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
 
-from plcnet.cell.model import Cell
+from plcnet.cell.model import Cell, Operation
 from plcnet.design.checks import LevelCheck, check_net
 from plcnet.design.conceptual import arbitration_of, conceptual_draft
 from plcnet.design.coordinator import GlobalTransition
 from plcnet.design.draft import SYSTEM, Draft, DraftPlace, MachineRole, close
 from plcnet.design.instantiate import Instance, instantiate, spots
-from plcnet.design.library import Library
+from plcnet.design.library import Library, LibraryNet
 from plcnet.design.partition import partition
 from plcnet.design.roles import bind_roles, operation_where
 from plcnet.design.substitute import substitute
@@ -78,6 +78,8 @@ class Design:
     globals: tuple[GlobalTransition, ...]
     steps: tuple[Step, ...]
     owners: Mapping[str, str]  # detailed place -> "system" or the machine that owns it
+    # detailed place -> the operation it belongs to ("" for the machines' idle and rest places)
+    operations: Mapping[str, str] = field(default_factory=lambda: MappingProxyType({}))
 
     def global_transition(self, gid: str) -> GlobalTransition:
         for g in self.globals:
@@ -96,7 +98,11 @@ class Design:
 
 
 def refine(cell: Cell, library_dir: str | Path | None = None) -> Design:
-    """Refine a cell; bad input is an `InputError`, a broken property a `RefinementError`."""
+    """Refine a cell; bad input is an `InputError`, a broken property a `RefinementError`.
+
+    The rules a cell must follow beyond what refining it needs are `plcnet.rulebook`'s: load a cell
+    with `plcnet.rulebook.load` to have them all.
+    """
     library = Library(Path(library_dir) if library_dir else Path(cell.file).parent / cell.library)
     vocabulary = library.vocabulary
     task = task_net(cell)
@@ -138,6 +144,7 @@ def refine(cell: Cell, library_dir: str | Path | None = None) -> Design:
         globals=split.globals,
         steps=tuple(steps),
         owners=MappingProxyType(closed.owners),
+        operations=MappingProxyType({p.name: p.operation for p in closed.places}),
     )
 
 
@@ -148,8 +155,9 @@ def _instance(place: DraftPlace, cell: Cell, library: Library) -> Instance:
         cycle = " -> ".join((*request.chain[request.chain.index(request.library):], request.library))
         raise InputError(f"a cycle in the library: {cycle}", request.file, request.where)
     net = library.get(request.library, request.file, request.where)
+    operation = next(op for op in cell.operations if op.name == request.operation)
     if place.owner == SYSTEM:
-        operation = next(op for op in cell.operations if op.name == request.operation)
+        _check_params(operation, net, cell)
         bindings = bind_roles(operation, net, cell)
         where = spots(cell)
         context = {"from": where[operation.source], "to": where[operation.target],
@@ -168,10 +176,26 @@ def _instance(place: DraftPlace, cell: Cell, library: Library) -> Instance:
         return instantiate(net, bindings, context, prefix, request.operation, cell, library,
                            request.chain)
     except InputError as exc:
-        if exc.file is None and place.owner == SYSTEM:
-            operation = next(op for op in cell.operations if op.name == request.operation)
-            raise exc.located(*operation_where(operation, cell)) from None
-        raise
+        if exc.file is not None:
+            raise  # a broken library file: its own line says it
+        # The library net is fine, this cell's use of it is not: the user's line says it, with the
+        # library's line and the chain of nets as context.
+        chain = " → ".join((*request.chain, net.name))
+        prefix = f"operation {operation.name!r} ({chain}): "
+        raise exc.relocated(*operation_where(operation, cell), prefix=prefix) from None
+
+
+def _check_params(operation: Operation, net: LibraryNet, cell: Cell) -> None:
+    """An operation's params are parameters its subtask takes (a typo would be silently unused)."""
+    known = set(net.param_names) | {name for name, _ in net.defaults}
+    for name, _ in operation.params:
+        if name not in known:
+            takes = ", ".join(sorted(known)) or "no parameters"
+            raise InputError(
+                f"operation {operation.name!r}: {net.name!r} has no parameter {name!r} (it takes {takes})",
+                *operation_where(operation, cell),
+                rule="operation-param",
+            )
 
 
 def _blame(number: int, before: Draft, done: list[tuple[Substitution, str, Instance]]) -> None:

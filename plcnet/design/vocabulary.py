@@ -8,10 +8,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from plcnet.errors import InputError
-from plcnet.yamldoc import load
+from plcnet.yamldoc import Node, load
 
 VOCABULARY_FILE = "machine_kinds.yaml"
 POSITION_SIGNAL = "at_<position>"
+# What a parameter's value must be: a robot position, a workplace with an approach position, a
+# whole number. A parameter without a type takes any value.
+PARAM_TYPES = ("position", "workplace", "integer")
 
 
 @dataclass(frozen=True)
@@ -19,15 +22,27 @@ class KindVocabulary:
     """One machine kind: command code -> parameter names, status signals, the rest command."""
 
     kind: str
-    commands: tuple[tuple[str, tuple[str, ...]], ...]
+    commands: tuple[tuple[str, tuple[tuple[str, str | None], ...]], ...]  # code -> (param, type)
     signals: tuple[str, ...]
     rest: str | None = None
+
+    @property
+    def label(self) -> str:
+        """"machining center", for sentences."""
+        return self.kind.replace("_", " ")
 
     def accepts(self, code: str) -> bool:
         return any(name == code for name, _ in self.commands)
 
     def params(self, code: str) -> tuple[str, ...]:
-        return dict(self.commands)[code]
+        return tuple(name for name, _ in dict(self.commands)[code])
+
+    def param_type(self, code: str, param: str) -> str | None:
+        return dict(dict(self.commands)[code]).get(param)
+
+    def reports(self, signal: str) -> bool:
+        """Whether the kind reports `signal` (`at_<position>` itself stands for every position)."""
+        return signal in self.signals
 
 
 @dataclass(frozen=True)
@@ -63,10 +78,24 @@ def load_vocabulary(library_dir: Path) -> Vocabulary:
         fields = node.mapping({"commands", "signals", "rest"})
         commands = []
         for code, params in fields["commands"].items() if "commands" in fields else ():
-            commands.append((code, tuple(item.text() for item in params.sequence())))
+            commands.append((code, _params(kind, code, params)))
         signals = tuple(item.text() for item in fields["signals"].sequence()) if "signals" in fields else ()
         rest = fields["rest"].text() if "rest" in fields else None
         if rest is not None and rest not in dict(commands):
             raise fields["rest"].error(f"kind {kind!r}: rest command {rest!r} is not one of its commands")
         kinds.append(KindVocabulary(kind, tuple(commands), signals, rest))
     return Vocabulary(tuple(kinds), str(path))
+
+
+def _params(kind: str, code: str, node: Node) -> tuple[tuple[str, str | None], ...]:
+    """`[target]` (untyped) or `{target: position}`."""
+    if node.is_sequence:
+        return tuple((item.text(), None) for item in node.sequence())
+    typed = []
+    for name, value in node.items():
+        text = None if value.value() is None else value.text()
+        if text is not None and text not in PARAM_TYPES:
+            known = ", ".join(PARAM_TYPES)
+            raise value.error(f"kind {kind!r}, command {code!r}: parameter type {text!r} is none of {known}")
+        typed.append((name, text))
+    return tuple(typed)

@@ -58,3 +58,16 @@ def status_signals(
         if where not in names and where != "none":
             signals[f"{name}.at_{where}"] = still
     return signals
+
+
+def command_signal(param: str) -> str:
+    """A command parameter's signal in `<M>_Command`: program → Program, target → Target."""
+    return "".join(part.capitalize() for part in param.split("_"))
+
+
+def command_signals(code: str, params: Mapping[str, Any], seq: int) -> dict[str, Any]:
+    """The signals of a Command frame (without E2E) for a net's command and its sequence number."""
+    signals: dict[str, Any] = {"Code": code, "Seq": seq}
+    for key, value in params.items():
+        signals[command_signal(key)] = value
+    return signals
