@@ -1,11 +1,18 @@
 """`plcnet trace FILE`: what a recording holds, its firing table, or its frames for other CAN tools.
 
-- no option: the summary (duration, frames per identifier and node, bus load at 125..1000 kbit/s,
-  rejected frames, firings, global firings, workpieces, faults, holds, scan lateness per node);
-  `--json` prints it as one JSON object.
+- no option: the summary: duration, frames per identifier and node, bus load at 125..1000 kbit/s,
+  rejected frames, firings per controller, global firings (each global transition's firing counted
+  once, as `global firings N (coordinator N1, direct N2)`), each workpiece's route on one line
+  (when it came in, every operation of the task done to it and when, when it went out; the first
+  20 workpieces, `--json` has them all), faults, holds, scan lateness per node. `--json` prints
+  it as one JSON object.
 - `--firings [--controller NAME]`: the paper's Table 2 for one controller (default "system" if it
   fired anything, else every controller); `--json` prints the rows.
 - `--export OUT.asc|.blf|.log`: the CAN frames through python-can's writer for that suffix.
+
+A route line reads `#3 in 12.40  carry_in@S12 12.40  load@S32 14.10  process(MC1,p7) 17.00 ...
+out 25.30`: seconds since the recording began; a transfer or carry shows the workplace it was
+done at, a processing the machine and program; a part still in the cell ends `at WHERE`.
 
 Exit codes: 0 success; 1 the recording is truncated or damaged (everything readable is still
 summarised, and one warning line names the file and where it ends); 2 bad input (not an MCAP
@@ -22,14 +29,26 @@ from plcnet.errors import InputError
 from plcnet.trace.busload import BITRATES
 from plcnet.trace.export import export_frames
 from plcnet.trace.reader import TraceReader
-from plcnet.trace.summary import Event, TraceSummary, controllers, firing_table, summarise
+from plcnet.trace.summary import (
+    COORDINATOR,
+    DIRECT,
+    Event,
+    RouteEntry,
+    TraceSummary,
+    WorkpieceRoute,
+    controllers,
+    firing_table,
+    summarise,
+)
 
 SYSTEM_CONTROLLER = "system"
+ROUTE_LINES = 20  # workpieces whose route the text summary shows; --json has every one
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "trace", help="summarise a recording, print its firings or export its frames"
+        "trace", help="summarise a recording, print its firings or export its frames",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("file", help="MCAP recording")
     mode = parser.add_mutually_exclusive_group()
@@ -125,10 +144,16 @@ def _print_summary(s: TraceSummary) -> None:
     print(f"firings: {total}")
     for controller, counts in s.firings.items():
         print(f"  {controller}: " + ", ".join(f"{t} {n}" for t, n in counts.items()))
-    print(f"global firings: {sum(s.global_firings.values())}" + _counts(s.global_firings))
+    print(f"global firings {s.global_rounds()} (coordinator {s.global_rounds(COORDINATOR)}, "
+          f"direct {s.global_rounds(DIRECT)})")
+    if s.global_firings:
+        print("  " + ", ".join(f"{gid} {n}" for gid, n in s.global_firings.items()))
     print(f"workpieces: {len(s.workpieces)}")
-    for workpiece, position in s.workpieces.items():
-        print(f"  {workpiece} last at {position}")
+    for route in s.routes[:ROUTE_LINES]:
+        print("  " + route_line(route))
+    more = len(s.routes) - ROUTE_LINES
+    if more > 0:
+        print(f"  ... {more} more workpieces (--json lists every route)")
     _print_events("faults", s.faults)
     _print_events("holds", s.holds)
     if s.scan:
@@ -138,6 +163,20 @@ def _print_summary(s: TraceSummary) -> None:
                 f"  {node:<10} {1e3 * stats['lateness_p50_s']:8.3f} {1e3 * stats['lateness_p99_s']:8.3f} "
                 f"{1e3 * stats['lateness_max_s']:8.3f}   {stats['overruns']} of {stats['scans']}"
             )
+
+
+def route_line(route: WorkpieceRoute) -> str:
+    """One workpiece on one line: in, each operation done and when, out (or where it is)."""
+    parts = [f"#{route.workpiece} in {route.first_s:.2f}"]
+    parts += [f"{_step_text(step)} {step.time_s:.2f}" for step in route.steps]
+    parts.append(f"out {route.left_s:.2f}" if route.left_s is not None else f"at {route.position}")
+    return "  ".join(parts)
+
+
+def _step_text(step: RouteEntry) -> str:
+    if step.program is not None:
+        return f"{step.operation}({'+'.join(step.machines)},p{step.program})"
+    return f"{step.operation}@{step.workplace}" if step.workplace else step.operation
 
 
 def _counts(counts: dict[str, int]) -> str:

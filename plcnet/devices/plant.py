@@ -205,9 +205,7 @@ class Plant:
 
     def remove_part(self, part: Workpiece, conveyor: str, now: float) -> None:
         """The part leaves the cell on `conveyor`: carry_out, when that is what is due."""
-        op = self.due(part)
-        if op is not None and op.target == self.cell.exit and op.source == part.location:
-            self._step(part, op, op.source, (conveyor,), None, now)
+        op, source = self.due(part), part.location
         del self.parts[part.id]
         part.location = self.cell.exit
         part.left = True
@@ -215,6 +213,8 @@ class Plant:
         self.exited.append((part.id, conveyor, now))
         self.retired[part.id] = part
         self._moved(part, self.cell.exit, now)
+        if op is not None and op.target == self.cell.exit and op.source == source:
+            self._step(part, op, source, (conveyor,), None, now)
 
     def _step(
         self, part: Workpiece, operation: Operation, workplace: str, machines: Iterable[str],

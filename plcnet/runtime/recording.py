@@ -4,7 +4,7 @@ Every frame is recorded once, by the node that sent it (its tap), with the simul
 of the scheduler, so a recording made on the simulated clock replays exactly. Frames decoded and
 rejected are recorded by the node that received them. A device's Status that differs from its
 last one (counter and CRC aside) is also recorded as its state (`/device/state`), and every
-workpiece move the plant reports as `/cell/workpieces`. Frames of senders in other processes
+workpiece move and route step the plant reports as `/cell/workpieces`. Frames of senders in other processes
 (controllers or firmware elsewhere on the bus) reach the recording through a `BusMonitor`.
 """
 
@@ -21,7 +21,7 @@ from plcnet.control.stats import ScanSummary
 from plcnet.fieldbus import open_monitor
 from plcnet.net.engine import Firing
 from plcnet.trace.recorder import Recorder
-from plcnet.trace.schemas import EVENT_KINDS
+from plcnet.trace.schemas import CELL_WORKPIECES, EVENT_KINDS
 
 
 class RecordingObserver:
@@ -71,9 +71,22 @@ class RecordingObserver:
             self._device_states[machine] = state
             self.recorder.record_device_state(machine, state, log_time=time)
 
-    def workpiece(self, part: Any, location: str, time: float) -> None:
-        """A plant listener: a workpiece appeared, moved or left the cell."""
-        self.recorder.record_workpiece(part.id, location, log_time=time)
+    def workpiece(self, part: Any, location: str, time: float, step: Any = None) -> None:
+        """A plant listener: a workpiece appeared, moved or left the cell, or its route grew.
+
+        A route step (`plcnet.devices.route.RouteStep`) is recorded with every field, so the
+        recording alone tells each part's route.
+        """
+        if step is None:
+            self.recorder.record_workpiece(part.id, location, log_time=time)
+            return
+        fields = {
+            "workpiece": part.id, "position": location, "operation": step.operation,
+            "subtask": step.subtask, "workplace": step.workplace, "machines": list(step.machines),
+            "program": step.program, "step": len(part.route), "left": bool(part.left),
+        }
+        # Recorder.record_workpiece writes a move's fields only; a step needs all of them.
+        self.recorder._record(CELL_WORKPIECES, time, fields)
 
     def rejected(self, time: float, node: str, msg: can.Message, reason: str, detail: str) -> None:
         self.recorder.record_rejected(msg, node=node, reason=reason, detail=detail, log_time=time)

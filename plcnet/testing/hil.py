@@ -3,9 +3,10 @@
 `start_cell` builds the whole cell (or some of its nodes) as `plcnet run` does, on a private bus
 channel and either clock, with device faults injected; `HilCell.run_until` runs it until a
 condition holds; the `HilCell` and the check functions answer what a test asks: what fired and
-when, what went over the bus, each controller's marking, where each workpiece is and the path
-each finished one took. Checks return lists of readable problems, so a test says
-`assert problems(...) == []` and a failure prints what went wrong, not just False.
+when, what went over the bus, each controller's marking, where each workpiece is, the path
+each finished one took and its route (the operations done to it). Checks return lists of
+readable problems, so a test says `assert problems(...) == []` and a failure prints what went
+wrong, not just False.
 
 Controller-side frame faults (a controller's own frames lost, repeated or damaged) are injected
 by `inject_port_faults`, which wraps the controller's port: devices have their own fault plans
@@ -31,6 +32,7 @@ from plcnet.clock import Scheduler
 from plcnet.control.node import ControllerNode
 from plcnet.control.plan import SYSTEM, CellPlan, GlobalSpec, Via
 from plcnet.devices.plant import Plant
+from plcnet.devices.route import RouteStep, is_processing, program_of
 from plcnet.fieldbus import BusPort, Endpoint, Frame, Rejected, open_monitor
 from plcnet.net.engine import Engine
 from plcnet.net.model import Net
@@ -148,6 +150,10 @@ class HilCell:
 
     def paths(self) -> dict[int, tuple[str, ...]]:
         return workpiece_paths(self.plant)
+
+    def routes(self) -> dict[int, tuple[RouteStep, ...]]:
+        """Each finished workpiece's route: the operations done to it, in order."""
+        return {wid: tuple(part.route) for wid, part in sorted(self.plant.retired.items())}
 
     def where(self) -> dict[int, str]:
         return self.plant.where()
@@ -475,6 +481,32 @@ def workpiece_paths(plant: Plant) -> dict[int, tuple[str, ...]]:
                 steps.append(where)
         paths[wid] = tuple(steps)
     return paths
+
+
+def expected_route(cell: Cell) -> tuple[tuple[str, tuple[str, ...], str, int | None], ...]:
+    """The route every finished workpiece should have: per operation of the task, in order, its
+    name, machines, workplace and program (None unless a processing)."""
+    workplaces = {w.name for w in cell.workplaces}
+    return tuple(
+        (op.name, op.machines, op.target if op.target in workplaces else op.source,
+         program_of(op) if is_processing(op) else None)
+        for op in cell.operations
+    )
+
+
+def route_problems(plant: Plant) -> list[str]:
+    """Finished workpieces whose route is not the task's operations in order (machines, workplace,
+    program), or whose steps go back in time."""
+    expected = expected_route(plant.cell)
+    problems = []
+    for wid, part in sorted(plant.retired.items()):
+        route = tuple((s.operation, s.machines, s.workplace, s.program) for s in part.route)
+        if route != expected:
+            problems.append(f"workpiece {wid}: route {route}")
+        times = [s.time for s in part.route]
+        if times != sorted(times):
+            problems.append(f"workpiece {wid}: route steps out of time order {times}")
+    return problems
 
 
 def path_problems(plant: Plant, expected: tuple[str, ...]) -> list[str]:

@@ -45,13 +45,16 @@ FRAME_FIELDS: dict[str, Any] = {
 }
 
 
-def _object(title: str, description: str, properties: dict[str, Any]) -> dict[str, Any]:
+def _object(
+    title: str, description: str, properties: dict[str, Any], optional: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """Every property required, `optional` ones besides (fields added later to a topic)."""
     return {
         "$schema": DRAFT,
         "title": title,
         "description": description,
         "type": "object",
-        "properties": properties,
+        "properties": {**properties, **(optional or {})},
         "required": list(properties),
     }
 
@@ -171,13 +174,26 @@ DEVICE_STATE = Topic(
         {"timestamp": TIME, "machine": NAME, "state": {"type": "object"}},
     ),
 )
+# A move has the first three fields; a route step (an operation of the task done to the part, in
+# task order) has them all. The step fields are optional so that recordings from before keep the
+# schema.
+WORKPIECE_STEP_FIELDS: dict[str, Any] = {
+    "operation": {**OPTIONAL_NAME, "description": "the operation of the task done (a route step)"},
+    "subtask": {**OPTIONAL_NAME, "description": "the operation's subtask (carry_in, transfer, process, ...)"},
+    "workplace": {**OPTIONAL_NAME, "description": "where it was done"},
+    "machines": {"type": "array", "items": NAME, "description": "the machines that did it"},
+    "program": {"type": ["integer", "null"], "description": "the program of a processing, else null"},
+    "step": {"type": "integer", "minimum": 1, "description": "its place in the part's route, from 1"},
+    "left": {"type": "boolean", "description": "the part has left the cell"},
+}
 CELL_WORKPIECES = Topic(
     "/cell/workpieces",
     "plcnet.Workpiece",
     _object(
         "plcnet.Workpiece",
-        "A workpiece reached a positional state",
+        "A workpiece reached a positional state, or an operation of its route was done to it",
         {"timestamp": TIME, "workpiece": {"type": ["string", "integer"]}, "position": NAME},
+        WORKPIECE_STEP_FIELDS,
     ),
 )
 CONTROL_INPUTS = Topic(

@@ -3,13 +3,17 @@
 Works on any MCAP file: a recording without plcnet's other topics (one from `can_logger`, say)
 still gets its frame statistics and bus load. Times are seconds since the recording's first
 message. Scan timing is each node's last `/scan/stats` record, which covers its whole run. A global
-transition fires its part in every participant; it counts once per firing (the most any single
-participant recorded, so a participant whose records are missing does not change the count).
+transition fires its part in every participant; it counts once per firing, a round (the most any
+single participant recorded, so a participant whose records are missing does not change the
+count). Whether it went through the coordinator or directly follows from its recorded participants
+by the coordinator table's rule (the system controller or three or more machines: coordinator; two
+machines: direct). Each workpiece's route is read from the route steps on `/cell/workpieces`.
 """
 
 from __future__ import annotations
 
 import base64
+import re
 from collections import Counter, defaultdict
 from dataclasses import dataclass, field
 from typing import Any
@@ -21,6 +25,8 @@ from plcnet.trace.reader import TraceReader
 
 UNKNOWN_NODE = "(unknown)"
 LOAD_WINDOW_S = 1.0
+SYSTEM_CONTROLLER = "system"
+COORDINATOR, DIRECT = "coordinator", "direct"
 
 
 def frame_key(frame_id: int, extended: bool) -> str:
@@ -34,6 +40,52 @@ class Event:
     kind: str
     node: str | None
     text: str
+
+
+@dataclass(frozen=True)
+class RouteEntry:
+    """One recorded step of a workpiece's route: an operation of the task done to it."""
+
+    operation: str
+    subtask: str | None
+    workplace: str | None
+    machines: tuple[str, ...]
+    program: int | None
+    time_s: float
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "operation": self.operation, "subtask": self.subtask, "workplace": self.workplace,
+            "machines": list(self.machines), "program": self.program, "time_s": self.time_s,
+        }
+
+
+@dataclass(frozen=True)
+class WorkpieceRoute:
+    """A workpiece as the recording saw it: when it appeared, its route, where it was last, when it
+    left (None: still in the cell when the recording ends)."""
+
+    workpiece: str
+    first_s: float
+    position: str
+    steps: tuple[RouteEntry, ...]
+    left_s: float | None
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "workpiece": self.workpiece, "first_s": self.first_s, "position": self.position,
+            "left_s": self.left_s, "steps": [step.to_json() for step in self.steps],
+        }
+
+
+def natural_key(name: str) -> tuple[Any, ...]:
+    """G2 before G10: digits compare as numbers."""
+    return tuple(int(part) if part.isdigit() else part for part in re.split(r"(\d+)", name))
+
+
+def via_of(participants: set[str]) -> str:
+    """How a global transition is synchronized, by the coordinator table's rule."""
+    return COORDINATOR if SYSTEM_CONTROLLER in participants or len(participants) >= 3 else DIRECT
 
 
 @dataclass(frozen=True)
@@ -57,6 +109,13 @@ class TraceSummary:
     scan: dict[str, dict[str, Any]]
     truncated: str | None = None
     topics: dict[str, int] = field(default_factory=dict)
+    global_via: dict[str, str] = field(default_factory=dict)  # gid -> coordinator | direct
+    routes: tuple[WorkpieceRoute, ...] = ()  # in order of appearance
+
+    def global_rounds(self, via: str | None = None) -> int:
+        """Firings of global transitions, each once (a round); of those synchronized `via` only."""
+        return sum(n for gid, n in self.global_firings.items()
+                   if via is None or self.global_via.get(gid) == via)
 
     def to_json(self) -> dict[str, Any]:
         def events(items: tuple[Event, ...]) -> list[dict[str, Any]]:
@@ -78,7 +137,13 @@ class TraceSummary:
             "rejected_by_reason": self.rejected_by_reason,
             "firings": self.firings,
             "global_firings": self.global_firings,
+            "global_rounds": {
+                "total": self.global_rounds(), COORDINATOR: self.global_rounds(COORDINATOR),
+                DIRECT: self.global_rounds(DIRECT),
+            },
+            "global_via": self.global_via,
             "workpieces": self.workpieces,
+            "routes": {route.workpiece: route.to_json() for route in self.routes},
             "faults": events(self.faults),
             "holds": events(self.holds),
             "scan": self.scan,
@@ -95,6 +160,7 @@ def summarise(reader: TraceReader) -> TraceSummary:
     firings: defaultdict[str, Counter[str]] = defaultdict(Counter)
     global_parts: defaultdict[str, Counter[str]] = defaultdict(Counter)
     workpieces: dict[str, str] = {}
+    routes: dict[str, _RouteBuilder] = {}
     events: list[tuple[int, dict[str, Any]]] = []
     scan: dict[str, dict[str, Any]] = {}
     bits_by_window: Counter[int] = Counter()
@@ -128,7 +194,15 @@ def summarise(reader: TraceReader) -> TraceSummary:
             if data["global"] is not None:
                 global_parts[data["global"]][data["controller"]] += 1
         elif topic == schemas.CELL_WORKPIECES.topic:
-            workpieces[str(data["workpiece"])] = data["position"]
+            key = str(data["workpiece"])
+            workpieces[key] = data["position"]
+            route = routes.get(key)
+            if route is None:
+                route = routes[key] = _RouteBuilder(stamp)
+            if data.get("operation") is not None:
+                route.steps.append((stamp, data))
+                if data.get("left"):
+                    route.left_ns = stamp
         elif topic == schemas.CELL_EVENTS.topic:
             if data["kind"] in ("fault", "hold"):
                 events.append((stamp, data))
@@ -137,6 +211,7 @@ def summarise(reader: TraceReader) -> TraceSummary:
                 key: value for key, value in data.items() if key not in ("timestamp", "node")
             }
     start = first_ns or 0
+    gids = sorted(global_parts, key=natural_key)
     duration_s = (last_ns - start) / NS_PER_S
     window_s = min(LOAD_WINDOW_S, duration_s)
     peak_bits = max(bits_by_window.values(), default=0)
@@ -156,14 +231,39 @@ def summarise(reader: TraceReader) -> TraceSummary:
         bus_load_peak={rate: bus_load(peak_bits, window_s, rate) for rate in BITRATES},
         rejected_by_reason=dict(rejected.most_common()),
         firings={name: dict(sorted(counts.items())) for name, counts in sorted(firings.items())},
-        global_firings={gid: max(parts.values()) for gid, parts in sorted(global_parts.items())},
+        global_firings={gid: max(global_parts[gid].values()) for gid in gids},
+        global_via={gid: via_of(set(global_parts[gid])) for gid in gids},
         workpieces=workpieces,
+        routes=tuple(route.build(key, workpieces[key], start) for key, route in routes.items()),
         faults=tuple(e for e in ordered_events if e.kind == "fault"),
         holds=tuple(e for e in ordered_events if e.kind == "hold"),
         scan=dict(sorted(scan.items())),
         truncated=reader.truncation.line() if reader.truncation else None,
         topics=dict(sorted(topics.items())),
     )
+
+
+@dataclass
+class _RouteBuilder:
+    """A workpiece's route while the recording is read (mutable; `build` freezes it)."""
+
+    first_ns: int
+    steps: list[tuple[int, dict[str, Any]]] = field(default_factory=list)
+    left_ns: int | None = None
+
+    def build(self, workpiece: str, position: str, start_ns: int) -> WorkpieceRoute:
+        def seconds(stamp: int) -> float:
+            return (stamp - start_ns) / NS_PER_S
+
+        steps = tuple(
+            RouteEntry(
+                str(data["operation"]), data.get("subtask"), data.get("workplace"),
+                tuple(data.get("machines") or ()), data.get("program"), seconds(stamp),
+            )
+            for stamp, data in self.steps
+        )
+        left = None if self.left_ns is None else seconds(self.left_ns)
+        return WorkpieceRoute(workpiece, seconds(self.first_ns), position, steps, left)
 
 
 @dataclass(frozen=True)
