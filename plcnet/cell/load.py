@@ -304,11 +304,13 @@ def _operation(node: Node, machine_names: set[str], states: set[str]) -> Operati
                 )
             roles.append((role, machine))
     params: tuple[tuple[str, Any], ...] = ()
+    param_where: tuple[tuple[str, str], ...] = ()
     if "params" in fields:
         raw = fields["params"].value()
         if not isinstance(raw, dict):
             raise fields["params"].error(f"operation {name!r}: params must be a mapping")
         params = tuple(sorted((str(k), _freeze(v)) for k, v in raw.items()))
+        param_where = tuple((key, value.where) for key, value in fields["params"].items())
     return Operation(
         name=name,
         subtask=fields["subtask"].text(),
@@ -319,6 +321,7 @@ def _operation(node: Node, machine_names: set[str], states: set[str]) -> Operati
         params=params,
         label=fields["label"].text() if "label" in fields else "",
         where=node.where,
+        param_where=param_where,
     )
 
 

@@ -96,10 +96,15 @@ class Operation:
     params: tuple[tuple[str, Any], ...] = ()
     label: str = ""
     where: str = field(default="", compare=False)  # line:column in the cell file
+    param_where: tuple[tuple[str, str], ...] = field(default=(), compare=False)  # param -> line:column
 
     @property
     def role_dict(self) -> dict[str, str]:
         return dict(self.roles)
+
+    def where_of(self, param: str) -> str:
+        """line:column of one of its params (of the operation itself if unknown)."""
+        return dict(self.param_where).get(param, self.where)
 
 
 @dataclass(frozen=True)

@@ -11,8 +11,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from plcnet.cell import load_cell
 from plcnet.fieldbus import cell_dbc_text, write_cell_dbc
+from plcnet.rulebook import load
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -29,7 +29,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    cell = load_cell(args.cell)
+    cell = load(args.cell).cell  # through the rule book, as check and run read it
     if args.output:
         write_cell_dbc(cell, args.output, args.dbc_dir)
     else:

@@ -15,11 +15,11 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from types import FrameType
 
-from plcnet.cell.load import load_cell
 from plcnet.clock import RealClock, Scheduler, SimClock
 from plcnet.devices import Emulator
 from plcnet.devices.node import DEFAULT_CYCLE_S, Tap
 from plcnet.errors import InputError
+from plcnet.rulebook import load
 
 STATUS_LINE_S = 0.25
 
@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--clock sim needs --duration (simulated time runs as fast as it can)")
     if not 0 < args.cycle_ms <= 100:
         raise InputError(f"--cycle-ms {args.cycle_ms}: outside (0, 100]")
-    cell = load_cell(args.cell)
+    cell = load(args.cell).cell  # through the rule book, as check and run read it
     only = args.only.split(",") if args.only is not None else None
     scheduler = Scheduler(RealClock() if args.clock == "real" else SimClock())
     emulator = Emulator(cell, scheduler, bus=args.bus, only=only, cycle_s=args.cycle_ms / 1000)

@@ -19,6 +19,7 @@ from plcnet.design.coordinator import GlobalTransition
 from plcnet.design.draft import SYSTEM, Draft, DraftPlace, MachineRole, close
 from plcnet.design.instantiate import Instance, instantiate, spots
 from plcnet.design.library import Library, LibraryNet
+from plcnet.design.params import check_meeting, check_value
 from plcnet.design.partition import partition
 from plcnet.design.roles import bind_roles, operation_where
 from plcnet.design.substitute import substitute
@@ -186,16 +187,27 @@ def _instance(place: DraftPlace, cell: Cell, library: Library) -> Instance:
 
 
 def _check_params(operation: Operation, net: LibraryNet, cell: Cell) -> None:
-    """An operation's params are parameters its subtask takes (a typo would be silently unused)."""
+    """An operation's params are parameters its subtask takes (a typo would be silently unused),
+    each of its declared type; the error is at the parameter's own line."""
     known = set(net.param_names) | {name for name, _ in net.defaults}
-    for name, _ in operation.params:
+    params = dict(operation.params)
+    file = cell.file or None
+    for name, value in operation.params:
+        where = operation.where_of(name)
         if name not in known:
             takes = ", ".join(sorted(known)) or "no parameters"
             raise InputError(
                 f"operation {operation.name!r}: {net.name!r} has no parameter {name!r} (it takes {takes})",
-                *operation_where(operation, cell),
-                rule="operation-param",
+                file, where, rule="operation-param",
             )
+        spec = net.param(name)
+        try:
+            if spec is not None:
+                check_value(name, spec.type, value, cell)
+                if spec.meets is not None and spec.meets in params:
+                    check_meeting(name, spec.meets, params, cell)
+        except InputError as exc:
+            raise exc.relocated(file, where, prefix=f"operation {operation.name!r}: ") from None
 
 
 def _blame(number: int, before: Draft, done: list[tuple[Substitution, str, Instance]]) -> None:

@@ -44,6 +44,9 @@ def _check_command(cell: Cell, database: Database, command: Command, operation: 
     if problem:
         op = next((o for o in cell.operations if o.name == operation), None)
         where = op.where if op is not None else None
+        if op is not None:  # the value the operation gave, at its own line
+            given = dict(op.params)
+            where = next((op.where_of(k) for k, v in command.params if given.get(k) == v), where)
         who = f"operation {operation!r}: " if op is not None else ""
         params = ", ".join(f"{k}={v}" for k, v in command.params) or "no parameters"
         raise InputError(

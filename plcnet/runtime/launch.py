@@ -9,13 +9,13 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from plcnet import __version__
-from plcnet.cell import load_cell
 from plcnet.cell.model import Cell
 from plcnet.control.machine import MachineController
 from plcnet.control.plan import SYSTEM, CellPlan
 from plcnet.fieldbus import SYSTEM_NODE, cell_dbc_text, controller_node, default_dbc_dir, device_node
+from plcnet.rulebook import load
 from plcnet.runtime.cellrun import CellRun, cell_files
-from plcnet.runtime.plan import plan_for_cell
+from plcnet.runtime.plan import plan_for_design
 from plcnet.runtime.recording import BusMonitor, RecordingObserver
 from plcnet.runtime.rotation import Rotation, part_path
 from plcnet.trace.recorder import DEFAULT_CHUNK_SIZE, Recorder
@@ -32,8 +32,7 @@ def build_run(
     emulate: Iterable[str] | None = None,
     **kwargs: object,
 ) -> tuple[CellRun, CellPlan]:
-    cell = load_cell(cell_path)
-    plan = plan_for_cell(cell)
+    plan = plan_for_design(load(cell_path).design)  # every rule of the rule book checked
     return CellRun(plan, bus=bus, clock=clock, nodes=nodes, emulate=emulate, **kwargs), plan
 
 

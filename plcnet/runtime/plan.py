@@ -4,12 +4,21 @@ from __future__ import annotations
 
 from plcnet.cell.model import Cell
 from plcnet.control.plan import SYSTEM, CellPlan, ControllerPlan, GlobalSpec, Via
-from plcnet.design import refine
+from plcnet.design import Design, refine
 
 
 def plan_for_cell(cell: Cell) -> CellPlan:
-    """Refine the cell (every level checked) and say what each controller runs."""
-    design = refine(cell)
+    """Refine the cell (every level checked) and say what each controller runs.
+
+    It trusts the cell beyond what refining it needs: a cell file is loaded through the rule book
+    (`plcnet.rulebook.load`, then `plan_for_design`), as `plcnet run` does.
+    """
+    return plan_for_design(refine(cell))
+
+
+def plan_for_design(design: Design) -> CellPlan:
+    """What each controller of a designed cell runs."""
+    cell = design.cell
     local = dict(design.local)
     controllers = [ControllerPlan(SYSTEM, cell.system.node, cell.system.scan_ms / 1e3, local[SYSTEM])]
     for machine in cell.machines:
