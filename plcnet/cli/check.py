@@ -1,8 +1,12 @@
-"""`plcnet check NET [--json]`: the analysis of a net before a cell starts.
+"""`plcnet check NET_OR_CELL [--json]`: the analysis of a net, or of every level of a cell, before
+the cell starts.
 
-Exit 0 when the net is safe, live and free of deadlocks over its complete state space; 1 when a
-property fails or the state limit cut the search short (a limit reached is not a pass: the
-figures are lower bounds, raise `--state-limit`); 2 on bad input.
+A net file (.yaml, .pnml or Table 1 text): exit 0 when the net is safe, live and free of
+deadlocks over its complete state space; 1 when a property fails or the state limit cut the
+search short (a limit reached is not a pass: the figures are lower bounds, raise `--state-limit`);
+2 on bad input. A cell file (YAML with 'machines:') is refined and every level checked; a busy
+resource place is a guard there, and its contacts are reported without failing the check
+(`--state-limit` and `--no-invariants` apply to net files).
 """
 
 from __future__ import annotations
@@ -21,11 +25,12 @@ from plcnet.net.formats import load_net
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "check",
-        help="analyse a net: safeness, deadlocks, liveness, reversibility, invariants",
+        help="analyse a net or every level of a cell: safeness, deadlocks, liveness, reversibility",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("net", help="net file (.yaml, .pnml or Table 1 text)")
+    parser.add_argument("net", metavar="NET_OR_CELL",
+                        help="net file (.yaml, .pnml or Table 1 text) or cell file (YAML with 'machines:')")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument(
         "--state-limit",
@@ -76,6 +81,9 @@ def format_report(report: Report, file: str) -> str:
         lines.append(f"safe: NO - after {_path(u.path)}, {step}puts a second token in place {u.place}")
     else:
         lines.append(f"safe: {_yes(report.safe)}")
+    for c in report.contacts:
+        lines.append(f"contacts on guard place {c.place}: {c.count}, blocked by design, the first after "
+                     f"{_path(c.path)}, firing {c.transition}")
     if report.semantics == "pt":
         lines.append(f"bound: at most {report.bound} token(s) in a place")
     if report.deadlocks:

@@ -89,8 +89,20 @@ def check_cell(path: str | Path, as_json: bool) -> int:
             problem = c.problem()
             print(f"  {c.level}: {r.places} places, {r.transitions} transitions, {r.states} states: "
                   f"{flags}{' - ' + problem if problem else ''}")
+            if c.contacts:
+                print(f"    contacts on guard places: {_contacts(c)}")
         print("result: " + ("PASS" if passed else "FAIL"))
     return 0 if passed else 1
+
+
+def _contacts(check: LevelCheck) -> str:
+    """`9 (R busy) - blocked by design (2 contacts, the first after 1 2 3, firing 6)`, per place."""
+    return "; ".join(
+        f"{c.place} ({check.guard_label(c.place)}) - blocked by design ({c.count} "
+        f"contact{'s' if c.count != 1 else ''}, the first after {' '.join(c.path) or 'the start'}, "
+        f"firing {c.transition})"
+        for c in check.contacts
+    )
 
 
 def _check_json(path: str | Path, design: Design, checks: tuple[LevelCheck, ...], passed: bool) -> dict:

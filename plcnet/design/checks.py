@@ -1,5 +1,9 @@
 """The checks of every level (paper §3: boundedness, liveness, freedom from deadlock,
 conservativeness of resources, reversibility), on top of `plcnet.net.analysis`.
+
+A machine's busy resource place is a guard: marked, it blocks the start of the machine's next
+run of operations (axiom 1), which is what it is for. So every level that has such a place is
+analysed with it as a guard place: its contacts are reported apart and do not fail the check.
 """
 
 from __future__ import annotations
@@ -8,9 +12,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from plcnet.cell.model import ResourcePolarity
+from plcnet.cell.model import Cell, ResourcePolarity
 from plcnet.design.draft import SYSTEM
-from plcnet.net.analysis import Report, analyse, is_conservative
+from plcnet.net.analysis import Contact, Report, analyse, is_conservative
 from plcnet.net.model import Net
 
 if TYPE_CHECKING:
@@ -35,6 +39,15 @@ class LevelCheck:
     level: str
     report: Report
     conservation: tuple[Conservation, ...] = ()
+    guards: tuple[tuple[str, str], ...] = ()  # (place, label) analysed as guard places
+
+    def guard_label(self, place: str) -> str:
+        return dict(self.guards).get(place, place)
+
+    @property
+    def contacts(self) -> tuple[Contact, ...]:
+        """Transitions blocked by a marked guard place: by design, not a failure."""
+        return self.report.contacts
 
     @property
     def safe_and_live(self) -> bool:
@@ -85,18 +98,39 @@ class LevelCheck:
             "conservative": {c.label: c.holds for c in self.conservation},
             "passed": self.passed,
             "problem": self.problem() or None,
+            "guards": dict(self.guards),
+            "contacts": [{**c.to_json(), "label": self.guard_label(c.place)} for c in self.contacts],
         }
 
 
-def check_net(level: str, net: Net, groups: Sequence[tuple[str, Weights]] = ()) -> LevelCheck:
-    report = analyse(net, invariants=False)
+def check_net(
+    level: str,
+    net: Net,
+    groups: Sequence[tuple[str, Weights]] = (),
+    guards: Mapping[str, str] | None = None,
+) -> LevelCheck:
+    """Analyse one net; `guards` (place -> label) may name places other levels have, only the
+    net's own are used."""
+    present = tuple((place, label) for place, label in (guards or {}).items() if place in net.place_index)
+    report = analyse(net, invariants=False, guards=[place for place, _ in present])
     if not report.complete:
-        return LevelCheck(level, report)
+        return LevelCheck(level, report, guards=present)
     conservation = tuple(
         Conservation(label, tuple(weights.items()), is_conservative(net, weights, report))
         for label, weights in groups
     )
-    return LevelCheck(level, report, conservation)
+    return LevelCheck(level, report, conservation, present)
+
+
+def guard_places(cell: Cell) -> dict[str, str]:
+    """The busy resource places (place -> "R busy"): named as the conceptual net names them, and
+    kept under that name in the detailed and the system's local net."""
+    n = len(cell.operations)
+    return {
+        str(n + j + 1): f"{machine.name} {machine.resource.value}"
+        for j, machine in enumerate(cell.machines)
+        if machine.resource is ResourcePolarity.BUSY
+    }
 
 
 def resource_groups(design: Design, level: str, participant: str | None = None) -> list[tuple[str, Weights]]:
@@ -129,12 +163,16 @@ def resource_groups(design: Design, level: str, participant: str | None = None) 
 
 
 def check_design(design: Design) -> tuple[LevelCheck, ...]:
-    """Every level of the design analysed: task, conceptual, detailed and each local net."""
+    """Every level of the design analysed: task, conceptual, detailed and each local net, busy
+    resource places as guards wherever they are."""
+    guards = guard_places(design.cell)
+    kept = {place: label for place, label in guards.items() if design.owners.get(place) == SYSTEM}
     checks = [
         check_net("task", design.task, resource_groups(design, "task")),
-        check_net("conceptual", design.conceptual, resource_groups(design, "conceptual")),
-        check_net("detailed", design.detailed, resource_groups(design, "detailed")),
+        check_net("conceptual", design.conceptual, resource_groups(design, "conceptual"), guards),
+        check_net("detailed", design.detailed, resource_groups(design, "detailed"), kept),
     ]
     for who, net in design.local.items():
-        checks.append(check_net(f"local {who}", net, resource_groups(design, "local", who)))
+        groups = resource_groups(design, "local", who)
+        checks.append(check_net(f"local {who}", net, groups, kept if who == SYSTEM else None))
     return tuple(checks)
