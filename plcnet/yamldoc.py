@@ -18,13 +18,22 @@ from plcnet.errors import InputError
 class Node:
     """One value of a YAML document with its position in the file."""
 
-    def __init__(self, node: yaml.Node, file: str) -> None:
+    def __init__(self, node: yaml.Node, file: str, key: yaml.Node | None = None) -> None:
         self._node = node
         self.file = file
+        self._key = key  # the key this value stands under in its mapping, if any
 
     @property
     def where(self) -> str:
         mark = self._node.start_mark
+        return f"{mark.line + 1}:{mark.column + 1}"
+
+    @property
+    def key_where(self) -> str:
+        """line:column of the key this value stands under (of the value itself without one)."""
+        if self._key is None:
+            return self.where
+        mark = self._key.start_mark
         return f"{mark.line + 1}:{mark.column + 1}"
 
     def error(self, message: str) -> InputError:
@@ -53,7 +62,7 @@ class Node:
             if name in seen:
                 raise key.error(f"duplicate key {name!r}")
             seen.add(name)
-            yield name, Node(value_node, self.file)
+            yield name, Node(value_node, self.file, key_node)
 
     def mapping(self, allowed: set[str] | None = None) -> dict[str, Node]:
         result = dict(self.items())

@@ -252,7 +252,7 @@ def _machine(name: str, node: Node) -> Machine:
         resource=resource,
         faults=faults,
         label=fields["label"].text() if "label" in fields else "",
-        where=node.where,
+        where=node.key_where,
     )
 
 

@@ -11,6 +11,7 @@ from plcnet.errors import InputError
 from plcnet.fieldbus import cell_database
 from plcnet.fieldbus.signals import command_signals
 from plcnet.net.model import Command
+from plcnet.yamldoc import locate
 
 
 def check_bus_rules(design: Design) -> Database:
@@ -19,7 +20,10 @@ def check_bus_rules(design: Design) -> Database:
     try:
         database = cell_database(cell)
     except InputError as exc:
-        raise InputError(exc.message, cell.file or exc.file, exc.where, "bus-layout") from None
+        # What the cell file alone can make too big for its signals is the list of positions (the
+        # names and node ids are the cell rules'): point there.
+        where = exc.where or (locate(cell.file, "positions") if cell.file else None)
+        raise InputError(exc.message, cell.file or exc.file, where, "bus-layout") from None
     seen: set[Command] = set()
     for place in design.detailed.places:
         for command in place.commands:
