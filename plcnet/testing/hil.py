@@ -26,7 +26,6 @@ from typing import Any
 
 import can
 
-from plcnet.cell import load_cell
 from plcnet.cell.model import Cell
 from plcnet.clock import Scheduler
 from plcnet.control.node import ControllerNode
@@ -36,9 +35,10 @@ from plcnet.devices.route import RouteStep, is_processing, program_of
 from plcnet.fieldbus import BusPort, Endpoint, Frame, Rejected, open_monitor
 from plcnet.net.engine import Engine
 from plcnet.net.model import Net
+from plcnet.rulebook import checked, load
 from plcnet.runtime.cellrun import CellRun
 from plcnet.runtime.launch import open_recording
-from plcnet.runtime.plan import plan_for_cell
+from plcnet.runtime.plan import plan_for_design
 from plcnet.runtime.runlog import EventRecord, FiringRecord, RunLog
 from plcnet.trace.reader import TraceReader
 
@@ -51,11 +51,11 @@ def private_bus() -> str:
 
 
 def plan_of(cell: str | Path | Cell | CellPlan) -> CellPlan:
+    """A plan as `plcnet run` makes it: a cell file or `Cell` goes through the rule book."""
     if isinstance(cell, CellPlan):
         return cell
-    if not isinstance(cell, Cell):
-        cell = load_cell(cell)
-    return plan_for_cell(cell)
+    loaded = checked(cell) if isinstance(cell, Cell) else load(cell)
+    return plan_for_design(loaded.design)
 
 
 # -- the cell under test ---------------------------------------------------------------------
