@@ -13,7 +13,7 @@ graph (states and edges). Each run is a fresh subprocess that unpickles the net,
 another's heap. The last column is the whole `analyse(invariants=False)`: graph, safeness,
 deadlocks and, on the CSR edges, strongly connected components for liveness and reversibility.
 
-Nets: the largest of the shared PNML corpus (mcc/), Philosophers-10 (59k states) and a
+Nets: the largest of the PNML corpus in tests/data/pnml (mcc/), Philosophers-10 (59k states) and a
 cell-shaped safe net (11 machine cycles sharing robots, 147k states: the 125k-state class of
 DESIGN.md).
 """
@@ -33,7 +33,8 @@ from pathlib import Path
 
 from plcnet.net.model import Arc, Gate, GateKind, Net, Place, Transition
 
-CORPUS = Path(os.environ.get("PLCNET_PNML_CORPUS", "/work/shared/pnml"))
+REPOSITORY_CORPUS = Path(__file__).resolve().parents[1] / "tests" / "data" / "pnml"
+CORPUS = Path(os.environ.get("PLCNET_PNML_CORPUS", REPOSITORY_CORPUS))
 MCC = ("Anderson-PT-05", "ResAllocation-PT-R003C010", "NQueens-PT-08", "Philosophers-PT-000010")
 MACHINES_PER_ROBOT = 5
 
