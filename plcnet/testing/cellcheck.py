@@ -189,6 +189,36 @@ def try_cell(
     return Outcome(RAN, "", "", "", **known)  # type: ignore[arg-type]
 
 
+def _route_problems(cell: Cell, wid: int, part: object, program: int | None) -> list[str]:
+    """The operations done to a part that left, as the plant recorded them (its "tag"), against
+    the task: every operation once, in task order, by machines the operation lists, with the
+    operation's program; and the last program is the one the part left with."""
+    problems: list[str] = []
+    route = getattr(part, "route", None)
+    if route is not None:
+        done = [step.operation for step in route]
+        task = [op.name for op in cell.operations]
+        if done != task:
+            problems.append(f"workpiece {wid} had {', '.join(done) or 'nothing'} done, "
+                            f"the task is {', '.join(task)}")
+        ops = {op.name: op for op in cell.operations}
+        for step in route:
+            op = ops.get(step.operation)
+            if op is None:
+                continue
+            strangers = [m for m in step.machines if m not in op.machines]
+            if strangers:
+                problems.append(f"workpiece {wid}: {step.operation} done by {', '.join(strangers)}, "
+                                f"which it does not list")
+            if op.subtask == "process" and step.program != int(dict(op.params).get("program", 0)):
+                problems.append(f"workpiece {wid}: {step.operation} ran program {step.program}")
+    processed, last = getattr(part, "processed", None), getattr(part, "program", None)
+    if program is not None and (processed is False or last != program):
+        problems.append(f"workpiece {wid} left processed={processed} program={last}, "
+                        f"the last process runs program {program}")
+    return problems
+
+
 def _failed(stage: str, problems: list[str], cell: Cell, known: dict[str, object]) -> Outcome:
     return Outcome(FAILED, reason_class(f"{stage}: {problems[0]}", cell), "\n".join(problems), stage,
                    **known)  # type: ignore[arg-type]
@@ -231,10 +261,7 @@ def _run(
             if path != route:
                 problems.append(f"workpiece {wid} went {' -> '.join(path)}, "
                                 f"the task says {' -> '.join(route)}")
-            part = plant.retired[wid]
-            if program is not None and (not part.processed or part.program != program):
-                problems.append(f"workpiece {wid} left processed={part.processed} program={part.program}, "
-                                f"the last process runs program {program}")
+            problems += _route_problems(cell, wid, plant.retired[wid], program)
         if not plant.check_conservation():
             problems.append(f"conservation: {plant.created} made, {len(plant.parts)} in the cell, "
                             f"{len(plant.exited)} out")

@@ -19,6 +19,7 @@ coordinator table:
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,8 +29,6 @@ from plcnet.control.plan import SYSTEM, CellPlan, GlobalSpec, Via
 from plcnet.control.protocol import next_seq
 from plcnet.fieldbus import Endpoint, Frame
 from plcnet.trace.reader import TraceReader
-
-EPS = 1e-9
 
 
 @dataclass
@@ -76,11 +75,13 @@ class _Checker:
         self.node_ids = {c.name: c.node_id for c in plan.controllers}
         self.coordinated = {g.gid: _Coordinated(g) for g in plan.globals if g.via is Via.COORDINATOR}
         self.direct = {g.gid: _Direct(g) for g in plan.globals if g.via is Via.DIRECT}
+        self.machines = {c.name for c in plan.controllers if c.name != SYSTEM}
         self.problems: list[str] = []
         self.counts = CoordinationCounts()
-        # Per machine: when each Fire it must act on was sent; heartbeat bookkeeping.
-        self.fire_times: dict[str, list[float]] = {c.name: [] for c in plan.controllers if c.name != SYSTEM}
-        self.beat: dict[str, tuple[float, int, int]] = {}  # machine -> (time, raw count, unwrapped)
+        # Per machine: how many Fires it must act on went out so far; its last heartbeat's
+        # (time, raw count, unwrapped count, Fires out before it).
+        self.fires_to: Counter[str] = Counter()
+        self.beat: dict[str, tuple[float, int, int, int]] = {}
 
     def problem(self, text: str) -> None:
         if len(self.problems) < 20:
@@ -95,7 +96,7 @@ class _Checker:
             self.fire(time, frame)
         elif kind == "Sync":
             self.sync(time, frame)
-        elif kind == "Heartbeat" and frame.sender in self.fire_times:
+        elif kind == "Heartbeat" and frame.sender in self.machines:
             self.heartbeat(time, frame)
 
     # -- coordinated -------------------------------------------------------------------------
@@ -154,24 +155,25 @@ class _Checker:
         state.reported.clear()
         self.counts.rounds[spec.gid] += 1
         for machine in spec.machines:
-            self.fire_times[machine].append(time)
+            self.fires_to[machine] += 1
 
     def heartbeat(self, time: float, frame: Frame) -> None:
+        """Fires are counted in the order frames went out (a Fire and the heartbeat counting it
+        may carry the same time stamp)."""
         self.counts.heartbeats += 1
         machine = frame.sender
         raw = int(frame.signals["Fires"])
         before = self.beat.get(machine)
         total = raw if before is None else before[2] + (raw - before[1]) % 256
-        times = self.fire_times[machine]
-        sent = sum(1 for t in times if t < time - EPS)
-        due = 0 if before is None else sum(1 for t in times if t < before[0] - EPS)
+        sent = self.fires_to[machine]
+        due = 0 if before is None else before[3]
         if total > sent:
             self.problem(f"{time:.3f} s: {machine}'s heartbeat counts {total} Fires acted on, "
                          f"{sent} were sent to it")
         elif total < due:
             self.problem(f"{time:.3f} s: {machine}'s heartbeat counts {total} Fires acted on, "
                          f"{due} were sent to it before its previous heartbeat")
-        self.beat[machine] = (time, raw, total)
+        self.beat[machine] = (time, raw, total, sent)
 
     # -- direct ------------------------------------------------------------------------------
 
@@ -236,24 +238,41 @@ class _Checker:
             self.problem(f"never fired: {', '.join(never)}")
 
 
+def frame_problems(
+    frames: Iterable[tuple[float, Frame]], plan: CellPlan, retry_s: float = 1.0, every_gid: bool = True
+) -> tuple[list[str], CoordinationCounts]:
+    """The protocol problems of decoded frames in the order they went out (time, frame);
+    `every_gid`: a global transition that never fired is a problem too."""
+    checker = _Checker(plan, retry_s)
+    for time, frame in frames:
+        checker.frame(time, frame)
+    if every_gid:
+        checker.finish()
+    return checker.problems, checker.counts
+
+
 def coordination_problems(
     path: str | Path, plan: CellPlan, retry_s: float = 1.0
 ) -> tuple[list[str], CoordinationCounts]:
     """Every way the recorded frames break the protocols (empty when none), and what they showed.
 
     `plan` supplies the coordinator table (participants, via, parts) and the node ids; every
-    frame comes from the recording, decoded with the DBC attached to it.
+    frame comes from the recording, decoded (E2E checks included) with the DBC attached to it.
     """
     reader = TraceReader(path)
     endpoint = Endpoint(recording_database(reader, plan.cell.name))
-    checker = _Checker(plan, retry_s)
-    for message in reader.frames():
-        item = endpoint.decode(message)
-        if isinstance(item, Frame):
-            checker.frame(message.timestamp, item)
-        else:
-            checker.counts.rejected[str(item.reason)] += 1
-    checker.finish()
+    rejected: Counter[str] = Counter()
+
+    def decoded() -> Iterator[tuple[float, Frame]]:
+        for message in reader.frames():
+            item = endpoint.decode(message)
+            if isinstance(item, Frame):
+                yield message.timestamp, item
+            else:
+                rejected[str(item.reason)] += 1
+
+    problems, counts = frame_problems(decoded(), plan, retry_s)
+    counts.rejected = rejected
     if reader.truncation is not None:
-        checker.problem(reader.truncation.line())
-    return checker.problems, checker.counts
+        problems.append(reader.truncation.line())
+    return problems, counts
