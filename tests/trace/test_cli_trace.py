@@ -42,7 +42,12 @@ def test_json_summary_counts_what_was_recorded(sample: Path, capsys: pytest.Capt
         "system": {"t1": 2, "t2": 2, "t3": 1, "t4": 1, "t5": 1, "t6": 1},
     }
     assert s["global_firings"] == {"G1": 2}
+    assert s["global_rounds"] == {"total": 2, "coordinator": 2, "direct": 0}
+    assert s["global_via"] == {"G1": "coordinator"}  # the system controller takes part
     assert s["workpieces"] == {"wp1": "S41", "2": "S11"}
+    assert s["routes"]["wp1"] == {
+        "workpiece": "wp1", "first_s": pytest.approx(0.1), "position": "S41", "left_s": None, "steps": [],
+    }
     assert [(f["time_s"], f["node"], f["text"]) for f in s["faults"]] == [
         (pytest.approx(0.21), "MC", "vice did not clamp")
     ]
@@ -61,8 +66,11 @@ def test_text_summary_names_every_section(sample: Path, capsys: pytest.CaptureFi
         "    0x101              9",
         "    (unknown)          1",
         "rejected frames: 3 (bad_checksum 2, unknown_id 1)",
-        "global firings: 2 (G1 2)",
-        "  wp1 last at S41",
+        "global firings 2 (coordinator 2, direct 0)",
+        "  G1 2",
+        "workpieces: 2",
+        "  #wp1 in 0.10  at S41",
+        "  #2 in 0.25  at S11",
         "faults: 1",
         "holds: 1",
         "  R             0.200    0.800    3.000   2 of 30",
