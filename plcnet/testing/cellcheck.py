@@ -1,6 +1,7 @@
 """One cell file through everything `plcnet check` and `plcnet run` do, and a verdict.
 
-`try_cell(path)` loads the cell, refines it and checks every level as `plcnet check` does; a cell
+`try_cell(path)` loads the cell through the rule book, refines it and checks every level as
+`plcnet check` does (and runs the design it checked, as `plcnet run` does); a cell
 refused there (bad input: exit 2; a level not safe, live, reversible or conservative: exit 1) is
 `refused` with the one-line reason. An accepted cell runs on the simulated clock until
 `workpieces` came out, recorded to MCAP, and must then show: every workpiece out along exactly
@@ -23,14 +24,15 @@ from pathlib import Path
 from plcnet.cell import load_cell
 from plcnet.cell.model import Cell, MachineKind
 from plcnet.control.plan import CellPlan
-from plcnet.design import RefinementError, check_design, refine
+from plcnet.design import RefinementError, check_design
 from plcnet.design.library import Library
 from plcnet.design.roles import bind_roles
 from plcnet.devices.vocabulary import DEFAULT_TIMINGS
 from plcnet.errors import InputError
+from plcnet.rulebook import checked
 from plcnet.runtime.cellrun import CellRun
 from plcnet.runtime.launch import open_recording
-from plcnet.runtime.plan import plan_for_cell
+from plcnet.runtime.plan import plan_for_design
 from plcnet.runtime.replay import verify_recording
 from plcnet.testing.coordination import CoordinationCounts, coordination_problems
 from plcnet.testing.hil import interlock_problems, private_bus, workpiece_paths
@@ -50,7 +52,7 @@ class Outcome:
     stage: str = ""  # load, design, check, run, route, protocol, replay
     machines: int = 0
     states: int | None = None  # the detailed net's reachable markings
-    design_s: float = 0.0  # refinement (every step analysed)
+    design_s: float = 0.0  # the rule book and refinement (every step analysed)
     check_s: float = 0.0  # every level analysed
     run_s: float = 0.0  # the simulated run, recorded (wall time)
     simulated_s: float = 0.0
@@ -145,7 +147,7 @@ def try_cell(
         stage("design")
         started = time.perf_counter()
         try:
-            design = refine(cell)
+            design = checked(cell).design  # the rule book, then refinement: what check and run do
         except (InputError, RefinementError) as exc:
             return Outcome(REFUSED, reason_class(str(exc), cell), str(exc), "design", **known)  # type: ignore[arg-type]
         known["design_s"] = time.perf_counter() - started
@@ -167,7 +169,7 @@ def try_cell(
         return _crash("load" if cell is None else "design", exc, cell, **known)
     try:
         stage("run")
-        plan = plan_for_cell(cell)
+        plan = plan_for_design(design)
         outcome = _run(cell, plan, workpieces, record, known)
         if outcome is not None:
             return outcome
