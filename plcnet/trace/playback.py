@@ -33,12 +33,12 @@ class PlaybackReport:
 
     def line(self) -> str:
         text = (
-            f"{self.sent} frames in {self.duration_s:.3f} s; "
+            f"{self.sent} frame{'' if self.sent == 1 else 's'} in {self.duration_s:.3f} s; "
             f"lateness p50 {self.lateness_p50_s * 1e3:.3f} ms, "
             f"p99 {self.lateness_p99_s * 1e3:.3f} ms, max {self.lateness_max_s * 1e3:.3f} ms"
         )
         if self.failed:
-            text += f"; {self.failed} frames not sent ({self.last_error})"
+            text += f"; {self.failed} frame{'' if self.failed == 1 else 's'} not sent ({self.last_error})"
         return text
 
 

@@ -22,7 +22,7 @@ def fast_cell(tmp_path: Path) -> Path:
     text = CELL_FILE.read_text(encoding="utf-8").replace(
         "{move_s: 0.4, approach_s: 0.2, retreat_s: 0.2, grip_s: 0.1, release_s: 0.1}",
         "{move_s: 0.04, approach_s: 0.02, retreat_s: 0.02, grip_s: 0.01, release_s: 0.01}",
-    )
+    ).replace("\nmachines:", f"\nlibrary: {CELL_FILE.parent / 'library'}\nmachines:", 1)
     path = tmp_path / "fast_cell.yaml"
     path.write_text(text, encoding="utf-8")
     return path
