@@ -24,7 +24,7 @@ import argparse
 import random
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -128,11 +128,15 @@ class Limits:
     robots: tuple[int, int] = (1, 4)
     machining_centers: tuple[int, int] = (0, 4)
     faults: bool = True
+    busy: float = 0.12  # the chance of each machine's resource place meaning "busy"
 
     @staticmethod
     def small() -> Limits:
         """Cells whose state spaces stay small: what a test suite can afford for many seeds."""
         return Limits(robots=(1, 2), machining_centers=(0, 2))
+
+    def but(self, **changes: object) -> Limits:
+        return replace(self, **changes)  # type: ignore[arg-type]
 
 
 class _Names:
@@ -315,7 +319,7 @@ def generate_cell(
             entry_["scan_ms"] = rng.randint(1, 20)
         if kind == "robot":
             entry_["home"] = homes[name]
-        if rng.random() < 0.4:
+        if rng.random() < limits.busy:
             entry_["resource"] = "busy"
             busy.append(name)
         elif rng.random() < 0.2:
@@ -402,11 +406,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     limits = Limits.small() if args.small else Limits()
     if args.robots:
-        limits = Limits(_bounds(args.robots), limits.machining_centers, limits.faults)
+        limits = limits.but(robots=_bounds(args.robots))
     if args.machining_centers:
-        limits = Limits(limits.robots, _bounds(args.machining_centers), limits.faults)
+        limits = limits.but(machining_centers=_bounds(args.machining_centers))
     if args.no_faults:
-        limits = Limits(limits.robots, limits.machining_centers, False)
+        limits = limits.but(faults=False)
     cell = generate_cell(args.seed, limits)
     path = write_cell(cell, args.output)
     print(f"{path}: {cell.shape.summary()}")
