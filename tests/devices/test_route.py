@@ -21,6 +21,7 @@ from plcnet.testing.hil import expected_route, route_problems, start_cell
 CELLS = Path(__file__).resolve().parents[1] / "data" / "cells"
 TWO_MC = CELLS / "two_machining_centers.yaml"
 TWO_PROCESS = CELLS / "two_process.yaml"
+TWO_TRANSFERS = CELLS / "two_transfers.yaml"
 
 Step = tuple[str, str, dict[str, Any]]
 
@@ -177,3 +178,19 @@ def test_route_problems_finds_a_part_off_its_route() -> None:
         problems = route_problems(hil.plant)
     assert len(problems) == 2 and problems[0].startswith("workpiece 1: route")
     assert "out of time order" in problems[1]
+
+
+def test_one_robot_in_two_transfers_in_a_row_serves_other_parts_while_the_part_waits() -> None:
+    """load1 then move12, both by R: the part waits in MC1 between them and R is free meanwhile
+    (the conceptual net's pause), so R unloads the part before it from MC2 in that time."""
+    cell = load_cell(TWO_TRANSFERS)
+    with start_cell(cell) as hil:
+        assert hil.run_workpieces(5, timeout=300)
+        assert hil.faults() == [] and hil.holds() == []
+        assert route_problems(hil.plant) == []
+        routes = hil.routes()
+    assert [s.operation for s in routes[1]] == [op.name for op in cell.operations]
+    at = {wid: {s.operation: s.time for s in route} for wid, route in routes.items()}
+    interleaved = [wid for wid in list(at)[1:]
+                   if at[wid]["load1"] < at[wid - 1]["unload"] < at[wid]["move12"]]
+    assert interleaved, at
