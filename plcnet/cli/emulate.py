@@ -4,6 +4,8 @@ Each machine is its own node on the bus (`--bus`, e.g. `remote:ws://127.0.0.1:PO
 `socketcan:vcan0`); `--only CV1,R` emulates some of them (the others are real or absent).
 SIGTERM and SIGINT stop it cleanly: the scheduler finishes the callback that runs, every bus is
 closed, and a summary line goes to stderr. On a terminal a live status line is shown.
+Exit 0 when it stopped, 1 when a machine's firmware failed inside (latched as an `internal`
+fault, recorded), 2 on bad input.
 """
 
 from __future__ import annotations
@@ -84,9 +86,12 @@ def run(args: argparse.Namespace) -> int:
     if live:
         sys.stderr.write("\n")
     print(_summary(emulator), file=sys.stderr)
+    failures = emulator.failures()
+    for name, text in failures.items():
+        print(f"plcnet emulate: {name} firmware failed: {text}", file=sys.stderr)
     if path is not None:
         print(f"plcnet emulate: recorded to {path}", file=sys.stderr)
-    return 0
+    return 1 if failures else 0
 
 
 def _show(line: str) -> None:

@@ -18,7 +18,9 @@ import can
 
 from plcnet import __version__
 from plcnet.cell.model import Cell
+from plcnet.control.failure import MAX_TRACEBACK
 from plcnet.devices.emulator import Emulator
+from plcnet.devices.firmware import Firmware
 from plcnet.fieldbus import device_node
 from plcnet.runtime.launch import attachments
 from plcnet.runtime.recording import BusMonitor, RecordingObserver
@@ -62,7 +64,13 @@ def open_emulator_recording(
             if direction == "tx":
                 observer.frame(time, device_node(machine), "tx", msg)
 
+        def failed(firmware: Firmware, text: str, trace: str) -> None:
+            observer.event(scheduler.now(), "fault", device_node(firmware.name),
+                           f"{firmware.name} firmware failed: {text}", code="internal",
+                           error=text, traceback=trace[-MAX_TRACEBACK:])
+
         emulator.add_tap(tap)
+        emulator.add_failure_listener(failed)
         emulator.plant.listeners.append(observer.workpiece)
         local = [device_node(name) for name in emulator.nodes]
         monitor = BusMonitor(bus, observer, scheduler.now, emulator.database, local)

@@ -334,3 +334,30 @@ def test_plcnet_run_exits_1_when_something_outside_the_nodes_fails_mid_run(
 def test_bad_input_before_the_run_is_still_exit_2(capsys: pytest.CaptureFixture[str]):
     assert main(["run", str(ROBOT_CELL), "--clock", "sim", "--workpieces", "-1", "--no-record"]) == 2
     assert "--workpieces -1" in capsys.readouterr().err
+
+
+class BlindVice(MachiningCenter):
+    """A machining center whose sensors' driver raises once it has published its first Status."""
+
+    reads = 0
+
+    def flags(self) -> dict[str, Any]:
+        BlindVice.reads += 1
+        if BlindVice.reads > 1:
+            raise OSError("sensor bus timeout")
+        return super().flags()
+
+
+def test_plcnet_emulate_records_a_firmware_failure_and_exits_1(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+):
+    monkeypatch.setitem(FIRMWARE, MachineKind.MACHINING_CENTER, BlindVice)
+    record = tmp_path / "emulate.mcap"
+    code = main(["emulate", str(ROBOT_CELL), "--bus", private_bus(), "--only", "MC", "--clock", "sim",
+                 "--duration", "0.5", "--record", str(record)])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "plcnet emulate: MC firmware failed: " in err and "OSError: sensor bus timeout" in err
+    faults = [e for e in events(record) if e["kind"] == "fault"]
+    assert [(e["node"], e["fields"]["code"]) for e in faults] == [("MC_DEV", "internal")]
+    assert "Traceback" in faults[0]["fields"]["traceback"]
