@@ -53,8 +53,8 @@ EXAMPLES = (
             "belongs to robot 'R'"),
     Example("timing-key", "robot_cell.yaml", (("{carry_s: 1.0}", "{carry_ms: 2000}"),), "carry_ms",
             "unknown timing 'carry_ms'"),
-    Example("fault-plan", "robot_cell.yaml", (("resource: busy\n", "resource: busy\n    faults: {drop: 2}\n"),),
-            "drop", "drop: 2"),
+    Example("fault-plan", "robot_cell.yaml",
+            (("resource: busy\n", "resource: busy\n    faults: {drop: 2}\n"),), "drop", "drop: 2"),
     Example("entry-exit", "robot_cell.yaml",
             (("subtask: carry_in, from: in", "subtask: carry_out, from: in"),),
             "- {name: carry_in", "must carry_in"),
@@ -102,7 +102,7 @@ def write_example(example: Example, folder: Path) -> tuple[Path, int]:
 
 def refusal(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str]:
     code = main(list(argv))
-    out, err = capsys.readouterr()
+    _, err = capsys.readouterr()
     return code, err
 
 
