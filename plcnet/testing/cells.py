@@ -128,7 +128,10 @@ class Limits:
     robots: tuple[int, int] = (1, 4)
     machining_centers: tuple[int, int] = (0, 4)
     faults: bool = True
-    busy: float = 0.12  # the chance of each machine's resource place meaning "busy"
+    # The chance of a robot's resource place meaning "busy" (the paper's robot), and of another
+    # machine's: the design refuses most busy conveyors and machining centers (not safe).
+    busy: float = 0.3
+    busy_other: float = 0.03
 
     @staticmethod
     def small() -> Limits:
@@ -319,7 +322,7 @@ def generate_cell(
             entry_["scan_ms"] = rng.randint(1, 20)
         if kind == "robot":
             entry_["home"] = homes[name]
-        if rng.random() < limits.busy:
+        if rng.random() < (limits.busy if kind == "robot" else limits.busy_other):
             entry_["resource"] = "busy"
             busy.append(name)
         elif rng.random() < 0.2:
