@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from plcnet.cell.model import Cell, ResourcePolarity
+from plcnet.design.conceptual import waiting_places
 from plcnet.design.draft import SYSTEM
 from plcnet.net.analysis import Contact, Report, analyse, is_conservative
 from plcnet.net.model import Net
@@ -137,14 +138,16 @@ def resource_groups(design: Design, level: str, participant: str | None = None) 
     """The place sets whose weighted token sum must stay constant at each level.
 
     Conceptual (and the system's net): a free resource place plus the subtask places of the
-    operations that use the machine holds one token; a busy one equals their sum. Detailed and
-    local nets: each machine's places (its idle place included) hold exactly one token.
+    operations that use the machine holds one token; a busy one equals their sum. A waiting place
+    of a pause where the workplace's owner stays taken counts for the owner like a subtask place.
+    Detailed and local nets: each machine's places (its idle place included) hold exactly one token.
     """
     cell = design.cell
     if level in ("conceptual", "task") or participant == SYSTEM:
         if level == "task":
             return [("workpiece", dict.fromkeys((p.name for p in design.task.places), 1))]
         n = len(cell.operations)
+        waits = waiting_places(cell)
         groups: list[tuple[str, Weights]] = []
         for j, machine in enumerate(cell.machines):
             sign = 1 if machine.resource is ResourcePolarity.FREE else -1
@@ -152,6 +155,9 @@ def resource_groups(design: Design, level: str, participant: str | None = None) 
             for i, op in enumerate(cell.operations):
                 if machine.name in op.machines:
                     weights[str(i + 1)] = sign
+            for wait in waits:
+                if wait.held and wait.owner == machine.name:
+                    weights[wait.place] = sign
             groups.append((f"{machine.name} {machine.resource.value}", weights))
         return groups
     machines = [participant] if participant else list(cell.machine_names)

@@ -215,3 +215,16 @@ def test_check_help_names_nets_and_cells(capsys):
         main(["check", "--help"])
     out = capsys.readouterr().out
     assert "NET_OR_CELL" in out and "cell file" in out
+
+
+def test_a_pause_keeps_the_owner_conserved_while_the_part_waits(capsys):
+    """One robot transfers the part twice in a row (S12 → S32 → S52): the conceptual net pauses at
+    S32 (the robot is free meanwhile) and MC1's resource, still taken, counts its waiting place."""
+    design = refine(load_cell(CELLS / "two_transfers.yaml"))
+    checks = {c.level: c for c in check_design(design)}
+    conceptual = checks["conceptual"]
+    groups = {c.label: dict(c.weights) for c in conceptual.conservation}
+    waiting = [p.name for p in design.conceptual.places if p.label.startswith("workpiece at S32 between")]
+    assert waiting == ["12"] and groups["MC1 free"]["12"] == 1 and "12" not in groups["R free"]
+    assert all(c.passed for c in checks.values()), {k: c.problem() for k, c in checks.items()}
+    assert main(["check", str(CELLS / "two_transfers.yaml")]) == 0
