@@ -20,6 +20,7 @@ from plcnet.devices.machining_center import MachiningCenter
 from plcnet.devices.node import DeviceNode, device_database
 from plcnet.devices.plant import Plant, Workpiece
 from plcnet.devices.robot import Robot
+from plcnet.devices.route import RouteStep
 from plcnet.devices.vocabulary import CODES, Error, State
 
 __all__ = [
@@ -34,6 +35,7 @@ __all__ = [
     "MachiningCenter",
     "Plant",
     "Robot",
+    "RouteStep",
     "State",
     "Workpiece",
     "device_database",

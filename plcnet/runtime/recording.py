@@ -21,7 +21,7 @@ from plcnet.control.stats import ScanSummary
 from plcnet.fieldbus import open_monitor
 from plcnet.net.engine import Firing
 from plcnet.trace.recorder import Recorder
-from plcnet.trace.schemas import CELL_WORKPIECES, EVENT_KINDS
+from plcnet.trace.schemas import EVENT_KINDS
 
 
 class RecordingObserver:
@@ -80,13 +80,11 @@ class RecordingObserver:
         if step is None:
             self.recorder.record_workpiece(part.id, location, log_time=time)
             return
-        fields = {
-            "workpiece": part.id, "position": location, "operation": step.operation,
-            "subtask": step.subtask, "workplace": step.workplace, "machines": list(step.machines),
-            "program": step.program, "step": len(part.route), "left": bool(part.left),
-        }
-        # Recorder.record_workpiece writes a move's fields only; a step needs all of them.
-        self.recorder._record(CELL_WORKPIECES, time, fields)
+        self.recorder.record_workpiece(
+            part.id, location, log_time=time, operation=step.operation, subtask=step.subtask,
+            workplace=step.workplace, machines=list(step.machines), program=step.program,
+            step=len(part.route), left=bool(part.left),
+        )
 
     def rejected(self, time: float, node: str, msg: can.Message, reason: str, detail: str) -> None:
         self.recorder.record_rejected(msg, node=node, reason=reason, detail=detail, log_time=time)

@@ -260,8 +260,13 @@ class Recorder:
     ) -> None:
         self._record(schemas.DEVICE_STATE, log_time, {"machine": machine, "state": dict(state)})
 
-    def record_workpiece(self, workpiece: str | int, position: str, *, log_time: float | None = None) -> None:
-        self._record(schemas.CELL_WORKPIECES, log_time, {"workpiece": workpiece, "position": position})
+    def record_workpiece(
+        self, workpiece: str | int, position: str, *, log_time: float | None = None, **step: object
+    ) -> None:
+        """A workpiece moved; with `step` (operation, subtask, workplace, machines, program, step,
+        left: the schema's fields) an operation of its route was done to it."""
+        fields = {"workpiece": workpiece, "position": position, **step}
+        self._record(schemas.CELL_WORKPIECES, log_time, fields)
 
     def record_event(
         self, kind: str, node: str | None, text: str, *, log_time: float | None = None, **fields: object
