@@ -1,7 +1,8 @@
 """The `plcnet` command: one module per subcommand, each with `register(subparsers)`.
 
 A subcommand's `run(args)` returns the exit code: 0 success, 1 a check failed, 2 bad input.
-`InputError` anywhere becomes one line on stderr and exit 2, never a traceback.
+`InputError` anywhere becomes one line on stderr and exit 2, never a traceback; a cell whose
+design fails a refinement check (`RefinementError`) one line and exit 1.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import sys
 from collections.abc import Sequence
 
 from plcnet import __version__
+from plcnet.design import RefinementError
 from plcnet.errors import InputError
 
 SUBCOMMANDS = ("check", "fire", "tables", "graph", "design", "emulate", "run", "replay", "trace", "dbc")
@@ -45,6 +47,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InputError as exc:
         print(f"plcnet {args.command}: {exc}", file=sys.stderr)
         return 2
+    except RefinementError as exc:  # the cell is well formed, but its design fails a check
+        where = f"{args.cell}: " if getattr(args, "cell", None) else ""
+        print(f"plcnet {args.command}: {where}{exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:

@@ -228,3 +228,15 @@ def test_a_pause_keeps_the_owner_conserved_while_the_part_waits(capsys):
     assert waiting == ["12"] and groups["MC1 free"]["12"] == 1 and "12" not in groups["R free"]
     assert all(c.passed for c in checks.values()), {k: c.problem() for k, c in checks.items()}
     assert main(["check", str(CELLS / "two_transfers.yaml")]) == 0
+
+
+@pytest.mark.parametrize("command", [["run", "--clock", "sim", "--no-record"], ["dbc"],
+                                     ["emulate", "--clock", "sim", "--duration", "0.1", "--no-record"]])
+def test_a_cell_whose_design_fails_is_one_line_and_exit_1_for_every_command(cell_dir, capsys, command):
+    (cell_dir / "library" / "pick.yaml").write_text(UNSAFE_PICK, encoding="utf-8")
+    cell_file = cell_dir / "robot_cell.yaml"
+    cell_file.write_text((ROOT / "cells" / "robot_cell.yaml").read_text(encoding="utf-8"), encoding="utf-8")
+    assert main([command[0], str(cell_file), *command[1:]]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith(f"plcnet {command[0]}: {cell_file}: step 2: substituting place 'load.picking'")
