@@ -13,11 +13,11 @@ import json
 import sys
 from pathlib import Path
 
-from plcnet.cell import load_cell
-from plcnet.design import Design, LevelCheck, RefinementError, check_design, refine
+from plcnet.design import Design, LevelCheck, RefinementError, check_design
 from plcnet.design.output import design_summary, level_picture, write_design
 from plcnet.errors import InputError
 from plcnet.net.model import Net
+from plcnet.rulebook import load
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -37,8 +37,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def design_of(path: str | Path, library: str | None = None) -> Design:
-    """Load and refine; a broken refinement step is reported by the caller (exit 1)."""
-    return refine(load_cell(path), library)
+    """Load through the rule book and refine; a broken refinement step is the caller's (exit 1)."""
+    return load(path, library).design
 
 
 def run(args: argparse.Namespace) -> int:
