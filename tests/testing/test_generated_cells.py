@@ -25,10 +25,11 @@ LIMITS = Limits.small()
 
 
 def reproduce(seed: int) -> str:
-    return (f"python -m plcnet.testing.cells {seed} --small -o /tmp/cell{seed} && "
-            f"plcnet check /tmp/cell{seed}/cell.yaml && "
-            f"plcnet run /tmp/cell{seed}/cell.yaml --clock sim --workpieces 5 --record /tmp/cell{seed}/run.mcap "
-            f"&& plcnet replay /tmp/cell{seed}/run.mcap --verify")
+    folder = f"/tmp/cell{seed}"
+    return (f"python -m plcnet.testing.cells {seed} --small -o {folder} && "
+            f"plcnet check {folder}/cell.yaml && "
+            f"plcnet run {folder}/cell.yaml --clock sim --workpieces 5 --record {folder}/run.mcap && "
+            f"plcnet replay {folder}/run.mcap --verify")
 
 
 def refused_as_the_command_line_does(path: Path) -> str | None:
