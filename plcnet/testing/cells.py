@@ -42,11 +42,13 @@ _WORDS = {
 }
 _RESERVED = {"SYS", "system", "in", "out", "entry", "exit", "raw", "done", "none"}
 FAULT_P_MAX = 0.03
+# Seconds per command, drawn per machine (short enough that 5 workpieces take a minute or two of
+# simulated time through four machining centers).
 TIMINGS = {
-    "conveyor": {"carry_s": (0.2, 2.0)},
-    "robot": {"move_s": (0.1, 1.0), "approach_s": (0.05, 0.5), "retreat_s": (0.05, 0.5),
-              "grip_s": (0.05, 0.3), "release_s": (0.05, 0.3)},
-    "machining_center": {"clamp_s": (0.05, 0.5), "unclamp_s": (0.05, 0.5), "process_s": (0.2, 4.0)},
+    "conveyor": {"carry_s": (0.2, 1.0)},
+    "robot": {"move_s": (0.1, 0.5), "approach_s": (0.05, 0.3), "retreat_s": (0.05, 0.3),
+              "grip_s": (0.05, 0.2), "release_s": (0.05, 0.2)},
+    "machining_center": {"clamp_s": (0.05, 0.3), "unclamp_s": (0.05, 0.3), "process_s": (0.2, 2.0)},
 }
 ENDS = (("in", "out"), ("entry", "exit"), ("raw", "done"))
 
