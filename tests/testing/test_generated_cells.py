@@ -3,8 +3,9 @@
 Each example is a seed; the generated cell (small: 1-2 robots, 0-2 machining centers) goes
 through `plcnet.testing.cellcheck.try_cell`: check every level, run 5 workpieces on the simulated
 clock recorded to MCAP, judge routes, faults, holds and the coordination protocols from the
-recorded frames, and `replay --verify` the recording. A refused cell must be refused as the
-command line refuses, exit 1 or 2 with one line and no traceback; most cells must be accepted.
+recorded frames; then `plcnet replay --verify` (the command, in this process) on the recording. A
+refused cell must be refused as the command line refuses: exit 1 or 2, the file named on the first
+line, one line for bad input, no traceback. Most cells must be accepted.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from hypothesis import Phase, given, settings
 from hypothesis import strategies as st
 
 from plcnet.cli import main as plcnet
-from plcnet.testing.cellcheck import FAILED, REFUSED, Outcome, try_cell
+from plcnet.testing.cellcheck import FAILED, RAN, REFUSED, Outcome, try_cell
 from plcnet.testing.cells import Limits, generate_cell, write_cell
 
 EXAMPLES = 30
@@ -32,18 +33,25 @@ def reproduce(seed: int) -> str:
             f"plcnet replay {folder}/run.mcap --verify")
 
 
-def refused_as_the_command_line_does(path: Path) -> str | None:
-    """Why `plcnet check` does not refuse the cell as it should (None when it does)."""
+def command(*argv: str) -> tuple[int, str]:
+    """`plcnet ARGV...` in this process: the exit code and what it printed (stderr first)."""
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = plcnet(["check", str(path)])
-    text = (err.getvalue() or out.getvalue()).strip()
+        code = plcnet(list(argv))
+    return code, (err.getvalue() + out.getvalue()).strip()
+
+
+def refused_as_the_command_line_does(path: Path) -> str | None:
+    """Why `plcnet check` does not refuse the cell as it should (None when it does)."""
+    code, text = command("check", str(path))
     if code not in (1, 2):
         return f"plcnet check exits {code}"
     if "Traceback" in text:
         return f"plcnet check prints a traceback:\n{text}"
     if code == 2 and len(text.splitlines()) != 1:
         return f"plcnet check exits 2 with {len(text.splitlines())} lines:\n{text}"
+    if str(path) not in text.splitlines()[0]:
+        return f"plcnet check's first line does not name the file:\n{text}"
     return None
 
 
@@ -56,10 +64,14 @@ def test_generated_cells_that_pass_check_run(tmp_path: Path) -> None:
     def one_cell(seed: int) -> None:
         cell = generate_cell(seed, LIMITS)
         path = write_cell(cell, tmp_path / str(seed))
-        outcome = try_cell(path, workpieces=5)
+        record = path.with_name("run.mcap")
+        outcome = try_cell(path, workpieces=5, record=record, verify=False)
         outcomes.append((seed, outcome))
         context = f"seed {seed} ({cell.shape.summary()})\nreproduce: {reproduce(seed)}"
         assert outcome.verdict != FAILED, f"{outcome.line()}\n{outcome.detail}\n{context}"
+        if outcome.verdict == RAN:
+            replayed = command("replay", str(record), "--verify")
+            assert replayed[0] == 0, f"plcnet replay --verify: {replayed[1]}\n{context}"
         if outcome.verdict == REFUSED:
             wrong = refused_as_the_command_line_does(path)
             assert wrong is None, f"{wrong}\n{context}"
