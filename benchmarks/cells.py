@@ -37,6 +37,8 @@ PAPER_CELL = ROOT / "cells" / "robot_cell.yaml"
 
 
 def baseline(folder: Path, workpieces: int) -> Outcome:
+    """The paper's cell through the harness, once to warm up (imports, first analysis), once timed."""
+    try_cell(PAPER_CELL, workpieces=1, record=folder / "warm-up.mcap", verify=False)
     outcome = try_cell(PAPER_CELL, workpieces=workpieces, record=folder / "robot_cell.mcap")
     print(f"baseline: the paper's cell: {outcome.line()}, {outcome.states} states, "
           f"design {outcome.design_s * 1e3:.0f} ms + check {outcome.check_s * 1e3:.0f} ms, "

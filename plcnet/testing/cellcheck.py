@@ -83,7 +83,7 @@ def reason_class(text: str, cell: Cell | None) -> str:
             line = re.sub(rf"(?<![A-Za-z0-9_]){re.escape(name)}(?![A-Za-z0-9_])", kinds[name], line)
     line = re.sub(r"/\S*cell\.yaml", "CELL", line)
     line = re.sub(r"\d+(\.\d+)?", "N", line)
-    return line
+    return re.sub(r"\bN( N)+\b", "N ...", line)  # a path of firings is one path, however long
 
 
 def expected_route(cell: Cell) -> tuple[str, ...]:

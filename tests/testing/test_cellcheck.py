@@ -67,3 +67,4 @@ def test_reasons_name_kinds_not_the_cells_names(tmp_path: Path) -> None:
     robot = next(m.name for m in cell.machines if m.kind.value == "robot")
     text = f"{robot} device silent for 0.170 s at {cell.workplaces[0].name}\nmore"
     assert reason_class(text, cell) == "ROBOT device silent for N s at WORKPLACE"
+    assert reason_class("not safe after 1 2 3 10", None) == reason_class("not safe after 4 5", None)
