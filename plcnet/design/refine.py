@@ -13,7 +13,7 @@ from pathlib import Path
 from types import MappingProxyType
 
 from plcnet.cell.model import Cell, Operation
-from plcnet.design.checks import LevelCheck, check_net
+from plcnet.design.checks import LevelCheck, check_net, guard_places
 from plcnet.design.conceptual import arbitration_of, conceptual_draft
 from plcnet.design.coordinator import GlobalTransition
 from plcnet.design.draft import SYSTEM, Draft, DraftPlace, MachineRole, close
@@ -118,6 +118,7 @@ def refine(cell: Cell, library_dir: str | Path | None = None) -> Design:
     draft = replace(draft, machines=tuple(machines))
     steps: list[Step] = []
     number = 0
+    guards = guard_places(cell)  # busy resource places block by design: contacts, not unsafeness
     while pending := [p for p in draft.places if p.refinement]:
         number += 1
         if number > MAX_DEPTH:
@@ -129,9 +130,9 @@ def refine(cell: Cell, library_dir: str | Path | None = None) -> Design:
             done.append((Substitution(place.name, place.owner, instance.net.name, instance.net.file),
                          place.name, instance))
             draft = substitute(draft, place.name, instance)
-        check = check_net(f"step {number}", close(draft).to_net())
+        check = check_net(f"step {number}", close(draft).to_net(), guards=guards)
         if not check.safe_and_live:
-            _blame(number, before, done)
+            _blame(number, before, done, guards)
         steps.append(Step(number, tuple(s for s, _, _ in done), check))
     closed = close(draft)
     detailed = replace(closed, name=f"{cell.name}-detailed", label=f"{cell.name}: detailed net").to_net()
@@ -210,13 +211,14 @@ def _check_params(operation: Operation, net: LibraryNet, cell: Cell) -> None:
             raise exc.relocated(file, where, prefix=f"operation {operation.name!r}: ") from None
 
 
-def _blame(number: int, before: Draft, done: list[tuple[Substitution, str, Instance]]) -> None:
+def _blame(number: int, before: Draft, done: list[tuple[Substitution, str, Instance]],
+           guards: Mapping[str, str]) -> None:
     """Redo the step one substitution at a time; raise at the first that breaks the net."""
     draft = before
     last: tuple[Substitution, LevelCheck] | None = None
     for substitution, name, instance in done:
         draft = substitute(draft, name, instance)
-        check = check_net(f"step {number}", close(draft).to_net())
+        check = check_net(f"step {number}", close(draft).to_net(), guards=guards)
         last = (substitution, check)
         if not check.safe_and_live:
             raise RefinementError(number, substitution, check)

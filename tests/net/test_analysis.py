@@ -335,16 +335,27 @@ def test_a_marked_guard_place_blocks_by_design_and_is_a_contact_not_unsafe() -> 
 
 
 def test_a_contact_on_a_place_that_is_no_guard_is_still_unsafe() -> None:
-    # Both starts also mark "x", which is no guard: the blocked start2 would put a second token there.
-    arcs = dict(BUSY_ARCS, start1=(["a1"], ["w1", "busy", "x"]), start2=(["a2"], ["w2", "busy", "x"]),
-                end1=(["w1", "busy", "x"], ["d1"]), end2=(["w2", "busy", "x"], ["d2"]))
+    # Both starts also mark "x", which is no guard, and the ends leave it marked: once end1 has
+    # cleared the guard, start2 would put a second token into x.
+    arcs = dict(BUSY_ARCS, start1=(["a1"], ["w1", "busy", "x"]), start2=(["a2"], ["w2", "busy", "x"]))
     report = analyse(net(arcs, ["a1", "a2"]), guards={"busy"})
     assert report.safe is False and not report.passed
-    assert (report.unsafe.path, report.unsafe.transition, report.unsafe.place) == (("start1",), "start2", "x")
-    assert report.contacts == ()  # blocked by x as well: not a guard contact
+    assert (report.unsafe.path, report.unsafe.transition, report.unsafe.place) == (
+        ("start1", "end1"), "start2", "x")
+    assert [c.place for c in report.contacts] == ["busy"]  # before end1 the guard blocked it
     # Guarding a place that never blocks changes nothing: the busy contact is still unsafe.
     other = analyse(net(BUSY_ARCS, ["a1", "a2"]), guards={"d1"})
     assert other.safe is False and other.unsafe.place == "busy" and other.contacts == ()
+
+
+def test_a_marked_guard_blocks_whatever_else_is_marked() -> None:
+    # A source transition that starts a busy machine's run: a marked guard blocks it, and so does
+    # its marked subtask place, which the guard covers (busy = run's places): a contact, not unsafe.
+    arcs = {"start": ([], ["w", "busy"]), "end": (["w", "busy"], [])}
+    report = analyse(net(arcs, []), guards={"busy"})
+    assert report.safe is True and report.passed
+    assert [(c.place, c.transition, c.path) for c in report.contacts] == [("busy", "start", ("start",))]
+    assert analyse(net(arcs, [])).safe is False  # without the guard: the standard rule overflows
 
 
 def test_a_guard_contact_does_not_hide_a_later_unsafe_firing() -> None:

@@ -132,8 +132,8 @@ def test_hash_collisions_fall_back_to_exact_keys() -> None:
 def naive_contacts(
     net: Net, plain: PlainGraph, guards: set[str]
 ) -> tuple[tuple[int, int] | None, dict[str, tuple[int, int, int]]]:
-    """The first (state, transition) blocked by a place that is no guard, and per guard place
-    (first state, first transition, number of blocked pairs), found by looking at every pair."""
+    """The first (state, transition) blocked with no guard marked among its blockers, and per guard
+    place (first state, first transition, number of pairs it blocked), from every pair."""
     overflow = None
     contacts: dict[str, tuple[int, int, int]] = {}
     for state, marking in enumerate(plain.markings):
@@ -141,10 +141,10 @@ def naive_contacts(
             hit = (set(t.output_places) - set(t.input_places)) & marking
             if not set(t.input_places) <= marking or not hit:
                 continue
-            if hit - guards:
+            if not hit & guards:
                 overflow = overflow or (state, i)
                 continue
-            for place in hit:
+            for place in hit & guards:
                 first_state, first_t, count = contacts.get(place, (state, i, 0))
                 contacts[place] = (first_state, first_t, count + 1)
     return overflow, contacts

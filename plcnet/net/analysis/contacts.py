@@ -3,8 +3,10 @@
 A contact is a reachable marking where a transition has its inputs marked but a pure output
 place is already marked, so axiom 1 blocks it. On most places that is a design error (the
 standard rule would put a second token there: the net is not safe). A guard place is marked to
-block on purpose, like a machine's busy place: a contact on guards alone is the net working as
-designed, so the search counts it here instead of reporting an overflow.
+block on purpose, like a machine's busy place: a transition a marked guard blocks is the net
+working as designed (whatever else is marked: the guard says "not now"), so the search counts it
+here instead of reporting an overflow. A place that would overflow once the guard clears is found
+in the marking where it is clear.
 """
 
 from __future__ import annotations

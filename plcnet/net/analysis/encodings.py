@@ -36,7 +36,7 @@ class Expansion:
     transition: np.ndarray  # transition index
     successors: np.ndarray  # (edges, width) uint64
     would_overflow: tuple[int, int, int] | None = None  # (row, transition, place), safe nets
-    # Pairs blocked only by marked guard places: (rows, transitions, (pairs, width) marked guards).
+    # Pairs a marked guard place blocks: (rows, transitions, (pairs, width) marked output places).
     contacts: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
@@ -54,7 +54,7 @@ class BitEncoding:
     """Markings as bitsets. Safe nets use the paper's rule, P/T nets the standard one.
 
     `guards` (one bool per place, safe nets only) marks the places whose being marked is meant
-    to block a transition: a pair blocked by guards alone is a contact, not an overflow.
+    to block a transition: a pair a marked guard blocks is a contact, not an overflow.
     """
 
     name = "bits"
@@ -116,16 +116,21 @@ class BitEncoding:
     def _split(
         self, source: np.ndarray, column_index: np.ndarray, marked: np.ndarray, blocked: np.ndarray
     ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
-        """The blocked pairs that overflow a non-guard place, and the contacts on guards alone."""
+        """The blocked pairs a marked guard blocks (contacts), and the others (overflows).
+
+        A marked guard is the design saying "not now": the pair is blocked on purpose whatever
+        else is marked. A place it guards that would overflow once the guard clears is still found,
+        in the marking where the guard is clear.
+        """
         at = np.flatnonzero(blocked)
         hits = marked[at] & self.pure_post[column_index[at]]
-        beyond = np.any(hits & self.not_guard, axis=1)
-        guarded = at[~beyond]
+        on_guard = np.any(hits & ~self.not_guard, axis=1)
+        guarded = at[on_guard]
         if not len(guarded):
             return blocked, None
         overflowing = blocked.copy()
         overflowing[guarded] = False
-        contacts = (source[guarded], self.transitions[column_index[guarded]], hits[~beyond])
+        contacts = (source[guarded], self.transitions[column_index[guarded]], hits[on_guard])
         return overflowing, contacts
 
     def _test(self, rows: np.ndarray, mask: np.ndarray, expect: np.ndarray) -> np.ndarray:

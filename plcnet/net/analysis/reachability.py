@@ -108,7 +108,7 @@ def explore(
     """Build the reachability graph (gates free), choosing and switching encodings as needed.
 
     `guards` names places of a safe net that block on purpose (a busy place): a transition
-    blocked by marked guards alone is a contact (`graph.contacts`), not an overflow. The graph
+    a marked guard blocks is a contact (`graph.contacts`), not an overflow. The graph
     itself does not depend on them.
     """
     compiled = net if isinstance(net, CompiledNet) else CompiledNet.of(net)

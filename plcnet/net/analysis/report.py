@@ -6,7 +6,7 @@ already marked (the standard rule would put a second token there). P/T nets are 
 the standard rule and are unsafe when a reachable marking has two tokens in a place.
 
 Guard places (`guards=`, safe nets) are places marked to block on purpose, like a machine's busy
-place: a transition blocked by marked guards alone is a contact, listed in `contacts`, and does
+place: a transition a marked guard blocks is a contact, listed in `contacts`, and does
 not make the net unsafe. A contact on any other place still does.
 
 A state limit that cuts the search short gives `complete: False`: states, edges and deadlocks
