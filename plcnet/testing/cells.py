@@ -130,10 +130,7 @@ class Limits:
     robots: tuple[int, int] = (1, 4)
     machining_centers: tuple[int, int] = (0, 4)
     faults: bool = True
-    # The chance of a robot's resource place meaning "busy" (the paper's robot), and of another
-    # machine's: the design refuses most busy conveyors and machining centers (not safe).
-    busy: float = 0.3
-    busy_other: float = 0.03
+    busy: float = 0.3  # the chance of a machine's resource place meaning "busy" (the paper's robot)
 
     @staticmethod
     def small() -> Limits:
@@ -324,7 +321,7 @@ def generate_cell(
             entry_["scan_ms"] = rng.randint(1, 20)
         if kind == "robot":
             entry_["home"] = homes[name]
-        if rng.random() < (limits.busy if kind == "robot" else limits.busy_other):
+        if rng.random() < limits.busy:
             entry_["resource"] = "busy"
             busy.append(name)
         elif rng.random() < 0.2:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 from plcnet.cell import load_cell
@@ -45,12 +46,21 @@ def test_a_cell_the_rule_book_refuses_is_refused_with_its_line(tmp_path: Path) -
     assert "Traceback" not in outcome.detail
 
 
-def test_a_cell_whose_conceptual_net_is_not_safe_is_refused(tmp_path: Path) -> None:
-    path = copy_of("robot_cell", tmp_path, ("    label: carries raw workpieces in\n",
-                                            "    label: carries raw workpieces in\n    resource: busy\n"))
+def test_a_cell_whose_library_deadlocks_is_refused(tmp_path: Path) -> None:
+    library = tmp_path / "library"
+    shutil.copytree(CELLS / "library", library)
+    transfer = library / "transfer.yaml"
+    text = transfer.read_text(encoding="utf-8")
+    picked = "in: [picking, holding, opening, ready]"
+    assert picked in text
+    # The source's "holding" place is never emptied: the next transfer marks it again.
+    transfer.write_text(text.replace(picked, "in: [picking, opening, ready]"), encoding="utf-8")
+    path = tmp_path / "cell.yaml"
+    path.write_text((CELLS / "robot_cell.yaml").read_text(encoding="utf-8") + "\nlibrary: library\n",
+                    encoding="utf-8")
     outcome = try_cell(path)
-    assert outcome.verdict == REFUSED
-    assert "not safe" in outcome.detail and outcome.reason.startswith("step N:")
+    assert (outcome.verdict, outcome.stage) == (REFUSED, "design")
+    assert "transfer" in outcome.detail and "deadlock" in outcome.detail
 
 
 def test_a_cell_that_stalls_fails_at_run(tmp_path: Path) -> None:
