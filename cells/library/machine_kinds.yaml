@@ -25,4 +25,4 @@ kinds:
     rest: home
   machining_center:
     commands: {clamp: {}, unclamp: {}, process: {program: integer}}
-    signals: [done, vice_open, part_present, processing, processed]
+    signals: [done, vice_open, part_present, processing, processed_part]

@@ -56,3 +56,26 @@ def test_the_cell_database_names_the_positions_of_the_robot() -> None:
     codes = {name: code for code, name in ((int(c), str(n)) for c, n in target.choices.items())}
     assert codes == position_codes(cell)
     assert {str(n) for n in position.choices.values()} == {"none", "S11", "S12", "S31", "S32", "S41", "S42"}
+
+
+@pytest.mark.parametrize("kind", list(MachineKind))
+def test_the_library_vocabulary_is_what_the_firmware_and_its_dbc_speak(kind: MachineKind) -> None:
+    """cells/library/machine_kinds.yaml, devices/vocabulary.py and dbc/kinds/ are three copies of
+    one vocabulary: the commands a net may send are the firmware's codes, the signals a net may
+    read are gate signals a Status of the kind gives, and every command parameter has a signal."""
+    from plcnet.design.vocabulary import POSITION_SIGNAL, load_vocabulary
+    from plcnet.fieldbus.signals import status_signals
+
+    vocabulary = load_vocabulary(CELL.parent / "library").of(kind.value)
+    assert {code for code, _ in vocabulary.commands} == set(CODES[kind]) - {"none", "reset"}
+    for code, params in vocabulary.commands:
+        command = cantools.database.load_file(KINDS / f"{kind.value}.dbc").get_message_by_name("Command")
+        carried = {s.name for s in command.signals} - {"CRC", "Counter", "Code", "Seq"}
+        assert {"".join(p.capitalize() for p in name.split("_")) for name, _ in params} <= carried, code
+    status = {flag: 1 for flag in STATUS_FLAGS[kind]} | {"State": "done", "Code": "none", "Seq": 0}
+    if "Position" in status:
+        status["Position"], status["Moving"] = "P1", 0
+    given = {name.split(".", 1)[1] for name in status_signals("M", status, ("P1",))}
+    readable = {s for s in vocabulary.signals if s != POSITION_SIGNAL}
+    assert readable <= given, readable - given
+    assert (POSITION_SIGNAL in vocabulary.signals) == ("at_P1" in given)
