@@ -1,7 +1,11 @@
-"""Errors a user can cause, each rendered as one line naming the file and the place.
+"""Errors a user can cause, each rendered as one line naming the file and the place, told apart
+from the errors only a bug can cause.
 
 Every layer raises `InputError` for bad input; the command line turns it into that one line and
-exit code 2. Anything else escaping is a bug in plcnet, not the user's mistake.
+exit code 2. `InternalError` is a broken invariant inside plcnet (the engine asked to fire what is
+not fireable, a promised part that lost its places): never the user's mistake. The command line
+prints any such error, and anything else that escapes, as one "internal error" line, exit code 3,
+with the traceback under `plcnet --debug`.
 """
 
 from __future__ import annotations
@@ -40,4 +44,13 @@ class InputError(Exception):
 
 
 class NetError(InputError):
-    """A net that breaks the model's rules (a second token in a place, an unknown place, ...)."""
+    """A net that breaks the model's rules (a duplicate or unknown place, a bad weight, ...)."""
+
+
+class InternalError(Exception):
+    """A broken invariant inside plcnet: a bug, whatever the input was."""
+
+
+class EngineError(InternalError):
+    """The engine asked to change a marking against the axioms (fire what is not fireable, put a
+    second token, take a token that is not there): its caller broke the engine's contract."""

@@ -2,14 +2,18 @@
 
 A subcommand's `run(args)` returns the exit code: 0 success, 1 a check failed, 2 bad input.
 `InputError` anywhere becomes one line on stderr and exit 2, never a traceback; a cell whose
-design fails a refinement check (`RefinementError`) one line and exit 1.
+design fails a refinement check (`RefinementError`) one line and exit 1. Anything else is a bug in
+plcnet: one "internal error" line and exit 3, the traceback with `plcnet --debug` (or
+PLCNET_DEBUG=1).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+import traceback
 from collections.abc import Sequence
 
 from plcnet import __version__
@@ -24,15 +28,11 @@ def build_parser() -> argparse.ArgumentParser:
         prog="plcnet", description="Petri-net PLC for multi-robot cells on CAN."
     )
     parser.add_argument("--version", action="version", version=f"plcnet {__version__}")
+    parser.add_argument("--debug", action="store_true",
+                        help="on an internal error (a bug, exit 3), print its traceback")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMANDS:
-        try:
-            module = importlib.import_module(f"plcnet.cli.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"plcnet.cli.{name}":
-                raise
-            continue
-        module.register(subparsers)
+        importlib.import_module(f"plcnet.cli.{name}").register(subparsers)
     return parser
 
 
@@ -55,3 +55,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+    except Exception as exc:  # a bug in plcnet, not the user's mistake
+        print(f"plcnet {args.command}: internal error: {type(exc).__name__}: {exc} "
+              "(a bug in plcnet; plcnet --debug shows where)", file=sys.stderr)
+        if args.debug or os.environ.get("PLCNET_DEBUG"):
+            traceback.print_exc(file=sys.stderr)
+        return 3

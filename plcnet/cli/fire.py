@@ -11,7 +11,7 @@ import argparse
 import json
 import sys
 
-from plcnet.errors import InputError, NetError
+from plcnet.errors import InputError
 from plcnet.net.engine import Engine
 from plcnet.net.formats import load_net
 
@@ -47,11 +47,7 @@ def run(args: argparse.Namespace) -> int:
                 f"marking {engine.format_marking()}: {reasons}"
             )
             break
-        try:
-            firing = engine.fire(name)
-        except NetError as exc:  # defensive: is_fireable said yes
-            failure = f"plcnet fire: {args.net}: step {step}: {exc}"
-            break
+        firing = engine.fire(name)
         places = engine.places_in_order(firing.marking)
         steps.append({"fired": name, "marking": places})
         if not args.json:

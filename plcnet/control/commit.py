@@ -8,7 +8,7 @@ that changed after the decision. Anything but the gates not holding is an error.
 
 from __future__ import annotations
 
-from plcnet.errors import NetError
+from plcnet.errors import InternalError
 from plcnet.net.engine import Engine, Firing
 
 
@@ -22,9 +22,9 @@ def commit(engine: Engine, name: str) -> Firing:
     missing = sorted(inputs - marking)
     occupied = sorted((outputs - inputs) & marking)
     if missing or occupied:
-        raise NetError(
-            f"promised part {name!r} lost its places: empty {missing}, marked {occupied}",
-            where=f"net {engine.net.name}",
+        raise InternalError(
+            f"net {engine.net.name}: promised part {name!r} lost its places: empty {missing}, "
+            f"marked {occupied}"
         )
     for place in sorted(inputs - outputs):
         engine.take(place)

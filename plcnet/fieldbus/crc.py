@@ -1,6 +1,10 @@
 """CRC-8 SAE J1850 as AUTOSAR E2E profile 1 uses it (poly 0x1D, init 0xFF, final xor 0xFF).
 
 cantools computes AUTOSAR end-to-end CRCs only for ARXML databases, so the DBC side needs its own.
+`crccheck` (installed with cantools) has this CRC as `Crc8SaeJ1850`, and tests/fieldbus/test_crc.py
+checks that both agree on random data; but the endpoint checks every frame on the bus, and
+crccheck takes 6.5 µs a frame against 0.5 µs for this table with the data-id state computed once
+per identifier (measured on these machines), so the hot path keeps the table.
 """
 
 from __future__ import annotations

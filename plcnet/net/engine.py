@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
 
-from plcnet.errors import NetError
+from plcnet.errors import EngineError, NetError
 from plcnet.net.arbitration import Arbiter
 from plcnet.net.model import Command, Net, Place
 
@@ -275,9 +275,9 @@ class Engine:
         transitions re-evaluated."""
         i = self._place(place)
         if self._marking >> i & 1:
-            raise NetError(
-                f"place {place!r} is already marked: the marking never holds two tokens in a place",
-                where=f"net {self.net.name}",
+            raise EngineError(
+                f"net {self.net.name}: place {place!r} is already marked: the marking never holds "
+                "two tokens in a place"
             )
         self._marking |= 1 << i
         self._apply(*self._on_mark[i])
@@ -287,7 +287,7 @@ class Engine:
         """Take the token from a marked place; returns the transitions re-evaluated."""
         i = self._place(place)
         if not self._marking >> i & 1:
-            raise NetError(f"place {place!r} holds no token to take", where=f"net {self.net.name}")
+            raise EngineError(f"net {self.net.name}: place {place!r} holds no token to take")
         self._marking &= ~(1 << i)
         self._apply(*self._on_unmark[i])
         return self._touching[i]
@@ -295,13 +295,13 @@ class Engine:
     # -- firing ----------------------------------------------------------------------------
 
     def fire(self, name: str) -> Firing:
-        """Fire one fireable transition (axiom 3); anything else is a `NetError` saying why."""
+        """Fire one fireable transition (axiom 3); anything else is an `EngineError` saying why
+        (ask `is_fireable` first: firing what is not fireable is the caller's bug)."""
         k = self._index(name)
         if k not in self._fireable:
-            raise NetError(
-                f"transition {name!r} is not fireable in marking {self.format_marking()}: "
-                + "; ".join(self.why_not(name)),
-                where=f"net {self.net.name}",
+            raise EngineError(
+                f"net {self.net.name}: transition {name!r} is not fireable in marking "
+                f"{self.format_marking()}: " + "; ".join(self.why_not(name))
             )
         self._marking ^= self._flip[k]
         self._apply(self._down[k], self._up[k])

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from plcnet.errors import NetError
+from plcnet.errors import EngineError, NetError
 from plcnet.net.engine import Engine, Firing
 from plcnet.net.formats import load_net
 from plcnet.net.model import (
@@ -98,7 +98,7 @@ def test_paper_sequence_reaches_the_markings_the_axioms_give():
 def test_paper_transition_one_cannot_fire_twice_in_a_row():
     engine = Engine(load_net(PAPER_NET))
     engine.fire("1")
-    with pytest.raises(NetError) as caught:
+    with pytest.raises(EngineError) as caught:
         engine.fire("1")
     message = str(caught.value)
     assert "'1'" in message and "{1,8,9}" in message
@@ -189,7 +189,7 @@ def test_each_gate_kind(kind: GateKind, stopping: bool, enabling: bool):
     engine = Engine(net_of({"t": gated("t", "a", "b", Gate("s", kind))}, marked="a"), {"s": stopping})
     assert engine.is_enabled("t") is not enabling
     assert not engine.is_fireable("t")
-    with pytest.raises(NetError, match=f"{kind.value} gate 's' reads {int(stopping)}"):
+    with pytest.raises(EngineError, match=f"{kind.value} gate 's' reads {int(stopping)}"):
         engine.fire("t")
     assert engine.set_signal("s", not stopping) == {"t"}
     assert engine.is_enabled("t") and engine.is_fireable("t")
@@ -258,7 +258,7 @@ def test_gates_free_ignores_every_gate():
 
 def test_put_in_a_marked_place_names_the_place():
     engine = Engine(net_of({"t": ("a", "b")}, marked="a"))
-    with pytest.raises(NetError, match=r"'a'.*never holds two tokens in a place"):
+    with pytest.raises(EngineError, match=r"'a'.*never holds two tokens in a place"):
         engine.put("a")
     assert engine.marking == {"a"}
 
@@ -268,7 +268,7 @@ def test_put_and_take_return_the_transitions_touching_the_place():
     assert engine.put("b") == {"t", "u"}
     assert engine.fireable == frozenset({"u"})
     assert engine.take("a") == {"t"}
-    with pytest.raises(NetError, match="'a' holds no token"):
+    with pytest.raises(EngineError, match="'a' holds no token"):
         engine.take("a")
     with pytest.raises(NetError, match="unknown place 'zz'"):
         engine.put("zz")

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from plcnet.errors import NetError
+from plcnet.errors import EngineError
 from plcnet.net.engine import Engine
 from plcnet.net.model import Arbitration, Arc, ConflictRule, Gate, GateKind, Net, Place, Transition
 
@@ -167,7 +167,7 @@ def test_incremental_sets_equal_a_full_re_evaluation(data: st.DataObject) -> Non
             else:
                 try:
                     engine.fire(name)
-                except NetError as exc:
+                except EngineError as exc:
                     assert name in str(exc)
                 else:
                     raise AssertionError(f"{name} fired though the axioms forbid it")
@@ -178,7 +178,7 @@ def test_incremental_sets_equal_a_full_re_evaluation(data: st.DataObject) -> Non
             if place in ref.marking:
                 try:
                     engine.put(place)
-                except NetError as exc:
+                except EngineError as exc:
                     assert place in str(exc)
                 else:
                     raise AssertionError("a second token was put in a place")
@@ -193,7 +193,7 @@ def test_incremental_sets_equal_a_full_re_evaluation(data: st.DataObject) -> Non
             else:
                 try:
                     engine.take(place)
-                except NetError:
+                except EngineError:
                     pass
                 else:
                     raise AssertionError("a token was taken from an empty place")
