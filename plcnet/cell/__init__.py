@@ -1,4 +1,5 @@
-"""The cell file: machines, workplaces, robot positions, the task, arbitration, faults.
+"""The cell file: machines, workplaces, robot positions, the task, arbitration, faults; and the
+names of the controllers that take part in running it (`participants`: `SYSTEM`, `Via`).
 
 It sits beside `plcnet.net` at the bottom of the layers: design, control, devices and fieldbus all
 read the same `Cell`, and it imports nothing above it.
@@ -15,8 +16,10 @@ from plcnet.cell.model import (
     SystemNode,
     Workplace,
 )
+from plcnet.cell.participants import SYSTEM, Via
 
 __all__ = [
+    "SYSTEM",
     "Cell",
     "Machine",
     "MachineKind",
@@ -24,6 +27,7 @@ __all__ = [
     "ResourcePolarity",
     "ResourceRule",
     "SystemNode",
+    "Via",
     "Workplace",
     "is_cell_file",
     "load_cell",

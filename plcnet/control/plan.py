@@ -1,23 +1,19 @@
 """What each controller runs, independent of how the design layer derived it.
 
 A `CellPlan` is the contract between design and runtime: the nets, which transition of which net
-is a part of which global transition, and how each global transition is synchronised.
+is a part of which global transition, and how each global transition is synchronised. `SYSTEM`
+and `Via` belong to `plcnet.cell.participants` (design needs them too); they are re-exported here.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import Enum
 
 from plcnet.cell.model import Cell, Machine
+from plcnet.cell.participants import SYSTEM, Via
 from plcnet.net.model import Net
 
-SYSTEM = "system"
-
-
-class Via(Enum):
-    COORDINATOR = "coordinator"  # participants report, the coordinator fires
-    DIRECT = "direct"  # two machine controllers, request/reply (Fig. 8)
+__all__ = ["SYSTEM", "CellPlan", "ControllerPlan", "GlobalSpec", "Via"]
 
 
 @dataclass(frozen=True)

@@ -4,17 +4,18 @@ machine-to-machine synchronizations of the detailed net in task order.
 
 Which way a global transition is synchronized (`via`): through the coordinator when the system
 controller takes part or three or more machines do; two machines alone synchronize directly,
-request and reply (paper Fig. 8).
+request and reply (paper Fig. 8). `Via` and `SYSTEM` are `plcnet.cell.participants`' words, shared
+with the control layer that runs the table.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from plcnet.design.draft import SYSTEM
+from plcnet.cell.participants import SYSTEM, Via
 
-COORDINATOR = "coordinator"
-DIRECT = "direct"
+COORDINATOR = Via.COORDINATOR
+DIRECT = Via.DIRECT
 
 
 @dataclass(frozen=True)
@@ -25,7 +26,7 @@ class GlobalTransition:
     gid: str
     participants: tuple[str, ...]
     parts: tuple[tuple[str, str], ...]
-    via: str
+    via: Via
     label: str
     detailed: str
 
@@ -35,17 +36,17 @@ class GlobalTransition:
     def to_json(self) -> dict:
         return {
             "participants": list(self.participants),
-            "via": self.via,
+            "via": self.via.value,
             "label": self.label,
             "parts": dict(self.parts),
             "detailed": self.detailed,
         }
 
 
-def via_rule(participants: tuple[str, ...]) -> str:
+def via_rule(participants: tuple[str, ...]) -> Via:
     if SYSTEM in participants or len(participants) >= 3:
-        return COORDINATOR
-    return DIRECT
+        return Via.COORDINATOR
+    return Via.DIRECT
 
 
 def coordinator_table(globals_: tuple[GlobalTransition, ...]) -> dict:

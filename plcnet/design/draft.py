@@ -13,6 +13,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from typing import Any
 
+from plcnet.cell.participants import SYSTEM as SYSTEM  # re-exported: the design layer's modules use it
 from plcnet.net.model import (
     Arbitration,
     Arc,
@@ -24,8 +25,6 @@ from plcnet.net.model import (
     Place,
     Transition,
 )
-
-SYSTEM = "system"
 
 
 @dataclass(frozen=True)

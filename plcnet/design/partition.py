@@ -8,8 +8,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from plcnet.cell.model import Cell
+from plcnet.cell.participants import SYSTEM
 from plcnet.design.coordinator import GlobalTransition, via_rule
-from plcnet.design.draft import SYSTEM, Draft
+from plcnet.design.draft import Draft
 from plcnet.net.model import Arc, ConflictRule, Net, Place, Transition
 
 

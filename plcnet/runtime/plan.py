@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from plcnet.cell.model import Cell
-from plcnet.control.plan import SYSTEM, CellPlan, ControllerPlan, GlobalSpec, Via
+from plcnet.cell.participants import SYSTEM
+from plcnet.control.plan import CellPlan, ControllerPlan, GlobalSpec
 from plcnet.design import Design, refine
 
 
@@ -32,7 +33,7 @@ def plan_for_design(design: Design) -> CellPlan:
             number=int(g.gid.lstrip("G")),
             participants=tuple(g.participants),
             parts=tuple(g.parts),
-            via=Via(g.via),
+            via=g.via,
             label=g.label,
         )
         for g in design.globals
