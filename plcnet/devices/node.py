@@ -24,7 +24,7 @@ from cantools.database.can import Database
 from plcnet.clock import Scheduler, Task
 from plcnet.devices.faults import FaultPlan
 from plcnet.devices.firmware import Firmware
-from plcnet.fieldbus import BusPort, Endpoint, Frame, device_node
+from plcnet.fieldbus import BusPort, Endpoint, Frame, Function, device_node, message_name
 
 DEFAULT_CYCLE_S = 0.002
 DEFAULT_STATUS_CYCLE_S = 0.05
@@ -35,7 +35,7 @@ Tap = Callable[[str, str, can.Message, float], None]  # (machine, "rx" | "tx", f
 
 def device_database(database: Database, machine: str) -> Database:
     """The part of the cell database one device knows: its Command and its Status."""
-    wanted = (f"{machine}_Command", f"{machine}_Status")
+    wanted = (message_name(machine, Function.COMMAND), message_name(machine, Function.STATUS))
     messages = [database.get_message_by_name(name) for name in wanted]
     return Database(messages=messages, nodes=[], strict=False)
 
@@ -57,8 +57,8 @@ class DeviceNode:
         self.scheduler = scheduler
         self.rng = rng
         self.cycle_s = cycle_s
-        self.command_name = f"{self.name}_Command"
-        self.status_name = f"{self.name}_Status"
+        self.command_name = message_name(self.name, Function.COMMAND)
+        self.status_name = message_name(self.name, Function.STATUS)
         mine = device_database(database, self.name)
         status = mine.get_message_by_name(self.status_name)
         self.status_cycle_s = (status.cycle_time or DEFAULT_STATUS_CYCLE_S * 1000) / 1000

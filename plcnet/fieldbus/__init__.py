@@ -45,7 +45,17 @@ controller) and its device (DBC node `M_DEV`, the firmware or its emulation). Th
 `M_Command`, `M_Report`, `M_Sync`, `M_Fault`, `M_Heartbeat`; the device sends only `M_Status`, so no
 two senders share an identifier. The device's cyclic `Status` is its sign of life (it has no
 Heartbeat of its own). The system controller is DBC node `SYS` and sends `SYS_Fire`, `SYS_Release`,
-`SYS_Fault`, `SYS_Resync`, `SYS_Heartbeat`. `controller_node(machine)`/`device_node(machine)` give the names.
+`SYS_Fault`, `SYS_Resync`, `SYS_Heartbeat`. `plcnet.fieldbus.names` is the one implementation of
+these conventions: `controller_node(machine)`, `device_node(machine)`, `bus_node(controller)` (the
+node of a plan's controller, `SYS` for `plcnet.cell.SYSTEM`), `message_name(owner, Function)` and
+`parse_message_name(name) -> (owner, Function)`, `messages_by_id(database)`. Nothing outside this
+package builds or splits a message name with strings.
+
+Words on the wire
+-----------------
+The value tables that both ends of a frame share are enums in `plcnet.fieldbus.vocabulary`:
+`DeviceState` (Status.State), `NodeState` (Heartbeat.State), `ReportState`, `SyncKind`,
+`FaultCode`; each is checked against its DBC `VAL_` table by a test.
 
 DBC files
 ---------
@@ -104,44 +114,70 @@ from plcnet.fieldbus.bus import (
     resolve_bus_spec,
 )
 from plcnet.fieldbus.cell_dbc import (
-    SYSTEM_NODE,
     cell_database,
     cell_dbc_text,
-    controller_node,
     default_dbc_dir,
-    device_node,
     load_dbc,
     position_codes,
     write_cell_dbc,
 )
 from plcnet.fieldbus.crc import crc8_sae_j1850
+from plcnet.fieldbus.e2e import E2E_SIGNALS
 from plcnet.fieldbus.endpoint import Endpoint, Frame, Reason, Rejected
 from plcnet.fieldbus.ids import Function, frame_id, split_id
+from plcnet.fieldbus.names import (
+    SYSTEM_NODE,
+    MessageName,
+    bus_node,
+    controller_node,
+    controller_of,
+    device_node,
+    function_of,
+    message_name,
+    messages_by_id,
+    parse_message_name,
+    system_message,
+)
 from plcnet.fieldbus.port import BusPort
+from plcnet.fieldbus.vocabulary import DeviceState, FaultCode, NodeState, ReportState, SyncKind
 
 __all__ = [
     "DEFAULT_SPEC",
+    "E2E_SIGNALS",
     "SYSTEM_NODE",
     "BusPort",
     "BusSpec",
+    "DeviceState",
     "Endpoint",
+    "FaultCode",
     "Frame",
     "Function",
+    "MessageName",
+    "NodeState",
     "Reason",
     "Rejected",
+    "ReportState",
+    "SyncKind",
+    "bus_node",
     "cell_database",
     "cell_dbc_text",
     "controller_node",
+    "controller_of",
     "crc8_sae_j1850",
     "default_dbc_dir",
     "device_node",
     "frame_id",
+    "function_of",
     "load_dbc",
+    "message_name",
+    "messages_by_id",
     "open_bus",
     "open_monitor",
     "parse_bus_spec",
+    "parse_message_name",
     "position_codes",
     "resolve_bus_spec",
     "split_id",
+    "system_message",
     "write_cell_dbc",
 ]

@@ -20,9 +20,14 @@ from plcnet.cell import Cell, Machine, MachineKind
 from plcnet.errors import InputError
 from plcnet.fieldbus.e2e import check_e2e_layout
 from plcnet.fieldbus.ids import FUNCTION_OF_MESSAGE, Function, frame_id
+from plcnet.fieldbus.names import (
+    DEVICE_SUFFIX,
+    SYSTEM_NODE,
+    controller_node,
+    device_node,
+    message_name,
+)
 
-SYSTEM_NODE = "SYS"
-DEVICE_SUFFIX = "_DEV"
 POSITION_SIGNALS = ("Target", "Position")
 COORDINATION_FILE = "coordination.dbc"
 KINDS_DIR = "kinds"
@@ -36,16 +41,6 @@ CONTROLLER_MESSAGES = ("Fault", "Report", "Sync", "Heartbeat")
 def default_dbc_dir() -> Path:
     """The repository's `dbc/` folder (beside the `plcnet` package)."""
     return Path(__file__).resolve().parents[2] / "dbc"
-
-
-def controller_node(machine: str) -> str:
-    """DBC node name of a machine's controller (sends its Command, Report, Sync, Fault, Heartbeat)."""
-    return machine
-
-
-def device_node(machine: str) -> str:
-    """DBC node name of a machine's device (firmware; sends its Status)."""
-    return machine + DEVICE_SUFFIX
 
 
 def position_codes(cell: Cell) -> dict[str, int]:
@@ -138,9 +133,10 @@ class _Builder:
         file: str | None = None,
     ) -> None:
         message = copy.deepcopy(template)
-        message.name = f"{prefix}_{template.name}"
+        function = FUNCTION_OF_MESSAGE[template.name]
+        message.name = message_name(prefix, function)
         self.claim(message.name, "message")
-        message.frame_id = frame_id(FUNCTION_OF_MESSAGE[template.name], node)
+        message.frame_id = frame_id(function, node)
         message.senders.clear()
         message.senders.append(sender)
         for signal in message.signals:
@@ -250,6 +246,7 @@ def write_cell_dbc(cell: Cell, path: str | Path, dbc_dir: str | Path | None = No
 
 
 __all__ = [
+    "DEVICE_SUFFIX",
     "SYSTEM_NODE",
     "Function",
     "cell_database",

@@ -10,6 +10,7 @@ from plcnet.errors import InputError
 
 COUNTER = "Counter"
 CRC = "CRC"
+E2E_SIGNALS = frozenset({COUNTER, CRC})  # in every message; not part of what a frame says
 COUNTER_BITS = 4
 COUNTER_MODULO = 1 << COUNTER_BITS
 MAX_CLASSIC_LENGTH = 8

@@ -19,11 +19,13 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 from plcnet.cell import Cell, Machine
+from plcnet.fieldbus.e2e import E2E_SIGNALS
+from plcnet.fieldbus.vocabulary import DeviceState
 
-STATES = ("idle", "busy", "done", "error", "fault")
+STATES = tuple(state.value for state in DeviceState)
 # Flags whose negation has a name of its own in the nets (an open vice is an unclamped vice).
 COMPLEMENTS = {"ViceClamped": "vice_open"}
-_NOT_FLAGS = frozenset({"State", "Code", "Seq", "Error", "Position", "Counter", "CRC"})
+_NOT_FLAGS = frozenset({"State", "Code", "Seq", "Error", "Position"}) | E2E_SIGNALS
 _CAMEL = re.compile(r"(?<=[a-z0-9])(?=[A-Z])")
 
 

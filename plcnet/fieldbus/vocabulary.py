@@ -1,0 +1,72 @@
+"""The words of the wire: the value tables of the signals both ends of a frame must agree on.
+
+The numbers behind these names live in the DBC files (`dbc/coordination.dbc`, `dbc/kinds/*.dbc`:
+their `VAL_` tables); cantools decodes a frame's choices to these names and encodes them back, so
+no frame layout lives only in Python. A test checks each enum against the tables it names. Each is
+a `StrEnum`, so a decoded signal value (a plain `str`) compares equal to its member.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+
+class DeviceState(StrEnum):
+    """`<M>_Status.State`: what a machine's firmware is doing (every kind file)."""
+
+    IDLE = "idle"
+    BUSY = "busy"  # executing Status.Code
+    DONE = "done"  # Status.Code completed
+    ERROR = "error"  # Status.Code was refused or failed; Status.Error says why
+    FAULT = "fault"  # latched until a reset command
+
+
+class NodeState(StrEnum):
+    """`<N>_Heartbeat.State`: a controller's state, as its heartbeat says it."""
+
+    INIT = "init"
+    RUN = "run"
+    HOLD = "hold"
+    FAULT = "fault"
+    STOP = "stop"
+
+
+class ReportState(StrEnum):
+    """`<M>_Report.State`: a participant's part of a global transition reported or withdrawn."""
+
+    WITHDRAWN = "withdrawn"
+    ENABLED = "enabled"
+
+
+class SyncKind(StrEnum):
+    """`<M>_Sync.Kind`: a direct synchronisation's request or reply, or interlock bits (Fig. 8)."""
+
+    REQUEST = "request"
+    REPLY = "reply"
+    INTERLOCK = "interlock"
+
+
+class FaultCode(StrEnum):
+    """`<N>_Fault.Code`: why a controller reports a fault of itself or its machine."""
+
+    CLEARED = "cleared"
+    REFUSED = "refused"  # the device refused a command (State=error)
+    TIMEOUT = "timeout"
+    INTERLOCK = "interlock"  # the device tripped an interlock (State=fault)
+    STALL = "stall"  # a command not done in time
+    SILENT = "silent"  # the device's Status stopped
+    BAD_FRAMES = "bad_frames"
+    SCAN_OVERRUN = "scan_overrun"  # the scan watchdog
+    CRASH = "crash"
+    PROTOCOL = "protocol"
+    INTERNAL = "internal"  # the controller (or the firmware) failed inside
+
+
+# Which message's signal each vocabulary is the value table of (template name, signal).
+VALUE_TABLES: dict[type[StrEnum], tuple[str, str]] = {
+    DeviceState: ("Status", "State"),
+    NodeState: ("Heartbeat", "State"),
+    ReportState: ("Report", "State"),
+    SyncKind: ("Sync", "Kind"),
+    FaultCode: ("Fault", "Code"),
+}
