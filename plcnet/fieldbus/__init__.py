@@ -54,7 +54,7 @@ package builds or splits a message name with strings.
 Words on the wire
 -----------------
 The value tables that both ends of a frame share are enums in `plcnet.fieldbus.vocabulary`:
-`DeviceState` (Status.State), `NodeState` (Heartbeat.State), `ReportState`, `SyncKind`,
+`DeviceState` and `DeviceError` (Status), `NodeState` (Heartbeat.State), `ReportState`, `SyncKind`,
 `FaultCode`; each is checked against its DBC `VAL_` table by a test.
 
 DBC files
@@ -139,14 +139,24 @@ from plcnet.fieldbus.names import (
     system_message,
 )
 from plcnet.fieldbus.port import BusPort
-from plcnet.fieldbus.vocabulary import DeviceState, FaultCode, NodeState, ReportState, SyncKind
+from plcnet.fieldbus.vocabulary import (
+    RESET_CODE,
+    DeviceError,
+    DeviceState,
+    FaultCode,
+    NodeState,
+    ReportState,
+    SyncKind,
+)
 
 __all__ = [
     "DEFAULT_SPEC",
     "E2E_SIGNALS",
+    "RESET_CODE",
     "SYSTEM_NODE",
     "BusPort",
     "BusSpec",
+    "DeviceError",
     "DeviceState",
     "Endpoint",
     "FaultCode",

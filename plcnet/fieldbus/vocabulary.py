@@ -21,6 +21,35 @@ class DeviceState(StrEnum):
     FAULT = "fault"  # latched until a reset command
 
 
+class DeviceError(StrEnum):
+    """`<M>_Status.Error`: why a command was refused (State=error) or the device is in fault."""
+
+    NONE = "none"
+    BUSY = "busy"
+    UNKNOWN_CODE = "unknown_code"
+    BAD_TARGET = "bad_target"
+    PART_PRESENT = "part_present"
+    NO_PART = "no_part"
+    GRIPPER_FULL = "gripper_full"
+    GRIPPER_EMPTY = "gripper_empty"
+    WRONG_POSITION = "wrong_position"
+    VICE_OPEN = "vice_open"
+    VICE_CLAMPED = "vice_clamped"
+    PART_PROCESSED = "part_processed"
+    ROBOT_IN_WORKSPACE = "robot_in_workspace"
+    INTERLOCK = "interlock"
+    MID_AIR_RELEASE = "mid_air_release"
+    COLLISION = "collision"
+    PART_CLAMPED = "part_clamped"
+    NOT_DUE = "not_due"
+    INJECTED = "injected"
+    INTERNAL = "internal"  # the firmware itself failed
+
+
+# The `<M>_Command.Code` every kind has: clear the device's fault (and the command it lost).
+RESET_CODE = "reset"
+
+
 class NodeState(StrEnum):
     """`<N>_Heartbeat.State`: a controller's state, as its heartbeat says it."""
 
@@ -65,6 +94,7 @@ class FaultCode(StrEnum):
 # Which message's signal each vocabulary is the value table of (template name, signal).
 VALUE_TABLES: dict[type[StrEnum], tuple[str, str]] = {
     DeviceState: ("Status", "State"),
+    DeviceError: ("Status", "Error"),
     NodeState: ("Heartbeat", "State"),
     ReportState: ("Report", "State"),
     SyncKind: ("Sync", "Kind"),

@@ -25,7 +25,7 @@ from plcnet.fieldbus import (
     system_message,
 )
 from plcnet.fieldbus.cell_dbc import default_dbc_dir
-from plcnet.fieldbus.vocabulary import VALUE_TABLES
+from plcnet.fieldbus.vocabulary import RESET_CODE, VALUE_TABLES
 
 
 def test_every_message_of_the_cell_parses_to_the_function_and_node_of_its_id_and_back(
@@ -96,3 +96,10 @@ def test_the_e2e_signals_are_in_every_template() -> None:
     for path in [folder / "coordination.dbc", *sorted((folder / "kinds").glob("*.dbc"))]:
         for message in load_dbc(path).messages:
             assert {s.name for s in message.signals} >= E2E_SIGNALS, (path.name, message.name)
+
+
+def test_every_kind_resets_with_the_same_code() -> None:
+    kinds = sorted((default_dbc_dir() / "kinds").glob("*.dbc"))
+    assert kinds
+    for path in kinds:
+        assert RESET_CODE in _table(load_dbc(path), "Command", "Code"), path.name
