@@ -16,13 +16,28 @@ from typing import Any
 
 from plcnet.control.commit import commit
 from plcnet.control.node import ControllerNode, NodeState
-from plcnet.control.plan import Via
+from plcnet.control.plan import SYSTEM, Via
 from plcnet.control.protocol import ParticipantSide
-from plcnet.fieldbus import Frame, controller_node
+from plcnet.control.snapshot import ControllerCounts
+from plcnet.fieldbus import (
+    RESET_CODE,
+    DeviceError,
+    DeviceState,
+    FaultCode,
+    Frame,
+    Function,
+    ReportState,
+    SyncKind,
+    controller_node,
+    message_name,
+    parse_message_name,
+    system_message,
+)
 from plcnet.fieldbus.signals import position_names, status_signals
 from plcnet.net.engine import Firing
 from plcnet.net.model import Command
 
+DEFAULT_RETRY_S = 1.0  # a report or request without an answer is repeated after this long
 DEVICE_SILENCE_CYCLES = 3  # no Status for this many of its cycles: the device is lost
 COMMAND_TIMEOUT_FACTOR = 3.0  # a command not done after 3 × the machine's timings is a stall
 
@@ -32,7 +47,7 @@ def _signal_name(param: str) -> str:
 
 
 class MachineController(ControllerNode):
-    def __init__(self, *args: Any, retry_s: float = 1.0, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, retry_s: float = DEFAULT_RETRY_S, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         machine = self.me.machine
         assert machine is not None
@@ -56,18 +71,16 @@ class MachineController(ControllerNode):
         self.completed_seq = 0  # the last of our commands the device reported done
         self.last_command: Command | None = None
         self.last_status_at: float | None = None
-        self.reset_requested = False
         self.node_ids = {c.name: c.node_id for c in self.plan.controllers}
         self._sender = controller_node(self.name)
+        self._command_name = message_name(self.name, Function.COMMAND)
+        self._report_name = message_name(self._sender, Function.REPORT)
+        self._sync_name = message_name(self._sender, Function.SYNC)
         self._signals: dict[str, bool] = {}
         self._parts = self.participant.all_parts
-        status = self.port.endpoint.database.get_message_by_name(f"{self.name}_Status")
+        status = self.port.endpoint.database.get_message_by_name(message_name(self.name, Function.STATUS))
         cycle_s = (status.cycle_time or 0) / 1000 or self.heartbeat_s
         self.device_silence_s = DEVICE_SILENCE_CYCLES * max(cycle_s, self.heartbeat_s)
-
-    @property
-    def heartbeat_sender(self) -> str:
-        return controller_node(self.name)
 
     def interest(self) -> set[str]:
         """Decisions, peers' sync frames, and the status of every machine the net's gates read."""
@@ -75,11 +88,11 @@ class MachineController(ControllerNode):
             g.signal.split(".", 1)[0] for t in self.me.net.transitions for g in t.gates
         }
         machines = [m for m in self.plan.cell.machine_names if m in read]
-        peers = [c.name for c in self.plan.controllers if c.name not in (self.name, "system")]
+        peers = [c.name for c in self.plan.controllers if c.name not in (self.name, SYSTEM)]
         return (
-            {"SYS_Fire", "SYS_Release", "SYS_Resync"}
-            | {f"{m}_Status" for m in machines}
-            | {f"{controller_node(p)}_Sync" for p in peers}
+            {system_message(f) for f in (Function.FIRE, Function.RELEASE, Function.RESYNC)}
+            | {message_name(m, Function.STATUS) for m in machines}
+            | {message_name(controller_node(p), Function.SYNC) for p in peers}
         )
 
     # -- input image -------------------------------------------------------------------------
@@ -88,21 +101,23 @@ class MachineController(ControllerNode):
         fires, releases, syncs = [], [], []
         self._resync = False
         for frame in frames:
-            name = frame.name
-            if name.endswith("_Status"):
-                machine = name[: -len("_Status")]
-                if self.status.get(machine) != frame.signals:
-                    self.status[machine] = frame.signals
-                    self._status_signals[machine] = status_signals(machine, frame.signals, self.positions)
-                if machine == self.name:
+            parsed = parse_message_name(frame.name)
+            if parsed is None:
+                continue
+            owner, function = parsed
+            if function is Function.STATUS:
+                if self.status.get(owner) != frame.signals:
+                    self.status[owner] = frame.signals
+                    self._status_signals[owner] = status_signals(owner, frame.signals, self.positions)
+                if owner == self.name:
                     self.last_status_at = now
-            elif name == "SYS_Fire":
+            elif function is Function.FIRE:
                 fires.append(frame.signals)
-            elif name == "SYS_Release":
+            elif function is Function.RELEASE:
                 releases.append(frame.signals)
-            elif name == "SYS_Resync" and frame.signals.get("Node") == self.me.node_id:
+            elif function is Function.RESYNC and frame.signals.get("Node") == self.me.node_id:
                 self._resync = True
-            elif name.endswith("_Sync") and frame.signals.get("Peer") == self.me.node_id:
+            elif function is Function.SYNC and frame.signals.get("Peer") == self.me.node_id:
                 syncs.append((frame.sender, frame.signals))
         return fires, releases, syncs
 
@@ -111,7 +126,7 @@ class MachineController(ControllerNode):
         for machine_signals in self._status_signals.values():
             signals.update(machine_signals)
         own = self.status.get(self.name)
-        done = bool(own and own.get("State") == "done" and own.get("Seq") == self.command_seq)
+        done = bool(own and own.get("State") == DeviceState.DONE and own.get("Seq") == self.command_seq)
         if done:
             self.completed_seq = self.command_seq
         signals[f"{self.name}.done"] = done
@@ -159,22 +174,27 @@ class MachineController(ControllerNode):
             part = self.participant.responded(gid)
             self.direct_firings[gid] += 1
             self._commit(part, gid)
-            self._send_sync(gid, "reply", seq)
+            self._send_sync(gid, SyncKind.REPLY, seq)
         for gid, seq in self.participant.to_announce(self.engine.fireable, now):
             if self.participant.specs[gid].via is Via.COORDINATOR:
                 self._report(gid, seq)
             else:
-                self._send_sync(gid, "request", seq)
+                self._send_sync(gid, SyncKind.REQUEST, seq)
 
     def _report(self, gid: str, seq: int) -> None:
         self.reports_sent += 1
         self.send(
-            f"{self._sender}_Report",
-            {"State": "enabled", "GlobalId": self.numbers[gid], "Sequence": seq, "Part": 0},
+            self._report_name,
+            {"State": ReportState.ENABLED, "GlobalId": self.numbers[gid], "Sequence": seq, "Part": 0},
         )
 
     def heartbeat_counts(self) -> dict[str, int]:
         return {"Reports": self.reports_sent % 256, "Fires": self.fires_done % 256}
+
+    def counts(self) -> ControllerCounts:
+        base = super().counts()
+        return ControllerCounts(scans=base.scans, frames_sent=base.frames_sent, firings=base.firings,
+                                reports_sent=self.reports_sent, fires_done=self.fires_done)
 
     def _on_sync(self, sender: str, signals: dict) -> None:
         spec = self.gids.get(int(signals["SyncId"]))
@@ -182,19 +202,19 @@ class MachineController(ControllerNode):
             return
         seq = int(signals["Sequence"])
         kind = signals["Kind"]
-        if kind == "request":
+        if kind == SyncKind.REQUEST:
             if self.participant.on_request(spec.gid, seq):
-                self._send_sync(spec.gid, "reply", seq)
-        elif kind == "reply":
+                self._send_sync(spec.gid, SyncKind.REPLY, seq)
+        elif kind == SyncKind.REPLY:
             part = self.participant.on_fire(spec.gid, seq)
             if part is not None:
                 self.direct_firings[spec.gid] += 1
                 self._commit(part, spec.gid)
 
-    def _send_sync(self, gid: str, kind: str, seq: int) -> None:
+    def _send_sync(self, gid: str, kind: SyncKind, seq: int) -> None:
         peer = self.participant.peer(gid)
         self.send(
-            f"{self._sender}_Sync",
+            self._sync_name,
             {"Kind": kind, "SyncId": self.numbers[gid], "Peer": self.node_ids[peer],
              "Interlocks": 0, "Sequence": seq},
         )
@@ -222,7 +242,7 @@ class MachineController(ControllerNode):
     def _send_command(self, signals: dict[str, Any]) -> None:
         self._command_frame = signals
         self.command_sent_at = self._command_resent_at = self.scheduler.now()
-        self.send(f"{self.name}_Command", signals)
+        self.send(self._command_name, signals)
 
     # -- health ------------------------------------------------------------------------------
 
@@ -242,31 +262,30 @@ class MachineController(ControllerNode):
             return
         if now - self.command_sent_at > self.command_timeout_s:
             code = self._command_frame.get("Code") if self._command_frame else None
-            self.fault("stall", f"{self.name} {code} not done after {now - self.command_sent_at:.3f} s")
+            late = now - self.command_sent_at
+            self.fault(FaultCode.STALL, f"{self.name} {code} not done after {late:.3f} s")
             return
         taken = own is not None and own.get("Seq") == self.command_seq
         if not taken and self._command_frame is not None and now - self._command_resent_at >= self.retry_s:
             self._command_resent_at = now
-            self.send(f"{self.name}_Command", self._command_frame)
+            self.send(self._command_name, self._command_frame)
             self.observer.event(now, "info", self.name, f"{self.name} command {self.command_seq} sent again")
 
     def _check_device(self, now: float) -> None:
         if self.state is not NodeState.RUN:
             return
         own = self.status.get(self.name)
-        if own is not None and own.get("State") in ("error", "fault"):
+        if own is not None and own.get("State") in (DeviceState.ERROR, DeviceState.FAULT):
             state, error = own.get("State"), own.get("Error")
-            code = "refused" if state == "error" else "internal" if error == "internal" else "interlock"
+            code = (FaultCode.REFUSED if state == DeviceState.ERROR
+                    else FaultCode.INTERNAL if error == DeviceError.INTERNAL else FaultCode.INTERLOCK)
             self.fault(code, f"{self.name} device {state}: {error}")
             return
         seen = self.last_status_at  # None: the device has not come up yet, which is no fault
         if seen is not None and now - seen > self.device_silence_s:
-            self.fault("silent", f"{self.name} device silent for {now - seen:.3f} s")
+            self.fault(FaultCode.SILENT, f"{self.name} device silent for {now - seen:.3f} s")
             return
         self._check_command(now, own)
-
-    def request_reset(self) -> None:
-        self.reset_requested = True
 
     def _reset(self, now: float) -> None:
         """Operator reset: clear the device's fault and repeat the command it did not finish."""
@@ -275,7 +294,7 @@ class MachineController(ControllerNode):
             return
         unfinished = self.last_command if self.completed_seq != self.command_seq else None
         self.command_seq = self.command_seq % 255 + 1
-        self._send_command({"Code": "reset", "Seq": self.command_seq})
+        self._send_command({"Code": RESET_CODE, "Seq": self.command_seq})
         self.state = NodeState.RUN
         self.last_status_at = now
         self.observer.event(now, "reset", self.name, f"{self.name} reset")

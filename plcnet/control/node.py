@@ -11,34 +11,31 @@ or a heartbeat) is a fault of the node with code `internal`, not an exception ou
 cell holds, the node keeps answering with heartbeats, and the exception with its traceback goes on
 record in the fault event. A failure while the node is already in fault (the Fault frame itself
 cannot be sent, the same scan failing again) is recorded once, never as a new fault.
+
+Stepping from outside: `start(scheduled=False)` starts a node without its scan and heartbeat
+tasks, and whoever drives it (a replay, a test: `plcnet.control.stepping`) calls `run_scan`,
+`run_heartbeat` and `request_reset` at the times it chooses; `snapshot()` reads what the node is.
+The scheduled tasks call the very same methods.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from enum import Enum
 
 from plcnet.clock import CyclicTask, Scheduler, Task
 from plcnet.control.conformance import Conformance
 from plcnet.control.failure import detail, encode_problem, exception_text
 from plcnet.control.observer import NullObserver, Observer
 from plcnet.control.plan import CellPlan, ControllerPlan
+from plcnet.control.snapshot import ControllerCounts, ControllerSnapshot
 from plcnet.control.stats import ScanStats
 from plcnet.errors import InputError
-from plcnet.fieldbus import BusPort, Frame, Rejected
+from plcnet.fieldbus import BusPort, FaultCode, Frame, Function, NodeState, Rejected, bus_node, message_name
 from plcnet.fieldbus.wire import Wire
 from plcnet.net.engine import Engine, Firing
 
-
-class NodeState(Enum):
-    """The heartbeat states of coordination.dbc."""
-
-    INIT = "init"
-    RUN = "run"
-    HOLD = "hold"
-    FAULT = "fault"
-    STOP = "stop"
+__all__ = ["ControllerNode", "NodeState"]  # NodeState: the heartbeat's words, `plcnet.fieldbus`'s
 
 
 # A scan later than this many cycles, and at least WATCHDOG_MIN_S, trips the watchdog. The floor
@@ -81,14 +78,18 @@ class ControllerNode:
         self._failures: set[str] = set()  # internal failures already on record
         self.suspended = False  # a crashed node: silent until resumed
         self.started_at = 0.0
+        self.reset_requested = False  # an operator's reset, handled at the next scan
+        self.firings = 0  # transitions fired here, local ones and parts of global ones
         self._scan_task: CyclicTask | None = None
         self._heartbeat_task: Task | None = None
         self._activity = 0  # frames sent and transitions fired; a busy scan looks again next cycle
-        self._heartbeat_name = f"{self.heartbeat_sender}_Heartbeat"
+        self._heartbeat_name = message_name(self.heartbeat_sender, Function.HEARTBEAT)
+        self._fault_name = message_name(self.heartbeat_sender, Function.FAULT)
 
     @property
     def heartbeat_sender(self) -> str:
-        raise NotImplementedError
+        """The DBC node this controller sends as (`SYS` for the system controller)."""
+        return bus_node(self.name)
 
     def heartbeat_counts(self) -> dict[str, int]:
         """Reports sent and Fires acted on, mod 256, for the coordinator's loss check."""
@@ -111,16 +112,19 @@ class ControllerNode:
 
     # -- life cycle --------------------------------------------------------------------------
 
-    def start(self, at: float | None = None) -> None:
+    def start(self, at: float | None = None, *, scheduled: bool = True) -> None:
+        """Run from `at` (default: now). `scheduled=False` starts no scan or heartbeat task: the
+        caller steps the node with `run_scan` and `run_heartbeat` (a replay, a test)."""
         self.state = NodeState.RUN
         self.started_at = self.scheduler.now() if at is None else at
-        on_demand = None if self.port.wire is not None else False
-        self._scan_task = self.scheduler.cyclic(
-            self.me.cycle_s, self._scan, f"{self.name} scan", at, on_demand
-        )
-        self._heartbeat_task = self.scheduler.every(
-            self.heartbeat_s, self._heartbeat, f"{self.name} heartbeat", at
-        )
+        if scheduled:
+            on_demand = None if self.port.wire is not None else False
+            self._scan_task = self.scheduler.cyclic(
+                self.me.cycle_s, self.run_scan, f"{self.name} scan", at, on_demand
+            )
+            self._heartbeat_task = self.scheduler.every(
+                self.heartbeat_s, self.run_heartbeat, f"{self.name} heartbeat", at
+            )
         self.observer.event(self.scheduler.now(), "start", self.name, f"{self.name} started")
 
     def stop(self) -> None:
@@ -140,10 +144,33 @@ class ControllerNode:
         self.port.receive()  # what arrived while it was down is stale
         self.port.endpoint.forget()
 
+    def request_reset(self) -> None:
+        """The operator's reset (a signal to the process, not a frame): handled at the next scan."""
+        self.reset_requested = True
+
+    def snapshot(self) -> ControllerSnapshot:
+        """What this controller is now, read from outside."""
+        return ControllerSnapshot(
+            name=self.name,
+            state=self.state,
+            marking=self.engine.marking,
+            faults=tuple(self.faults),
+            counts=self.counts(),
+            hold_reason=None,
+            suspended=self.suspended,
+        )
+
+    def counts(self) -> ControllerCounts:
+        return ControllerCounts(scans=self.stats.scans, frames_sent=self.port.sent, firings=self.firings)
+
     # -- the scan ----------------------------------------------------------------------------
 
-    def _scan(self) -> bool:
-        """One scan; True when it did something (so the next cycle must look again)."""
+    def run_scan(self) -> bool:
+        """One scan now: read what the port received, evaluate, write the outputs.
+
+        True when it did something (so the next cycle must look again). The scan task calls it
+        every cycle (or on demand); a node started with `scheduled=False` is scanned by its caller.
+        """
         if self.suspended:
             return False
         activity = self._activity
@@ -167,7 +194,7 @@ class ControllerNode:
         execution = time.perf_counter() - started if self.scheduler.clock.realtime else 0.0
         self.stats.add(lateness, execution, task.skipped if task else 0)
         if lateness > self.watchdog_s and self.state is NodeState.RUN:
-            self.fault("scan_overrun", f"scan started {lateness * 1e3:.1f} ms late")
+            self.fault(FaultCode.SCAN_OVERRUN, f"scan started {lateness * 1e3:.1f} ms late")
         return bool(received) or self._activity != activity
 
     def scan(self, now: float, frames: list[Frame]) -> None:
@@ -199,10 +226,11 @@ class ControllerNode:
         """After every firing: record it and check the place invariants."""
         now = self.scheduler.now()
         self._activity += 1
+        self.firings += 1
         self.observer.firing(now, self.name, firing, gid)
         problem = self.conformance.violation(firing.marking)
         if problem:
-            self.fault("internal", f"conformance: {problem}")
+            self.fault(FaultCode.INTERNAL, f"conformance: {problem}")
 
     def fault(self, code: str, text: str, **fields: str) -> None:
         """Latch a fault: heartbeat state fault, a Fault frame, an event on record.
@@ -215,8 +243,8 @@ class ControllerNode:
         self.state = NodeState.FAULT
         self.faults.append(text)
         self.observer.event(self.scheduler.now(), "fault", self.name, text, code=code, **fields)
-        self.send(f"{self.heartbeat_sender}_Fault", {"Node": self.me.node_id, "Code": code, "Detail": 0})
-        self._heartbeat()
+        self.send(self._fault_name, {"Node": self.me.node_id, "Code": code, "Detail": 0})
+        self.run_heartbeat()
 
     def internal(self, text: str, exc: BaseException) -> None:
         """Something this controller could not do: an `internal` fault, with the exception on record.
@@ -226,7 +254,7 @@ class ControllerNode:
         """
         if self.state is not NodeState.FAULT:
             self._failures.add(text)
-            self.fault("internal", text, **detail(exc))
+            self.fault(FaultCode.INTERNAL, text, **detail(exc))
             return
         if text in self._failures or len(self._failures) >= MAX_FAILURES_ON_RECORD:
             return
@@ -241,7 +269,8 @@ class ControllerNode:
         except Exception as exc:
             self.internal(f"{what} failed: {exception_text(exc)}", exc)
 
-    def _heartbeat(self) -> None:
+    def run_heartbeat(self) -> None:
+        """Send the heartbeat now (the heartbeat task's work; a stepped node's caller calls it)."""
         if self.suspended:
             return
         try:

@@ -16,10 +16,21 @@ from collections import Counter, deque
 from typing import Any
 
 from plcnet.control.commit import commit
-from plcnet.control.node import ControllerNode, NodeState
+from plcnet.control.node import ControllerNode
 from plcnet.control.plan import SYSTEM
 from plcnet.control.protocol import CoordinatorSide
-from plcnet.fieldbus import SYSTEM_NODE, Frame, controller_node
+from plcnet.control.snapshot import ControllerCounts, ControllerSnapshot
+from plcnet.fieldbus import (
+    Frame,
+    Function,
+    NodeState,
+    ReportState,
+    controller_node,
+    controller_of,
+    message_name,
+    parse_message_name,
+    system_message,
+)
 
 SILENT_HEARTBEATS = 3
 FIRE_LOG = 64  # Fires remembered per node, to send again what a heartbeat says it missed
@@ -38,7 +49,6 @@ class SystemController(ControllerNode):
         self.down: set[str] = set()
         self.waiting: set[str] = set()  # never heard from since the start: not up yet
         self.hold_reason: str | None = None
-        self.reset_requested = False
         self.global_firings = 0
         self.node_ids = {c.name: c.node_id for c in self.plan.controllers if c.name != SYSTEM}
         # Loss detection without retry traffic: what each node's heartbeat should count.
@@ -51,15 +61,23 @@ class SystemController(ControllerNode):
         self._system_parts = {
             g.part(SYSTEM): g.gid for g in self.coordinator.specs.values() if SYSTEM in g.participants
         }
-
-    @property
-    def heartbeat_sender(self) -> str:
-        return SYSTEM_NODE
+        self._fire_name = system_message(Function.FIRE)
+        self._resync_name = system_message(Function.RESYNC)
 
     def interest(self) -> set[str]:
         """Reports and fault frames; heartbeats are read at the next scan, whenever it is."""
         names = {controller_node(m) for m in self.machines}
-        return {f"{n}_Report" for n in names} | {f"{n}_Fault" for n in names}
+        return {message_name(n, f) for n in names for f in (Function.REPORT, Function.FAULT)}
+
+    def snapshot(self) -> ControllerSnapshot:
+        mine = super().snapshot()
+        return ControllerSnapshot(mine.name, mine.state, mine.marking, mine.faults, mine.counts,
+                                  hold_reason=self.hold_reason, suspended=mine.suspended)
+
+    def counts(self) -> ControllerCounts:
+        base = super().counts()
+        return ControllerCounts(scans=base.scans, frames_sent=base.frames_sent, firings=base.firings,
+                                global_firings=self.global_firings)
 
     @property
     def holding(self) -> bool:
@@ -80,34 +98,37 @@ class SystemController(ControllerNode):
             self._fire(gid)
 
     def _read(self, now: float, frame: Frame) -> None:
-        name, signals = frame.name, frame.signals
-        sender = frame.sender
-        if name.endswith("_Heartbeat") and sender != SYSTEM_NODE:
-            self.last_seen[sender] = now
-            self.node_state[sender] = str(signals.get("State"))
-            if signals.get("State") == "fault":
-                self._faulted(now, sender, "reports fault in its heartbeat")
-            if sender in self.node_ids:
-                self._check_counts(now, sender, int(signals.get("Reports", 0)), int(signals.get("Fires", 0)))
-        elif name.endswith("_Fault") and sender != SYSTEM_NODE:
-            self._faulted(now, sender, f"fault {signals.get('Code')}")
-        elif name.endswith("_Report"):
-            self.reports_received[sender] += 1
+        parsed = parse_message_name(frame.name)
+        node = controller_of(frame.sender)
+        if parsed is None or node is None:
+            return
+        function, signals = parsed.function, frame.signals
+        if function is Function.HEARTBEAT and node != SYSTEM:
+            self.last_seen[node] = now
+            self.node_state[node] = str(signals.get("State"))
+            if signals.get("State") == NodeState.FAULT:
+                self._faulted(now, node, "reports fault in its heartbeat")
+            if node in self.node_ids:
+                self._check_counts(now, node, int(signals.get("Reports", 0)), int(signals.get("Fires", 0)))
+        elif function is Function.FAULT and node != SYSTEM:
+            self._faulted(now, node, f"fault {signals.get('Code')}")
+        elif function is Function.REPORT:
+            self.reports_received[node] += 1
             spec = self.gids.get(int(signals["GlobalId"]))
             if spec is None:
                 return
             verdict = self.coordinator.on_report(
-                spec.gid, sender, int(signals["Sequence"]), signals["State"] == "enabled"
+                spec.gid, node, int(signals["Sequence"]), signals["State"] == ReportState.ENABLED
             )
             if verdict == "refire":
-                self.send("SYS_Fire", {"GlobalId": spec.number, "Sequence": int(signals["Sequence"])})
-                self.observer.event(now, "refire", self.name, f"{spec.gid} sent again to {sender}")
+                self.send(self._fire_name, {"GlobalId": spec.number, "Sequence": int(signals["Sequence"])})
+                self.observer.event(now, "refire", self.name, f"{spec.gid} sent again to {node}")
 
     def _check_counts(self, now: float, node: str, reports: int, fires: int) -> None:
         """A heartbeat's counts against ours: ask again for lost reports, send lost Fires again."""
         if (self.reports_received[node] - reports) % 256:
             self.reports_received[node] = reports  # the repeated reports will count from here
-            self.send("SYS_Resync", {"Node": self.node_ids[node]})
+            self.send(self._resync_name, {"Node": self.node_ids[node]})
             self.observer.event(now, "resync", self.name, f"{node} lost a report: asked again")
         # A heartbeat may leave before its node has read a Fire, so only the Fires that were
         # already sent when the previous heartbeat came in must all be counted by this one.
@@ -119,7 +140,7 @@ class SystemController(ControllerNode):
             recent = list(self.fire_log[node])
             end = len(recent) - (self.fires_sent[node] - due)
             for _, gid, seq in recent[max(0, end - lost - REFIRE_MARGIN):end]:
-                self.send("SYS_Fire", {"GlobalId": self.numbers[gid], "Sequence": seq})
+                self.send(self._fire_name, {"GlobalId": self.numbers[gid], "Sequence": seq})
                 self.observer.event(now, "refire", self.name, f"{gid} sent again to {node}")
 
     def _arbitrate(self, ready: list[str]) -> list[str]:
@@ -143,7 +164,7 @@ class SystemController(ControllerNode):
     def _fire(self, gid: str) -> None:
         spec = self.coordinator.specs[gid]
         seq = self.coordinator.fired(gid)
-        self.send("SYS_Fire", {"GlobalId": spec.number, "Sequence": seq})
+        self.send(self._fire_name, {"GlobalId": spec.number, "Sequence": seq})
         now = self.scheduler.now()
         for machine in spec.machines:
             self.fires_sent[machine] += 1
@@ -200,16 +221,13 @@ class SystemController(ControllerNode):
             self.hold_reason = reason
             if self.state is NodeState.RUN:
                 self.state = NodeState.HOLD
-            self._heartbeat()
-
-    def request_reset(self) -> None:
-        self.reset_requested = True
+            self.run_heartbeat()
 
     def _reset(self, now: float) -> None:
         """Clear the hold once every node is back and none reports a fault."""
         self.reset_requested = False
         healthy = not self.down and all(
-            self.node_state.get(m) in ("run", None) for m in self.machines
+            self.node_state.get(m) in (NodeState.RUN, None) for m in self.machines
         )
         if not healthy:
             self.observer.event(now, "reset", self.name, "reset refused: nodes still down or faulted")

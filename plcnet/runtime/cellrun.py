@@ -14,8 +14,9 @@ from typing import Any
 
 from plcnet.cell.model import Cell
 from plcnet.clock import RealClock, Scheduler, SimClock
+from plcnet.control.build import build_controller, controller_port
 from plcnet.control.failure import MAX_TRACEBACK, detail, exception_text
-from plcnet.control.machine import MachineController
+from plcnet.control.machine import DEFAULT_RETRY_S, MachineController
 from plcnet.control.node import ControllerNode
 from plcnet.control.observer import FanOut, Observer
 from plcnet.control.plan import SYSTEM, CellPlan
@@ -23,15 +24,7 @@ from plcnet.control.system import SystemController
 from plcnet.devices.emulator import Emulator
 from plcnet.devices.firmware import Firmware
 from plcnet.errors import InputError
-from plcnet.fieldbus import (
-    SYSTEM_NODE,
-    BusPort,
-    Endpoint,
-    cell_database,
-    controller_node,
-    device_node,
-    open_bus,
-)
+from plcnet.fieldbus import cell_database, device_node, open_bus
 from plcnet.fieldbus.wire import Wire
 from plcnet.runtime.runlog import RunLog
 
@@ -56,7 +49,7 @@ class CellRun:
         faults: Mapping[str, Mapping[str, Any]] | None = None,
         observers: Iterable[Observer] = (),
         keep_frames: bool = False,
-        retry_s: float = 1.0,
+        retry_s: float = DEFAULT_RETRY_S,
         event_driven: bool = True,
     ) -> None:
         self.plan = plan
@@ -98,16 +91,12 @@ class CellRun:
         self.failure: str | None = None  # what failed in the run outside every node, if anything
 
     def _controller(self, name: str, retry_s: float) -> ControllerNode:
-        me = self.plan.controller(name)
-        sender = SYSTEM_NODE if name == SYSTEM else controller_node(name)
-        port = BusPort(open_bus(self.bus_spec), Endpoint(self.database, sender))
-        if name == SYSTEM:
-            return SystemController(self.plan, me, port, self.scheduler, self.observer)
-        return MachineController(self.plan, me, port, self.scheduler, self.observer, retry_s=retry_s)
+        port = controller_port(self.database, name, open_bus(self.bus_spec))
+        return build_controller(self.plan, name, port, self.scheduler, self.observer, retry_s=retry_s)
 
     def _device_tap(self, machine: str, direction: str, msg: Any, time: float) -> None:
         if direction == "tx":
-            self.observer.frame(time, f"{machine}_DEV", "tx", msg)
+            self.observer.frame(time, device_node(machine), "tx", msg)
 
     def _device_failure(self, firmware: Firmware, text: str, trace: str) -> None:
         """An emulated firmware failed inside: on record as a fault of the device node."""

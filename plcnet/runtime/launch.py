@@ -11,8 +11,8 @@ from pathlib import Path
 from plcnet import __version__
 from plcnet.cell.model import Cell
 from plcnet.control.machine import MachineController
-from plcnet.control.plan import SYSTEM, CellPlan
-from plcnet.fieldbus import SYSTEM_NODE, cell_dbc_text, controller_node, default_dbc_dir, device_node
+from plcnet.control.plan import CellPlan
+from plcnet.fieldbus import bus_node, cell_dbc_text, default_dbc_dir, device_node
 from plcnet.rulebook import load
 from plcnet.runtime.cellrun import CellRun, cell_files
 from plcnet.runtime.plan import plan_for_design
@@ -164,7 +164,7 @@ def open_recording(
 
 def local_senders(run: CellRun) -> list[str]:
     """The DBC nodes this process sends for: its controllers and its emulated devices."""
-    senders = [SYSTEM_NODE if name == SYSTEM else controller_node(name) for name in run.controllers]
+    senders = [bus_node(name) for name in run.controllers]
     if run.emulator is not None:
         senders.extend(device_node(name) for name in run.emulator.nodes)
     return senders

@@ -2,8 +2,8 @@
 
 The cell is rebuilt from the recording alone (its attached cell file, library and DBC files,
 written to a temporary folder), and every controller named in the run metadata is built again on
-a fake bus and a clock the replay sets. The recording is walked once in log-time order; for each
-controller the replay
+a bus and a clock the replay sets (`plcnet.control.stepping`). The recording is walked once in
+log-time order; for each controller the replay
 
 - at each recorded scan (`/control/inputs`), feeds exactly the raw frames that scan read through a
   real `Endpoint` (so length, CRC and counter checks run again) and calls the controller's scan at
@@ -42,14 +42,13 @@ import can
 from cantools.database.can import Database
 
 from plcnet.cell import load_cell
-from plcnet.clock import Scheduler, SimClock
-from plcnet.control.machine import MachineController
-from plcnet.control.node import ControllerNode
+from plcnet.control.machine import DEFAULT_RETRY_S
 from plcnet.control.observer import NullObserver
-from plcnet.control.plan import SYSTEM, CellPlan
-from plcnet.control.system import SystemController
+from plcnet.control.plan import CellPlan
+from plcnet.control.stepping import SteppedController
 from plcnet.errors import InputError
-from plcnet.fieldbus import SYSTEM_NODE, BusPort, Endpoint, cell_database, controller_node
+from plcnet.fieldbus import Function, cell_database, function_of, messages_by_id
+from plcnet.fieldbus.e2e import CRC
 from plcnet.net.engine import Firing
 from plcnet.runtime.plan import plan_for_cell
 from plcnet.runtime.wording import CYCLES_WITH_WORK, plural
@@ -65,34 +64,8 @@ from plcnet.trace.replay import (
     seconds,
 )
 
-DEFAULT_RETRY_S = 1.0  # CellRun's default report retry, for recordings that do not say
 TIMER_SLACK_S = 1e-6  # a recorded time is rounded to the nanosecond; timers due that close run first
 GRID_SNAP_S = 1e-6  # a simulated-clock time this close to a scan deadline is that deadline
-
-
-class ReplayClock(SimClock):
-    """The simulated clock of one replayed controller; the replay sets it to each recorded time."""
-
-    def set(self, when: float) -> None:
-        self._now = when
-
-
-class ReplayBus(can.BusABC):
-    """The bus under a replayed controller's port: `recv` drains what the replay fed it."""
-
-    def __init__(self) -> None:
-        super().__init__(channel="replay")
-        self._queue: deque[can.Message] = deque()
-        self.sent = 0
-
-    def feed(self, messages: Iterable[can.Message]) -> None:
-        self._queue.extend(messages)
-
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        return (self._queue.popleft() if self._queue else None), False
-
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self.sent += 1
 
 
 @dataclass(frozen=True)
@@ -160,8 +133,7 @@ class VerifyReport:
 class _Capture(NullObserver):
     """Collects what the replayed controller sends and fires, in order."""
 
-    def __init__(self, clock: ReplayClock, places: tuple[str, ...]) -> None:
-        self.clock = clock
+    def __init__(self, places: tuple[str, ...]) -> None:
         self.places = places
         self.out: deque[Output] = deque()
 
@@ -178,7 +150,7 @@ class _Describer:
     """Frames and firings as one readable phrase, with the DBC's names."""
 
     def __init__(self, database: Database) -> None:
-        self.messages = {m.frame_id: m for m in database.messages}
+        self.messages = messages_by_id(database)
 
     def name(self, msg: can.Message) -> str | None:
         message = self.messages.get(msg.arbitration_id)
@@ -194,7 +166,7 @@ class _Describer:
             return {}
 
     def frame(self, msg: can.Message) -> str:
-        values = " ".join(f"{k}={_plain(v)}" for k, v in self.signals(msg).items() if k != "CRC")
+        values = " ".join(f"{k}={_plain(v)}" for k, v in self.signals(msg).items() if k != CRC)
         name = self.name(msg) or f"0x{msg.arbitration_id:03X}"
         return f"{name} {values} [{bytes(msg.data).hex(' ')}]".replace("  ", " ")
 
@@ -215,7 +187,7 @@ def _plain(value: Any) -> Any:
 
 
 class _NodeReplay:
-    """One controller rebuilt on a fake bus, stepped through its part of the recording."""
+    """One controller rebuilt on a stepping bus and clock, stepped through its part of the recording."""
 
     def __init__(
         self,
@@ -229,22 +201,9 @@ class _NodeReplay:
         retry_s: float,
     ) -> None:
         self.name = name
-        self.me = plan.controller(name)
-        self.clock = ReplayClock(origin)
-        self.scheduler = Scheduler(self.clock)
-        self.bus = ReplayBus()
-        sender = SYSTEM_NODE if name == SYSTEM else controller_node(name)
-        port = BusPort(self.bus, Endpoint(database, sender))
-        self.capture = _Capture(self.clock, tuple(p.name for p in self.me.net.places))
-        self.node: ControllerNode
-        if name == SYSTEM:
-            self.node = SystemController(plan, self.me, port, self.scheduler, self.capture)
-        else:
-            self.node = MachineController(plan, self.me, port, self.scheduler, self.capture, retry_s=retry_s)
-        self.node.start(at=origin)
-        for task in (self.node._scan_task, self.node._heartbeat_task):
-            if task is not None:
-                task.cancel()  # the replay calls scans and heartbeats at the recorded times
+        self.capture = _Capture(tuple(p.name for p in plan.controller(name).net.places))
+        # The replay calls scans and heartbeats at the recorded times.
+        self.stepped = SteppedController(plan, name, database, self.capture, origin=origin, retry_s=retry_s)
         self.origin = origin
         self.on_grid = on_grid
         self.describe = describe
@@ -252,7 +211,7 @@ class _NodeReplay:
         self.last_scan_ns: int | None = None
 
     def close(self) -> None:
-        self.node.port.close()
+        self.stepped.close()
 
     # -- time --------------------------------------------------------------------------------
 
@@ -267,24 +226,17 @@ class _NodeReplay:
 
     def _advance(self, time_ns: int) -> None:
         """Run the controller's own timers that were due by this recorded time."""
-        self.scheduler.run(until=seconds(time_ns) + TIMER_SLACK_S)
+        self.stepped.advance(seconds(time_ns) + TIMER_SLACK_S)
 
     # -- actions -----------------------------------------------------------------------------
 
     def _scan(self, time_ns: int, messages: Iterable[can.Message], reset: bool) -> None:
-        self.clock.set(self._exact(time_ns, self.me.cycle_s))
-        if reset:
-            request = getattr(self.node, "request_reset", None)
-            if request is not None:
-                request()
-        self.bus.feed(messages)
-        self.node._scan()
+        self.stepped.scan(self._exact(time_ns, self.stepped.cycle_s), messages, reset=reset)
         self.last_scan_ns = time_ns
         self.counts.scans += 1
 
     def _heartbeat(self, time_ns: int) -> None:
-        self.clock.set(self._exact(time_ns, self.node.heartbeat_s))
-        self.node._heartbeat()
+        self.stepped.heartbeat(self._exact(time_ns, self.stepped.heartbeat_s))
 
     # -- one time step of the recording ------------------------------------------------------
 
@@ -333,7 +285,7 @@ class _NodeReplay:
 
     def _is_heartbeat(self, msg: can.Message) -> bool:
         name = self.describe.name(msg)
-        return name is not None and name.endswith("_Heartbeat")
+        return name is not None and function_of(name) is Function.HEARTBEAT
 
     def _same(self, expected: Output, got: Output, is_beat: bool) -> bool:
         if expected.firing is not None or got.firing is not None:

@@ -1,0 +1,44 @@
+"""Building a controller from the plan: the one place that knows which class runs which controller.
+
+The runtime (`CellRun`), the replay and the tests all build controllers here, so a controller
+replayed from a recording is built exactly as the run built it.
+"""
+
+from __future__ import annotations
+
+import can
+from cantools.database.can import Database
+
+from plcnet.clock import Scheduler
+from plcnet.control.machine import DEFAULT_RETRY_S, MachineController
+from plcnet.control.node import ControllerNode
+from plcnet.control.observer import Observer
+from plcnet.control.plan import SYSTEM, CellPlan
+from plcnet.control.system import SystemController
+from plcnet.fieldbus import BusPort, Endpoint, bus_node
+
+
+def controller_port(database: Database, name: str, bus: can.BusABC) -> BusPort:
+    """The port of controller `name` (SYSTEM or a machine) on `bus`: it encodes what its node sends."""
+    return BusPort(bus, Endpoint(database, bus_node(name)))
+
+
+def build_controller(
+    plan: CellPlan,
+    name: str,
+    port: BusPort,
+    scheduler: Scheduler,
+    observer: Observer | None = None,
+    *,
+    retry_s: float = DEFAULT_RETRY_S,
+    watchdog_s: float | None = None,
+) -> ControllerNode:
+    """The controller `name` of the plan (the system controller or a machine's), not started.
+
+    `retry_s` is a machine controller's repeat time for unanswered reports and requests (the
+    system controller repeats nothing on a timer); `watchdog_s` overrides the scan watchdog.
+    """
+    me = plan.controller(name)
+    if name == SYSTEM:
+        return SystemController(plan, me, port, scheduler, observer, watchdog_s)
+    return MachineController(plan, me, port, scheduler, observer, watchdog_s, retry_s=retry_s)

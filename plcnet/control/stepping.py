@@ -1,0 +1,128 @@
+"""A controller stepped from outside: its own clock and bus, no scan or heartbeat task.
+
+A replay re-executes a recording scan by scan at the recorded times, and a test drives a controller
+frame by frame; both need its scan, its heartbeat and the operator's reset when they say, at the
+time they say, with the frames they choose as its input image. `SteppedController` is that: the
+controller built by `build_controller` on a `StepBus` (what it receives is what was delivered) and
+a `StepClock` (set to each step's time), started without tasks. Its own timers (the command it
+repeats after a reset) still run on its scheduler when `advance` lets time pass.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterable
+
+import can
+from cantools.database.can import Database
+
+from plcnet.clock import Scheduler, SimClock
+from plcnet.control.build import build_controller, controller_port
+from plcnet.control.machine import DEFAULT_RETRY_S
+from plcnet.control.node import ControllerNode
+from plcnet.control.observer import Observer
+from plcnet.control.plan import CellPlan
+from plcnet.control.snapshot import ControllerSnapshot
+
+
+class StepClock(SimClock):
+    """Simulated time that its driver sets, forwards or back (a recorded time snapped to a grid
+    may lie a hair before the last timer's)."""
+
+    def __init__(self, start: float = 0.0) -> None:
+        super().__init__(start)
+        self._at = start
+
+    def now(self) -> float:
+        return self._at
+
+    def sleep_until(self, when: float) -> None:
+        if when > self._at:
+            self._at = when
+
+    def set(self, when: float) -> None:
+        self._at = when
+
+
+class StepBus(can.BusABC):
+    """A bus whose `recv` drains what was delivered to it and whose `send` only counts."""
+
+    def __init__(self) -> None:
+        super().__init__(channel="step")
+        self._queue: deque[can.Message] = deque()
+        self.sent = 0
+
+    def deliver(self, messages: Iterable[can.Message]) -> None:
+        self._queue.extend(messages)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        return (self._queue.popleft() if self._queue else None), False
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self.sent += 1
+
+
+class SteppedController:
+    """Controller `name` of the plan, started at `origin`, driven step by step.
+
+    What it sends and fires goes to `observer`, with the step's time; frames it sends go nowhere
+    else (`bus.sent` counts them).
+    """
+
+    def __init__(
+        self,
+        plan: CellPlan,
+        name: str,
+        database: Database,
+        observer: Observer | None = None,
+        *,
+        origin: float = 0.0,
+        retry_s: float = DEFAULT_RETRY_S,
+    ) -> None:
+        self.name = name
+        self.clock = StepClock(origin)
+        self.scheduler = Scheduler(self.clock)
+        self.bus = StepBus()
+        port = controller_port(database, name, self.bus)
+        self.node: ControllerNode = build_controller(plan, name, port, self.scheduler, observer,
+                                                     retry_s=retry_s)
+        self.node.start(at=origin, scheduled=False)
+
+    @property
+    def cycle_s(self) -> float:
+        return self.node.me.cycle_s
+
+    @property
+    def heartbeat_s(self) -> float:
+        return self.node.heartbeat_s
+
+    def now(self) -> float:
+        return self.clock.now()
+
+    def deliver(self, messages: Iterable[can.Message]) -> None:
+        """Frames for the next scan's input image (raw: the controller's endpoint checks them)."""
+        self.bus.deliver(messages)
+
+    def scan(self, at: float, messages: Iterable[can.Message] = (), *, reset: bool = False) -> bool:
+        """One scan at time `at` over what was delivered and `messages`; `reset`: the operator's
+        reset reached the controller just before it. True when the scan did something."""
+        self.clock.set(at)
+        if reset:
+            self.node.request_reset()
+        self.bus.deliver(messages)
+        return self.node.run_scan()
+
+    def heartbeat(self, at: float) -> None:
+        """The heartbeat the periodic task would send at time `at`."""
+        self.clock.set(at)
+        self.node.run_heartbeat()
+
+    def advance(self, until: float) -> None:
+        """Let time pass to `until`: the controller's own timers due by then run."""
+        self.scheduler.run(until=until)
+
+    def snapshot(self) -> ControllerSnapshot:
+        return self.node.snapshot()
+
+    def close(self) -> None:
+        self.node.port.close()
