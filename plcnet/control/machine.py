@@ -33,17 +33,13 @@ from plcnet.fieldbus import (
     parse_message_name,
     system_message,
 )
-from plcnet.fieldbus.signals import position_names, status_signals
+from plcnet.fieldbus.signals import command_signals, position_names, status_signals
 from plcnet.net.engine import Firing
 from plcnet.net.model import Command
 
 DEFAULT_RETRY_S = 1.0  # a report or request without an answer is repeated after this long
 DEVICE_SILENCE_CYCLES = 3  # no Status for this many of its cycles: the device is lost
 COMMAND_TIMEOUT_FACTOR = 3.0  # a command not done after 3 × the machine's timings is a stall
-
-
-def _signal_name(param: str) -> str:
-    return "".join(part.capitalize() for part in param.split("_"))
 
 
 class MachineController(ControllerNode):
@@ -232,10 +228,7 @@ class MachineController(ControllerNode):
     def _command(self, command: Command) -> None:
         self.command_seq = self.command_seq % 255 + 1
         self.last_command = command
-        signals: dict[str, Any] = {"Code": command.code, "Seq": self.command_seq}
-        for key, value in command.params:
-            signals[_signal_name(key)] = value
-        self._send_command(signals)
+        self._send_command(command_signals(command.code, dict(command.params), self.command_seq))
         self._signals[f"{self.name}.done"] = False
         self.engine.set_signal(f"{self.name}.done", False)
 
