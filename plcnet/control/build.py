@@ -16,11 +16,13 @@ from plcnet.control.observer import Observer
 from plcnet.control.plan import SYSTEM, CellPlan
 from plcnet.control.system import SystemController
 from plcnet.fieldbus import BusPort, Endpoint, bus_node
+from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
 
 
 def controller_port(database: Database, name: str, bus: can.BusABC) -> BusPort:
-    """The port of controller `name` (SYSTEM or a machine) on `bus`: it encodes what its node sends."""
-    return BusPort(bus, Endpoint(database, bus_node(name)))
+    """The port of controller `name` (SYSTEM or a machine) on `bus`: it encodes what its node sends
+    and takes a frame after a few lost ones of its sender (`NODE_COUNTER_GAP`)."""
+    return BusPort(bus, Endpoint(database, bus_node(name), NODE_COUNTER_GAP))
 
 
 def build_controller(

@@ -25,6 +25,7 @@ from plcnet.clock import Scheduler, Task
 from plcnet.devices.faults import FaultPlan
 from plcnet.devices.firmware import Firmware
 from plcnet.fieldbus import BusPort, Endpoint, Frame, Function, device_node, message_name
+from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
 
 DEFAULT_CYCLE_S = 0.002
 DEFAULT_STATUS_CYCLE_S = 0.05
@@ -62,7 +63,7 @@ class DeviceNode:
         mine = device_database(database, self.name)
         status = mine.get_message_by_name(self.status_name)
         self.status_cycle_s = (status.cycle_time or DEFAULT_STATUS_CYCLE_S * 1000) / 1000
-        self.port = BusPort(bus, Endpoint(mine, device_node(self.name)))
+        self.port = BusPort(bus, Endpoint(mine, device_node(self.name), NODE_COUNTER_GAP))
         self.taps: list[Tap] = []
         self.crashed = False
         self.closed = False

@@ -13,6 +13,12 @@ CRC = "CRC"
 E2E_SIGNALS = frozenset({COUNTER, CRC})  # in every message; not part of what a frame says
 COUNTER_BITS = 4
 COUNTER_MODULO = 1 << COUNTER_BITS
+# The largest alive-counter step a node on the cell's bus accepts (AUTOSAR E2E profile 1's
+# MaxDeltaCounter): up to three frames of a sender lost in a row are counted as lost, and the next
+# good frame is taken. With a strict step of 1 every lost frame cost the next good one too, so two
+# lost Status frames close together made a healthy device look silent. A repeated counter is
+# still rejected, and a sender silent for longer is the heartbeat's and the silence check's.
+NODE_COUNTER_GAP = 4
 MAX_CLASSIC_LENGTH = 8
 
 

@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 
 from plcnet.cell.load import load_cell
 from plcnet.fieldbus.crc import crc8_sae_j1850, data_id_state
+from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
 
 KINDS = ("random", "own_bad_crc", "own_wrong_length", "own_repeated_counter", "own_skipped_counter",
          "extended", "remote", "error", "fd")
@@ -87,8 +88,8 @@ def _build(fuzz: FuzzRig, kind: str, frame_id: int, which: int, payload: bytes, 
         return can.Message(arbitration_id=own, data=data, is_extended_id=False)
     if kind in ("own_repeated_counter", "own_skipped_counter"):
         counter = fuzz.expected[own]
-        if kind == "own_skipped_counter":
-            counter = (counter + 2 + step % 14) % 16
+        if kind == "own_skipped_counter":  # a step beyond what a node steps over as lost frames
+            counter = (counter + NODE_COUNTER_GAP + 1 + step % (15 - NODE_COUNTER_GAP)) % 16
             fuzz.expected[own] = counter  # the receiver resynchronises to it
         data[1] = (data[1] & 0xF0) | counter
         return can.Message(arbitration_id=own, data=_with_crc(own, data), is_extended_id=False)

@@ -152,9 +152,13 @@ def test_one_percent_of_frames_lost_repeated_or_damaged(hil_cell, kind: str) -> 
     assert global_firing_problems(cell.log, cell.plan, within=None, allow_in_flight=cell.holding()) == []
     assert path_problems(cell.plant, PAPER_PATH) == []
     reasons = Counter(reason for (_, reason), n in cell.log.rejections.items() for _ in range(n))
-    expected = {"drop": {"skipped_counter"}, "duplicate": {"repeated_counter"},
-                "corrupt": {"bad_crc", "skipped_counter"}}[kind]
+    # A lost frame (dropped, or rejected for its CRC) leaves a gap in its sender's alive counter that
+    # the receivers count as lost frames and step over (fieldbus.e2e.NODE_COUNTER_GAP): the next
+    # good frame is taken, never rejected for the gap.
+    expected = {"drop": set(), "duplicate": {"repeated_counter"}, "corrupt": {"bad_crc"}}[kind]
     assert set(reasons) == expected
+    lost = sum(node.port.endpoint.lost for node in cell.run.controllers.values())
+    assert (lost > 0) is (kind != "duplicate")
 
 
 def test_garbage_frames_are_counted_and_ignored(hil_cell) -> None:
