@@ -21,7 +21,7 @@ from plcnet.control.stats import ScanSummary
 from plcnet.fieldbus import open_monitor
 from plcnet.net.engine import Firing
 from plcnet.trace.recorder import Recorder
-from plcnet.trace.schemas import EVENT_KINDS
+from plcnet.trace.records import WorkpieceStep
 
 
 class RecordingObserver:
@@ -45,9 +45,8 @@ class RecordingObserver:
         self.recorder.record_gate(node, signal, value, log_time=time)
 
     def event(self, time: float, kind: str, node: str, text: str, **fields: Any) -> None:
-        if kind not in EVENT_KINDS:
-            fields = {**fields, "what": kind}
-            kind = "info"
+        """An event of one of the recorder's kinds (`plcnet.trace.records.EventKind`, which lists
+        every kind the controllers log); any other kind is a ValueError, not hidden as "info"."""
         self.recorder.record_event(kind, node, text, log_time=time, **fields)
 
     def frame(self, time: float, node: str | None, direction: str, msg: can.Message) -> None:
@@ -80,11 +79,11 @@ class RecordingObserver:
         if step is None:
             self.recorder.record_workpiece(part.id, location, log_time=time)
             return
-        self.recorder.record_workpiece(
-            part.id, location, log_time=time, operation=step.operation, subtask=step.subtask,
-            workplace=step.workplace, machines=list(step.machines), program=step.program,
-            step=len(part.route), left=bool(part.left),
+        recorded = WorkpieceStep(
+            step.operation, step.subtask, step.workplace, tuple(step.machines), step.program,
+            len(part.route), bool(part.left),
         )
+        self.recorder.record_workpiece(part.id, location, step=recorded, log_time=time)
 
     def rejected(self, time: float, node: str, msg: can.Message, reason: str, detail: str) -> None:
         self.recorder.record_rejected(msg, node=node, reason=reason, detail=detail, log_time=time)

@@ -1,11 +1,12 @@
 """Recording runs to MCAP and reading them back (beside the runtime; imports no other layer).
 
-`Recorder` writes one self-contained MCAP file per run (topics in `plcnet.trace.recorder`),
-`TraceReader` reads one back in log-time order, surviving a truncated end, and `canio` plugs the
-format into python-can as the `.mcap` log format.
+`plcnet.trace.records` has one typed record per topic with its JSON schema; `Recorder` writes one
+self-contained MCAP file per run, `TraceReader` yields the records back in log-time order and tells
+a cut file (every complete chunk kept, `Truncation`) from a damaged one (`CorruptRecording`), and
+`canio` plugs the format into python-can as the `.mcap` log format.
 """
 
-from plcnet.trace.reader import TraceAttachment, TraceMessage, TraceReader, Truncation
+from plcnet.trace.reader import CorruptRecording, TraceAttachment, TraceMessage, TraceReader, Truncation
 from plcnet.trace.recorder import Recorder
 
-__all__ = ["Recorder", "TraceAttachment", "TraceMessage", "TraceReader", "Truncation"]
+__all__ = ["CorruptRecording", "Recorder", "TraceAttachment", "TraceMessage", "TraceReader", "Truncation"]

@@ -1,16 +1,30 @@
-"""Reading a recording back: messages by topic with their JSON decoded, in log-time order.
+"""Reading a recording back: typed records in log-time order, and a cut file told from a damaged one.
 
-The reader streams the file from the start with mcap's `StreamReader`, one chunk at a time, so it
-needs no summary section and reads a recording whose writer was killed: every complete chunk is
-kept, and the partial end is reported as a `Truncation` ("FILE: truncated after N messages (last
-complete chunk at T s)", T counted from the first message) instead of an exception. A file that is
-not MCAP at all is an `InputError`.
+`TraceReader.records(NetFiring, CellEvent)` yields the records of those topics (every plcnet
+topic without arguments), `frames()` the CAN frames as python-can messages, and `messages()` the
+raw JSON of any topic, plcnet's or not, for tools that want it.
+
+The reader streams the file from its start with mcap's public `StreamReader`, one top-level record
+(a chunk) at a time, so it needs no summary section and reads a recording whose writer was killed.
+When reading stops early it decides why:
+
+- cut: the file is not finished (it does not end with the MCAP magic) and it ends inside the
+  record that failed, so that record never reached the disk whole. Every complete chunk is
+  yielded and `truncation` says "FILE: truncated: cut at byte N after M messages (last complete
+  chunk at T s)", T counted from the first message.
+- damaged: anything else, a record that is all there but does not decode (a chunk's CRC does not
+  match, its compressed data or its records are broken, a message is not JSON or lacks a field its
+  schema requires). That is a `CorruptRecording`, an `InputError` naming the file, the topic and
+  the log time (for a damaged chunk: its first byte and the log times it covers), raised after
+  every message before it in log-time order was yielded. It is never taken for a cut.
+
+A file that is not MCAP at all is an `InputError` when the reader is made.
 
 Log-time order without loading the whole file, like mcap's own indexed reader but streaming: the
-start times of all chunks are known in advance (from the summary's chunk index, or from a quick
-pass over the chunk headers when the file has no summary), so after reading chunk k every message
-earlier than the earliest start of the chunks still to come can go. A recorder's chunks rarely
-overlap, so about one chunk is held in memory. Equal times keep file order.
+start times of all chunks are known in advance (from the summary's chunk index, or from a pass
+over the chunk records when the file has no summary), so after reading the chunk that ends at
+byte E every message earlier than the earliest start of the chunks after E can go. A recorder's
+chunks rarely overlap, so about one chunk is held in memory. Equal times keep file order.
 """
 
 from __future__ import annotations
@@ -19,38 +33,35 @@ import json
 import math
 import os
 import struct
-from bisect import bisect_left
-from collections.abc import Iterable, Iterator
+from bisect import bisect_left, bisect_right
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from operator import itemgetter
-from typing import IO, Any, NamedTuple
+from typing import IO, Any, NamedTuple, TypeVar
 
 import can
 import zstandard
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata
-from mcap.stream_reader import MAGIC_SIZE, StreamReader, breakup_chunk
+from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Message, Metadata
+from mcap.stream_reader import StreamReader
+from mcap.summary import Summary
 
 from plcnet.errors import InputError
-from plcnet.trace.frames import NS_PER_S, message_from_json
-from plcnet.trace.schemas import CAN_FRAMES
+from plcnet.trace.records import NS_PER_S, RECORD_TYPES, CanFrame, RecordError, TraceRecord
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+RECORD_HEADER = 9  # an MCAP record's opcode (1 byte) and length (8 bytes)
 
-# What mcap and its decompressors raise on a file that ends early or is damaged.
-_READ_ERRORS = (
-    McapError,
-    ValueError,
-    KeyError,
-    struct.error,
-    zstandard.ZstdError,
-    RuntimeError,
-    EOFError,
-    OSError,
-)
+# What mcap and its decompressors raise on a file that ends early or is damaged; which of the two
+# it was is decided from where the file ends (see `TraceReader._is_cut`).
+_READ_ERRORS = (McapError, ValueError, KeyError, struct.error, zstandard.ZstdError, RuntimeError, EOFError)
+# What decoding one message's JSON into its record raises when the message is damaged.
+_DECODE_ERRORS = (ValueError, TypeError, RecordError)
 
-
+R = TypeVar("R", bound=TraceRecord)
+Decoder = Callable[[bytes], Any]
 _JSON = json.JSONDecoder()
 
 
@@ -76,13 +87,14 @@ class TraceAttachment:
 
 @dataclass(frozen=True)
 class Truncation:
-    """Where a recording stops being readable, and how much came before."""
+    """Where a cut recording stops (`cut_at`, its size), where its incomplete record began
+    (`record_at`), and how much came before."""
 
     path: str
+    cut_at: int
+    record_at: int
     messages: int
     last_chunk_s: float | None
-    damaged_at: int | None = None
-    detail: str = ""
 
     def line(self) -> str:
         where = (
@@ -90,39 +102,80 @@ class Truncation:
             if self.last_chunk_s is None
             else f"last complete chunk at {self.last_chunk_s:.6f} s"
         )
-        if self.damaged_at is None:
-            return f"{self.path}: truncated after {self.messages} messages ({where})"
-        return (
-            f"{self.path}: damaged at byte {self.damaged_at} after {self.messages} messages "
-            f"({where}): {self.detail}"
-        )
+        return f"{self.path}: truncated: cut at byte {self.cut_at} after {self.messages} messages ({where})"
+
+
+def _time_text(time_ns: int) -> str:
+    sec, nsec = divmod(time_ns, NS_PER_S)
+    return f"{sec}.{nsec:09d} s"
+
+
+class CorruptRecording(InputError):
+    """A record that is all in the file but does not decode: never a cut, always an error."""
+
+    def __init__(
+        self,
+        path: str,
+        detail: str,
+        *,
+        topic: str | None = None,
+        log_time_ns: int | None = None,
+        offset: int | None = None,
+        span_ns: tuple[int, int] | None = None,
+    ) -> None:
+        if log_time_ns is not None:
+            on = f" on {topic}" if topic else ""
+            where = f"corrupt record{on} at log time {_time_text(log_time_ns)}"
+        else:
+            where = f"corrupt record at byte {offset}"
+            if span_ns is not None:
+                where += f" (a chunk of log times {_time_text(span_ns[0])} to {_time_text(span_ns[1])})"
+        super().__init__(f"{where}: {detail}", path)
+        self.topic = topic
+        self.log_time_ns = log_time_ns
+        self.offset = offset
 
 
 @dataclass(frozen=True)
-class _ChannelInfo:
+class _Channel:
     topic: str
-    is_json: bool
+    decode: Decoder | None  # None: a topic not asked for (counted, not decoded)
 
 
-class _Batch(list[TraceMessage]):
-    """The wanted messages of one chunk (or of one message outside chunks)."""
+@dataclass(frozen=True)
+class _Layout:
+    """Each chunk's end offset and first log time in file order, and how far the layout is known."""
 
-    def __init__(self, messages: list[TraceMessage], chunked: bool, ordered: bool) -> None:
-        super().__init__(messages)
-        self.chunked = chunked
-        self.ordered = ordered  # log times never decrease within the batch
+    ends: list[int]
+    starts: list[int]
+    spans: dict[int, tuple[int, int, int]]  # end offset -> (start offset, first and last log time)
+    known_to: float  # past this offset the file held nothing yet when the layout was read
+
+    def later_start(self, end: int) -> float:
+        """The earliest first log time of the chunks after byte `end` (-1: unknown, hold)."""
+        if end > self.known_to:
+            return -1
+        index = bisect_right(self.ends, end)
+        return min(self.starts[index:], default=math.inf)
+
+
+def _damage(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 class TraceReader:
-    """A recording on disk. Each `messages()` call reads the file again from its start."""
+    """A recording on disk. Each `records()`, `messages()` or `frames()` reads the file again."""
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = os.fspath(path)
         self.truncation: Truncation | None = None
         self.message_count: int | None = None
+        self.topic_counts: dict[str, int] = {}
+        self.log_times: tuple[int, int] | None = None
+        self._damaged: CorruptRecording | None = None
         try:
             with open(self.path, "rb") as file:
-                head = file.read(MAGIC_SIZE)
+                head = file.read(len(MCAP_MAGIC))
         except OSError as exc:
             raise InputError(f"cannot read the recording: {exc.strerror}", self.path) from None
         if not head:
@@ -130,30 +183,72 @@ class TraceReader:
         if head != MCAP_MAGIC[: len(head)]:
             raise InputError("not an MCAP recording (bad magic bytes)", self.path)
 
-    # -- messages ----------------------------------------------------------------------------
+    # -- records -----------------------------------------------------------------------------
+
+    def records(self, *kinds: type[R]) -> Iterator[R]:
+        """The records of `kinds` (default: every plcnet topic) in log-time order; messages of
+        other topics are skipped. After the iteration, `truncation` tells whether the file was
+        cut, `message_count` how many messages (of all topics) it held, `topic_counts` how many
+        of each topic and `log_times` the first and last log time of any of them."""
+        by_topic = {kind.TOPIC.topic: kind for kind in (kinds or RECORD_TYPES)}
+
+        def decoder(channel: Channel) -> Decoder | None:
+            kind = by_topic.get(channel.topic)
+            if kind is None:
+                return None
+            if channel.message_encoding != "json":
+                encoding = channel.message_encoding
+
+                def not_json(_data: bytes) -> Any:
+                    raise RecordError(f"the channel's encoding is {encoding!r}, not json")
+
+                return not_json
+            from_json = kind.from_json
+            decode = _JSON.decode
+            return lambda data: from_json(decode(data.decode()))
+
+        for message in self._ordered(decoder):
+            yield message[2]
+
+    def frames(self) -> Iterator[can.Message]:
+        """The recorded CAN frames as python-can messages, in time order."""
+        for frame in self.records(CanFrame):
+            yield frame.to_message()
 
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[TraceMessage]:
-        """Every message (of `topics`, if given) in log-time order, JSON decoded.
-
-        After the iteration ends, `truncation` tells whether the file ended early and
-        `message_count` how many messages (of all topics) it held.
-        """
+        """Every message (of `topics`, if given) in log-time order, JSON decoded (raw bytes for
+        channels not in JSON): the view for tools that read any MCAP file, not only plcnet's."""
         wanted = None if topics is None else frozenset(topics)
-        later = self._later_chunk_starts()
+        decode = _JSON.decode
+
+        def decoder(channel: Channel) -> Decoder | None:
+            if wanted is not None and channel.topic not in wanted:
+                return None
+            if channel.message_encoding == "json":
+                return lambda data: decode(data.decode())
+            return bytes
+
+        return self._ordered(decoder)
+
+    def first_log_time_ns(self) -> int | None:
+        """The earliest log time of any chunk, None for a recording without a complete chunk."""
+        return min(self._layout().starts, default=None)
+
+    # -- log-time order ----------------------------------------------------------------------
+
+    def _ordered(self, decoder: Callable[[Channel], Decoder | None]) -> Iterator[TraceMessage]:
+        layout = self._layout()
         held: list[TraceMessage] = []
         by_time = itemgetter(1)
-        chunks_read = 0
-        for batch in self._batches(wanted):
-            chunks_read += batch.chunked
+        for end, batch, ordered in self._batches(decoder, layout):
             if batch:
                 overlaps = bool(held) and batch[0][1] < held[-1][1]
                 held.extend(batch)
-                if overlaps or not batch.ordered:
+                if overlaps or not ordered:
                     held.sort(key=by_time)
             if not held:
                 continue
-            # Unknown chunks (more than the index listed, or unchunked messages) hold everything.
-            watermark = later[chunks_read] if batch.chunked and chunks_read < len(later) else -1
+            watermark = layout.later_start(end)
             if watermark > held[-1][1]:
                 yield from held
                 held = []
@@ -163,130 +258,180 @@ class TraceReader:
                 yield from held[:cut]
                 del held[:cut]
         yield from held
+        self._raise_damage()
 
-    def first_log_time_ns(self) -> int | None:
-        """The earliest log time of any chunk, None for a recording without a complete chunk."""
-        return min(self._chunk_starts(), default=None)
-
-    def _later_chunk_starts(self) -> list[float]:
-        """later[k]: the earliest message start time of chunks k, k+1, ... (inf past the last)."""
-        starts = self._chunk_starts()
-        later: list[float] = [math.inf] * (len(starts) + 1)
-        for index in range(len(starts) - 1, -1, -1):
-            later[index] = min(starts[index], later[index + 1])
-        return later
-
-    def _chunk_starts(self) -> list[int]:
-        """Every chunk's first log time in file order: from the summary, else a header scan."""
-        with open(self.path, "rb") as file:
-            try:
-                summary = make_reader(file).get_summary()
-                if summary is not None and summary.chunk_indexes:
-                    return [index.message_start_time for index in summary.chunk_indexes]
-            except _READ_ERRORS:
-                pass
-            file.seek(0)
-            starts: list[int] = []
-            try:
-                for record in StreamReader(file, emit_chunks=True).records:
-                    if isinstance(record, Chunk):
-                        starts.append(record.message_start_time)
-            except _READ_ERRORS:
-                pass
-            return starts
-
-    def frames(self) -> Iterator[can.Message]:
-        """The recorded CAN frames as python-can messages, in time order."""
-        for message in self.messages([CAN_FRAMES.topic]):
-            yield message_from_json(message.data)
-
-    def _batches(self, wanted: frozenset[str] | None) -> Iterator[_Batch]:
-        """The messages chunk by chunk in file order; sets `truncation` where reading stops."""
-        channels: dict[int, _ChannelInfo | None] = {}
+    def _batches(
+        self, decoder: Callable[[Channel], Decoder | None], layout: _Layout
+    ) -> Iterator[tuple[int, list[TraceMessage], bool]]:
+        """The wanted messages of each top-level record (a chunk, or a message outside chunks),
+        with the byte it ends at and whether their log times never decrease; sets `truncation`
+        or `_damaged` where reading stops."""
+        channels: dict[int, _Channel] = {}
+        per_channel: dict[int, int] = {}
         count = 0
         first_ns: int | None = None
-        last_chunk_ns: int | None = None
+        last_ns = -1
+        last_batch_ns: int | None = None
         self.truncation = None
+        self._damaged = None
         self.message_count = None
-        with open(self.path, "rb") as file:
-            size = os.fstat(file.fileno()).st_size
-            records = StreamReader(file, emit_chunks=True).records
-            try:
-                for record in records:
-                    if isinstance(record, Chunk):
-                        batch, read, ordered = self._decode(
-                            breakup_chunk(record, validate_crc=True), channels, wanted
-                        )
-                        count += read
-                        if first_ns is None or record.message_start_time < first_ns:
-                            first_ns = record.message_start_time
-                        last_chunk_ns = record.message_end_time
-                        yield _Batch(batch, chunked=True, ordered=ordered)
-                    elif isinstance(record, Message):
-                        batch, _, _ = self._decode([record], channels, wanted)
-                        count += 1
-                        if first_ns is None or record.log_time < first_ns:
-                            first_ns = record.log_time
-                        last_chunk_ns = record.log_time
-                        yield _Batch(batch, chunked=False, ordered=True)
-                    elif isinstance(record, Channel):
-                        channels[record.id] = self._channel(record, wanted)
-                    elif isinstance(record, Footer):
-                        break
-            except _READ_ERRORS as exc:
-                self.truncation = self._truncation(file, size, count, first_ns, last_chunk_ns, exc)
-        self.message_count = count
-
-    def _truncation(
-        self,
-        file: IO[bytes],
-        size: int,
-        count: int,
-        first_ns: int | None,
-        last_ns: int | None,
-        exc: BaseException,
-    ) -> Truncation:
-        last_s = None if last_ns is None or first_ns is None else (last_ns - first_ns) / NS_PER_S
-        position = file.tell()
-        if position >= size:
-            return Truncation(self.path, count, last_s)
-        detail = str(exc) or type(exc).__name__
-        return Truncation(self.path, count, last_s, damaged_at=position, detail=detail)
-
-    @staticmethod
-    def _channel(channel: Channel, wanted: frozenset[str] | None) -> _ChannelInfo | None:
-        if wanted is not None and channel.topic not in wanted:
-            return None
-        return _ChannelInfo(channel.topic, channel.message_encoding == "json")
-
-    @staticmethod
-    def _decode(
-        records: list[Any], channels: dict[int, _ChannelInfo | None], wanted: frozenset[str] | None
-    ) -> tuple[list[TraceMessage], int, bool]:
-        """The wanted messages among a chunk's records, how many messages it held, and whether
-        the wanted ones are in log-time order already."""
-        out: list[TraceMessage] = []
-        append = out.append
-        decode = _JSON.decode
-        make = tuple.__new__  # TraceMessage(...) without NamedTuple's Python-level __new__
-        count = 0
+        self.topic_counts = {}
+        self.log_times = None
+        damaged: CorruptRecording | None = None
+        batch: list[TraceMessage] = []
+        batch_end = len(MCAP_MAGIC)  # where the last record read whole ends
         latest = -1
         ordered = True
-        for record in records:
-            kind = type(record)
-            if kind is Message:
-                count += 1
-                info = channels[record.channel_id]
-                if info is not None:
-                    stamp = record.log_time
-                    if stamp < latest:
-                        ordered = False
-                    latest = stamp
-                    data = decode(record.data.decode()) if info.is_json else record.data
-                    append(make(TraceMessage, (info.topic, stamp, data)))
-            elif kind is Channel:
-                channels[record.id] = TraceReader._channel(record, wanted)
-        return out, count, ordered
+        make = tuple.__new__  # TraceMessage(...) without NamedTuple's Python-level __new__
+        with open(self.path, "rb") as file:
+            tell = file.tell
+            # validate_crcs: mcap checks each chunk's CRC (and the data section's, where written)
+            records = StreamReader(file, emit_chunks=False, validate_crcs=True).records
+            error: BaseException | None = None
+            stopped_at = 0
+            try:
+                for record in records:
+                    here = tell()
+                    if here != batch_end:
+                        if batch:
+                            last_batch_ns = latest
+                            yield batch_end, batch, ordered
+                            batch = []
+                        batch_end = here
+                        latest = -1
+                        ordered = True
+                    kind = type(record)
+                    if kind is Message:
+                        count += 1
+                        channel_id = record.channel_id
+                        info = channels.get(channel_id)
+                        if info is None:
+                            detail = f"a message on channel {channel_id}, never defined"
+                            damaged = CorruptRecording(self.path, detail, log_time_ns=record.log_time)
+                            break
+                        per_channel[channel_id] += 1
+                        stamp = record.log_time
+                        if first_ns is None or stamp < first_ns:
+                            first_ns = stamp
+                        if stamp > last_ns:
+                            last_ns = stamp
+                        if info.decode is None:
+                            continue
+                        try:
+                            value = info.decode(record.data)
+                        except _DECODE_ERRORS as exc:
+                            damaged = CorruptRecording(
+                                self.path, _damage(exc), topic=info.topic, log_time_ns=stamp
+                            )
+                            break
+                        if stamp < latest:
+                            ordered = False
+                        latest = max(latest, stamp)
+                        batch.append(make(TraceMessage, (info.topic, stamp, value)))
+                    elif kind is Channel:
+                        channels[record.id] = _Channel(record.topic, decoder(record))
+                        per_channel.setdefault(record.id, 0)
+                    elif kind is DataEnd or kind is Footer:
+                        break
+            except _READ_ERRORS as exc:
+                error, stopped_at = exc, tell()
+            if batch:
+                last_batch_ns = latest
+                yield batch_end, batch, ordered
+            self.message_count = count
+            self.log_times = None if first_ns is None else (first_ns, last_ns)
+            for channel_id, seen in per_channel.items():
+                if seen:
+                    topic = channels[channel_id].topic
+                    self.topic_counts[topic] = self.topic_counts.get(topic, 0) + seen
+            self._damaged = damaged
+            size = os.fstat(file.fileno()).st_size
+            if damaged is not None or (error is None and self._finished(file, size)):
+                return
+            if error is None or self._is_cut(file, size, batch_end):
+                last_s = None
+                if last_batch_ns is not None and first_ns is not None:
+                    last_s = (last_batch_ns - first_ns) / NS_PER_S
+                self.truncation = Truncation(self.path, size, batch_end, count, last_s)
+            else:
+                span = layout.spans.get(stopped_at)  # a chunk read whole and then refused
+                self._damaged = CorruptRecording(
+                    self.path, _damage(error), offset=batch_end if span is None else span[0],
+                    span_ns=None if span is None else (span[1], span[2]),
+                )
+
+    def _raise_damage(self) -> None:
+        damaged, self._damaged = self._damaged, None
+        if damaged is not None:
+            raise damaged
+
+    @staticmethod
+    def _finished(file: IO[bytes], size: int) -> bool:
+        """Whether the file ends with the MCAP magic, as a writer that finished leaves it."""
+        if size < 2 * len(MCAP_MAGIC):
+            return False
+        file.seek(size - len(MCAP_MAGIC))
+        return file.read(len(MCAP_MAGIC)) == MCAP_MAGIC
+
+    @staticmethod
+    def _is_cut(file: IO[bytes], size: int, start: int) -> bool:
+        """Whether the file ends inside the record that begins at byte `start`, so that record
+        never reached the disk whole (a killed writer) rather than being damaged. A finished file
+        (ending with the MCAP magic) is never cut. Only the record's opcode and length are read,
+        with mcap's public `ReadDataStream`."""
+        if TraceReader._finished(file, size):
+            return False
+        if start >= size:
+            return True
+        file.seek(start)
+        stream = ReadDataStream(file)
+        try:
+            stream.read1()
+            length = stream.read8()
+        except (McapError, struct.error):
+            return True  # the cut is inside the record's header
+        return start + RECORD_HEADER + length > size
+
+    def _summary(self, file: IO[bytes]) -> Summary | None:
+        """The summary section of a finished file, None without one (or with a damaged one: the
+        records themselves are read then)."""
+        if not self._finished(file, os.fstat(file.fileno()).st_size):
+            return None
+        file.seek(0)
+        try:
+            return make_reader(file).get_summary()
+        except _READ_ERRORS:
+            return None
+
+    def _layout(self) -> _Layout:
+        """Every chunk's place and first log time: from the summary, else a pass over the chunk
+        records (without decompressing them) as far as the file reads."""
+        with open(self.path, "rb") as file:
+            summary = self._summary(file)
+            if summary is not None and summary.chunk_indexes:
+                spans = {
+                    index.chunk_start_offset + index.chunk_length: (
+                        index.chunk_start_offset, index.message_start_time, index.message_end_time
+                    )
+                    for index in summary.chunk_indexes
+                }
+                ends = sorted(spans)
+                return _Layout(ends, [spans[end][1] for end in ends], spans, math.inf)
+            file.seek(0)
+            spans = {}
+            known_to: float = math.inf
+            begin = len(MCAP_MAGIC)
+            try:
+                for record in StreamReader(file, emit_chunks=True).records:
+                    end = file.tell()
+                    if isinstance(record, Chunk):
+                        spans[end] = (begin, record.message_start_time, record.message_end_time)
+                    begin = end
+                    if isinstance(record, (DataEnd, Footer)):
+                        break
+            except _READ_ERRORS:
+                known_to = begin
+            return _Layout(list(spans), [span[1] for span in spans.values()], spans, known_to)
 
     # -- attachments and metadata ------------------------------------------------------------
 
@@ -307,22 +452,29 @@ class TraceReader:
         return {item.name: dict(item.metadata) for item in self._records_of(Metadata)}
 
     def _records_of(self, kind: type) -> list[Any]:
-        """Attachment or Metadata records: through the summary's index, else by a scan."""
+        """Attachment or Metadata records: through the summary's index, else by a pass over the
+        file's records (chunks not opened), as far as the file reads; damage there is an error."""
         with open(self.path, "rb") as file:
-            try:
-                reader = make_reader(file)
-                if reader.get_summary() is not None:
+            if self._summary(file) is not None:
+                try:
+                    reader = make_reader(file)
                     if kind is Attachment:
                         return list(reader.iter_attachments())
                     return list(reader.iter_metadata())
-            except _READ_ERRORS:
-                pass
+                except _READ_ERRORS:
+                    pass  # a damaged index: read the records themselves
             file.seek(0)
             found: list[Any] = []
+            begin = len(MCAP_MAGIC)
             try:
                 for record in StreamReader(file, emit_chunks=True).records:
+                    begin = file.tell()
                     if isinstance(record, kind):
                         found.append(record)
-            except _READ_ERRORS:
-                pass
+                    if isinstance(record, (DataEnd, Footer)):
+                        break
+            except _READ_ERRORS as exc:
+                size = os.fstat(file.fileno()).st_size
+                if not self._is_cut(file, size, begin):
+                    raise CorruptRecording(self.path, _damage(exc), offset=begin) from None
             return found

@@ -2,32 +2,11 @@
 
 A recording is self-contained: run metadata (an MCAP Metadata record named "plcnet") and
 attachments (the cell file, the DBC files) are written first, then the messages, in zstd-compressed
-chunks. Every channel is JSON with a JSON schema (see `plcnet.trace.schemas`). The topics:
-
-- `/can/frames`: every CAN frame as seen on the bus, once per frame on the wire: `timestamp`,
-  `id`, `extended`, `remote`, `error`, `fd`, `brs`, `esi`, `dlc`, `data` (base64), `channel`,
-  `node` (the sender, if known, else null) and `direction` ("tx" when the recording process sent
-  it, "rx" otherwise).
-- `/can/decoded`: `id`, `name` (the DBC message), `node` (sender), `signals` (name -> value).
-- `/can/rejected`: the frame fields, `node` (the receiving node that rejected it), `sender`,
-  `reason` (short and machine-readable: `unknown_id`, `bad_length`, `bad_counter`,
-  `bad_checksum`, ...) and `detail` (one line for a person).
-- `/net/firings`: `controller`, `transition`, `global` (the global transition id, or null),
-  `scan` (scan number, or null), `marking` (places marked after the firing), `commands` sent
-  (`{machine, code, params}`).
-- `/net/gates`: `controller`, `signal`, `value`.
-- `/scan/stats`: `node`, `cycle_s`, `scans`, `overruns`, `skipped` (counts since the node started),
-  `lateness_p50_s`, `lateness_p99_s`, `lateness_max_s` (over the node's recent window); the last
-  record of a node describes its whole run.
-- `/device/state`: `machine`, `state` (what the firmware reports, as an object).
-- `/cell/workpieces`: `workpiece` (id), `position` (its positional state).
-- `/cell/events`: `kind` (start, stop, fault, hold, resume, reset, info), `node`, `text`, `fields`.
-- `/control/inputs`: `node` (a controller) and `frames`, every raw frame one of its scans drained
-  from its port (accepted or rejected, in order; each with the frame fields), at the scan's time:
-  what `plcnet replay --verify` feeds the controller again.
-
-Each message also carries its log time as `timestamp`. Every method takes `log_time` in float
-seconds; without it a frame uses its own timestamp and everything else the recorder's clock.
+chunks. Every message is a record of `plcnet.trace.records` (one frozen dataclass per topic, its
+JSON schema beside it); `write(record)` writes any of them, and the `record_*` methods build one
+from what the runtime has at hand (a python-can message, a firing's commands, ...). Each message
+carries its log time as `timestamp`. Every `record_*` method takes `log_time` in float seconds;
+without it a frame uses its own timestamp and everything else the recorder's clock.
 
 A killed run (SIGKILL, power cut) loses at most what arrived since the last flush: the mcap
 Writer's public `flush()` closes the chunk in progress and flushes the file, and a background
@@ -38,54 +17,44 @@ does not keep a chunk open. The recorder is safe to call from several threads (o
 from __future__ import annotations
 
 import contextlib
-import dataclasses
-import json
 import os
 import threading
 import time
 from collections.abc import Callable, Iterable, Mapping
 from types import TracebackType
-from typing import Any, BinaryIO, Self
+from typing import BinaryIO, Self
 
 import can
 from mcap.writer import CompressionType, Writer
 
 from plcnet import __version__
 from plcnet.errors import InputError
-from plcnet.trace import schemas
-from plcnet.trace.frames import NS_PER_S, FrameEncoder, frame_fields, split_time
+from plcnet.trace.records import (
+    NS_PER_S,
+    RECORD_TYPES,
+    CanDecoded,
+    CanFrame,
+    CanRejected,
+    CellEvent,
+    Command,
+    ControlInputs,
+    DeviceState,
+    NetFiring,
+    NetGate,
+    RawFrame,
+    ScanStats,
+    TraceRecord,
+    Workpiece,
+    WorkpieceStep,
+    event_kind,
+    time_ns_of,
+)
 
 METADATA_NAME = "plcnet"
 TRACE_FORMAT = "plcnet-trace/1"
 DEFAULT_CHUNK_SIZE = 512 * 1024
 
 Attachment = tuple[str, str, bytes]
-
-
-def _jsonable(value: object) -> object:
-    """`json.dumps` fallback: cantools' NamedSignalValue as its name, dataclasses as dicts."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return dataclasses.asdict(value)
-    name = getattr(value, "name", None)
-    if isinstance(name, str):
-        return name
-    if isinstance(value, (set, frozenset, tuple)):
-        return list(value)
-    if isinstance(value, bytes):
-        return value.hex()
-    return str(value)
-
-
-def _command(command: object) -> dict[str, Any]:
-    """A command as `{machine, code, params}`, from a mapping or an object with those attributes."""
-    if isinstance(command, Mapping):
-        return dict(command)
-    params = getattr(command, "params", ())
-    return {
-        "machine": str(getattr(command, "machine", "")),
-        "code": str(getattr(command, "code", command)),
-        "params": dict(params) if params else {},
-    }
 
 
 class Recorder:
@@ -101,6 +70,7 @@ class Recorder:
         chunk_size: int = DEFAULT_CHUNK_SIZE,
         fsync: bool = True,
         clock: Callable[[], float] = time.time,
+        compression: CompressionType = CompressionType.ZSTD,
     ) -> None:
         self.path = os.fspath(path)
         self._clock = clock
@@ -110,7 +80,7 @@ class Recorder:
             self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         except OSError as exc:
             raise InputError(f"cannot write the recording: {exc.strerror}", self.path) from None
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=compression)
         self._writer.start(profile="", library=f"plcnet/{__version__}")
         self._pending = 0
         self._closed = False
@@ -121,19 +91,33 @@ class Recorder:
         self._writer.add_metadata(METADATA_NAME, info)
         for name, media_type, data in attachments:
             self._writer.add_attachment(now_ns, now_ns, name, media_type, data)
-        self._channels: dict[str, int] = {}
-        for topic in schemas.TOPICS:
+        self._channels: dict[type[TraceRecord], int] = {}
+        for kind in RECORD_TYPES:
+            topic = kind.TOPIC
             schema_id = self._writer.register_schema(topic.schema_name, "jsonschema", topic.schema_bytes())
-            self._channels[topic.topic] = self._writer.register_channel(topic.topic, "json", schema_id)
+            self._channels[kind] = self._writer.register_channel(topic.topic, "json", schema_id)
         self._file.flush()  # a run killed before its first chunk still leaves a recognisable MCAP file
-        self._frames_channel = self._channels[schemas.CAN_FRAMES.topic]
-        self._encoder = FrameEncoder()
-        self._json = json.JSONEncoder(separators=(",", ":"), default=_jsonable).encode
+        self._frames_channel = self._channels[CanFrame]
         self._stop = threading.Event()
         self._flusher = threading.Thread(
             target=self._flush_periodically, args=(flush_interval_s,), name="plcnet-recorder", daemon=True
         )
         self._flusher.start()
+
+    def write(self, record: TraceRecord) -> None:
+        """One record, on its topic, at its own time."""
+        self._add(self._channels[type(record)], record.time_ns, record.json_bytes())
+
+    def _add(self, channel: int, stamp: int, data: bytes) -> None:
+        with self._lock:
+            if self._closed:
+                raise ValueError("the recorder is closed")
+            self._writer.add_message(channel, stamp, data, stamp)
+            self._pending += 1
+            self.messages_written += 1
+
+    def _time_ns(self, log_time: float | None) -> int:
+        return time_ns_of(self._clock() if log_time is None else log_time)
 
     # -- the hot path ------------------------------------------------------------------------
 
@@ -149,17 +133,11 @@ class Recorder:
             direction = "rx" if msg.is_rx else "tx"
         elif direction != "rx" and direction != "tx":
             raise ValueError(f"direction must be 'rx' or 'tx', not {direction!r}")
-        sec, nsec = split_time(msg.timestamp if log_time is None else log_time)
-        data = self._encoder.encode(msg, sec, nsec, node, direction)
-        stamp = sec * NS_PER_S + nsec
-        with self._lock:
-            if self._closed:
-                raise ValueError("the recorder is closed")
-            self._writer.add_message(self._frames_channel, stamp, data, stamp)
-            self._pending += 1
-            self.messages_written += 1
+        stamp = time_ns_of(msg.timestamp if log_time is None else log_time)
+        record = CanFrame(RawFrame.from_message(msg, stamp), node, direction)
+        self._add(self._frames_channel, stamp, record.json_bytes())
 
-    # -- everything else ---------------------------------------------------------------------
+    # -- everything else, from what the runtime has at hand -----------------------------------
 
     def record_decoded(
         self,
@@ -171,11 +149,7 @@ class Recorder:
         log_time: float | None = None,
     ) -> None:
         """The signals of a frame decoded with DBC message `name`."""
-        self._record(
-            schemas.CAN_DECODED,
-            log_time,
-            {"id": frame_id, "name": name, "node": node, "signals": dict(signals)},
-        )
+        self.write(CanDecoded(self._time_ns(log_time), frame_id, name, node, dict(signals)))  # type: ignore[arg-type]
 
     def record_rejected(
         self,
@@ -187,11 +161,10 @@ class Recorder:
         sender: str | None = None,
         log_time: float | None = None,
     ) -> None:
-        """A frame that receiving `node` counted and ignored, and why."""
-        fields = frame_fields(msg)
-        del fields["timestamp"]  # the log time, which defaults to the frame's own time
-        fields.update(node=node, sender=sender, reason=reason, detail=detail)
-        self._record(schemas.CAN_REJECTED, msg.timestamp if log_time is None else log_time, fields)
+        """A frame that receiving `node` counted and ignored, and why (at the frame's own time by
+        default)."""
+        frame = RawFrame.from_message(msg, time_ns_of(msg.timestamp if log_time is None else log_time))
+        self.write(CanRejected(frame, node, sender, reason, detail))
 
     def record_firing(
         self,
@@ -204,26 +177,17 @@ class Recorder:
         scan: int | None = None,
         log_time: float | None = None,
     ) -> None:
-        """A firing and the marking after it (places in the order the controller lists them)."""
-        self._record(
-            schemas.NET_FIRINGS,
-            log_time,
-            {
-                "controller": controller,
-                "transition": transition,
-                "global": global_id,
-                "scan": scan,
-                "marking": list(marking),
-                "commands": [_command(command) for command in commands],
-            },
-        )
+        """A firing and the marking after it (places in the order the controller lists them);
+        commands as mappings `{machine, code, params}` or objects with those attributes."""
+        self.write(NetFiring(
+            self._time_ns(log_time), controller, transition, global_id, scan, tuple(marking),
+            tuple(Command.of(command) for command in commands),
+        ))
 
     def record_gate(
         self, controller: str, signal: str, value: object, *, log_time: float | None = None
     ) -> None:
-        self._record(
-            schemas.NET_GATES, log_time, {"controller": controller, "signal": signal, "value": value}
-        )
+        self.write(NetGate(self._time_ns(log_time), controller, signal, value))  # type: ignore[arg-type]
 
     def record_scan_stats(
         self,
@@ -237,71 +201,48 @@ class Recorder:
         overruns: int,
         skipped: int = 0,
         log_time: float | None = None,
-        **_ignored: object,
     ) -> None:
-        """A node's scan timing (the fields of `plcnet.control.stats.ScanSummary`; extras ignored)."""
-        self._record(
-            schemas.SCAN_STATS,
-            log_time,
-            {
-                "node": node,
-                "cycle_s": cycle_s,
-                "scans": scans,
-                "lateness_p50_s": lateness_p50_s,
-                "lateness_p99_s": lateness_p99_s,
-                "lateness_max_s": lateness_max_s,
-                "overruns": overruns,
-                "skipped": skipped,
-            },
-        )
+        """A node's scan timing (the fields of `plcnet.control.stats.ScanSummary`)."""
+        self.write(ScanStats(
+            self._time_ns(log_time), node, cycle_s, scans, lateness_p50_s, lateness_p99_s,
+            lateness_max_s, overruns, skipped,
+        ))
 
     def record_device_state(
         self, machine: str, state: Mapping[str, object], *, log_time: float | None = None
     ) -> None:
-        self._record(schemas.DEVICE_STATE, log_time, {"machine": machine, "state": dict(state)})
+        self.write(DeviceState(self._time_ns(log_time), machine, dict(state)))
 
     def record_workpiece(
-        self, workpiece: str | int, position: str, *, log_time: float | None = None, **step: object
+        self,
+        workpiece: str | int,
+        position: str,
+        *,
+        step: WorkpieceStep | None = None,
+        log_time: float | None = None,
     ) -> None:
-        """A workpiece moved; with `step` (operation, subtask, workplace, machines, program, step,
-        left: the schema's fields) an operation of its route was done to it."""
-        fields = {"workpiece": workpiece, "position": position, **step}
-        self._record(schemas.CELL_WORKPIECES, log_time, fields)
+        """A workpiece moved; with `step`, an operation of its route was done to it."""
+        self.write(Workpiece(self._time_ns(log_time), workpiece, position, step))
 
     def record_event(
         self, kind: str, node: str | None, text: str, *, log_time: float | None = None, **fields: object
     ) -> None:
-        """An operator-visible event: start, stop, fault, hold, resume, reset or info."""
-        if kind not in schemas.EVENT_KINDS:
-            raise ValueError(f"event kind must be one of {', '.join(schemas.EVENT_KINDS)}, not {kind!r}")
-        self._record(
-            schemas.CELL_EVENTS, log_time, {"kind": kind, "node": node, "text": text, "fields": fields}
-        )
+        """An operator-visible event of one of the kinds of `EventKind`; any other kind is a
+        `ValueError` (see `plcnet.trace.records.cell`)."""
+        self.write(CellEvent(self._time_ns(log_time), event_kind(kind), node, text, fields))
 
     def record_inputs(
         self, node: str, messages: Iterable[can.Message], *, log_time: float | None = None
     ) -> None:
         """The raw frames one scan of controller `node` read, in the order it read them."""
-        self._record(
-            schemas.CONTROL_INPUTS, log_time, {"node": node, "frames": [frame_fields(m) for m in messages]}
-        )
+        frames = tuple(RawFrame.from_message(msg) for msg in messages)
+        self.write(ControlInputs(self._time_ns(log_time), node, frames))
 
     def add_attachment(self, name: str, media_type: str, data: bytes) -> None:
         """Attach a file later than at opening (attachments sit between chunks)."""
         now_ns = int(self._clock() * NS_PER_S)
         with self._lock:
             self._writer.add_attachment(now_ns, now_ns, name, media_type, data)
-
-    def _record(self, topic: schemas.Topic, log_time: float | None, body: dict[str, Any]) -> None:
-        sec, nsec = split_time(self._clock() if log_time is None else log_time)
-        data = self._json({"timestamp": {"sec": sec, "nsec": nsec}, **body}).encode()
-        stamp = sec * NS_PER_S + nsec
-        with self._lock:
-            if self._closed:
-                raise ValueError("the recorder is closed")
-            self._writer.add_message(self._channels[topic.topic], stamp, data, stamp)
-            self._pending += 1
-            self.messages_written += 1
 
     # -- durability --------------------------------------------------------------------------
 

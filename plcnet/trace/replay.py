@@ -9,12 +9,14 @@ the DBC files back into a folder, laid out as they were (`cells/robot_cell.yaml`
 `RecordedRun.records(nodes)` streams, in log-time order (equal times in file order, which is the
 order the single-threaded scheduler did things in), what a replay needs of the named controllers:
 
-- `ScanInputs`: the raw frames one scan read (`/control/inputs`), at the scan's time;
-- `SentFrame`: a frame the controller sent (`/can/frames`, direction tx, node = the controller);
-- `FiredTransition`: a firing (`/net/firings`) with its global id and the marking after it;
-- `NodeEvent`: an event the controller logged (`/cell/events`, all but start and stop): it marks a
+- `ScanInputs`: the raw frames one scan read (a `ControlInputs` record), at the scan's time;
+- `SentFrame`: a frame the controller sent (a `CanFrame`, direction tx, node = the controller);
+- `FiredTransition`: a firing (a `NetFiring`) with its global id and the marking after it;
+- `NodeEvent`: an event the controller logged (a `CellEvent`, all but start and stop): it marks a
   scan even when that scan read and sent nothing (a hold), and a `reset` or `resume` shows where
   the operator's reset took effect (a reset is a signal to the process, not a frame).
+
+A damaged recording raises `CorruptRecording` once the records before the damage are read.
 """
 
 from __future__ import annotations
@@ -28,19 +30,12 @@ from pathlib import Path
 import can
 
 from plcnet.errors import InputError
-from plcnet.trace import schemas
-from plcnet.trace.frames import NS_PER_S, message_from_json
 from plcnet.trace.reader import TraceReader, Truncation
 from plcnet.trace.recorder import METADATA_NAME
+from plcnet.trace.records import NS_PER_S, CanFrame, CellEvent, ControlInputs, EventKind, NetFiring
 
-OPERATOR_EVENTS = frozenset({"reset", "resume"})
-LIFE_EVENTS = frozenset({"start", "stop"})  # logged outside scans
-_TOPICS = (
-    schemas.CONTROL_INPUTS.topic,
-    schemas.CAN_FRAMES.topic,
-    schemas.NET_FIRINGS.topic,
-    schemas.CELL_EVENTS.topic,
-)
+OPERATOR_EVENTS = frozenset({EventKind.RESET, EventKind.RESUME})
+LIFE_EVENTS = frozenset({EventKind.START, EventKind.STOP})  # logged outside scans
 
 
 @dataclass(frozen=True, slots=True)
@@ -125,32 +120,27 @@ class RecordedRun:
     def records(self, nodes: Iterable[str] | None = None) -> Iterator[Record]:
         """The replay's records of `nodes` (default: every recorded controller), in log-time order."""
         wanted = frozenset(self.nodes if nodes is None else nodes)
-        for message in self.reader.messages(_TOPICS):
-            data = message.data
-            topic = message.topic
-            stamp = message.log_time_ns
-            if topic == schemas.CAN_FRAMES.topic:
-                if data["direction"] == "tx" and data["node"] in wanted:
-                    yield SentFrame(stamp, data["node"], message_from_json(data))
-            elif topic == schemas.CONTROL_INPUTS.topic:
-                if data["node"] in wanted:
-                    frames = tuple(message_from_json(frame) for frame in data["frames"])
-                    yield ScanInputs(stamp, data["node"], frames)
-            elif topic == schemas.NET_FIRINGS.topic:
-                if data["controller"] in wanted:
+        for record in self.reader.records(ControlInputs, CanFrame, NetFiring, CellEvent):
+            if isinstance(record, CanFrame):
+                if record.direction == "tx" and record.node in wanted:
+                    yield SentFrame(record.time_ns, record.node, record.to_message())
+            elif isinstance(record, ControlInputs):
+                if record.node in wanted:
+                    yield ScanInputs(record.time_ns, record.node, record.messages())
+            elif isinstance(record, NetFiring):
+                if record.controller in wanted:
                     yield FiredTransition(
-                        stamp, data["controller"], data["transition"], data["global"], tuple(data["marking"])
+                        record.time_ns, record.controller, record.transition, record.global_id, record.marking
                     )
-            elif data["kind"] not in LIFE_EVENTS and data["node"] in wanted:
-                yield NodeEvent(stamp, data["node"], data["kind"], data["text"])
+            elif record.kind not in LIFE_EVENTS and record.node in wanted:  # a CellEvent
+                yield NodeEvent(record.time_ns, record.node, record.kind, record.text)
 
     def start_times_ns(self) -> dict[str, int]:
         """Each node's first "start" event: when its scan and heartbeat tasks began."""
         starts: dict[str, int] = {}
-        for message in self.reader.messages([schemas.CELL_EVENTS.topic]):
-            data = message.data
-            if data["kind"] == "start" and data["node"] is not None:
-                starts.setdefault(data["node"], message.log_time_ns)
+        for event in self.reader.records(CellEvent):
+            if event.kind is EventKind.START and event.node is not None:
+                starts.setdefault(event.node, event.time_ns)
         return starts
 
 

@@ -7,21 +7,29 @@ transition fires its part in every participant; it counts once per firing, a rou
 single participant recorded, so a participant whose records are missing does not change the
 count). Whether it went through the coordinator or directly follows from its recorded participants
 by the coordinator table's rule (the system controller or three or more machines: coordinator; two
-machines: direct). Each workpiece's route is read from the route steps on `/cell/workpieces`.
+machines: direct). Each workpiece's route is read from its recorded route steps.
 """
 
 from __future__ import annotations
 
-import base64
 import re
 from collections import Counter, defaultdict
 from dataclasses import dataclass, field
 from typing import Any
 
-from plcnet.trace import schemas
 from plcnet.trace.busload import BITRATES, bus_load, frame_bits
-from plcnet.trace.frames import NS_PER_S
 from plcnet.trace.reader import TraceReader
+from plcnet.trace.records import (
+    NS_PER_S,
+    CanFrame,
+    CanRejected,
+    CellEvent,
+    EventKind,
+    NetFiring,
+    ScanStats,
+    Workpiece,
+    WorkpieceStep,
+)
 
 UNKNOWN_NODE = "(unknown)"
 LOAD_WINDOW_S = 1.0
@@ -151,9 +159,12 @@ class TraceSummary:
         }
 
 
+NOTICED = frozenset({EventKind.FAULT, EventKind.HOLD})
+
+
 def summarise(reader: TraceReader) -> TraceSummary:
-    """Read the whole recording once and count what it holds."""
-    topics: Counter[str] = Counter()
+    """Read the whole recording once and count what it holds (a damaged one raises
+    `CorruptRecording`; a cut one is summarised as far as it goes)."""
     by_id: Counter[tuple[bool, int]] = Counter()
     by_node: Counter[str] = Counter()
     rejected: Counter[str] = Counter()
@@ -161,62 +172,55 @@ def summarise(reader: TraceReader) -> TraceSummary:
     global_parts: defaultdict[str, Counter[str]] = defaultdict(Counter)
     workpieces: dict[str, str] = {}
     routes: dict[str, _RouteBuilder] = {}
-    events: list[tuple[int, dict[str, Any]]] = []
+    events: list[CellEvent] = []
     scan: dict[str, dict[str, Any]] = {}
     bits_by_window: Counter[int] = Counter()
-    first_ns: int | None = None
-    last_ns = 0
+    first_ns = reader.first_log_time_ns()  # of any topic: times count from the first message
     frames = error_frames = bus_bits = 0
     window_ns = int(LOAD_WINDOW_S * NS_PER_S)
-    for message in reader.messages():
-        stamp = message.log_time_ns
-        if first_ns is None:
+    for record in reader.records(CanFrame, CanRejected, NetFiring, Workpiece, CellEvent, ScanStats):
+        stamp = record.time_ns
+        if first_ns is None:  # no chunk index: messages outside chunks
             first_ns = stamp
-        last_ns = stamp
-        topic = message.topic
-        topics[topic] += 1
-        data = message.data
-        if topic == schemas.CAN_FRAMES.topic:
+        if isinstance(record, CanFrame):
+            frame = record.frame
             frames += 1
-            by_node[data["node"] or UNKNOWN_NODE] += 1
-            if data["error"]:
+            by_node[record.node or UNKNOWN_NODE] += 1
+            if frame.error:
                 error_frames += 1
                 continue
-            by_id[(data["extended"], data["id"])] += 1
-            size = 0 if data["remote"] else len(base64.b64decode(data["data"]))
-            bits = frame_bits(size, data["extended"])
+            by_id[(frame.extended, frame.frame_id)] += 1
+            bits = frame_bits(0 if frame.remote else len(frame.data), frame.extended)
             bus_bits += bits
             bits_by_window[(stamp - first_ns) // window_ns] += bits
-        elif topic == schemas.CAN_REJECTED.topic:
-            rejected[data["reason"]] += 1
-        elif topic == schemas.NET_FIRINGS.topic:
-            firings[data["controller"]][data["transition"]] += 1
-            if data["global"] is not None:
-                global_parts[data["global"]][data["controller"]] += 1
-        elif topic == schemas.CELL_WORKPIECES.topic:
-            key = str(data["workpiece"])
-            workpieces[key] = data["position"]
+        elif isinstance(record, CanRejected):
+            rejected[record.reason] += 1
+        elif isinstance(record, NetFiring):
+            firings[record.controller][record.transition] += 1
+            if record.global_id is not None:
+                global_parts[record.global_id][record.controller] += 1
+        elif isinstance(record, Workpiece):
+            key = str(record.workpiece)
+            workpieces[key] = record.position
             route = routes.get(key)
             if route is None:
                 route = routes[key] = _RouteBuilder(stamp)
-            if data.get("operation") is not None:
-                route.steps.append((stamp, data))
-                if data.get("left"):
+            if record.step is not None:
+                route.steps.append((stamp, record.step))
+                if record.step.left:
                     route.left_ns = stamp
-        elif topic == schemas.CELL_EVENTS.topic:
-            if data["kind"] in ("fault", "hold"):
-                events.append((stamp, data))
-        elif topic == schemas.SCAN_STATS.topic:
-            scan[data["node"]] = {
-                key: value for key, value in data.items() if key not in ("timestamp", "node")
-            }
-    start = first_ns or 0
+        elif isinstance(record, CellEvent):
+            if record.kind in NOTICED:
+                events.append(record)
+        elif isinstance(record, ScanStats):
+            scan[record.node] = record.timing()
+    start, last_ns = reader.log_times or (0, 0)
     gids = sorted(global_parts, key=natural_key)
     duration_s = (last_ns - start) / NS_PER_S
     window_s = min(LOAD_WINDOW_S, duration_s)
     peak_bits = max(bits_by_window.values(), default=0)
     ordered_events = [
-        Event((stamp - start) / NS_PER_S, data["kind"], data["node"], data["text"]) for stamp, data in events
+        Event((e.time_ns - start) / NS_PER_S, e.kind.value, e.node, e.text) for e in events
     ]
     return TraceSummary(
         path=reader.path,
@@ -235,11 +239,11 @@ def summarise(reader: TraceReader) -> TraceSummary:
         global_via={gid: via_of(set(global_parts[gid])) for gid in gids},
         workpieces=workpieces,
         routes=tuple(route.build(key, workpieces[key], start) for key, route in routes.items()),
-        faults=tuple(e for e in ordered_events if e.kind == "fault"),
-        holds=tuple(e for e in ordered_events if e.kind == "hold"),
+        faults=tuple(e for e in ordered_events if e.kind == EventKind.FAULT),
+        holds=tuple(e for e in ordered_events if e.kind == EventKind.HOLD),
         scan=dict(sorted(scan.items())),
         truncated=reader.truncation.line() if reader.truncation else None,
-        topics=dict(sorted(topics.items())),
+        topics=dict(sorted(reader.topic_counts.items())),
     )
 
 
@@ -248,7 +252,7 @@ class _RouteBuilder:
     """A workpiece's route while the recording is read (mutable; `build` freezes it)."""
 
     first_ns: int
-    steps: list[tuple[int, dict[str, Any]]] = field(default_factory=list)
+    steps: list[tuple[int, WorkpieceStep]] = field(default_factory=list)
     left_ns: int | None = None
 
     def build(self, workpiece: str, position: str, start_ns: int) -> WorkpieceRoute:
@@ -256,11 +260,9 @@ class _RouteBuilder:
             return (stamp - start_ns) / NS_PER_S
 
         steps = tuple(
-            RouteEntry(
-                str(data["operation"]), data.get("subtask"), data.get("workplace"),
-                tuple(data.get("machines") or ()), data.get("program"), seconds(stamp),
-            )
-            for stamp, data in self.steps
+            RouteEntry(step.operation, step.subtask, step.workplace, step.machines, step.program,
+                       seconds(stamp))
+            for stamp, step in self.steps
         )
         left = None if self.left_ns is None else seconds(self.left_ns)
         return WorkpieceRoute(workpiece, seconds(self.first_ns), position, steps, left)
@@ -280,8 +282,8 @@ class FiringRow:
 def controllers(reader: TraceReader) -> list[str]:
     """The controllers that fired anything, in order of their first firing."""
     seen: dict[str, None] = {}
-    for message in reader.messages([schemas.NET_FIRINGS.topic]):
-        seen.setdefault(message.data["controller"], None)
+    for firing in reader.records(NetFiring):
+        seen.setdefault(firing.controller, None)
     return list(seen)
 
 
@@ -289,17 +291,16 @@ def firing_table(reader: TraceReader, controller: str) -> list[FiringRow]:
     """The firing sequence of one controller, times since the recording's first message."""
     start = reader.first_log_time_ns() or 0
     rows: list[FiringRow] = []
-    for message in reader.messages([schemas.NET_FIRINGS.topic]):
-        data = message.data
-        if data["controller"] != controller:
+    for firing in reader.records(NetFiring):
+        if firing.controller != controller:
             continue
         rows.append(
             FiringRow(
                 step=len(rows) + 1,
-                time_s=(message.log_time_ns - start) / NS_PER_S,
-                transition=data["transition"],
-                global_id=data["global"],
-                marking=tuple(data["marking"]),
+                time_s=(firing.time_ns - start) / NS_PER_S,
+                transition=firing.transition,
+                global_id=firing.global_id,
+                marking=firing.marking,
             )
         )
     return rows

@@ -19,8 +19,7 @@ from trace_samples import START, chunk_layout, sample_frames
 
 from plcnet.errors import InputError
 from plcnet.trace import Recorder, TraceReader
-from plcnet.trace.frames import split_time
-from plcnet.trace.schemas import TOPIC_BY_NAME, TOPICS
+from plcnet.trace.records import RECORD_BY_TOPIC, TOPICS, split_time
 
 
 def test_every_message_validates_against_its_channel_schema(sample: Path) -> None:
@@ -34,7 +33,7 @@ def test_every_message_validates_against_its_channel_schema(sample: Path) -> Non
         for topic, channel in channels.items():
             schema = summary.schemas[channel.schema_id]
             assert (schema.encoding, channel.message_encoding) == ("jsonschema", "json")
-            assert json.loads(schema.data) == TOPIC_BY_NAME[topic].schema
+            assert json.loads(schema.data) == RECORD_BY_TOPIC[topic].TOPIC.schema
             validators[topic] = jsonschema.Draft202012Validator(json.loads(schema.data))
         seen = set()
         for _, channel, message in reader.iter_messages():
@@ -70,7 +69,7 @@ def test_frames_round_trip_exactly(tmp_path: Path) -> None:
         assert copy.is_rx == original.is_rx and copy.channel == original.channel
     nodes = [m.data["node"] for m in reader.messages(["/can/frames"])]
     assert nodes == [names[i % 4] for i in range(len(frames))]
-    validator = jsonschema.Draft202012Validator(TOPIC_BY_NAME["/can/frames"].schema)
+    validator = jsonschema.Draft202012Validator(RECORD_BY_TOPIC["/can/frames"].TOPIC.schema)
     for message in reader.messages(["/can/frames"]):
         validator.validate(message.data)
 
@@ -119,7 +118,7 @@ def test_non_json_values_are_converted(tmp_path: Path) -> None:
     assert messages[0].data["signals"] == {"state": "MACHINING"}
     assert messages[1].data["commands"] == [
         {"machine": "R", "code": "S31", "params": {"speed": 2}},
-        {"machine": "MC", "code": "clamp"},
+        {"machine": "MC", "code": "clamp", "params": {}},  # every command is written whole
     ]
     assert all(m.log_time == START for m in messages)  # the recorder's clock
 

@@ -17,7 +17,7 @@ from plcnet.devices.plant import Plant
 from plcnet.runtime.recording import RecordingObserver
 from plcnet.testing.hil import expected_route
 from plcnet.trace import Recorder, TraceReader
-from plcnet.trace.schemas import CELL_WORKPIECES
+from plcnet.trace.records.cell import CELL_WORKPIECES
 
 CELLS = Path(__file__).resolve().parents[1] / "data" / "cells"
 TWO_MC = CELLS / "two_machining_centers.yaml"

@@ -1,4 +1,5 @@
-"""A recording whose writer dies keeps every complete chunk: SIGKILL mid-run, cut files, damage."""
+"""A recording whose writer dies keeps every complete chunk: SIGKILL mid-run, cut files; damage in a
+complete chunk is an error, never taken for a cut."""
 
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ from pathlib import Path
 import pytest
 from trace_samples import START, chunk_layout
 
-from plcnet.trace import Recorder, TraceReader
+from plcnet.cli import main
+from plcnet.trace import CorruptRecording, Recorder, TraceReader
 
 # Records gate values 0, 1, 2, ... forever; after every 500 it flushes and prints how many.
 WRITER = textwrap.dedent(
@@ -71,8 +73,11 @@ def test_sigkill_mid_run_keeps_every_flushed_message(tmp_path: Path) -> None:
     values, reader = _values(path)
     assert len(values) >= flushed[-1] == 2000
     assert values == list(range(len(values)))  # a gap-free prefix: nothing from a complete chunk lost
-    assert reader.truncation is not None and reader.truncation.damaged_at is None
-    assert reader.truncation.line().startswith(f"{path}: truncated after {len(values)} messages (")
+    size = path.stat().st_size
+    assert reader.truncation is not None and reader.truncation.cut_at == size
+    assert reader.truncation.record_at <= size
+    expected = f"{path}: truncated: cut at byte {size} after {len(values)} messages ("
+    assert reader.truncation.line().startswith(expected)
 
 
 def test_idle_recorder_flushes_on_its_own(tmp_path: Path) -> None:
@@ -114,8 +119,10 @@ def test_cut_files_keep_their_complete_chunks(tmp_path: Path) -> None:
             last_s = (layout[k - 1].end_time_ns - first_ns) / 1e9
             assert reader.truncation is not None
             assert reader.truncation.line() == (
-                f"{cut}: truncated after {kept} messages (last complete chunk at {last_s:.6f} s)"
+                f"{cut}: truncated: cut at byte {position} after {kept} messages "
+                f"(last complete chunk at {last_s:.6f} s)"
             )
+            assert reader.truncation.record_at == layout[k].start  # the chunk the cut went through
 
 
 def test_cut_inside_the_first_chunk_or_header(tmp_path: Path) -> None:
@@ -128,26 +135,57 @@ def test_cut_inside_the_first_chunk_or_header(tmp_path: Path) -> None:
         values, reader = _values(cut)
         assert values == []
         assert reader.truncation is not None
-        assert reader.truncation.line() == f"{cut}: truncated after 0 messages (no complete chunk)"
+        expected = f"{cut}: truncated: cut at byte {position} after 0 messages (no complete chunk)"
+        assert reader.truncation.line() == expected
 
 
-def test_damaged_chunk_stops_there_and_says_where(tmp_path: Path) -> None:
+def _damage(data: bytearray, start: int, end: int) -> None:
+    middle = (start + end) // 2
+    data[middle : middle + 16] = bytes(16)
+
+
+def test_a_damaged_chunk_is_an_error_after_the_chunks_before_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     full = tmp_path / "full.mcap"
     _many_chunks(full)
     layout = chunk_layout(full)
     k = len(layout) // 2
     data = bytearray(full.read_bytes())
-    middle = (layout[k].start + layout[k].end) // 2
-    data[middle : middle + 16] = bytes(16)
+    _damage(data, layout[k].start, layout[k].end)
     damaged = tmp_path / "damaged.mcap"
     damaged.write_bytes(bytes(data))
-    values, reader = _values(damaged)
+    values: list[int] = []
+    reader = TraceReader(damaged)
+    with pytest.raises(CorruptRecording) as caught:
+        values.extend(message.data["value"] for message in reader.messages())
     assert values == list(range(sum(chunk.messages for chunk in layout[:k])))
-    assert reader.truncation is not None and reader.truncation.damaged_at is not None
-    assert layout[k].start <= reader.truncation.damaged_at <= layout[k].end
-    assert f"{damaged}: damaged at byte {reader.truncation.damaged_at} after {len(values)} messages" in (
-        reader.truncation.line()
-    )
+    assert reader.truncation is None and caught.value.offset == layout[k].start
+    line = str(caught.value)
+    assert line.startswith(f"{damaged}: corrupt record at byte {layout[k].start} (a chunk of log times ")
+    assert main(["trace", str(damaged)]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err == f"plcnet trace: {line}\n"
+
+
+@pytest.mark.parametrize("cut_chunks", [1, 3])
+def test_damage_in_a_cut_file_is_still_damage(tmp_path: Path, cut_chunks: int) -> None:
+    """A killed writer's file (no summary) with a damaged complete chunk: an error, not a cut, also
+    when the damaged chunk is the last complete one (cut right after it, or inside the next)."""
+    full = tmp_path / "full.mcap"
+    _many_chunks(full)
+    layout = chunk_layout(full)
+    k = len(layout) // 2
+    data = bytearray(full.read_bytes())
+    _damage(data, layout[k].start, layout[k].end)
+    for end in (layout[k].end, layout[k + cut_chunks].start + 100):
+        cut = tmp_path / f"cut_{end}.mcap"
+        cut.write_bytes(bytes(data[:end]))
+        reader = TraceReader(cut)
+        with pytest.raises(CorruptRecording, match="crc"):
+            for _ in reader.records():
+                pass
+        assert reader.truncation is None
 
 
 @pytest.mark.parametrize("fsync", [True, False])
