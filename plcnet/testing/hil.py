@@ -41,6 +41,7 @@ from plcnet.runtime.launch import open_recording
 from plcnet.runtime.plan import plan_for_design
 from plcnet.runtime.runlog import EventRecord, FiringRecord, RunLog
 from plcnet.trace.reader import TraceReader
+from plcnet.trace.records import NS_PER_S, CellEvent, NetFiring
 
 COORDINATION = ("Report", "Fire", "Sync")  # the frames a global transition costs
 
@@ -444,20 +445,19 @@ def _direct_problems(log: RunLog, spec: GlobalSpec, allow_in_flight: bool, timed
 def recorded_log(paths: Iterable[str | Path]) -> RunLog:
     """The firings and events of one or more MCAP recordings (e.g. one per process) as a RunLog.
 
-    Each process records on its own clock, so times of different files are not comparable.
+    Each process records on its own clock, so times of different files are not comparable. A
+    damaged recording raises `plcnet.trace.CorruptRecording`.
     """
     log = RunLog()
     for path in paths:
-        for message in TraceReader(path).messages(["/net/firings", "/cell/events"]):
-            data = message.data
-            if message.topic == "/net/firings":
-                log.firings.append(FiringRecord(message.log_time, data["controller"], data["transition"],
-                                                data.get("global"), frozenset(data["marking"])))
+        for record in TraceReader(path).records(NetFiring, CellEvent):
+            time = record.time_ns / NS_PER_S
+            if isinstance(record, NetFiring):
+                log.firings.append(FiringRecord(time, record.controller, record.transition,
+                                                record.global_id, frozenset(record.marking)))
             else:
-                fields = dict(data.get("fields") or {})
-                kind = fields.pop("what", data["kind"])
-                log.events.append(EventRecord(message.log_time, kind, data.get("node") or "",
-                                              data["text"], tuple(sorted(fields.items()))))
+                log.events.append(EventRecord(time, record.kind.value, record.node or "", record.text,
+                                              tuple(sorted(record.fields.items()))))
     return log
 
 
