@@ -7,6 +7,7 @@ import random
 import threading
 from collections import Counter
 from pathlib import Path
+from typing import TypeVar
 
 import can
 import jsonschema
@@ -19,7 +20,26 @@ from trace_samples import START, chunk_layout, sample_frames
 
 from plcnet.errors import InputError
 from plcnet.trace import Recorder, TraceReader
-from plcnet.trace.records import RECORD_BY_TOPIC, TOPICS, split_time
+from plcnet.trace.records import (
+    RECORD_BY_TOPIC,
+    TOPICS,
+    CanDecoded,
+    CanFrame,
+    CanRejected,
+    CellEvent,
+    ControlInputs,
+    DeviceState,
+    EventKind,
+    NetFiring,
+    NetGate,
+    ScanStats,
+    TraceRecord,
+    Workpiece,
+    split_time,
+    time_ns_of,
+)
+
+R = TypeVar("R", bound=TraceRecord)
 
 
 def test_every_message_validates_against_its_channel_schema(sample: Path) -> None:
@@ -67,43 +87,47 @@ def test_frames_round_trip_exactly(tmp_path: Path) -> None:
     for original, copy in zip(frames, back, strict=True):
         assert copy.equals(original, timestamp_delta=1e-6), (original, copy)
         assert copy.is_rx == original.is_rx and copy.channel == original.channel
-    nodes = [m.data["node"] for m in reader.messages(["/can/frames"])]
+    nodes = [frame.node for frame in reader.records(CanFrame)]
     assert nodes == [names[i % 4] for i in range(len(frames))]
-    validator = jsonschema.Draft202012Validator(RECORD_BY_TOPIC["/can/frames"].TOPIC.schema)
-    for message in reader.messages(["/can/frames"]):
+    validator = jsonschema.Draft202012Validator(CanFrame.TOPIC.schema)
+    for message in reader.messages([CanFrame.TOPIC.topic]):  # the JSON on disk
         validator.validate(message.data)
 
 
 def test_record_methods_store_their_fields(sample: Path) -> None:
-    by_topic: dict[str, list] = {}
-    for message in TraceReader(sample).messages():
-        by_topic.setdefault(message.topic, []).append(message)
-    decoded = by_topic["/can/decoded"][0]
-    assert decoded.data["signals"] == {"state": 2, "alive": 5} and decoded.data["name"] == "RobotStatus"
-    assert decoded.log_time == pytest.approx(START + 0.011)
-    rejected = by_topic["/can/rejected"]
-    assert [r.data["reason"] for r in rejected] == ["unknown_id", "bad_checksum", "bad_checksum"]
-    assert rejected[0].data["node"] == "MC" and rejected[0].data["id"] == 0x555
-    assert rejected[0].log_time == pytest.approx(START + 0.05)  # the frame's own timestamp
-    firings = [m.data for m in by_topic["/net/firings"] if m.data["controller"] == "system"]
-    assert [f["transition"] for f in firings] == ["t1", "t2", "t3", "t1", "t4", "t5", "t2", "t6"]
-    assert firings[1]["global"] == "G1" and firings[1]["marking"] == ["p2", "p6", "p7", "p8"]
-    stats = by_topic["/scan/stats"][-1].data
-    assert (stats["scans"], stats["overruns"], stats["lateness_max_s"]) == (30, 2, 3e-3)
-    assert by_topic["/device/state"][0].data["state"] == {"vice": "clamped", "spindle": False}
-    assert [(w.data["workpiece"], w.data["position"]) for w in by_topic["/cell/workpieces"]] == [
-        ("wp1", "S21"),
-        ("wp1", "S41"),
-        (2, "S11"),
+    records = list(TraceReader(sample).records())
+
+    def of(kind: type[R]) -> list[R]:
+        return [record for record in records if isinstance(record, kind)]
+
+    decoded = of(CanDecoded)[0]
+    assert decoded.signals == {"state": 2, "alive": 5} and decoded.name == "RobotStatus"
+    assert decoded.time_ns == time_ns_of(START + 0.011)
+    rejected = of(CanRejected)
+    assert [r.reason for r in rejected] == ["unknown_id", "bad_checksum", "bad_checksum"]
+    assert rejected[0].node == "MC" and rejected[0].frame.frame_id == 0x555
+    assert rejected[0].time_ns == time_ns_of(START + 0.05)  # the frame's own timestamp
+    firings = [f for f in of(NetFiring) if f.controller == "system"]
+    assert [f.transition for f in firings] == ["t1", "t2", "t3", "t1", "t4", "t5", "t2", "t6"]
+    assert firings[1].global_id == "G1" and firings[1].marking == ("p2", "p6", "p7", "p8")
+    stats = of(ScanStats)[-1]
+    assert (stats.scans, stats.overruns, stats.lateness_max_s) == (30, 2, 3e-3)
+    assert of(DeviceState)[0].state == {"vice": "clamped", "spindle": False}
+    assert [(w.workpiece, w.position, w.step) for w in of(Workpiece)] == [
+        ("wp1", "S21", None),
+        ("wp1", "S41", None),
+        (2, "S11", None),
     ]
-    fault = by_topic["/cell/events"][0].data
-    assert (fault["kind"], fault["node"], fault["text"], fault["fields"]) == (
-        "fault",
+    fault = of(CellEvent)[0]
+    assert (fault.kind, fault.node, fault.text, fault.fields) == (
+        EventKind.FAULT,
         "MC",
         "vice did not clamp",
         {"code": 7},
     )
-    assert by_topic["/net/gates"][0].data["value"] == 1
+    assert of(NetGate)[0].value == 1
+    inputs = of(ControlInputs)[0]
+    assert inputs.node == "R" and [m.arbitration_id for m in inputs.messages()] == [0x100, 0x101]
 
 
 def test_non_json_values_are_converted(tmp_path: Path) -> None:
@@ -237,7 +261,7 @@ def test_recording_from_several_threads_loses_nothing(tmp_path: Path) -> None:
             thread.join()
     assert not recorder._flusher.is_alive()
     reader = TraceReader(path)
-    gates = Counter(m.data["controller"] for m in reader.messages(["/net/gates"]))
+    gates = Counter(gate.controller for gate in reader.records(NetGate))
     frames = Counter((f.arbitration_id, int.from_bytes(f.data, "big")) for f in reader.frames())
     assert gates == {f"c{t}": 1000 for t in range(4)}
     assert frames == Counter((t, i) for t in range(4) for i in range(0, 2000, 2))

@@ -27,6 +27,15 @@ from plcnet.fieldbus.crc import data_id_state
 from plcnet.fieldbus.e2e import check_e2e_layout
 from plcnet.runtime.replay import verify_recording
 from plcnet.trace.reader import TraceReader
+from plcnet.trace.records import (
+    RECORD_TYPES,
+    CanFrame,
+    CanRejected,
+    ControlInputs,
+    DeviceState,
+    NetFiring,
+    Workpiece,
+)
 from plcnet.trace.replay import RecordedRun
 
 REPO = Path(__file__).resolve().parents[2]
@@ -51,7 +60,7 @@ def copy(recording: Path, tmp_path: Path) -> Path:
 def test_the_recording_holds_every_controllers_inputs(recording: Path) -> None:
     run = RecordedRun(recording)
     assert run.nodes == ("system", "CV1", "R", "MC", "CV2")
-    scanned = {m.data["node"] for m in run.reader.messages(["/control/inputs"])}
+    scanned = {inputs.node for inputs in run.reader.records(ControlInputs)}
     assert scanned == set(run.nodes)
 
 
@@ -67,7 +76,7 @@ def test_replay_verify_passes_on_an_untouched_recording(
     # every controller was re-executed and had something to compare
     assert all(c.scans > 0 and c.heartbeats > 0 for c in counts.values())
     assert counts["system"].frames > 0 and counts["R"].firings > 0
-    recorded_firings = sum(1 for _ in TraceReader(copy).messages(["/net/firings"]))
+    recorded_firings = sum(1 for _ in TraceReader(copy).records(NetFiring))
     assert sum(c.firings for c in counts.values()) == recorded_firings
 
 
@@ -83,15 +92,15 @@ def _status_frame_to_alter(path: Path) -> tuple[int, int, bytes]:
     """(time, id, data) of the R_Status frame saying "done" that let R's scan fire."""
     database = cell_database(load_cell(CELL))
     status_id = database.get_message_by_name("R_Status").frame_id
-    firings = TraceReader(path).messages(["/net/firings"])
-    fired_at = {m.log_time_ns for m in firings if m.data["controller"] == "R"}
+    firings = TraceReader(path).records(NetFiring)
+    fired_at = {f.time_ns for f in firings if f.controller == "R"}
     status = database.get_message_by_frame_id(status_id)
-    for message in TraceReader(path).messages(["/control/inputs"]):
-        if message.data["node"] != "R" or message.log_time_ns not in fired_at:
+    for inputs in TraceReader(path).records(ControlInputs):
+        if inputs.node != "R" or inputs.time_ns not in fired_at:
             continue
-        read = [base64.b64decode(f["data"]) for f in message.data["frames"] if f["id"] == status_id]
+        read = [f.data for f in inputs.frames if f.frame_id == status_id]
         if read and status.decode(read[-1])["State"] == "done":  # the last one read is the image
-            return message.log_time_ns, status_id, read[-1]
+            return inputs.time_ns, status_id, read[-1]
     raise AssertionError("no scan of R read a done Status and fired")
 
 
@@ -133,7 +142,7 @@ def _rewrite(source: Path, target: Path, frame_id: int, old: bytes, new: bytes, 
         for _schema, channel, message in reader.iter_messages(log_time_order=False):
             data = message.data
             near = abs(message.log_time - at_ns) <= 20_000_000  # the frame was sent before the scan
-            if near and channel.topic in ("/control/inputs", "/can/frames"):
+            if near and channel.topic in (ControlInputs.TOPIC.topic, CanFrame.TOPIC.topic):
                 text = data.decode()
                 pattern = f'"id": ?{frame_id},(.*?)"data": ?"{re.escape(old_b64)}"'
                 text, n = re.subn(pattern, lambda m: m.group(0).replace(old_b64, new_b64), text)
@@ -247,19 +256,17 @@ def test_a_real_clock_recording_verifies(tmp_path: Path, capsys: pytest.CaptureF
 
 def test_a_run_recording_is_self_contained(recording: Path) -> None:
     reader = TraceReader(recording)
-    topics = {m.topic for m in reader.messages()}
-    for topic in ("/can/frames", "/can/decoded", "/net/firings", "/net/gates", "/scan/stats",
-                  "/device/state", "/cell/workpieces", "/cell/events", "/control/inputs"):
-        assert topic in topics, topic
+    kinds = {type(record) for record in reader.records()}
+    assert set(RECORD_TYPES) - {CanRejected} <= kinds  # rejections only where a frame was bad
     info = reader.metadata()["plcnet"]
     assert info["clock"] == "sim" and info["bus"] == "virtual:plcnet" and info["plcnet_version"]
     names = {a.name for a in reader.attachments()}
     assert info["cell_attachment"] in names
     assert {"dbc/coordination.dbc", "dbc/kinds/robot.dbc", "dbc/robot_cell.generated.dbc"} <= names
-    moves = [m.data for m in reader.messages(["/cell/workpieces"])]
-    assert [m["position"] for m in moves if m["workpiece"] == 1][-1] == "out"
-    states = [m.data for m in reader.messages(["/device/state"]) if m.data["machine"] == "R"]
-    assert len(states) > 5 and all(a["state"] != b["state"] for a, b in pairwise(states))
+    moves = list(reader.records(Workpiece))
+    assert [m.position for m in moves if m.workpiece == 1][-1] == "out"
+    states = [s for s in reader.records(DeviceState) if s.machine == "R"]
+    assert len(states) > 5 and all(a.state != b.state for a, b in pairwise(states))
 
 
 def test_plcnet_emulate_records_its_machines(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -267,9 +274,9 @@ def test_plcnet_emulate_records_its_machines(tmp_path: Path, capsys: pytest.Capt
     assert main(["emulate", str(CELL), "--clock", "sim", "--duration", "0.5", "--quiet",
                  "--record", str(path)]) == 0
     reader = TraceReader(path)
-    nodes = {m.data["node"] for m in reader.messages(["/can/frames"])}
+    nodes = {frame.node for frame in reader.records(CanFrame)}
     assert nodes == {"CV1_DEV", "R_DEV", "MC_DEV", "CV2_DEV"}
-    assert {m.data["machine"] for m in reader.messages(["/device/state"])} == {"CV1", "R", "MC", "CV2"}
+    assert {state.machine for state in reader.records(DeviceState)} == {"CV1", "R", "MC", "CV2"}
     assert reader.metadata()["plcnet"]["emulated"] == "CV1,R,MC,CV2"
     capsys.readouterr()
     assert main(["replay", str(path)]) == 2  # no controller ran there: nothing to re-execute
@@ -298,10 +305,10 @@ def test_frames_of_machines_in_another_process_are_recorded_and_the_run_verifies
         recording.finish(run)
     firmware.join()
     reader = TraceReader(path)
-    device_frames = [m.data for m in reader.messages(["/can/frames"]) if m.data["node"] == "R_DEV"]
-    assert device_frames and all(f["direction"] == "rx" for f in device_frames)
-    frames = reader.messages(["/can/frames"])
-    assert not any(m.data["node"] == "R" and m.data["direction"] == "rx" for m in frames)  # no doubles
+    device_frames = [frame for frame in reader.records(CanFrame) if frame.node == "R_DEV"]
+    assert device_frames and all(f.direction == "rx" for f in device_frames)
+    frames = reader.records(CanFrame)
+    assert not any(f.node == "R" and f.direction == "rx" for f in frames)  # no doubles
     report = verify_recording(path)
     assert report.ok, report.lines()
     assert report.counts["R"].frames > 0

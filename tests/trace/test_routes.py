@@ -17,6 +17,7 @@ from plcnet.devices.plant import Plant
 from plcnet.runtime.recording import RecordingObserver
 from plcnet.testing.hil import expected_route
 from plcnet.trace import Recorder, TraceReader
+from plcnet.trace.records import CanDecoded, Workpiece, WorkpieceStep
 from plcnet.trace.records.cell import CELL_WORKPIECES
 
 CELLS = Path(__file__).resolve().parents[1] / "data" / "cells"
@@ -39,28 +40,27 @@ def _trace(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
     return capsys.readouterr().out
 
 
-def _steps(path: Path) -> dict[int, list[dict]]:
-    steps: dict[int, list[dict]] = {}
-    for message in TraceReader(path).messages([CELL_WORKPIECES.topic]):
-        if message.data.get("operation") is not None:
-            steps.setdefault(message.data["workpiece"], []).append(message.data)
+def _steps(path: Path) -> dict[str | int, list[WorkpieceStep]]:
+    steps: dict[str | int, list[WorkpieceStep]] = {}
+    for record in TraceReader(path).records(Workpiece):
+        if record.step is not None:
+            steps.setdefault(record.workpiece, []).append(record.step)
     return steps
 
 
 def test_the_recording_alone_tells_each_parts_route(recording: Path) -> None:
-    expected = [(name, list(machines), workplace, program)
-                for name, machines, workplace, program in expected_route(load_cell(TWO_MC))]
+    expected = list(expected_route(load_cell(TWO_MC)))
     steps = _steps(recording)
-    finished = [wid for wid, items in steps.items() if items[-1]["left"]]
+    finished = [wid for wid, items in steps.items() if items[-1].left]
     assert len(finished) >= WORKPIECES
     for wid in finished:
         items = steps[wid]
-        assert [(s["operation"], s["machines"], s["workplace"], s["program"]) for s in items] == expected
-        assert [s["step"] for s in items] == list(range(1, len(expected) + 1))
-        assert [s["left"] for s in items] == [False] * (len(expected) - 1) + [True]
-        assert [s["subtask"] for s in items][:3] == ["carry_in", "transfer", "process"]
-    messages = TraceReader(recording).messages([CELL_WORKPIECES.topic])
-    stamps = [m.log_time_ns for m in messages if m.data.get("operation") and m.data["workpiece"] == 1]
+        assert [(s.operation, s.machines, s.workplace, s.program) for s in items] == expected
+        assert [s.step for s in items] == list(range(1, len(expected) + 1))
+        assert [s.left for s in items] == [False] * (len(expected) - 1) + [True]
+        assert [s.subtask for s in items][:3] == ["carry_in", "transfer", "process"]
+    records = TraceReader(recording).records(Workpiece)
+    stamps = [r.time_ns for r in records if r.step is not None and r.workpiece == 1]
     assert len(stamps) == len(expected) and stamps == sorted(stamps)
 
 
@@ -114,8 +114,8 @@ def test_global_firings_count_each_round_once_coordinator_and_direct(
     data = json.loads(_trace(capsys, str(recording), "--json"))
     # independent evidence on the bus: one Fire per coordinated round, one request per direct one
     fires = requests = 0
-    for message in TraceReader(recording).messages(["/can/decoded"]):
-        name, signals = message.data["name"], message.data["signals"]
+    for decoded in TraceReader(recording).records(CanDecoded):
+        name, signals = decoded.name, decoded.signals
         fires += name.endswith("_Fire")
         requests += name.endswith("_Sync") and signals.get("Kind") == "request"
     rounds = data["global_rounds"]

@@ -1,0 +1,194 @@
+"""A record that is all in the file but does not decode is an error naming the file, the topic and the
+log time; never a cut. Damage is made by changing bytes inside a record's JSON after writing it."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+from mcap.writer import CompressionType, Writer
+from trace_samples import START, chunk_layout
+
+from plcnet.cli import main
+from plcnet.trace import CorruptRecording, Recorder, TraceReader
+from plcnet.trace.records import RECORD_TYPES, NetFiring, NetGate, TraceRecord, time_ns_of
+
+REPO = Path(__file__).resolve().parents[2]
+CELL = REPO / "cells" / "robot_cell.yaml"
+
+
+def _firings(count: int = 8) -> list[NetFiring]:
+    return [
+        NetFiring(time_ns_of(START + 0.01 * i), "system", f"t{i}", None, i, (f"p{i}",)) for i in range(count)
+    ]
+
+
+def _write_plain(path: Path, records: list[TraceRecord], crcs: bool, chunk_size: int = 1 << 20) -> None:
+    """Records in uncompressed chunks, with or without CRCs, by mcap's own writer."""
+    with open(path, "wb") as file:
+        writer = Writer(file, compression=CompressionType.NONE, enable_crcs=crcs, chunk_size=chunk_size)
+        writer.start(profile="", library="test")
+        channels = {}
+        for kind in RECORD_TYPES:
+            schema = writer.register_schema(kind.TOPIC.schema_name, "jsonschema", kind.TOPIC.schema_bytes())
+            channels[kind] = writer.register_channel(kind.TOPIC.topic, "json", schema)
+        for record in records:
+            writer.add_message(channels[type(record)], record.time_ns, record.json_bytes(), record.time_ns)
+        writer.finish()
+
+
+def _replace_once(path: Path, old: bytes, new: bytes) -> None:
+    """The same bytes with `old` (found once) replaced by `new` of the same length: the MCAP
+    framing stays intact, only that record's JSON changes."""
+    assert len(old) == len(new)
+    data = path.read_bytes()
+    assert data.count(old) == 1
+    path.write_bytes(data.replace(old, new))
+
+
+def _read_until_error(reader: TraceReader) -> tuple[list[str], CorruptRecording]:
+    transitions: list[str] = []
+    with pytest.raises(CorruptRecording) as caught:
+        for record in reader.records(NetFiring):
+            transitions.append(record.transition)
+    assert reader.truncation is None
+    return transitions, caught.value
+
+
+def test_bad_json_in_a_record_names_the_topic_and_log_time(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "bad_json.mcap"
+    _write_plain(path, list(_firings()), crcs=False)
+    _replace_once(path, b'"transition":"t3"', b'"transition";"t3"')
+    transitions, error = _read_until_error(TraceReader(path))
+    assert transitions == ["t0", "t1", "t2"]  # everything before it is read
+    stamp = time_ns_of(START + 0.03)
+    assert (error.topic, error.log_time_ns) == ("/net/firings", stamp)
+    line = str(error)
+    assert line.startswith(f"{path}: corrupt record on /net/firings at log time {_time(stamp)}: Expecting")
+    assert main(["trace", str(path)]) == 2
+    out, err = capsys.readouterr()
+    assert (out, err) == ("", f"plcnet trace: {line}\n")
+    assert main(["trace", str(path), "--firings"]) == 2
+    assert capsys.readouterr().err == f"plcnet trace: {line}\n"
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "detail"),
+    [
+        (b'"transition":"t5"', b'"transition":5555', "field 'transition' is 5555, not a string"),
+        (b'"controller":"system","transition":"t5"', b'"controllex":"system","transition":"t5"',
+         "no field 'controller'"),
+        (b'"scan":5,', b'"scan":"5', "Expecting"),
+    ],
+)
+def test_a_wrong_or_missing_field_is_an_error_not_a_cut(
+    tmp_path: Path, old: bytes, new: bytes, detail: str
+) -> None:
+    path = tmp_path / "wrong_field.mcap"
+    _write_plain(path, list(_firings()), crcs=False)
+    _replace_once(path, old, new)
+    transitions, error = _read_until_error(TraceReader(path))
+    assert transitions == ["t0", "t1", "t2", "t3", "t4"]
+    assert error.topic == "/net/firings" and error.log_time_ns == time_ns_of(START + 0.05)
+    assert f"at log time {_time(error.log_time_ns)}: {detail}" in str(error)
+
+
+def _time(time_ns: int) -> str:
+    return f"{time_ns // 10**9}.{time_ns % 10**9:09d} s"
+
+
+def test_a_crc_mismatch_is_an_error_naming_the_chunk(tmp_path: Path) -> None:
+    path = tmp_path / "crc.mcap"
+    _write_plain(path, list(_firings()), crcs=True)
+    _replace_once(path, b'"transition":"t3"', b'"transition":"t9"')  # valid JSON: only the CRC knows
+    start = chunk_layout(path)[0].start
+    transitions, error = _read_until_error(TraceReader(path))
+    assert transitions == [] and error.offset == start
+    first, last = time_ns_of(START), time_ns_of(START + 0.07)
+    assert str(error).startswith(
+        f"{path}: corrupt record at byte {start} (a chunk of log times {_time(first)} to {_time(last)}): "
+        "crc validation failed in Chunk"
+    )
+
+
+def test_damage_in_the_recorders_compressed_chunks_is_an_error(tmp_path: Path) -> None:
+    """The recorder's own files: JSON changed in an uncompressed one (the chunk CRC catches it), and
+    bytes changed inside the zstd data of a compressed one."""
+    plain = tmp_path / "plain.mcap"
+    with Recorder(plain, compression=CompressionType.NONE, chunk_size=1024) as recorder:
+        for i in range(200):
+            recorder.record_gate("system", "s", i, log_time=START + i * 1e-3)
+    _replace_once(plain, b'"value":150}', b'"value":151}')
+    with pytest.raises(CorruptRecording, match="crc validation failed"):
+        list(TraceReader(plain).records())
+    packed = tmp_path / "packed.mcap"
+    with Recorder(packed, chunk_size=1024) as recorder:
+        for i in range(2000):
+            recorder.record_gate("system", "s", i, log_time=START + i * 1e-3)
+    layout = chunk_layout(packed)
+    data = bytearray(packed.read_bytes())
+    middle = (layout[3].start + layout[3].end) // 2
+    data[middle] ^= 0xFF
+    packed.write_bytes(bytes(data))
+    reader = TraceReader(packed)
+    values = []
+    with pytest.raises(CorruptRecording, match=f"at byte {layout[3].start} "):
+        values.extend(gate.value for gate in reader.records(NetGate))
+    assert values == list(range(sum(chunk.messages for chunk in layout[:3])))
+
+
+def test_a_cut_file_is_not_corrupt_and_a_corrupt_cut_file_is(tmp_path: Path) -> None:
+    path = tmp_path / "chunks.mcap"
+    _write_plain(path, list(_firings(60)), crcs=False, chunk_size=1024)
+    layout = chunk_layout(path)
+    assert len(layout) >= 4
+    data = path.read_bytes()
+    position = (layout[3].start + layout[3].end) // 2
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[:position])
+    reader = TraceReader(cut)
+    kept = sum(chunk.messages for chunk in layout[:3])
+    assert [f.transition for f in reader.records(NetFiring)] == [f"t{i}" for i in range(kept)]
+    assert reader.truncation is not None and reader.truncation.cut_at == position
+    assert reader.truncation.record_at == layout[3].start
+    damaged = tmp_path / "damaged_cut.mcap"
+    first_of_second = layout[0].messages
+    damaged.write_bytes(data[:position])
+    _replace_once(damaged, f'"transition":"t{first_of_second}"'.encode(),
+                  f'"transition":"t{first_of_second}'.encode() + b"}")
+    transitions, error = _read_until_error(TraceReader(damaged))
+    assert transitions == [f"t{i}" for i in range(first_of_second)]
+    assert (error.topic, error.log_time_ns) == ("/net/firings", time_ns_of(START + 0.01 * first_of_second))
+
+
+# -- a run's recording on the command line ---------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def run_recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("corrupt") / "run.mcap"
+    code = main(["run", str(CELL), "--clock", "sim", "--workpieces", "1", "--record", str(path), "--quiet"])
+    assert code == 0
+    return path
+
+
+def test_replay_of_a_damaged_recording_is_exit_2_with_one_line(
+    run_recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    damaged = tmp_path / "damaged.mcap"
+    shutil.copyfile(run_recording, damaged)
+    layout = chunk_layout(damaged)
+    data = bytearray(damaged.read_bytes())
+    middle = (layout[1].start + layout[1].end) // 2
+    data[middle : middle + 8] = bytes(8)
+    damaged.write_bytes(bytes(data))
+    capsys.readouterr()
+    playback = ["replay", str(damaged), "--bus", "virtual:corrupt-test", "--speed", "1000"]
+    for argv in (["replay", str(damaged), "--verify"], playback):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"plcnet replay: {damaged}: corrupt record at byte {layout[1].start} (")
+        assert len(err.splitlines()) == 1
