@@ -11,9 +11,9 @@
 
 Exit codes: 0 everything matches (or every frame was sent); 1 the first divergence, printed as
 one line with the time, the controller, the expected and the produced frame or firing; also 1 for
-a truncated or damaged recording, after verifying (or playing) every complete chunk, with a line
-saying where it ends; 2 bad input (not an MCAP recording, no plcnet run metadata or attachments,
-a bad --bus or --speed).
+a cut recording (its writer killed), after verifying (or playing) every complete chunk, with a
+line saying the byte it was cut at; 2 bad input (not an MCAP recording, a damaged record, named
+with its topic and log time, no plcnet run metadata or attachments, a bad --bus or --speed).
 """
 
 from __future__ import annotations

@@ -14,9 +14,10 @@ A route line reads `#3 in 12.40  carry_in@S12 12.40  load@S32 14.10  process(MC1
 out 25.30`: seconds since the recording began; a transfer or carry shows the workplace it was
 done at, a processing the machine and program; a part still in the cell ends `at WHERE`.
 
-Exit codes: 0 success; 1 the recording is truncated or damaged (everything readable is still
-summarised, and one warning line names the file and where it ends); 2 bad input (not an MCAP
-file, an unknown controller, an unwritable export).
+Exit codes: 0 success; 1 the recording was cut (its writer killed: every complete chunk is still
+summarised, and one warning line names the file and the byte it was cut at); 2 bad input (not an
+MCAP file, a damaged record, which one line names with its topic and log time, an unknown
+controller, an unwritable export).
 """
 
 from __future__ import annotations

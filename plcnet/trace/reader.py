@@ -10,7 +10,7 @@ When reading stops early it decides why:
 
 - cut: the file is not finished (it does not end with the MCAP magic) and it ends inside the
   record that failed, so that record never reached the disk whole. Every complete chunk is
-  yielded and `truncation` says "FILE: truncated: cut at byte N after M messages (last complete
+  yielded and `truncation` says "FILE: cut at byte N after M messages (last complete
   chunk at T s)", T counted from the first message.
 - damaged: anything else, a record that is all there but does not decode (a chunk's CRC does not
   match, its compressed data or its records are broken, a message is not JSON or lacks a field its
@@ -102,7 +102,7 @@ class Truncation:
             if self.last_chunk_s is None
             else f"last complete chunk at {self.last_chunk_s:.6f} s"
         )
-        return f"{self.path}: truncated: cut at byte {self.cut_at} after {self.messages} messages ({where})"
+        return f"{self.path}: cut at byte {self.cut_at} after {self.messages} messages ({where})"
 
 
 def _time_text(time_ns: int) -> str:
@@ -172,7 +172,6 @@ class TraceReader:
         self.message_count: int | None = None
         self.topic_counts: dict[str, int] = {}
         self.log_times: tuple[int, int] | None = None
-        self._damaged: CorruptRecording | None = None
         try:
             with open(self.path, "rb") as file:
                 head = file.read(len(MCAP_MAGIC))
@@ -240,7 +239,8 @@ class TraceReader:
         layout = self._layout()
         held: list[TraceMessage] = []
         by_time = itemgetter(1)
-        for end, batch, ordered in self._batches(decoder, layout):
+        damage: list[CorruptRecording] = []
+        for end, batch, ordered in self._batches(decoder, layout, damage):
             if batch:
                 overlaps = bool(held) and batch[0][1] < held[-1][1]
                 held.extend(batch)
@@ -258,29 +258,30 @@ class TraceReader:
                 yield from held[:cut]
                 del held[:cut]
         yield from held
-        self._raise_damage()
+        if damage:
+            raise damage[0]
 
     def _batches(
-        self, decoder: Callable[[Channel], Decoder | None], layout: _Layout
+        self, decoder: Callable[[Channel], Decoder | None], layout: _Layout, damage: list[CorruptRecording]
     ) -> Iterator[tuple[int, list[TraceMessage], bool]]:
         """The wanted messages of each top-level record (a chunk, or a message outside chunks),
         with the byte it ends at and whether their log times never decrease; sets `truncation`
-        or `_damaged` where reading stops."""
+        or appends to `damage` where reading stops."""
         channels: dict[int, _Channel] = {}
         per_channel: dict[int, int] = {}
         count = 0
         first_ns: int | None = None
         last_ns = -1
-        last_batch_ns: int | None = None
+        last_complete_ns: int | None = None  # the last log time of the last record read whole
         self.truncation = None
-        self._damaged = None
         self.message_count = None
         self.topic_counts = {}
         self.log_times = None
         damaged: CorruptRecording | None = None
         batch: list[TraceMessage] = []
         batch_end = len(MCAP_MAGIC)  # where the last record read whole ends
-        latest = -1
+        latest = -1  # of the wanted messages of the record being read
+        record_last = -1  # of all its messages
         ordered = True
         make = tuple.__new__  # TraceMessage(...) without NamedTuple's Python-level __new__
         with open(self.path, "rb") as file:
@@ -293,8 +294,9 @@ class TraceReader:
                 for record in records:
                     here = tell()
                     if here != batch_end:
+                        if record_last >= 0:
+                            last_complete_ns, record_last = record_last, -1
                         if batch:
-                            last_batch_ns = latest
                             yield batch_end, batch, ordered
                             batch = []
                         batch_end = here
@@ -315,6 +317,8 @@ class TraceReader:
                             first_ns = stamp
                         if stamp > last_ns:
                             last_ns = stamp
+                        if stamp > record_last:
+                            record_last = stamp
                         if info.decode is None:
                             continue
                         try:
@@ -335,8 +339,9 @@ class TraceReader:
                         break
             except _READ_ERRORS as exc:
                 error, stopped_at = exc, tell()
+            if record_last >= 0:
+                last_complete_ns = record_last
             if batch:
-                last_batch_ns = latest
                 yield batch_end, batch, ordered
             self.message_count = count
             self.log_times = None if first_ns is None else (first_ns, last_ns)
@@ -344,26 +349,33 @@ class TraceReader:
                 if seen:
                     topic = channels[channel_id].topic
                     self.topic_counts[topic] = self.topic_counts.get(topic, 0) + seen
-            self._damaged = damaged
-            size = os.fstat(file.fileno()).st_size
-            if damaged is not None or (error is None and self._finished(file, size)):
-                return
-            if error is None or self._is_cut(file, size, batch_end):
-                last_s = None
-                if last_batch_ns is not None and first_ns is not None:
-                    last_s = (last_batch_ns - first_ns) / NS_PER_S
-                self.truncation = Truncation(self.path, size, batch_end, count, last_s)
-            else:
-                span = layout.spans.get(stopped_at)  # a chunk read whole and then refused
-                self._damaged = CorruptRecording(
-                    self.path, _damage(error), offset=batch_end if span is None else span[0],
-                    span_ns=None if span is None else (span[1], span[2]),
-                )
+            if damaged is None:
+                stop = self._stop_reason(file, error, stopped_at, batch_end, layout)
+                if isinstance(stop, CorruptRecording):
+                    damaged = stop
+                elif stop is not None:
+                    last_s = None
+                    if last_complete_ns is not None and first_ns is not None:
+                        last_s = (last_complete_ns - first_ns) / NS_PER_S
+                    self.truncation = Truncation(self.path, stop, batch_end, count, last_s)
+            if damaged is not None:
+                damage.append(damaged)
 
-    def _raise_damage(self) -> None:
-        damaged, self._damaged = self._damaged, None
-        if damaged is not None:
-            raise damaged
+    def _stop_reason(
+        self, file: IO[bytes], error: BaseException | None, stopped_at: int, record_at: int, layout: _Layout
+    ) -> int | CorruptRecording | None:
+        """Why reading stopped before the end of a finished file: the byte the file was cut at, the
+        damage it met, or None (it did not)."""
+        size = os.fstat(file.fileno()).st_size
+        if error is None:
+            return None if self._finished(file, size) else size  # cut after its last message
+        if self._is_cut(file, size, record_at):
+            return size
+        span = layout.spans.get(stopped_at)  # a chunk read whole and then refused
+        return CorruptRecording(
+            self.path, _damage(error), offset=record_at if span is None else span[0],
+            span_ns=None if span is None else (span[1], span[2]),
+        )
 
     @staticmethod
     def _finished(file: IO[bytes], size: int) -> bool:

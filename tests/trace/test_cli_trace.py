@@ -160,7 +160,7 @@ def test_truncated_file_still_summarised_with_a_warning(
     s = json.loads(out)
     assert 0 < s["frames"] < 2000 and s["frames_by_node"] == {"R": s["frames"]}
     assert err.startswith(
-        f"plcnet trace: warning: {cut}: truncated: cut at byte {len(data) // 2} after {s['messages']} "
+        f"plcnet trace: warning: {cut}: cut at byte {len(data) // 2} after {s['messages']} "
         "messages (last complete chunk at "
     )
     assert len(err.splitlines()) == 1 and s["truncated"] in err

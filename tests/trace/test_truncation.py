@@ -76,7 +76,7 @@ def test_sigkill_mid_run_keeps_every_flushed_message(tmp_path: Path) -> None:
     size = path.stat().st_size
     assert reader.truncation is not None and reader.truncation.cut_at == size
     assert reader.truncation.record_at <= size
-    expected = f"{path}: truncated: cut at byte {size} after {len(values)} messages ("
+    expected = f"{path}: cut at byte {size} after {len(values)} messages ("
     assert reader.truncation.line().startswith(expected)
 
 
@@ -119,7 +119,7 @@ def test_cut_files_keep_their_complete_chunks(tmp_path: Path) -> None:
             last_s = (layout[k - 1].end_time_ns - first_ns) / 1e9
             assert reader.truncation is not None
             assert reader.truncation.line() == (
-                f"{cut}: truncated: cut at byte {position} after {kept} messages "
+                f"{cut}: cut at byte {position} after {kept} messages "
                 f"(last complete chunk at {last_s:.6f} s)"
             )
             assert reader.truncation.record_at == layout[k].start  # the chunk the cut went through
@@ -135,7 +135,7 @@ def test_cut_inside_the_first_chunk_or_header(tmp_path: Path) -> None:
         values, reader = _values(cut)
         assert values == []
         assert reader.truncation is not None
-        expected = f"{cut}: truncated: cut at byte {position} after 0 messages (no complete chunk)"
+        expected = f"{cut}: cut at byte {position} after 0 messages (no complete chunk)"
         assert reader.truncation.line() == expected
 
 
