@@ -8,9 +8,9 @@ active component and the coordinator table of global transitions.
     design.globals[1].participants  # ("system", "CV1", "R", "MC")
 """
 
+from plcnet.cell import SYSTEM
 from plcnet.design.checks import LevelCheck, check_design
 from plcnet.design.coordinator import COORDINATOR, DIRECT, GlobalTransition
-from plcnet.design.draft import SYSTEM
 from plcnet.design.refine import Design, RefinementError, Step, Substitution, refine
 
 __all__ = [

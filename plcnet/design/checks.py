@@ -12,9 +12,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from plcnet.cell import SYSTEM
 from plcnet.cell.model import Cell, ResourcePolarity
 from plcnet.design.conceptual import waiting_places
-from plcnet.design.draft import SYSTEM
 from plcnet.net.analysis import Contact, Report, analyse, is_conservative
 from plcnet.net.model import Net
 

@@ -19,9 +19,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from plcnet.cell import SYSTEM
 from plcnet.cell.model import Cell, Machine, ResourcePolarity
 from plcnet.design.draft import (
-    SYSTEM,
     Draft,
     DraftPlace,
     DraftTransition,

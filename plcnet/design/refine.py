@@ -12,11 +12,12 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
 
+from plcnet.cell import SYSTEM
 from plcnet.cell.model import Cell, Operation
 from plcnet.design.checks import LevelCheck, check_net, guard_places
 from plcnet.design.conceptual import arbitration_of, conceptual_draft
 from plcnet.design.coordinator import GlobalTransition
-from plcnet.design.draft import SYSTEM, Draft, DraftPlace, MachineRole, close
+from plcnet.design.draft import Draft, DraftPlace, MachineRole, close
 from plcnet.design.instantiate import Instance, instantiate, spots
 from plcnet.design.library import Library, LibraryNet
 from plcnet.design.params import check_meeting, check_value

@@ -25,25 +25,26 @@ class DeviceError(StrEnum):
     """`<M>_Status.Error`: why a command was refused (State=error) or the device is in fault."""
 
     NONE = "none"
-    BUSY = "busy"
-    UNKNOWN_CODE = "unknown_code"
-    BAD_TARGET = "bad_target"
-    PART_PRESENT = "part_present"
-    NO_PART = "no_part"
-    GRIPPER_FULL = "gripper_full"
-    GRIPPER_EMPTY = "gripper_empty"
-    WRONG_POSITION = "wrong_position"
-    VICE_OPEN = "vice_open"
-    VICE_CLAMPED = "vice_clamped"
-    PART_PROCESSED = "part_processed"
-    ROBOT_IN_WORKSPACE = "robot_in_workspace"
-    INTERLOCK = "interlock"
-    MID_AIR_RELEASE = "mid_air_release"
-    COLLISION = "collision"
-    PART_CLAMPED = "part_clamped"
-    NOT_DUE = "not_due"
-    INJECTED = "injected"
-    INTERNAL = "internal"  # the firmware itself failed
+    BUSY = "busy"  # a new command while another is running
+    UNKNOWN_CODE = "unknown_code"  # a code this kind does not have
+    BAD_TARGET = "bad_target"  # Target is not a position the command can go to
+    PART_PRESENT = "part_present"  # carry_in with a part already on the workplace
+    NO_PART = "no_part"  # carry_out, grip, clamp or process with nothing there
+    GRIPPER_FULL = "gripper_full"  # grip while holding a part
+    GRIPPER_EMPTY = "gripper_empty"  # release while holding nothing
+    WRONG_POSITION = "wrong_position"  # the robot is not where the command starts from
+    VICE_OPEN = "vice_open"  # process or unclamp with the vice open
+    VICE_CLAMPED = "vice_clamped"  # clamp with the vice already clamped
+    PART_PROCESSED = "part_processed"  # process a part whose route has this operation done already
+    ROBOT_IN_WORKSPACE = "robot_in_workspace"  # a conveyor or a program starts with a robot inside
+    # Faults (latched): interlock violations the firmware detects before it moves.
+    INTERLOCK = "interlock"  # entering a workplace whose machine is working
+    MID_AIR_RELEASE = "mid_air_release"  # release outside a workplace
+    COLLISION = "collision"  # entering with a part where a part already is, or where a robot is
+    PART_CLAMPED = "part_clamped"  # pulling a gripped part out of a clamped vice
+    NOT_DUE = "not_due"  # process a part whose route does not have this operation next
+    INJECTED = "injected"  # the default error of an injected `fail`
+    INTERNAL = "internal"  # the firmware itself failed (an emulator bug): latched like a fault
 
 
 # The `<M>_Command.Code` every kind has: clear the device's fault (and the command it lost).

@@ -8,7 +8,7 @@ from cantools.database.errors import Error as CantoolsError
 from plcnet.cell.model import Cell
 from plcnet.design import Design
 from plcnet.errors import InputError
-from plcnet.fieldbus import cell_database
+from plcnet.fieldbus import Function, cell_database, message_name
 from plcnet.fieldbus.signals import command_signals
 from plcnet.net.model import Command
 from plcnet.yamldoc import locate
@@ -34,7 +34,7 @@ def check_bus_rules(design: Design) -> Database:
 
 
 def _check_command(cell: Cell, database: Database, command: Command, operation: str) -> None:
-    name = f"{command.machine}_Command"
+    name = message_name(command.machine, Function.COMMAND)
     message = database.get_message_by_name(name)
     signals = {signal.name: signal.minimum or 0 for signal in message.signals}
     wanted = command_signals(command.code, dict(command.params), seq=1)

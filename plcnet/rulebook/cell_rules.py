@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import re
 
+from plcnet.cell import SYSTEM
 from plcnet.cell.model import Cell, Machine, MachineKind
 from plcnet.devices.faults import check_timings, machine_faults
 from plcnet.devices.vocabulary import DEFAULT_TIMINGS
 from plcnet.errors import InputError
-from plcnet.fieldbus.cell_dbc import DEVICE_SUFFIX, SYSTEM_NODE
+from plcnet.fieldbus.names import DEVICE_SUFFIX, SYSTEM_NODE
 from plcnet.yamldoc import locate
 
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
-_RESERVED = (SYSTEM_NODE, "system")
+_RESERVED = (SYSTEM_NODE, SYSTEM)
 MAX_HEARTBEAT_MS = 65535  # GenMsgCycleTime is 16 bits
 
 

@@ -30,6 +30,9 @@ from typing import Any
 
 import yaml
 
+from plcnet.cell import SYSTEM
+from plcnet.fieldbus.names import SYSTEM_NODE
+
 RULES = ("order", "priority", "rotation")
 _UPPER = "ABCDEFGHJKLMNPQRSTUVWXYZ"
 _WORDS = {
@@ -40,7 +43,7 @@ _WORDS = {
     "workplace": ("W", "Wp", "Slot", "Vice", "Nest", "Table", "Pallet", "Fix"),
     "operation": ("op", "step", "move", "load", "unload", "feed", "pass", "hand"),
 }
-_RESERVED = {"SYS", "system", "in", "out", "entry", "exit", "raw", "done", "none"}
+_RESERVED = {SYSTEM_NODE, SYSTEM, "in", "out", "entry", "exit", "raw", "done", "none"}
 FAULT_P_MAX = 0.03
 # Seconds per command, drawn per machine (short enough that 5 workpieces take a minute or two of
 # simulated time through four machining centers).
