@@ -8,7 +8,10 @@ monitor. Samples are kept in a bounded ring so a daemon that runs for weeks stay
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+
+import numpy as np
 
 
 @dataclass(frozen=True)
@@ -37,12 +40,12 @@ class ScanSummary:
         }
 
 
-def percentile(sorted_values: list[float], fraction: float) -> float:
-    """Nearest-rank percentile of an already sorted list (0.0 for an empty one)."""
-    if not sorted_values:
-        return 0.0
-    rank = min(len(sorted_values) - 1, max(0, round(fraction * (len(sorted_values) - 1))))
-    return sorted_values[rank]
+def percentiles(values: Iterable[float], fractions: Sequence[float]) -> tuple[float, ...]:
+    """Nearest-rank percentiles (numpy's "nearest": a value that occurred), 0.0 for no values."""
+    data = np.fromiter(values, dtype=float)
+    if not data.size:
+        return tuple(0.0 for _ in fractions)
+    return tuple(float(v) for v in np.percentile(data, [100 * f for f in fractions], method="nearest"))
 
 
 class ScanStats:
@@ -68,13 +71,13 @@ class ScanStats:
         self.skipped = skipped
 
     def summary(self) -> ScanSummary:
-        ordered = sorted(self._lateness)
+        p50, p99 = percentiles(self._lateness, (0.50, 0.99))
         return ScanSummary(
             node=self.node,
             cycle_s=self.cycle_s,
             scans=self.scans,
-            lateness_p50_s=percentile(ordered, 0.50),
-            lateness_p99_s=percentile(ordered, 0.99),
+            lateness_p50_s=p50,
+            lateness_p99_s=p99,
             lateness_max_s=self.lateness_max_s,
             overruns=self.overruns,
             skipped=self.skipped,

@@ -308,6 +308,27 @@ class Engine:
         self._arbiter.fired(k)
         return _firing(self._templates[k], self._marking)
 
+    def fire_promised(self, name: str) -> Firing:
+        """Fire a transition whose places allow it (axiom 1's place conditions), whatever its gates
+        read now: a part of a global transition that was reported enabled and reserved, whose
+        gates may have moved before the decision came (firing only some parts would be worse).
+        Places that do not allow it are an `EngineError`: a broken reservation."""
+        k = self._index(name)
+        marking = self._marking
+        if marking & self._pre[k] != self._pre[k] or marking & self._out_only[k]:
+            inputs = set(self._transitions[k].input_places)
+            missing = sorted(p for p in inputs if p not in self.marking)
+            occupied = sorted(p for p in self._transitions[k].output_places
+                              if p not in inputs and p in self.marking)
+            raise EngineError(
+                f"net {self.net.name}: promised part {name!r} lost its places: empty {missing}, "
+                f"marked {occupied}"
+            )
+        self._marking ^= self._flip[k]
+        self._apply(self._down[k], self._up[k])
+        self._arbiter.fired(k)
+        return _firing(self._templates[k], self._marking)
+
     def choose(self, candidates: Iterable[str]) -> str | None:
         """The arbitration decision alone: which of `candidates` the net's rules prefer."""
         winner = self._arbiter.choose(self._index(name) for name in candidates)

@@ -448,3 +448,14 @@ def test_scan_is_deterministic():
         runs.append([[f.transition for f in engine.scan()] for _ in range(12)])
     assert runs[0] == runs[1]
     assert any(runs[0])
+
+
+def test_a_promised_part_fires_on_its_places_whatever_its_gates_read_now():
+    """A reserved part of a global transition: the gate moved after the report, the places did not."""
+    engine = Engine(net_of({"t": gated("t", "a", "b", Gate("s", GateKind.EXTERNAL_PERMISSIVE))}, marked="a"),
+                    {"s": False})
+    assert not engine.is_fireable("t")
+    firing = engine.fire_promised("t")
+    assert (firing.emptied, firing.marked, engine.marking) == (("a",), ("b",), frozenset({"b"}))
+    with pytest.raises(EngineError, match=r"promised part 't' lost its places: empty \['a'\], marked \['b'\]"):
+        engine.fire_promised("t")
