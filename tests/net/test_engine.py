@@ -457,5 +457,6 @@ def test_a_promised_part_fires_on_its_places_whatever_its_gates_read_now():
     assert not engine.is_fireable("t")
     firing = engine.fire_promised("t")
     assert (firing.emptied, firing.marked, engine.marking) == (("a",), ("b",), frozenset({"b"}))
-    with pytest.raises(EngineError, match=r"promised part 't' lost its places: empty \['a'\], marked \['b'\]"):
+    lost = r"promised part 't' lost its places: empty \['a'\], marked \['b'\]"
+    with pytest.raises(EngineError, match=lost):
         engine.fire_promised("t")
