@@ -134,8 +134,7 @@ class Recorder:
         elif direction != "rx" and direction != "tx":
             raise ValueError(f"direction must be 'rx' or 'tx', not {direction!r}")
         stamp = time_ns_of(msg.timestamp if log_time is None else log_time)
-        record = CanFrame(RawFrame.from_message(msg, stamp), node, direction)
-        self._add(self._frames_channel, stamp, record.json_bytes())
+        self._add(self._frames_channel, stamp, CanFrame.encode(msg, stamp, node, direction))
 
     # -- everything else, from what the runtime has at hand -----------------------------------
 

@@ -109,6 +109,16 @@ def test_a_record_reads_back_from_the_json_it_writes(record: TraceRecord) -> Non
     assert data["timestamp"]["sec"] * 1_000_000_000 + data["timestamp"]["nsec"] == record.time_ns
 
 
+@settings(max_examples=200, deadline=None)
+@given(RECORDS[CanFrame])
+def test_the_recorders_frame_encoding_is_the_records_json(record: CanFrame) -> None:
+    msg = record.to_message()
+    back = CanFrame(RawFrame.from_message(msg, record.time_ns), record.node, record.direction)
+    assert CanFrame.encode(msg, record.time_ns, record.node, record.direction) == back.json_bytes()
+    if not record.frame.remote:  # python-can keeps no data in a remote frame
+        assert back == record
+
+
 @settings(max_examples=100, deadline=None)
 @given(any_record)
 def test_the_json_a_record_writes_keeps_to_its_schema(record: TraceRecord) -> None:

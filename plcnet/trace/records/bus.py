@@ -49,6 +49,7 @@ from plcnet.trace.records.base import (
 from plcnet.trace.schemas import BYTES, NAME, OPTIONAL_NAME, SCALAR, TIME, Topic, object_schema
 
 DIRECTIONS = frozenset({"rx", "tx"})
+_MISSING = object()
 
 FRAME_FIELDS: dict[str, Any] = {
     "timestamp": TIME,
@@ -141,9 +142,36 @@ class RawFrame:
 
     @classmethod
     def from_json(cls, data: Any) -> RawFrame:
+        """Strict, and quick for a well-formed frame (the reader's hot path): the checks run inline,
+        and only a frame that fails them goes through the field readers for a precise error."""
+        try:
+            stamp = data["timestamp"]
+            sec, nsec = stamp["sec"], stamp["nsec"]
+            frame_id, dlc, payload, channel = data["id"], data["dlc"], data["data"], data["channel"]
+            extended, remote, error = data["extended"], data["remote"], data["error"]
+            fd, brs, esi = data["fd"], data["brs"], data["esi"]
+        except (KeyError, TypeError):
+            return cls._checked(data)
+        if (
+            type(sec) is int and type(nsec) is int and sec >= 0 and 0 <= nsec < NS_PER_S
+            and type(frame_id) is int and 0 <= frame_id <= 0x1FFFFFFF and type(dlc) is int and 0 <= dlc <= 64
+            and type(payload) is str and (channel is None or type(channel) is str or type(channel) is int)
+            and type(extended) is bool and type(remote) is bool and type(error) is bool
+            and type(fd) is bool and type(brs) is bool and type(esi) is bool
+        ):
+            try:
+                raw = binascii.a2b_base64(payload, strict_mode=True)
+            except binascii.Error:
+                return cls._checked(data)
+            time_ns = sec * NS_PER_S + nsec
+            return cls(time_ns, frame_id, extended, remote, error, fd, brs, esi, dlc, raw, channel)
+        return cls._checked(data)
+
+    @classmethod
+    def _checked(cls, data: Any) -> RawFrame:
         data = json_object(data, "a frame")
         try:
-            payload = base64.b64decode(text(data, "data"), validate=True)
+            payload = binascii.a2b_base64(text(data, "data"), strict_mode=True)
         except binascii.Error as exc:
             raise RecordError(f"field 'data' is not base64: {exc}") from None
         frame_id = integer(data, "id")
@@ -195,26 +223,50 @@ class CanFrame(TraceRecord):
     @classmethod
     def from_json(cls, data: Any) -> Self:
         data = json_object(data)
-        direction = one_of(data, "direction", DIRECTIONS)
-        return cls(RawFrame.from_json(data), optional_text(data, "node"), direction)
+        frame = RawFrame.from_json(data)
+        node, direction = data.get("node", _MISSING), data.get("direction")
+        if (node is None or type(node) is str) and (direction == "tx" or direction == "rx"):
+            return cls(frame, node, direction)
+        return cls(frame, optional_text(data, "node"), one_of(data, "direction", DIRECTIONS))
 
     def json_bytes(self) -> bytes:
-        """The same bytes as `compact_json(to_json())`, about five times faster (the recorder's hot
-        path; a test holds the two equal)."""
+        """The same bytes as `compact_json(to_json())`, about five times faster (a test holds the
+        two equal)."""
         f = self.frame
-        sec, nsec = divmod(f.time_ns, NS_PER_S)
-        return (
-            f'{{"timestamp":{{"sec":{sec},"nsec":{nsec}}},"id":{f.frame_id},'
-            f'"extended":{"true" if f.extended else "false"},'
-            f'"remote":{"true" if f.remote else "false"},'
-            f'"error":{"true" if f.error else "false"},'
-            f'"fd":{"true" if f.fd else "false"},'
-            f'"brs":{"true" if f.brs else "false"},'
-            f'"esi":{"true" if f.esi else "false"},'
-            f'"dlc":{f.dlc},"data":"{base64.b64encode(f.data).decode()}",'
-            f'"channel":{_name_json(f.channel)},"node":{_name_json(self.node)},'
-            f'"direction":"{self.direction}"}}'
-        ).encode()
+        return _frame_json(
+            f.time_ns, f.frame_id, f.extended, f.remote, f.error, f.fd, f.brs, f.esi, f.dlc, f.data,
+            f.channel, self.node, self.direction,
+        )
+
+    @staticmethod
+    def encode(msg: can.Message, time_ns: int, node: str | None, direction: str) -> bytes:
+        """The JSON of the record of `msg` at `time_ns`, straight from the message: the recorder's
+        hot path, the same bytes as `CanFrame(RawFrame.from_message(msg, time_ns), node,
+        direction).json_bytes()` without building the record."""
+        return _frame_json(
+            time_ns, msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame, msg.is_error_frame,
+            msg.is_fd, msg.bitrate_switch, msg.error_state_indicator, msg.dlc, msg.data, msg.channel,
+            node, direction,
+        )
+
+
+def _frame_json(
+    time_ns: int, frame_id: int, extended: bool, remote: bool, error: bool, fd: bool, brs: bool, esi: bool,
+    dlc: int, data: bytes | bytearray, channel: object, node: str | None, direction: str,
+) -> bytes:
+    sec, nsec = divmod(time_ns, NS_PER_S)
+    return (
+        f'{{"timestamp":{{"sec":{sec},"nsec":{nsec}}},"id":{frame_id},'
+        f'"extended":{"true" if extended else "false"},'
+        f'"remote":{"true" if remote else "false"},'
+        f'"error":{"true" if error else "false"},'
+        f'"fd":{"true" if fd else "false"},'
+        f'"brs":{"true" if brs else "false"},'
+        f'"esi":{"true" if esi else "false"},'
+        f'"dlc":{dlc},"data":"{binascii.b2a_base64(data, newline=False).decode()}",'
+        f'"channel":{_name_json(channel)},"node":{_name_json(node)},'
+        f'"direction":"{direction}"}}'
+    ).encode()
 
 
 CAN_DECODED = Topic(
