@@ -18,7 +18,9 @@ When reading stops early it decides why:
   the log time (for a damaged chunk: its first byte and the log times it covers), raised after
   every message before it in log-time order was yielded. It is never taken for a cut.
 
-A file that is not MCAP at all is an `InputError` when the reader is made.
+A file that is not MCAP at all is an `InputError` when the reader is made. Only mcap's public API
+is used (`StreamReader`, `make_reader`, the record classes, `ReadDataStream` for the 9-byte header
+of the record a cut went through).
 
 Log-time order without loading the whole file, like mcap's own indexed reader but streaming: the
 start times of all chunks are known in advance (from the summary's chunk index, or from a pass
@@ -149,7 +151,7 @@ class _Layout:
     ends: list[int]
     starts: list[int]
     spans: dict[int, tuple[int, int, int]]  # end offset -> (start offset, first and last log time)
-    known_to: float  # past this offset the file held nothing yet when the layout was read
+    known_to: float  # where the pass over the chunks stopped (a cut file); beyond it: unknown
 
     def later_start(self, end: int) -> float:
         """The earliest first log time of the chunks after byte `end` (-1: unknown, hold)."""
@@ -186,9 +188,10 @@ class TraceReader:
 
     def records(self, *kinds: type[R]) -> Iterator[R]:
         """The records of `kinds` (default: every plcnet topic) in log-time order; messages of
-        other topics are skipped. After the iteration, `truncation` tells whether the file was
-        cut, `message_count` how many messages (of all topics) it held, `topic_counts` how many
-        of each topic and `log_times` the first and last log time of any of them."""
+        other topics are skipped. A damaged record raises `CorruptRecording` once the records read
+        before it are yielded. After the iteration, `truncation` tells whether the file was cut,
+        `message_count` how many messages (of all topics) it held, `topic_counts` how many of each
+        topic and `log_times` the first and last log time of any of them."""
         by_topic = {kind.TOPIC.topic: kind for kind in (kinds or RECORD_TYPES)}
 
         def decoder(channel: Channel) -> Decoder | None:
