@@ -206,6 +206,11 @@ class CellEvent(TraceRecord):
     text: str
     fields: dict[str, Any]
 
+    def __post_init__(self) -> None:
+        if self.kind is EventKind.INFO and self.fields.get(LEGACY_KIND_FIELD) in EVENT_KINDS:
+            raise ValueError(f"an info event's {LEGACY_KIND_FIELD!r} may not name a kind: it would read back "
+                             f"as a {self.fields[LEGACY_KIND_FIELD]!r} event")
+
     def to_json(self) -> dict[str, Any]:
         return {
             "timestamp": time_json(self.time_ns), "kind": self.kind.value, "node": self.node,
