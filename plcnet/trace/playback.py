@@ -14,6 +14,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import can
+import numpy as np
 
 SPIN_S = 0.001  # sleep to this close to a deadline, then spin
 SEND_TIMEOUT_S = 0.1
@@ -40,12 +41,6 @@ class PlaybackReport:
         if self.failed:
             text += f"; {self.failed} frame{'' if self.failed == 1 else 's'} not sent ({self.last_error})"
         return text
-
-
-def _percentile(ordered: list[float], fraction: float) -> float:
-    if not ordered:
-        return 0.0
-    return ordered[min(len(ordered) - 1, max(0, round(fraction * (len(ordered) - 1))))]
 
 
 def _for_sending(msg: can.Message) -> can.Message:
@@ -110,13 +105,15 @@ def play(
             continue
         lateness.append(sent_at - deadline)
     duration = clock() - start
-    ordered = sorted(lateness)
+    p50, p99, worst = (
+        np.percentile(lateness, [50, 99, 100], method="nearest") if lateness else (0.0, 0.0, 0.0)
+    )
     return PlaybackReport(
         sent=len(lateness),
         failed=failed,
         duration_s=duration,
-        lateness_p50_s=_percentile(ordered, 0.50),
-        lateness_p99_s=_percentile(ordered, 0.99),
-        lateness_max_s=ordered[-1] if ordered else 0.0,
+        lateness_p50_s=float(p50),
+        lateness_p99_s=float(p99),
+        lateness_max_s=float(worst),
         last_error=last_error,
     )
