@@ -18,7 +18,8 @@ import can
 from cantools.database.can import Database
 
 from plcnet.control.stats import ScanSummary
-from plcnet.fieldbus import open_monitor
+from plcnet.fieldbus import Function, messages_by_id, open_monitor, parse_message_name
+from plcnet.fieldbus.e2e import E2E_SIGNALS
 from plcnet.net.engine import Firing
 from plcnet.trace.recorder import Recorder
 from plcnet.trace.records import WorkpieceStep
@@ -31,7 +32,8 @@ class RecordingObserver:
         self.recorder = recorder
         self.database = database
         self.places = places  # controller -> its places in net order, for readable markings
-        self._names: dict[int, Any] = {m.frame_id: m for m in database.messages}
+        self._names = messages_by_id(database)
+        self._status_of = _status_owners(database)  # a device's Status frame id -> its machine
         self._device_states: dict[str, dict[str, Any]] = {}
 
     def firing(self, time: float, node: str, firing: Firing, gid: str | None) -> None:
@@ -61,8 +63,9 @@ class RecordingObserver:
             self.recorder.record_decoded(
                 message.name, plain, frame_id=msg.arbitration_id, node=node, log_time=time,
             )
-            if message.name.endswith(STATUS_SUFFIX):
-                self._device_status(time, message.name[: -len(STATUS_SUFFIX)], plain)
+            machine = self._status_of.get(msg.arbitration_id)
+            if machine is not None:
+                self._device_status(time, machine, plain)
 
     def _device_status(self, time: float, machine: str, signals: dict[str, Any]) -> None:
         state = {k: v for k, v in signals.items() if k not in E2E_SIGNALS}
@@ -100,8 +103,14 @@ class RecordingObserver:
         )
 
 
-STATUS_SUFFIX = "_Status"
-E2E_SIGNALS = frozenset({"Counter", "CRC"})
+def _status_owners(database: Database) -> dict[int, str]:
+    """The frame id of every device's Status and its machine, found once (not per frame)."""
+    owners: dict[int, str] = {}
+    for frame_id, message in messages_by_id(database).items():
+        parsed = parse_message_name(message.name)
+        if parsed is not None and parsed.function is Function.STATUS:
+            owners[frame_id] = parsed.owner
+    return owners
 
 
 class BusMonitor:

@@ -35,7 +35,8 @@ from plcnet.runtime.launch import open_recording
 from plcnet.runtime.plan import plan_for_design
 from plcnet.runtime.replay import verify_recording
 from plcnet.testing.coordination import CoordinationCounts, coordination_problems
-from plcnet.testing.hil import interlock_problems, private_bus, workpiece_paths
+from plcnet.testing.hilcell import private_bus
+from plcnet.testing.oracles import interlock_problems, workpiece_paths
 
 RAN, REFUSED, FAILED = "ran", "refused", "failed"
 RETRY_S = 1.0  # the runtime's default retry time of a direct request

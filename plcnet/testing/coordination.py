@@ -27,8 +27,10 @@ import cantools
 
 from plcnet.control.plan import SYSTEM, CellPlan, GlobalSpec, Via
 from plcnet.control.protocol import next_seq
-from plcnet.fieldbus import Endpoint, Frame
+from plcnet.fieldbus import Endpoint, Frame, Function, function_of, system_message
 from plcnet.trace.reader import TraceReader
+
+FIRE = system_message(Function.FIRE)
 
 
 @dataclass
@@ -88,15 +90,14 @@ class _Checker:
             self.problems.append(text)
 
     def frame(self, time: float, frame: Frame) -> None:
-        name = frame.name
-        kind = name.rsplit("_", 1)[-1]
-        if kind == "Report":
+        function = function_of(frame.name)
+        if function is Function.REPORT:
             self.report(time, frame)
-        elif name == "SYS_Fire":
+        elif frame.name == FIRE:  # the coordinator's; no other node sends a Fire
             self.fire(time, frame)
-        elif kind == "Sync":
+        elif function is Function.SYNC:
             self.sync(time, frame)
-        elif kind == "Heartbeat" and frame.sender in self.machines:
+        elif function is Function.HEARTBEAT and frame.sender in self.machines:
             self.heartbeat(time, frame)
 
     # -- coordinated -------------------------------------------------------------------------

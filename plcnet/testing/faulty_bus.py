@@ -1,0 +1,103 @@
+"""Controller-side frame faults: a python-can bus that sends through another one, badly.
+
+Devices have their own fault plans (`plcnet.devices.faults`); controllers do not, so a test wraps
+a controller's bus in a `FaultyBus`: its outgoing frames are lost, repeated or damaged at random
+(seeded), everything else (receiving, filters, state, shutdown) is the wrapped bus's. The node
+never knows: a lost frame looks sent, as on a real bus, and a damaged one has one bit flipped,
+which the E2E CRC catches at every receiver.
+"""
+
+from __future__ import annotations
+
+import random
+from collections import Counter
+
+import can
+from can.typechecking import CanFilters
+
+from plcnet.control.node import ControllerNode
+
+
+class PassThroughBus(can.BusABC):
+    """A bus that is another bus: every call goes to `bus`, and shutting it down shuts that down.
+
+    A subclass changes what it needs (`FaultyBus`: `send`). Filters set here are the wrapped
+    bus's, so they filter where it does (in its kernel or hardware, or in python-can).
+    """
+
+    def __init__(self, bus: can.BusABC) -> None:
+        self.bus = bus
+        self.channel_info = f"{type(self).__name__} over {bus.channel_info}"
+        self._can_protocol = bus.protocol
+        super().__init__(channel=bus.channel_info, can_filters=bus.filters)  # keeps them as they are
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self.bus.send(msg, timeout)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        return self.bus.recv(timeout), True  # the wrapped bus filtered it already
+
+    def _apply_filters(self, filters: CanFilters | None) -> None:
+        self.bus.set_filters(filters)
+
+    @property
+    def state(self) -> can.BusState:
+        return self.bus.state
+
+    @state.setter
+    def state(self, new_state: can.BusState) -> None:
+        self.bus.state = new_state
+
+    def fileno(self) -> int:
+        return self.bus.fileno()
+
+    def flush_tx_buffer(self) -> None:
+        self.bus.flush_tx_buffer()
+
+    def shutdown(self) -> None:
+        if self._is_shutdown:
+            return
+        super().shutdown()
+        self.bus.shutdown()
+
+
+class FaultyBus(PassThroughBus):
+    """Sends each frame through the wrapped bus, or drops, repeats or damages it with the given
+    probabilities (drawn from `rng`, in that order per frame). `faults` counts what was done."""
+
+    def __init__(self, bus: can.BusABC, rng: random.Random, drop: float = 0.0, duplicate: float = 0.0,
+                 corrupt: float = 0.0) -> None:
+        self.rng = rng
+        self.drop, self.duplicate, self.corrupt = drop, duplicate, corrupt
+        self.faults: Counter[str] = Counter()
+        super().__init__(bus)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        rng = self.rng
+        if rng.random() < self.drop:
+            self.faults["dropped"] += 1
+            return  # no error: the sender believes it went out, as with a frame lost on the wire
+        sent = msg
+        if rng.random() < self.corrupt and msg.data:
+            sent = _flip_a_bit(msg, rng)
+            self.faults["corrupted"] += 1
+        if rng.random() < self.duplicate:
+            self.faults["duplicated"] += 1
+            self.bus.send(sent, timeout)
+        self.bus.send(sent, timeout)
+
+
+def _flip_a_bit(msg: can.Message, rng: random.Random) -> can.Message:
+    data = bytearray(msg.data)
+    data[rng.randrange(len(data))] ^= 1 << rng.randrange(8)
+    return can.Message(timestamp=msg.timestamp, arbitration_id=msg.arbitration_id, data=bytes(data),
+                       is_extended_id=msg.is_extended_id, dlc=len(data))
+
+
+def inject_port_faults(node: ControllerNode, *, drop: float = 0.0, duplicate: float = 0.0,
+                       corrupt: float = 0.0, seed: int = 0) -> FaultyBus:
+    """Wrap `node`'s bus so its outgoing frames suffer the given probabilities; the wrapper (its
+    `faults` count what it did). The node's port owns it and shuts it down with the bus inside."""
+    faulty = FaultyBus(node.port.bus, random.Random(f"hil/{node.name}/{seed}"), drop, duplicate, corrupt)
+    node.port.bus = faulty
+    return faulty
