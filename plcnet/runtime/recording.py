@@ -10,7 +10,7 @@ workpiece move and route step the plant reports as `/cell/workpieces`. Frames of
 
 from __future__ import annotations
 
-import threading
+import time
 from collections.abc import Callable, Iterable
 from typing import Any
 
@@ -113,13 +113,16 @@ def _status_owners(database: Database) -> dict[int, str]:
     return owners
 
 
-class BusMonitor:
+class BusMonitor(can.Listener):
     """Records the frames that senders in other processes put on the bus, from a listening bus.
 
     Frames of the local nodes are recorded by their senders already, so their identifiers are
     skipped; the rest are recorded with the DBC sender as node and direction "rx", stamped with
-    `clock()` when they arrive (a thread blocks on the bus, so the stamps follow the wire).
+    `clock()` when they arrive (python-can's `Notifier` blocks on the bus in its thread, so the
+    stamps follow the wire).
     """
+
+    ERROR_PAUSE_S = 0.1  # after a receive error, before the notifier tries the bus again
 
     def __init__(
         self,
@@ -130,15 +133,15 @@ class BusMonitor:
         local_senders: Iterable[str],
     ) -> None:
         local = frozenset(local_senders)
-        self.sender_of = {m.frame_id: (m.senders[0] if m.senders else None) for m in database.messages}
+        messages = messages_by_id(database)
+        self.sender_of = {i: (m.senders[0] if m.senders else None) for i, m in messages.items()}
         self.skip = frozenset(i for i, sender in self.sender_of.items() if sender in local)
         self.observer = observer
         self.clock = clock
         self.frames = 0
+        self.errors = 0  # receive errors (a bus that went away); the recording goes on without it
         self.bus = open_monitor(spec)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="plcnet-bus-monitor", daemon=True)
-        self._thread.start()
+        self._notifier = can.Notifier(self.bus, [self], timeout=0.1)
 
     @staticmethod
     def needed(database: Database, local_senders: Iterable[str]) -> bool:
@@ -146,21 +149,20 @@ class BusMonitor:
         local = frozenset(local_senders)
         return any(m.senders and m.senders[0] not in local for m in database.messages)
 
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                msg = self.bus.recv(0.1)
-            except (can.CanError, OSError, ValueError):
-                return
-            if msg is None or (not msg.is_extended_id and msg.arbitration_id in self.skip):
-                continue
-            node = None if msg.is_extended_id else self.sender_of.get(msg.arbitration_id)
-            self.observer.frame(self.clock(), node, "rx", msg)
-            self.frames += 1
+    def on_message_received(self, msg: can.Message) -> None:
+        if not msg.is_extended_id and msg.arbitration_id in self.skip:
+            return
+        node = None if msg.is_extended_id else self.sender_of.get(msg.arbitration_id)
+        self.observer.frame(self.clock(), node, "rx", msg)
+        self.frames += 1
+
+    def on_error(self, exc: Exception) -> None:
+        """A bus that fails to receive is counted, not fatal: the run it records goes on."""
+        self.errors += 1
+        time.sleep(self.ERROR_PAUSE_S)
 
     def close(self) -> None:
-        self._stop.set()
-        self._thread.join()
+        self._notifier.stop()
         self.bus.shutdown()
 
 
