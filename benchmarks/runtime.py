@@ -28,9 +28,10 @@ from pathlib import Path
 from plcnet.cell import load_cell
 from plcnet.cell.model import Cell, MachineKind
 from plcnet.control.plan import SYSTEM, Via
+from plcnet.fieldbus import function_of, messages_by_id
 from plcnet.runtime.cellrun import CellRun
 from plcnet.runtime.plan import plan_for_cell
-from plcnet.testing.hil import coordination_floor, fire_times, private_bus
+from plcnet.testing.hil import COORDINATION, coordination_floor, fire_times, private_bus
 
 ROOT = Path(__file__).resolve().parents[1]
 CELL = ROOT / "cells" / "robot_cell.yaml"
@@ -82,12 +83,12 @@ def frames_per_firing(workpieces: int) -> None:
     run = CellRun(plan, bus=private_bus(), clock="sim", keep_frames=True)
     run.run(workpieces=workpieces, until=workpieces * 30.0)
     run.close()
-    by_id = {m.frame_id: m for m in run.database.messages}
+    by_id = messages_by_id(run.database)
     by_number = plan.by_number()
     frames: Counter[str] = Counter()
     for _, _, msg in run.log.frames:
         message = by_id.get(msg.arbitration_id)
-        if message is None or message.name.rsplit("_", 1)[-1] not in ("Report", "Fire", "Sync"):
+        if message is None or function_of(message.name) not in COORDINATION:
             continue
         signals = message.decode(msg.data)
         number = signals.get("GlobalId", signals.get("SyncId"))

@@ -35,10 +35,10 @@ import can
 from plcnet.cell import load_cell
 from plcnet.control.plan import SYSTEM, CellPlan, Via
 from plcnet.control.stats import ScanSummary
-from plcnet.fieldbus import cell_database
+from plcnet.fieldbus import cell_database, function_of, messages_by_id
 from plcnet.runtime.cellrun import CellRun
 from plcnet.runtime.plan import plan_for_cell
-from plcnet.testing.hil import coordination_floor, fire_times, private_bus
+from plcnet.testing.hil import COORDINATION, coordination_floor, coordination_frames, fire_times, private_bus
 from plcnet.trace.reader import TraceReader
 from plcnet.trace.summary import summarise
 
@@ -46,7 +46,6 @@ ROOT = Path(__file__).resolve().parents[1]
 CELL = ROOT / "cells" / "robot_cell.yaml"
 SCALE = 0.3
 MACHINES = ("CV1", "R", "MC", "CV2")
-COORDINATION = ("Report", "Fire", "Sync")
 
 
 def in_guest() -> bool:
@@ -94,12 +93,7 @@ def in_process(cell: Path, bus: str, seconds: float) -> Figures:
         run.hold_and_stop()
     finally:
         run.close()
-    by_id = {m.frame_id: m for m in run.database.messages}
-    coordination = 0
-    for _, _, msg in run.log.frames:
-        message = by_id.get(msg.arbitration_id)
-        if message is not None and message.name.rsplit("_", 1)[-1] in COORDINATION:
-            coordination += 1
+    coordination = sum(coordination_frames(run.log, run.database).values())
     fires = global_firings(run, plan)
     return Figures(
         bus=bus, seconds=seconds, workpieces=run.workpieces_out,
@@ -199,11 +193,11 @@ def daemons(cell: Path, folder: Path, seconds: float) -> None:
         for gid, count in summary.global_firings.items():
             fires[gid] = max(fires[gid], count)
     # each frame counted once: in the recording of the process that sent it ("tx")
-    by_id = {m.frame_id: m for m in database.messages}
+    by_id = messages_by_id(database)
     coordination = sum(1 for name in (SYSTEM, *MACHINES)
                        for msg in TraceReader(folder / f"{name}.mcap").frames()
                        if not msg.is_rx and msg.arbitration_id in by_id
-                       and by_id[msg.arbitration_id].name.rsplit("_", 1)[-1] in COORDINATION)
+                       and function_of(by_id[msg.arbitration_id].name) in COORDINATION)
     total, floor = sum(fires.values()), coordination_floor(plan, fires)
     each = ", ".join(f"{g} {n}" for g, n in sorted(fires.items()))
     print(f"  exit codes {codes}; {total} global firings ({each})")
