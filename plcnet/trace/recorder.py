@@ -104,6 +104,11 @@ class Recorder:
         )
         self._flusher.start()
 
+    @property
+    def flushing(self) -> bool:
+        """Whether the thread that flushes the file every `flush_interval_s` still runs."""
+        return self._flusher.is_alive()
+
     def write(self, record: TraceRecord) -> None:
         """One record, on its topic, at its own time."""
         self._add(self._channels[type(record)], record.time_ns, record.json_bytes())

@@ -259,7 +259,7 @@ def test_recording_from_several_threads_loses_nothing(tmp_path: Path) -> None:
             thread.start()
         for thread in threads:
             thread.join()
-    assert not recorder._flusher.is_alive()
+    assert not recorder.flushing
     reader = TraceReader(path)
     gates = Counter(gate.controller for gate in reader.records(NetGate))
     frames = Counter((f.arbitration_id, int.from_bytes(f.data, "big")) for f in reader.frames())
