@@ -130,8 +130,9 @@ def test_every_rule_has_an_example_and_is_in_the_docs() -> None:
     assert {e.rule for e in EXAMPLES} == {r.id for r in RULES}
     docs = (ROOT / "docs" / "design.md").read_text(encoding="utf-8")
     table = docs.split("## The rule book", 1)[1]
-    for rule in RULES:
-        assert re.search(rf"^\| `{re.escape(rule.id)}` \|", table, re.MULTILINE), rule.id
+    for rule in RULES:  # the docs' table is the rule book's, row for row
+        row = f"| `{rule.id}` | {rule.says} | {rule.checked} | {rule.prevents} |"
+        assert re.search(rf"^{re.escape(row)}$", table, re.MULTILINE), rule.id
 
 
 def test_the_shipped_cells_follow_every_rule(capsys: pytest.CaptureFixture[str]) -> None:
