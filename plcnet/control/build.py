@@ -19,10 +19,13 @@ from plcnet.fieldbus import BusPort, Endpoint, bus_node
 from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
 
 
-def controller_port(database: Database, name: str, bus: can.BusABC) -> BusPort:
+def controller_port(
+    database: Database, name: str, bus: can.BusABC, counter_gap: int = NODE_COUNTER_GAP
+) -> BusPort:
     """The port of controller `name` (SYSTEM or a machine) on `bus`: it encodes what its node sends
-    and takes a frame after a few lost ones of its sender (`NODE_COUNTER_GAP`)."""
-    return BusPort(bus, Endpoint(database, bus_node(name), NODE_COUNTER_GAP))
+    and takes a frame after up to `counter_gap - 1` lost ones of its sender (a replay passes the
+    recorded run's, so a recording of an older run replays as it ran)."""
+    return BusPort(bus, Endpoint(database, bus_node(name), counter_gap))
 
 
 def build_controller(

@@ -23,6 +23,7 @@ from plcnet.control.node import ControllerNode
 from plcnet.control.observer import Observer
 from plcnet.control.plan import CellPlan
 from plcnet.control.snapshot import ControllerSnapshot
+from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
 
 
 class StepClock(SimClock):
@@ -78,12 +79,13 @@ class SteppedController:
         *,
         origin: float = 0.0,
         retry_s: float = DEFAULT_RETRY_S,
+        counter_gap: int = NODE_COUNTER_GAP,
     ) -> None:
         self.name = name
         self.clock = StepClock(origin)
         self.scheduler = Scheduler(self.clock)
         self.bus = StepBus()
-        port = controller_port(database, name, self.bus)
+        port = controller_port(database, name, self.bus, counter_gap)
         self.node: ControllerNode = build_controller(plan, name, port, self.scheduler, observer,
                                                      retry_s=retry_s)
         self.node.start(at=origin, scheduled=False)

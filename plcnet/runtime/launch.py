@@ -13,6 +13,7 @@ from plcnet.cell.model import Cell
 from plcnet.control.machine import MachineController
 from plcnet.control.plan import CellPlan
 from plcnet.fieldbus import bus_node, cell_dbc_text, default_dbc_dir, device_node
+from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
 from plcnet.rulebook import load
 from plcnet.runtime.cellrun import CellRun, cell_files
 from plcnet.runtime.plan import plan_for_design
@@ -182,6 +183,7 @@ def _metadata(run: CellRun, bus: str | None, clock: str) -> dict[str, str]:
     }
     # What `plcnet replay --verify` needs besides the attachments.
     metadata["heartbeat_s"] = repr(run.plan.heartbeat_s)
+    metadata["counter_gap"] = str(NODE_COUNTER_GAP)  # the alive-counter step the nodes accepted
     if run.cell.file:
         metadata["cell_attachment"] = attachments(run.cell)[0][0]  # cell_files() lists it first
     retries = {n.participant.retry_s for n in run.controllers.values() if isinstance(n, MachineController)}

@@ -199,11 +199,13 @@ class _NodeReplay:
         origin: float,
         on_grid: bool,
         retry_s: float,
+        counter_gap: int,
     ) -> None:
         self.name = name
         self.capture = _Capture(tuple(p.name for p in plan.controller(name).net.places))
         # The replay calls scans and heartbeats at the recorded times.
-        self.stepped = SteppedController(plan, name, database, self.capture, origin=origin, retry_s=retry_s)
+        self.stepped = SteppedController(plan, name, database, self.capture, origin=origin, retry_s=retry_s,
+                                         counter_gap=counter_gap)
         self.origin = origin
         self.on_grid = on_grid
         self.describe = describe
@@ -365,10 +367,13 @@ def verify_recording(path: str | Path) -> VerifyReport:
     describe = _Describer(database)
     starts = run.start_times_ns()
     retry_s = float(run.metadata.get("retry_s", DEFAULT_RETRY_S))
+    # Recordings made before nodes stepped over lost frames say nothing: they ran strict (gap 1).
+    counter_gap = int(run.metadata.get("counter_gap", "1"))
     replays = {
         name: _NodeReplay(
             plan, name, database, describe,
             origin=seconds(starts.get(name, 0)), on_grid=run.clock == "sim", retry_s=retry_s,
+            counter_gap=counter_gap,
         )
         for name in run.nodes
     }

@@ -312,3 +312,25 @@ def test_frames_of_machines_in_another_process_are_recorded_and_the_run_verifies
     report = verify_recording(path)
     assert report.ok, report.lines()
     assert report.counts["R"].frames > 0
+
+
+def test_a_run_with_lost_frames_replays_with_the_counter_gap_it_ran_with(tmp_path: Path) -> None:
+    """Nodes step over lost frames of a sender (fieldbus.e2e.NODE_COUNTER_GAP); the recording says
+    the step it ran with, and the replay takes it, so frames after a loss are taken as they were."""
+    from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
+
+    cell = tmp_path / "lossy.yaml"
+    text = CELL.read_text(encoding="utf-8")
+    text = text.replace("    timings: {clamp_s", "    faults: {drop: 0.05, seed: 3}\n    timings: {clamp_s")
+    cell.write_text(text.replace("\nmachines:", f"\nlibrary: {CELL.parent / 'library'}\nmachines:", 1))
+    record = tmp_path / "lossy.mcap"
+    assert main(["run", str(cell), "--clock", "sim", "--workpieces", "3", "--record", str(record),
+                 "--quiet"]) == 0
+    assert RecordedRun(record).metadata["counter_gap"] == str(NODE_COUNTER_GAP)
+    status_id = cell_database(load_cell(cell)).get_message_by_name("MC_Status").frame_id
+    counters = [m.data[1] & 0x0F for m in TraceReader(record).frames() if m.arbitration_id == status_id]
+    gaps = sum(1 for a, b in pairwise(counters) if (b - a) % 16 > 1)
+    assert gaps > 0  # the device's frames were lost on the way...
+    lost = [f for f in TraceReader(record).records(CanRejected) if f.reason == "skipped_counter"]
+    assert lost == []  # ...and every frame after a loss was taken
+    assert verify_recording(record).ok
