@@ -4,8 +4,8 @@
   rejected frames, firings per controller, global firings (each global transition's firing counted
   once, as `global firings N (coordinator N1, direct N2)`), each workpiece's route on one line
   (when it came in, every operation of the task done to it and when, when it went out; the first
-  20 workpieces, `--json` has them all), faults, holds, scan lateness per node. `--json` prints
-  it as one JSON object.
+  20 workpieces, `--json` has them all), faults, holds, the bus during holds, scan lateness per
+  node. `--json` prints it as one JSON object (the bus during holds as `bus_in_holds`).
 - `--firings [--controller NAME]`: the paper's Table 2 for one controller (default "system" if it
   fired anything, else every controller); `--json` prints the rows.
 - `--export OUT.asc|.blf|.log`: the CAN frames through python-can's writer for that suffix.
@@ -13,6 +13,15 @@
 A route line reads `#3 in 12.40  carry_in@S12 12.40  load@S32 14.10  process(MC1,p7) 17.00 ...
 out 25.30`: seconds since the recording began; a transfer or carry shows the workplace it was
 done at, a processing the machine and program; a part still in the cell ends `at WHERE`.
+
+The bus during holds: a held cell should send heartbeats, device Status frames and answers only.
+Each hold (from its first `hold` event to the `resume` an operator's reset brings, or to the end
+of the recording) gets a row: when it began, how long it lasted, its frames per second by kind
+(heartbeat, device status, the coordinator's Fire/Release/Resync, report, command, other), and
+why it held; then all holds together and the time outside them (running), for comparison. A
+frame's kind comes from its name in the cell DBC attached to the recording. The counts are the
+frames in this file: a process records what it sent and heard, and only the system controller's
+process records holds.
 
 Exit codes: 0 success; 1 the recording was cut (its writer killed: every complete chunk is still
 summarised, and one warning line names the file and the byte it was cut at); 2 bad input (not an
@@ -26,10 +35,28 @@ import argparse
 import json
 import sys
 
+import cantools
+
+from plcnet.cell.participants import SYSTEM
 from plcnet.errors import InputError
+from plcnet.fieldbus import SYSTEM_NODE, Function, messages_by_id, parse_message_name
 from plcnet.trace.busload import BITRATES
 from plcnet.trace.export import export_frames
+from plcnet.trace.holds import (
+    COMMAND,
+    FRAME_KINDS,
+    FROM_COORDINATOR,
+    HEARTBEAT,
+    OTHER,
+    REPORT,
+    STATUS,
+    TOTAL,
+    FrameKinds,
+    FrameRates,
+    HoldReport,
+)
 from plcnet.trace.reader import TraceReader
+from plcnet.trace.recorder import METADATA_NAME
 from plcnet.trace.summary import (
     COORDINATOR,
     DIRECT,
@@ -42,8 +69,14 @@ from plcnet.trace.summary import (
     summarise,
 )
 
-SYSTEM_CONTROLLER = "system"
+SYSTEM_CONTROLLER = SYSTEM
 ROUTE_LINES = 20  # workpieces whose route the text summary shows; --json has every one
+KIND_OF_FUNCTION: dict[Function, str] = {
+    Function.HEARTBEAT: HEARTBEAT, Function.STATUS: STATUS, Function.REPORT: REPORT,
+    Function.COMMAND: COMMAND,
+}
+COORDINATOR_FUNCTIONS = frozenset({Function.FIRE, Function.RELEASE, Function.RESYNC})
+RATE_COLUMNS = (TOTAL, *FRAME_KINDS)  # the kinds' own names head the columns
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -70,11 +103,12 @@ def run(args: argparse.Namespace) -> int:
     elif args.firings:
         _print_firings(reader, args.controller, args.json)
     else:
-        summary = summarise(reader)
+        info = reader.metadata().get(METADATA_NAME, {})
+        summary = summarise(reader, frame_kinds(reader, info.get("cell")))
         if args.json:
             print(json.dumps(summary.to_json(), indent=2))
         else:
-            _print_summary(summary)
+            _print_summary(summary, info)
     if reader.truncation is not None:
         print(f"plcnet trace: warning: {reader.truncation.line()}", file=sys.stderr)
         return 1
@@ -124,7 +158,37 @@ def _print_firings(reader: TraceReader, controller: str | None, as_json: bool) -
             print(f"{row.step:>5}  {row.time_s:>12.6f}  {label:<{width}}  {places}")
 
 
-def _print_summary(s: TraceSummary) -> None:
+def frame_kinds(reader: TraceReader, cell: str | None) -> FrameKinds | None:
+    """Each 11-bit identifier's kind, by its message's name in the cell DBC the recording has
+    attached (`dbc/CELL.generated.dbc`, else its only generated DBC); None without one."""
+    generated = [item for item in reader.attachments() if item.name.endswith(".generated.dbc")]
+    named = [item for item in generated if item.name == f"dbc/{cell}.generated.dbc"]
+    chosen = named or (generated if len(generated) == 1 else [])
+    if not chosen:
+        return None
+    dbc = chosen[0]
+    try:
+        database = cantools.database.load_string(dbc.data.decode(), database_format="dbc")
+    except Exception as exc:  # cantools raises many kinds of errors for a bad file
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        raise InputError(f"attachment {dbc.name}: cannot load DBC: {reason}", reader.path) from None
+    kinds: dict[int, str] = {}
+    for frame_id, message in messages_by_id(database).items():
+        if not message.is_extended_frame:
+            kinds[frame_id] = _kind_of(message.name)
+    return FrameKinds(dbc.name, kinds)
+
+
+def _kind_of(name: str) -> str:
+    parsed = parse_message_name(name)
+    if parsed is None:
+        return OTHER
+    if parsed.function in COORDINATOR_FUNCTIONS:
+        return FROM_COORDINATOR if parsed.owner == SYSTEM_NODE else OTHER
+    return KIND_OF_FUNCTION.get(parsed.function, OTHER)
+
+
+def _print_summary(s: TraceSummary, info: dict[str, str]) -> None:
     print(f"{s.path}: {s.duration_s:.3f} s, {s.messages} messages")
     print(f"frames: {s.frames}" + (f" ({s.error_frames} error frames)" if s.error_frames else ""))
     if s.frames_by_id:
@@ -157,6 +221,8 @@ def _print_summary(s: TraceSummary) -> None:
         print(f"  ... {more} more workpieces (--json lists every route)")
     _print_events("faults", s.faults)
     _print_events("holds", s.holds)
+    if s.hold_report is not None:
+        _print_bus_in_holds(s.hold_report, info)
     if s.scan:
         print("scan lateness (ms): p50, p99, max; overruns of scans")
         for node, stats in s.scan.items():
@@ -188,3 +254,36 @@ def _print_events(title: str, events: tuple[Event, ...]) -> None:
     print(f"{title}: {len(events)}")
     for event in events:
         print(f"  {event.time_s:12.6f} s  {event.node or '-'}: {event.text}")
+
+
+def _print_bus_in_holds(report: HoldReport, info: dict[str, str]) -> None:
+    if not report.intervals:
+        nodes = [n for n in info.get("nodes", "").split(",") if n]
+        why = (" (this process does not run the system controller, which records holds)"
+               if nodes and SYSTEM_CONTROLLER not in nodes else "")
+        print(f"bus during holds: no hold recorded{why}")
+        return
+    source = f"kinds from {report.kinds_from}" if report.kinds_from else "no cell DBC attached: all other"
+    print(f"bus during holds: frames/s in this recording, {FROM_COORDINATOR} = its Fire, Release, Resync "
+          f"({source})")
+    titles = " ".join(f"{kind:>{_width(kind)}}" for kind in RATE_COLUMNS)
+    print(f"  {'':<9} {'from s':>10} {'length s':>10}  {titles}")
+    for number, hold in enumerate(report.intervals, start=1):
+        until = "" if hold.resumed else ", still holding at the end"
+        more = f" (+{len(hold.reasons) - 1} more)" if len(hold.reasons) > 1 else ""
+        row = _rates_row(f"hold {number}", f"{hold.start_s:10.3f}", hold.bus)
+        print(f"{row}  {hold.reason}{more}{until}")
+    print(_rates_row("holding", f"{'':>10}", report.holding))
+    print(_rates_row("running", f"{'':>10}", report.running))
+
+
+def _width(kind: str) -> int:
+    return max(7, len(kind))
+
+
+def _rates_row(label: str, start: str, rates: FrameRates) -> str:
+    def rate(kind: str) -> str:
+        value = rates.per_s(kind)
+        return f"{'-':>{_width(kind)}}" if value is None else f"{value:{_width(kind)}.1f}"
+
+    return f"  {label:<9} {start} {rates.duration_s:10.3f}  " + " ".join(rate(k) for k in RATE_COLUMNS)

@@ -7,7 +7,9 @@ transition fires its part in every participant; it counts once per firing, a rou
 single participant recorded, so a participant whose records are missing does not change the
 count). Whether it went through the coordinator or directly follows from its recorded participants
 by the coordinator table's rule (the system controller or three or more machines: coordinator; two
-machines: direct). Each workpiece's route is read from its recorded route steps.
+machines: direct). Each workpiece's route is read from its recorded route steps. Each hold
+interval, and the time outside holds, gets its frames per second by kind (`plcnet.trace.holds`;
+the kinds come from the caller, who may read message names).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from plcnet.trace.busload import BITRATES, bus_load, frame_bits
+from plcnet.trace.holds import HOLD_EDGES, FrameKey, FrameKinds, HoldReport, HoldSplitter
 from plcnet.trace.reader import TraceReader
 from plcnet.trace.records import (
     NS_PER_S,
@@ -119,6 +122,7 @@ class TraceSummary:
     topics: dict[str, int] = field(default_factory=dict)
     global_via: dict[str, str] = field(default_factory=dict)  # gid -> coordinator | direct
     routes: tuple[WorkpieceRoute, ...] = ()  # in order of appearance
+    hold_report: HoldReport | None = None  # hold intervals and frames per second in and out of them
 
     def global_rounds(self, via: str | None = None) -> int:
         """Firings of global transitions, each once (a round); of those synchronized `via` only."""
@@ -154,6 +158,7 @@ class TraceSummary:
             "routes": {route.workpiece: route.to_json() for route in self.routes},
             "faults": events(self.faults),
             "holds": events(self.holds),
+            "bus_in_holds": None if self.hold_report is None else self.hold_report.to_json(),
             "scan": self.scan,
             "truncated": self.truncated,
         }
@@ -162,10 +167,14 @@ class TraceSummary:
 NOTICED = frozenset({EventKind.FAULT, EventKind.HOLD})
 
 
-def summarise(reader: TraceReader) -> TraceSummary:
+def summarise(reader: TraceReader, kinds: FrameKinds | None = None) -> TraceSummary:
     """Read the whole recording once and count what it holds (a damaged one raises
-    `CorruptRecording`; a cut one is summarised as far as it goes)."""
-    by_id: Counter[tuple[bool, int]] = Counter()
+    `CorruptRecording`; a cut one is summarised as far as it goes). `kinds` tells the frames
+    apart by kind in and out of holds (without it they are all "other")."""
+    by_id: Counter[FrameKey] = Counter()  # of the stretch of time being read (see `holds`)
+    holds = HoldSplitter()
+    tail: list[FrameKey] = []  # the frames counted at `tail_ns`, the latest frame's time
+    tail_ns = -1
     by_node: Counter[str] = Counter()
     rejected: Counter[str] = Counter()
     firings: defaultdict[str, Counter[str]] = defaultdict(Counter)
@@ -186,10 +195,15 @@ def summarise(reader: TraceReader) -> TraceSummary:
             frame = record.frame
             frames += 1
             by_node[record.node or UNKNOWN_NODE] += 1
-            if frame.error:
+            key = None if frame.error else (frame.extended, frame.frame_id)
+            if stamp != tail_ns:
+                tail_ns, tail = stamp, [key]
+            else:
+                tail.append(key)
+            by_id[key] += 1
+            if key is None:
                 error_frames += 1
                 continue
-            by_id[(frame.extended, frame.frame_id)] += 1
             bits = frame_bits(0 if frame.remote else len(frame.data), frame.extended)
             bus_bits += bits
             bits_by_window[(stamp - first_ns) // window_ns] += bits
@@ -212,9 +226,13 @@ def summarise(reader: TraceReader) -> TraceSummary:
         elif isinstance(record, CellEvent):
             if record.kind in NOTICED:
                 events.append(record)
+            if record.kind in HOLD_EDGES:
+                by_id = holds.split(record, by_id, tail if tail_ns == stamp else ())
         elif isinstance(record, ScanStats):
             scan[record.node] = record.timing()
     start, last_ns = reader.log_times or (0, 0)
+    hold_report, counted = holds.finish(by_id, start, last_ns, kinds)
+    known = {key: n for key, n in counted.items() if key is not None}  # error frames have no id
     gids = sorted(global_parts, key=natural_key)
     duration_s = (last_ns - start) / NS_PER_S
     window_s = min(LOAD_WINDOW_S, duration_s)
@@ -228,7 +246,7 @@ def summarise(reader: TraceReader) -> TraceSummary:
         duration_s=duration_s,
         frames=frames,
         error_frames=error_frames,
-        frames_by_id={frame_key(fid, ext): n for (ext, fid), n in sorted(by_id.items())},
+        frames_by_id={frame_key(fid, ext): n for (ext, fid), n in sorted(known.items())},
         frames_by_node=dict(sorted(by_node.items())),
         bus_bits=bus_bits,
         bus_load={rate: bus_load(bus_bits, duration_s, rate) for rate in BITRATES},
@@ -244,6 +262,7 @@ def summarise(reader: TraceReader) -> TraceSummary:
         scan=dict(sorted(scan.items())),
         truncated=reader.truncation.line() if reader.truncation else None,
         topics=dict(sorted(reader.topic_counts.items())),
+        hold_report=hold_report,
     )
 
 
