@@ -9,6 +9,10 @@ state. Frame faults (drop, corrupt, duplicate, delay), crashes and babbling are 
 `taps` see every frame the node sends or receives (the recorder's hook). An exception in the
 node's cycle or in publishing its Status latches the firmware's internal fault (State=fault,
 Error=internal): the device goes on answering, its controller faults and the cell holds.
+
+The node also hears the operator's `TakeOut` frame for its node id (`plcnet.fieldbus.operator_dbc`,
+what `plcnet home` sends): the emulated plant's stand-in for a person taking workpieces out of the
+machine by hand (`plcnet.devices.takeout`). It is heard only while the firmware runs no command.
 """
 
 from __future__ import annotations
@@ -24,8 +28,10 @@ from cantools.database.can import Database
 from plcnet.clock import Scheduler, Task
 from plcnet.devices.faults import FaultPlan
 from plcnet.devices.firmware import Firmware
+from plcnet.devices.takeout import take_out
 from plcnet.fieldbus import BusPort, Endpoint, Frame, Function, device_node, message_name
 from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
+from plcnet.fieldbus.operator_dbc import NODE_SIGNAL, TAKE_OUT, operator_database
 
 DEFAULT_CYCLE_S = 0.002
 DEFAULT_STATUS_CYCLE_S = 0.05
@@ -63,7 +69,10 @@ class DeviceNode:
         mine = device_database(database, self.name)
         status = mine.get_message_by_name(self.status_name)
         self.status_cycle_s = (status.cycle_time or DEFAULT_STATUS_CYCLE_S * 1000) / 1000
-        self.port = BusPort(bus, Endpoint(mine, device_node(self.name), NODE_COUNTER_GAP))
+        heard = Database(messages=[*mine.messages, operator_database().get_message_by_name(TAKE_OUT)],
+                         nodes=[], strict=False)
+        self.port = BusPort(bus, Endpoint(heard, device_node(self.name), NODE_COUNTER_GAP))
+        self.taken_out = 0  # workpieces the operator took out of this machine (TakeOut frames)
         self.taps: list[Tap] = []
         self.crashed = False
         self.closed = False
@@ -149,6 +158,8 @@ class DeviceNode:
                 tap(self.name, "rx", item.message, now)
             if isinstance(item, Frame) and item.name == self.command_name:
                 self.firmware.command(item.signals)
+            elif isinstance(item, Frame) and item.name == TAKE_OUT:
+                self._take_out(item.signals)
         version = self.firmware.plant.version
         changed = version != self._seen_version
         if changed:  # another machine changed the world: maybe my sensors
@@ -156,6 +167,14 @@ class DeviceNode:
             if self.firmware.status() != self._last_status:
                 self.publish()
         return bool(received) or changed
+
+    def _take_out(self, signals: dict[str, Any]) -> None:
+        """The operator takes this machine's workpieces out (not while it runs a command)."""
+        firmware = self.firmware
+        if signals.get(NODE_SIGNAL) != firmware.machine.node or firmware.running is not None:
+            return
+        self.taken_out += len(take_out(firmware.plant, self.name, self.scheduler.now()))
+        firmware.changed()  # the world changed: every machine's sensors look again
 
     def publish_cyclic(self) -> None:
         """The periodic Status: it only refreshes what receivers know, so it wakes nobody."""
