@@ -20,7 +20,8 @@ from plcnet import __version__
 from plcnet.design import RefinementError
 from plcnet.errors import InputError
 
-SUBCOMMANDS = ("check", "fire", "tables", "graph", "design", "emulate", "run", "replay", "trace", "dbc")
+SUBCOMMANDS = ("check", "fire", "tables", "graph", "design", "emulate", "run", "replay", "trace", "dbc",
+               "home")
 
 
 def build_parser() -> argparse.ArgumentParser:
