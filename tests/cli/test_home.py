@@ -13,7 +13,11 @@ against a plant in another thread of this process (the `virtual` bus).
 
 from __future__ import annotations
 
+import signal
+import subprocess
+import sys
 import threading
+import time
 import uuid
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -352,3 +356,47 @@ def test_a_broken_cell_file_names_its_line(tmp_path: Path, capsys) -> None:
     assert main(["home", str(broken)]) == 2
     out, err = capsys.readouterr()
     assert out == "" and len(err.splitlines()) == 1 and err.startswith(f"plcnet home: {broken}:")
+
+
+def _statuses(port: BusPort, names: tuple[str, ...], seconds: float) -> dict[str, dict[str, Any]]:
+    """The latest Status of each machine heard on `port` within `seconds` (real time)."""
+    found: dict[str, dict[str, Any]] = {}
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline and len(found) < len(names):
+        for frame in port.poll():
+            owner = frame.name.removesuffix("_Status")
+            if owner in names and frame.name.endswith("_Status"):
+                found[owner] = frame.signals
+        time.sleep(0.01)
+    return found
+
+
+def test_plcnet_home_across_processes_against_plcnet_emulate(remote_bus: str, tmp_path: Path) -> None:
+    """As deployed: the plant is `plcnet emulate` in its own process, home another one."""
+    cell_file = CELLS / "robot_cell.yaml"
+    loaded = load(cell_file)
+    cell, names = loaded.cell, loaded.cell.machine_names
+    emulate = subprocess.Popen(
+        [sys.executable, "-m", "plcnet", "emulate", str(cell_file), "--bus", remote_bus, "--quiet",
+         "--no-record"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        with BusPort(open_bus(remote_bus), Endpoint(loaded.database)) as driver:
+            assert len(_statuses(driver, names, 60)) == len(names), "plcnet emulate never came up"
+            driver.send("CV1_Command", {"Code": "carry_in", "Seq": 1})
+            driver.send("R_Command", {"Code": "move", "Target": "S31", "Seq": 1})
+            time.sleep(1.5)
+            away = _statuses(driver, names, 10)
+        assert away["CV1"]["PartPresent"] == 1 and away["R"]["Position"] == "S31"
+        home = subprocess.run(
+            [sys.executable, "-m", "plcnet", "home", str(cell_file), "--bus", remote_bus, "--timeout", "30"],
+            capture_output=True, text=True, timeout=120, cwd=tmp_path)
+        assert home.returncode == 0, home.stdout + home.stderr
+        assert home.stdout.splitlines() == ["CV1: part taken out", "R: homed from S31", "MC: at rest",
+                                            "CV2: at rest"]
+        with BusPort(open_bus(remote_bus), Endpoint(loaded.database)) as listener:
+            after = _statuses(listener, names, 10)
+        assert {n: rest_problem(cell, cell.machine(n), after[n]) for n in names} == dict.fromkeys(names)
+    finally:
+        emulate.send_signal(signal.SIGTERM)
+        _, err = emulate.communicate(timeout=60)
+    assert emulate.returncode == 0, err
