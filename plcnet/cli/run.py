@@ -35,6 +35,7 @@ from plcnet.errors import InputError
 from plcnet.runtime.cellrun import CellRun
 from plcnet.runtime.launch import Recording, build_run, open_recording, recording_path
 from plcnet.runtime.rotation import Rotation, parse_rotation
+from plcnet.runtime.statefile import plant_elsewhere, retain_in, state_dir
 from plcnet.runtime.status import status_line, summary_lines
 from plcnet.runtime.wording import plural
 
@@ -62,6 +63,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="new self-contained file each SIZE (64MB, 512KiB) or TIME (30m, 1h)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="stop after S seconds of (real or simulated) time")
+    parser.add_argument("--state-dir", default=None, metavar="DIR",
+                        help="retain each controller's state in DIR and continue from it on start "
+                        "(default $STATE_DIRECTORY, else state/, whenever a machine of the cell "
+                        "runs outside this process)")
+    parser.add_argument("--no-retain", action="store_true", help="keep no retained state")
     parser.add_argument("--quiet", action="store_true", help="no live status line")
     parser.set_defaults(run=run)
 
@@ -80,7 +86,15 @@ def run(args: argparse.Namespace) -> int:
     rotation = None if args.record_rotate is None else parse_rotation(args.record_rotate)
     if rotation is not None and args.no_record:
         raise InputError("--record-rotate needs a recording, not --no-record")
+    if args.no_retain and args.state_dir:
+        raise InputError("--state-dir and --no-retain contradict each other")
     cell_run, plan = build_run(args.cell, bus=args.bus, clock=args.clock, nodes=args.node, emulate=emulate)
+    with contextlib.ExitStack() as undo:
+        undo.callback(cell_run.close)  # bad retained state is bad input: close the bus first
+        if args.state_dir or (not args.no_retain and plant_elsewhere(cell_run)):
+            retain_in(state_dir(args.state_dir), plan, cell_run.controllers,
+                      background=args.clock == "real")
+        undo.pop_all()
     path = None if args.no_record else (args.record or recording_path(plan.cell))
     stopping = {"signal": None}
 

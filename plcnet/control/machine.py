@@ -6,6 +6,14 @@ only when the device reports done for the command this controller sent last (Seq
 stale "done" never completes the next command. A token entering a place with an output arc sends
 that Command to the device. Parts of global transitions never fire locally: they are reported to
 the coordinator (or requested from the peer, Fig. 8) and fire on its answer.
+
+Rejoining after a restart: with retained state on, a controller evaluates nothing until its
+machine's first Status. Restarted from its retained state, it takes a command in flight that the
+machine has (busy, done or refused) as such, sends one the machine never got, and faults
+(`mismatch`) where the machine contradicts what it retained: a command it does not know of, or
+a position, grip or vice other than the machine had when its last command ended. Started
+without a state, it begins from the initial marking only if the machine is at rest
+(`plcnet.control.rest`), else it faults (`not_at_rest`) saying what the operator must do.
 """
 
 from __future__ import annotations
@@ -18,6 +26,7 @@ from plcnet.control.commit import commit
 from plcnet.control.node import ControllerNode, NodeState
 from plcnet.control.plan import SYSTEM, Via
 from plcnet.control.protocol import ParticipantSide
+from plcnet.control.rest import ACTUATED, rest_problem
 from plcnet.control.snapshot import ControllerCounts
 from plcnet.fieldbus import (
     RESET_CODE,
@@ -40,6 +49,11 @@ from plcnet.net.model import Command
 DEFAULT_RETRY_S = 1.0  # a report or request without an answer is repeated after this long
 DEVICE_SILENCE_CYCLES = 3  # no Status for this many of its cycles: the device is lost
 COMMAND_TIMEOUT_FACTOR = 3.0  # a command not done after 3 × the machine's timings is a stall
+
+
+def _plain(value: Any) -> Any:
+    """A decoded signal value as JSON keeps it (a named value as its name)."""
+    return value if isinstance(value, int | float | str | None) else str(value)
 
 
 class MachineController(ControllerNode):
@@ -77,6 +91,112 @@ class MachineController(ControllerNode):
         status = self.port.endpoint.database.get_message_by_name(message_name(self.name, Function.STATUS))
         cycle_s = (status.cycle_time or 0) / 1000 or self.heartbeat_s
         self.device_silence_s = DEVICE_SILENCE_CYCLES * max(cycle_s, self.heartbeat_s)
+        # The Status signals only its own commands change, as they were when its last command
+        # ended: what a restarted controller expects of its machine (see module docstring).
+        self._actuated_names = ACTUATED.get(machine.kind, ())
+        self.actuated: dict[str, Any] = {}
+        self.rejoining: str | None = None  # "retained" or "cold" until the machine's first Status
+        self._held_inputs: tuple[list, list, list] = ([], [], [])
+
+    # -- retained state ----------------------------------------------------------------------
+
+    @property
+    def fresh(self) -> bool:
+        return self.reports_sent == 0 and self.fires_done == 0 and not self.participant.fired_any
+
+    def retained(self) -> dict[str, Any]:
+        last = self.last_command
+        return {
+            **super().retained(),
+            "command_seq": self.command_seq,
+            "completed_seq": self.completed_seq,
+            "last_command": None if last is None else {"code": last.code, "params": dict(last.params)},
+            "command_frame": self._command_frame,
+            "actuated": dict(self.actuated),
+            "reports_sent": self.reports_sent,
+            "fires_done": self.fires_done,
+            "direct_firings": dict(self.direct_firings),
+            "protocol": self.participant.retained(),
+        }
+
+    def restore(self, state: Any) -> None:
+        super().restore(state)
+        self.command_seq = int(state["command_seq"])
+        self.completed_seq = int(state["completed_seq"])
+        last = state["last_command"]
+        self.last_command = None if last is None else Command.of(self.name, str(last["code"]), last["params"])
+        frame = state["command_frame"]
+        self._command_frame = None if frame is None else dict(frame)
+        self.actuated = dict(state["actuated"])
+        self.reports_sent = int(state["reports_sent"])
+        self.fires_done = int(state["fires_done"])
+        self.direct_firings = Counter({str(g): int(n) for g, n in state["direct_firings"].items()})
+        self.participant.restore(state["protocol"], self.scheduler.now())
+
+    def start(self, at: float | None = None, *, scheduled: bool = True) -> None:
+        super().start(at, scheduled=scheduled)
+        if self.state is NodeState.RUN and (self.restored or self.retain is not None):
+            self.rejoining = "retained" if self.restored else "cold"
+            self.state = NodeState.INIT
+
+    def _rejoin(self, now: float) -> bool:
+        """With the machine's first Status: go on (True) or fault saying why not."""
+        own = self.status.get(self.name)
+        if own is None:
+            return False
+        how, self.rejoining = self.rejoining, None
+        if how == "cold":
+            problem = rest_problem(self.plan.cell, self.machine, own)
+            if problem is not None:
+                where = self.plan.cell.file or self.plan.cell.name
+                self.state = NodeState.RUN  # so the fault latches and says why
+                self.fault(FaultCode.NOT_AT_REST,
+                           f"{problem}, and {self.name} has no retained state to go on from: stop "
+                           f"the cell's controllers, run `plcnet home {where}`, start them again")
+                return False
+            self.actuated = self._actuated_of(own)
+            self.state = NodeState.RUN
+            self.observer.event(now, "rejoin", self.name,
+                                f"{self.name} started cold: its machine is at rest, initial marking")
+            return True
+        problem = self._contradiction(own)
+        self.state = NodeState.RUN
+        if problem is not None:
+            self.fault(FaultCode.MISMATCH, problem)
+            return False
+        self.last_status_at = now
+        if self.command_sent_at is None and self.completed_seq != self.command_seq:
+            self.command_sent_at = now  # its stall clock starts again; a frame not taken goes again
+            self._command_resent_at = now - self.retry_s
+        for pending in self.participant.pending.values():
+            pending.since = now
+        self.observer.event(now, "rejoin", self.name,
+                            f"{self.name} rejoined from its retained state (start {self.starts}): "
+                            f"command {self.command_seq}, machine at command {own.get('Seq')} "
+                            f"{own.get('State')}")
+        return True
+
+    def _actuated_of(self, status: dict) -> dict[str, Any]:
+        return {k: _plain(status.get(k)) for k in self._actuated_names if k in status}
+
+    def _contradiction(self, own: dict) -> str | None:
+        """What the machine's Status says against the retained state, naming both, or None."""
+        seq = int(own.get("Seq") or 0)
+        in_flight = self.completed_seq != self.command_seq
+        if in_flight and seq == self.command_seq:
+            return None  # it has the command: the scans go on from what it reports
+        if seq not in (self.completed_seq, 0):
+            return (f"{self.name}'s machine reports command {seq} ({own.get('Code')}), but the "
+                    f"retained state's last command is {self.command_seq}"
+                    f"{' (not yet taken)' if in_flight else ''}: it was commanded by someone else")
+        now_actuated = self._actuated_of(own)
+        differ = {k: v for k, v in self.actuated.items() if k in now_actuated and now_actuated[k] != v}
+        if not differ:
+            return None
+        retained = ", ".join(f"{k} {v}" for k, v in sorted(differ.items()))
+        machine = ", ".join(f"{k} {now_actuated[k]}" for k in sorted(differ))
+        return f"{self.name}: the retained state says {retained}; its machine says {machine}"
+
 
     def interest(self) -> set[str]:
         """Decisions, peers' sync frames, and the status of every machine the net's gates read."""
@@ -123,8 +243,11 @@ class MachineController(ControllerNode):
             signals.update(machine_signals)
         own = self.status.get(self.name)
         done = bool(own and own.get("State") == DeviceState.DONE and own.get("Seq") == self.command_seq)
-        if done:
+        if done and self.completed_seq != self.command_seq:
             self.completed_seq = self.command_seq
+            self.actuated = self._actuated_of(own)
+        elif own is not None and not self.actuated and self.completed_seq == self.command_seq:
+            self.actuated = self._actuated_of(own)  # as it came up, before any command
         signals[f"{self.name}.done"] = done
         return signals
 
@@ -132,6 +255,14 @@ class MachineController(ControllerNode):
 
     def scan(self, now: float, frames: list[Frame]) -> None:
         fires, releases, syncs = self._read(now, frames)
+        if self.rejoining is not None:
+            held = self._held_inputs  # decisions that came before the machine's first Status
+            for kept, new in zip(held, (fires, releases, syncs), strict=True):
+                kept.extend(new)
+            if not self._rejoin(now):
+                return
+            fires, releases, syncs = held
+            self._held_inputs = ([], [], [])
         signals = self._image_signals()
         changed = {k: v for k, v in signals.items() if self._signals.get(k) != v}
         if changed:

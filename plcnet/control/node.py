@@ -12,6 +12,13 @@ cell holds, the node keeps answering with heartbeats, and the exception with its
 record in the fault event. A failure while the node is already in fault (the Fault frame itself
 cannot be sent, the same scan failing again) is recorded once, never as a new fault.
 
+Retained state (IEC 61131-3 RETAIN, `plcnet.control.retain`): with a `retain` sink, each scan
+that changed what the controller must remember writes it before the scan's outputs leave (the
+output image is written at the end of the scan), so a process killed at any moment restarts
+from a state that covers every frame it sent. `restore` continues from such a state; the
+heartbeat then says how often the node started from one (`Starts`) and whether its protocol
+memory is still the initial one (`Fresh`), so the coordinator can resynchronise with it.
+
 Stepping from outside: `start(scheduled=False)` starts a node without its scan and heartbeat
 tasks, and whoever drives it (a replay, a test: `plcnet.control.stepping`) calls `run_scan`,
 `run_heartbeat` and `request_reset` at the times it chooses; `snapshot()` reads what the node is.
@@ -21,13 +28,18 @@ The scheduled tasks call the very same methods.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from functools import partial
+from typing import Any
+
+import can
 
 from plcnet.clock import CyclicTask, Scheduler, Task
 from plcnet.control.conformance import Conformance
 from plcnet.control.failure import detail, encode_problem, exception_text
 from plcnet.control.observer import NullObserver, Observer
 from plcnet.control.plan import CellPlan, ControllerPlan
+from plcnet.control.retain import RetainSink
 from plcnet.control.snapshot import ControllerCounts, ControllerSnapshot
 from plcnet.control.stats import ScanStats
 from plcnet.errors import InputError
@@ -44,6 +56,7 @@ DEFAULT_WATCHDOG_CYCLES = 50
 WATCHDOG_MIN_S = 0.25
 # Distinct failures of a node already in fault that are still put on record (no event storm).
 MAX_FAILURES_ON_RECORD = 16
+STARTS_MODULO = 16  # the heartbeat's Starts signal: starts from a retained state, mod 16
 
 
 class ControllerNode:
@@ -83,6 +96,15 @@ class ControllerNode:
         self._scan_task: CyclicTask | None = None
         self._heartbeat_task: Task | None = None
         self._activity = 0  # frames sent and transitions fired; a busy scan looks again next cycle
+        self.retain: RetainSink | None = None  # where the retained state goes when it changes
+        self.retain_writes = 0
+        self.starts = 0  # starts from a retained state
+        self.restored = False  # this run continues from a retained state
+        self._restored_state = NodeState.RUN
+        self.restored_from: dict[str, Any] = {}
+        self._late_failure: tuple[str, BaseException] | None = None
+        self._retained_last: dict[str, Any] | None = None
+        self._outbox: list[tuple[can.Message, str, bool]] | None = None  # a scan's output image
         self._heartbeat_name = message_name(self.heartbeat_sender, Function.HEARTBEAT)
         self._fault_name = message_name(self.heartbeat_sender, Function.FAULT)
 
@@ -94,6 +116,83 @@ class ControllerNode:
     def heartbeat_counts(self) -> dict[str, int]:
         """Reports sent and Fires acted on, mod 256, for the coordinator's loss check."""
         return {"Reports": 0, "Fires": 0}
+
+    @property
+    def fresh(self) -> bool:
+        """Whether its protocol memory is the initial one (no global part fired or promised)."""
+        return True
+
+    # -- retained state ----------------------------------------------------------------------
+
+    def retained(self) -> dict[str, Any]:
+        """What this controller must remember across a restart, as plain JSON data."""
+        return {
+            "state": self.state.value,
+            "faults": list(self.faults),
+            "marking": sorted(self.engine.marking),
+            "arbitration": list(self.engine.arbitration_state),
+            "firings": self.firings,
+            "starts": self.starts,
+            # Alive counters of what the scans send (the heartbeat's moves on between scans: a
+            # receiver takes its first one after a restart as one lost frame and goes on).
+            "counters": {name: counter for name, counter in self.port.endpoint.tx_counters().items()
+                         if name != self._heartbeat_name},
+        }
+
+    def restore(self, state: Mapping[str, Any]) -> None:
+        """Continue from a retained state (before `start`); a malformed one raises KeyError,
+        TypeError or ValueError, which the loader turns into a one-line error on its file."""
+        self.engine.restore(state["marking"], state["arbitration"])
+        self.faults = [str(f) for f in state["faults"]]
+        self.firings = int(state["firings"])
+        self.starts = int(state["starts"]) + 1
+        self.port.endpoint.continue_counters(dict(state["counters"]))
+        self.restored = True
+        self.restored_from = dict(state)  # what a recording attaches
+        self._restored_state = NodeState(state["state"])
+        self._retained_last = None  # the next scan writes the state with the new start count
+
+    def _start_state(self) -> NodeState:
+        """The state `start` begins in: a fault retained stays latched until an operator reset."""
+        if self.restored and self._restored_state is NodeState.FAULT:
+            return NodeState.FAULT
+        return NodeState.RUN
+
+    def _write_outputs(self) -> None:
+        """End of a scan: the output image leaves once the retained state that covers it is
+        written (the sink may do both on a thread of its own, so the scan never waits on a disk)."""
+        outbox, self._outbox = self._outbox or [], None
+        if self.retain is None:
+            for msg, name, wake in outbox:
+                self._transmit(msg, name, wake)
+            return
+        problem = self.retain.problem
+        if problem is not None:  # a full disk holds the cell: restarting would lose a step
+            self.internal(f"cannot retain state: {problem}", RuntimeError(problem))
+        state = self.retained()
+        changed = state != self._retained_last
+        if not changed and not outbox:
+            return
+        then = partial(self._transmit_all, outbox) if outbox else None
+        try:
+            self.retain.write(state if changed else None, then)
+        except Exception as exc:
+            self.internal(f"cannot retain state: {exception_text(exc)}", exc)
+            if then is not None:
+                then()
+            return
+        if changed:
+            self._retained_last = state
+            self.retain_writes += 1
+
+    def _transmit_all(self, outbox: list[tuple[can.Message, str, bool]]) -> None:
+        """Send a scan's output image (after its retained state: maybe on the sink's thread,
+        so a failure is left for the next scan to put on record)."""
+        for msg, name, wake in outbox:
+            try:
+                self.port.send_raw(msg, name, wake)
+            except Exception as exc:
+                self._late_failure = (f"cannot send {name}: {exception_text(exc)}", exc)
 
     def interest(self) -> set[str]:
         """The messages whose arrival should wake this node's scan on the simulated clock."""
@@ -115,7 +214,7 @@ class ControllerNode:
     def start(self, at: float | None = None, *, scheduled: bool = True) -> None:
         """Run from `at` (default: now). `scheduled=False` starts no scan or heartbeat task: the
         caller steps the node with `run_scan` and `run_heartbeat` (a replay, a test)."""
-        self.state = NodeState.RUN
+        self.state = self._start_state()
         self.started_at = self.scheduler.now() if at is None else at
         if scheduled:
             on_demand = None if self.port.wire is not None else False
@@ -125,12 +224,15 @@ class ControllerNode:
             self._heartbeat_task = self.scheduler.every(
                 self.heartbeat_s, self.run_heartbeat, f"{self.name} heartbeat", at
             )
-        self.observer.event(self.scheduler.now(), "start", self.name, f"{self.name} started")
+        how = f" from its retained state (start {self.starts})" if self.restored else ""
+        self.observer.event(self.scheduler.now(), "start", self.name, f"{self.name} started{how}")
 
     def stop(self) -> None:
         for task in (self._scan_task, self._heartbeat_task):
             if task is not None:
                 task.cancel()
+        if self.retain is not None:
+            self.retain.flush()  # what the last scans sent is written and on the bus
         if self.state is not NodeState.FAULT:
             self.state = NodeState.STOP
         self.observer.scan_stats(self.scheduler.now(), self.stats.summary())
@@ -187,10 +289,15 @@ class ControllerNode:
                 self.observer.rejected(now, self.name, item.message, str(item.reason), item.detail)
             else:
                 frames.append(item)
+        self._outbox = []
+        if self._late_failure is not None:
+            (text, exc), self._late_failure = self._late_failure, None
+            self.internal(text, exc)
         try:
             self.scan(now, frames)
         except Exception as exc:  # a controller's bug holds the cell, it does not end the run
             self.internal(f"scan failed: {exception_text(exc)}", exc)
+        self._write_outputs()
         execution = time.perf_counter() - started if self.scheduler.clock.realtime else 0.0
         self.stats.add(lateness, execution, task.skipped if task else 0)
         if lateness > self.watchdog_s and self.state is NodeState.RUN:
@@ -206,21 +313,31 @@ class ControllerNode:
     def send(self, name: str, signals: dict, wake: bool = True) -> None:
         """Send a frame; one that cannot be encoded or sent is an internal fault, not an exception.
 
-        A send that times out is only counted (`BusPort.failed_sends`): the protocol repeats what
-        matters (commands, reports, Fires) and heartbeats are periodic.
+        Within a scan (or a timer's work) the frame goes into the output image, written when the
+        scan ends, after the retained state. A send that times out is only counted
+        (`BusPort.failed_sends`): the protocol repeats what matters (commands, reports, Fires)
+        and heartbeats are periodic.
         """
         self._activity += 1
         try:
-            msg = self.port.send(name, signals, wake)
+            msg = self.port.endpoint.encode(name, signals)
         except InputError as exc:
             why = encode_problem(self.port.endpoint.database, name, signals) or exception_text(exc)
             self.internal(f"cannot encode {name}: {why}", exc)
             return
+        if self._outbox is not None:
+            # On record in the order the scan made it; on the bus once the state is retained.
+            self.observer.frame(self.scheduler.now(), self.name, "tx", msg)
+            self._outbox.append((msg, name, wake))
+        elif self._transmit(msg, name, wake):
+            self.observer.frame(self.scheduler.now(), self.name, "tx", msg)
+
+    def _transmit(self, msg: can.Message, name: str, wake: bool) -> bool:
+        try:
+            return self.port.send_raw(msg, name, wake)
         except Exception as exc:
             self.internal(f"cannot send {name}: {exception_text(exc)}", exc)
-            return
-        if msg is not None:
-            self.observer.frame(self.scheduler.now(), self.name, "tx", msg)
+            return False
 
     def fired(self, firing: Firing, gid: str | None = None) -> None:
         """After every firing: record it and check the place invariants."""
@@ -263,11 +380,17 @@ class ControllerNode:
                             what="internal", **detail(exc))
 
     def guarded(self, what: str, action: Callable[[], object]) -> None:
-        """Run `action` (a timer's work); an exception in it is an internal fault naming `what`."""
+        """Run `action` (a timer's work) as a scan runs: an exception in it is an internal fault
+        naming `what`, and its outputs leave after the retained state."""
+        outer = self._outbox is None
+        if outer:
+            self._outbox = []
         try:
             action()
         except Exception as exc:
             self.internal(f"{what} failed: {exception_text(exc)}", exc)
+        if outer:
+            self._write_outputs()
 
     def run_heartbeat(self) -> None:
         """Send the heartbeat now (the heartbeat task's work; a stepped node's caller calls it)."""
@@ -276,7 +399,8 @@ class ControllerNode:
         try:
             summary_late = min(self.stats.lateness_max_s * 1e3, 6553.5)
             signals = {"State": self.state.value, "Lateness": round(summary_late, 1),
-                       "Overruns": min(self.stats.overruns, 255), **self.heartbeat_counts()}
+                       "Overruns": min(self.stats.overruns, 255), **self.heartbeat_counts(),
+                       "Starts": self.starts % STARTS_MODULO, "Fresh": int(self.fresh)}
             self.send(self._heartbeat_name, signals, wake=False)
             self.wake()  # time-based checks (silence, retries) run at least once a heartbeat
         except Exception as exc:

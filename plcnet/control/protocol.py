@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 from plcnet.control.plan import SYSTEM, GlobalSpec, Via
 from plcnet.net.model import Net
@@ -68,6 +69,27 @@ class ParticipantSide:
         self.fired_seq: dict[str, int] = dict.fromkeys(self.specs, 0)
         self.pending: dict[str, Pending] = {}  # reported (coordinated) or requested (direct)
         self.requests: dict[str, int] = {}  # direct, responder side: the peer's latest request
+
+    def retained(self) -> dict[str, Any]:
+        """Rounds fired, reports and requests out, the peer's requests (`plcnet.control.retain`)."""
+        return {"fired_seq": dict(self.fired_seq),
+                "pending": {gid: p.seq for gid, p in self.pending.items()},
+                "requests": dict(self.requests)}
+
+    def restore(self, state: Mapping[str, Any], now: float) -> None:
+        """Continue from `retained()`; a pending direct request is repeated `retry_s` after `now`."""
+        fired = {str(gid): int(seq) for gid, seq in state["fired_seq"].items()}
+        unknown = (set(fired) | set(state["pending"]) | set(state["requests"])) - set(self.specs)
+        if unknown:
+            raise ValueError(f"global transitions {sorted(unknown)} are not {self.name}'s")
+        self.fired_seq.update(fired)
+        self.pending = {str(gid): Pending(int(seq), now) for gid, seq in state["pending"].items()}
+        self.requests = {str(gid): int(seq) for gid, seq in state["requests"].items()}
+
+    @property
+    def fired_any(self) -> bool:
+        """Whether any part of a global transition fired here since this memory began."""
+        return any(self.fired_seq.values())
 
     def role(self, gid: str) -> str:
         """"participant", "initiator" or "responder"."""
@@ -169,6 +191,24 @@ class CoordinatorSide:
         for name, net in nets.items():
             parts = {g: s.part(name) for g, s in self.specs.items() if name in s.participants}
             self.conflicts[name] = conflicting_parts(net, parts)
+
+    def retained(self) -> dict[str, Any]:
+        """Rounds fired and reports taken (`plcnet.control.retain`)."""
+        return {"fired_seq": dict(self.fired_seq),
+                "reports": {gid: dict(r) for gid, r in self.reports.items() if r}}
+
+    def restore(self, state: Mapping[str, Any]) -> None:
+        fired = {str(gid): int(seq) for gid, seq in state["fired_seq"].items()}
+        unknown = (set(fired) | set(state["reports"])) - set(self.specs)
+        if unknown:
+            raise ValueError(f"global transitions {sorted(unknown)} are not coordinated here")
+        self.fired_seq.update(fired)
+        for gid, reports in state["reports"].items():
+            self.reports[gid] = {str(p): int(seq) for p, seq in reports.items()}
+
+    @property
+    def fired_any(self) -> bool:
+        return any(self.fired_seq.values())
 
     def on_report(self, gid: str, participant: str, seq: int, enabled: bool) -> str:
         """Take a report; returns "ok", "refire" (the participant missed our Fire) or "stale"."""

@@ -11,7 +11,8 @@ repeats after a reset) still run on its scheduler when `advance` lets time pass.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any
 
 import can
 from cantools.database.can import Database
@@ -63,6 +64,19 @@ class StepBus(can.BusABC):
         self.sent += 1
 
 
+class _Discard:
+    """A retained state's sink that keeps nothing: a replay retains as the run did, to nowhere."""
+
+    problem: str | None = None
+
+    def write(self, state: Mapping[str, Any] | None, then: Callable[[], None] | None = None) -> None:
+        if then is not None:
+            then()
+
+    def flush(self) -> None:
+        pass
+
+
 class SteppedController:
     """Controller `name` of the plan, started at `origin`, driven step by step.
 
@@ -80,7 +94,11 @@ class SteppedController:
         origin: float = 0.0,
         retry_s: float = DEFAULT_RETRY_S,
         counter_gap: int = NODE_COUNTER_GAP,
+        retained: Mapping[str, Any] | None = None,
+        retaining: bool = False,
     ) -> None:
+        """`retained`: the state the controller continues from (a restarted run's); `retaining`:
+        it retains its state as the run did (into nothing), so it begins by rejoining too."""
         self.name = name
         self.clock = StepClock(origin)
         self.scheduler = Scheduler(self.clock)
@@ -88,6 +106,10 @@ class SteppedController:
         port = controller_port(database, name, self.bus, counter_gap)
         self.node: ControllerNode = build_controller(plan, name, port, self.scheduler, observer,
                                                      retry_s=retry_s)
+        if retained is not None:
+            self.node.restore(retained)
+        if retaining:
+            self.node.retain = _Discard()
         self.node.start(at=origin, scheduled=False)
 
     @property

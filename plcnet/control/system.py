@@ -8,6 +8,16 @@ same scan. Conflicting ready global transitions are arbitrated by the conceptual
 global transition: the cell goes to a hold that is latched, visible in the heartbeat and recorded,
 until the node is back and an operator reset clears it. A fault of the system controller itself
 (its scan failed, a frame it could not encode) is a hold of the cell too.
+
+Restarts. A node's heartbeat says how often it started from its retained state (`Starts`) and
+whether its protocol memory is new (`Fresh`: no report sent, no Fire acted on). A changed
+`Starts` is a node that rejoined with its memory: the coordinator takes its counts as they come
+and sends each Fire it missed again, at most REFIRE_LIMIT times in all, at most once a
+heartbeat; a node that still misses Fires after that holds the cell instead of a resend loop. A
+node that is fresh although the coordinator has taken its reports lost its memory, and a node
+that has acted on Fires while the coordinator has fired nothing means the coordinator lost its
+own: either way the rounds of the two no longer match, the cell holds, and no reset clears it
+until the controllers are restarted from a cell brought to rest (`plcnet home`).
 """
 
 from __future__ import annotations
@@ -35,6 +45,7 @@ from plcnet.fieldbus import (
 SILENT_HEARTBEATS = 3
 FIRE_LOG = 64  # Fires remembered per node, to send again what a heartbeat says it missed
 REFIRE_MARGIN = 4  # older Fires sent again with the missing ones (they may be the lost ones)
+REFIRE_LIMIT = 3  # sends of one Fire again to one node, in all, before the cell holds instead
 
 
 class SystemController(ControllerNode):
@@ -61,8 +72,60 @@ class SystemController(ControllerNode):
         self._system_parts = {
             g.part(SYSTEM): g.gid for g in self.coordinator.specs.values() if SYSTEM in g.participants
         }
+        self.refired: dict[str, Counter[tuple[str, int]]] = {m: Counter() for m in self.node_ids}
+        self.starts_seen: dict[str, int] = {}  # each node's Starts, as its last heartbeat said
+        self.heard_from: set[str] = set()  # nodes whose reports were ever taken
+        self.lost_memory: dict[str, str] = {}  # node -> why its rounds and ours no longer match
         self._fire_name = system_message(Function.FIRE)
         self._resync_name = system_message(Function.RESYNC)
+
+    # -- retained state ----------------------------------------------------------------------
+
+    @property
+    def fresh(self) -> bool:
+        return not self.coordinator.fired_any and not self.heard_from
+
+    def retained(self) -> dict[str, Any]:
+        return {
+            **super().retained(),
+            "coordinator": self.coordinator.retained(),
+            "reports_received": dict(self.reports_received),
+            "fires_sent": dict(self.fires_sent),
+            "fire_log": {m: [[gid, seq] for _, gid, seq in log] for m, log in self.fire_log.items() if log},
+            "heard_from": sorted(self.heard_from),
+            "global_firings": self.global_firings,
+            "hold_reason": self.hold_reason,
+            "faulted": sorted(self.faulted),
+            "lost_memory": dict(self.lost_memory),
+        }
+
+    def restore(self, state: Any) -> None:
+        super().restore(state)
+        self.coordinator.restore(state["coordinator"])
+        nodes = set(self.node_ids)
+        for key in ("reports_received", "fires_sent", "fire_log"):
+            unknown = set(state[key]) - nodes
+            if unknown:
+                raise ValueError(f"{key}: {sorted(unknown)} are not nodes of the cell")
+        self.reports_received = Counter({str(m): int(n) for m, n in state["reports_received"].items()})
+        self.fires_sent = Counter({str(m): int(n) for m, n in state["fires_sent"].items()})
+        self.fires_at_beat = Counter(self.fires_sent)  # what was sent before is due at once
+        for machine, log in state["fire_log"].items():
+            self.fire_log[machine].extend((0.0, str(gid), int(seq)) for gid, seq in log)
+        self.heard_from = {str(m) for m in state["heard_from"]}
+        self.global_firings = int(state["global_firings"])
+        self.hold_reason = state["hold_reason"]
+        self.faulted = {str(m) for m in state["faulted"]}
+        self.lost_memory = {str(m): str(why) for m, why in state["lost_memory"].items()}
+
+    def start(self, at: float | None = None, *, scheduled: bool = True) -> None:
+        super().start(at, scheduled=scheduled)
+        if self.restored and self.hold_reason is not None:  # on record in this run's file too
+            self.observer.event(self.scheduler.now(), "hold", self.name, f"{self.hold_reason} (retained)")
+
+    def _start_state(self) -> NodeState:
+        state = super()._start_state()
+        return NodeState.HOLD if state is NodeState.RUN and self.hold_reason is not None else state
 
     def interest(self) -> set[str]:
         """Reports and fault frames; heartbeats are read at the next scan, whenever it is."""
@@ -109,11 +172,13 @@ class SystemController(ControllerNode):
             if signals.get("State") == NodeState.FAULT:
                 self._faulted(now, node, "reports fault in its heartbeat")
             if node in self.node_ids:
+                self._check_memory(now, node, signals)
                 self._check_counts(now, node, int(signals.get("Reports", 0)), int(signals.get("Fires", 0)))
         elif function is Function.FAULT and node != SYSTEM:
             self._faulted(now, node, f"fault {signals.get('Code')}")
         elif function is Function.REPORT:
             self.reports_received[node] += 1
+            self.heard_from.add(node)
             spec = self.gids.get(int(signals["GlobalId"]))
             if spec is None:
                 return
@@ -123,6 +188,29 @@ class SystemController(ControllerNode):
             if verdict == "refire":
                 self.send(self._fire_name, {"GlobalId": spec.number, "Sequence": int(signals["Sequence"])})
                 self.observer.event(now, "refire", self.name, f"{spec.gid} sent again to {node}")
+
+    def _check_memory(self, now: float, node: str, signals: dict) -> None:
+        """A node that restarted: with its memory it rejoins; without, the rounds no longer match."""
+        starts, fresh = int(signals.get("Starts", 0)), bool(signals.get("Fresh", 0))
+        known = self.starts_seen.get(node)
+        self.starts_seen[node] = starts
+        if known is not None and starts != known:
+            self.fires_at_beat[node] = self.fires_sent[node]  # every Fire sent so far is due
+            self.refired[node].clear()
+            self.observer.event(now, "rejoin", self.name,
+                                f"{node} restarted from its retained state (start {starts}): "
+                                f"{signals.get('Reports')} reports, {signals.get('Fires')} Fires acted on")
+        if node in self.lost_memory:
+            return
+        if fresh and node in self.heard_from:
+            why = f"{node} restarted without its retained state"
+        elif not fresh and int(signals.get("Fires", 0)) and not self.coordinator.fired_any:
+            why = f"the system controller has no record of the Fires {node} acted on"
+        else:
+            return
+        self.lost_memory[node] = why
+        self._hold(now, f"{why}: the rounds of {node} and the coordinator no longer match; stop the "
+                   "cell's controllers, run `plcnet home`, start them again")
 
     def _check_counts(self, now: float, node: str, reports: int, fires: int) -> None:
         """A heartbeat's counts against ours: ask again for lost reports, send lost Fires again."""
@@ -134,14 +222,29 @@ class SystemController(ControllerNode):
         # already sent when the previous heartbeat came in must all be counted by this one.
         due, self.fires_at_beat[node] = self.fires_at_beat[node], self.fires_sent[node]
         lost = (due - fires) % 256
-        if lost and lost <= (self.fires_sent[node] - fires) % 256:
-            # Which ones it missed is not said (it may have acted on later ones): send the recent
-            # ones again; a participant ignores a Fire it has acted on, so extras change nothing.
-            recent = list(self.fire_log[node])
-            end = len(recent) - (self.fires_sent[node] - due)
-            for _, gid, seq in recent[max(0, end - lost - REFIRE_MARGIN):end]:
-                self.send(self._fire_name, {"GlobalId": self.numbers[gid], "Sequence": seq})
-                self.observer.event(now, "refire", self.name, f"{gid} sent again to {node}")
+        if not lost:
+            self.refired[node].clear()
+            return
+        if lost > (self.fires_sent[node] - fires) % 256 or node in self.lost_memory:
+            return
+        # Which ones it missed is not said (it may have acted on later ones): send the recent
+        # ones again; a participant ignores a Fire it has acted on, so extras change nothing.
+        # Each at most REFIRE_LIMIT times: a node that does not take them is held, not flooded.
+        recent = list(self.fire_log[node])
+        end = len(recent) - (self.fires_sent[node] - due)
+        budget = self.refired[node]
+        again = [(gid, seq) for _, gid, seq in recent[max(0, end - lost - REFIRE_MARGIN):end]
+                 if budget[(gid, seq)] < REFIRE_LIMIT]
+        if not again:
+            if node not in self.faulted:
+                self.faulted.add(node)  # an operator's reset clears it and sends them again
+                self._hold(now, f"{node} still misses {lost} Fire(s), each sent again {REFIRE_LIMIT} "
+                           "times")
+            return
+        for gid, seq in again:
+            budget[(gid, seq)] += 1
+            self.send(self._fire_name, {"GlobalId": self.numbers[gid], "Sequence": seq})
+            self.observer.event(now, "refire", self.name, f"{gid} sent again to {node}")
 
     def _arbitrate(self, ready: list[str]) -> list[str]:
         """A maximal set of ready global transitions that do not conflict, by the cell's rules."""
@@ -229,10 +332,16 @@ class SystemController(ControllerNode):
         healthy = not self.down and all(
             self.node_state.get(m) in (NodeState.RUN, None) for m in self.machines
         )
+        if self.lost_memory:
+            why = "; ".join(self.lost_memory.values())
+            self.observer.event(now, "reset", self.name, f"reset refused: {why}")
+            return
         if not healthy:
             self.observer.event(now, "reset", self.name, "reset refused: nodes still down or faulted")
             return
         self.faulted.clear()
+        for budget in self.refired.values():
+            budget.clear()
         self.hold_reason = None
         if self.state in (NodeState.HOLD, NodeState.FAULT):
             self.state = NodeState.RUN

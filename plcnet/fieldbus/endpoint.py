@@ -235,6 +235,17 @@ class Endpoint:
         self.rejected[reason] += 1
         return Rejected(reason, detail, msg)
 
+    def tx_counters(self) -> dict[str, int]:
+        """The alive counter each message sent next will carry (what a restart must keep)."""
+        return dict(self._tx_counter)
+
+    def continue_counters(self, counters: dict[str, int]) -> None:
+        """Send on from retained counters, so receivers see no gap after a restart."""
+        for name, counter in counters.items():
+            if not self.sends(name):
+                raise ValueError(f"{self.node} does not send {name}")
+            self._tx_counter[name] = int(counter) % COUNTER_MODULO
+
     def forget(self, frame_id: int | None = None) -> None:
         """Drop the counter expectation of one id (or all), e.g. after a node restarts."""
         if frame_id is None:

@@ -90,6 +90,8 @@ class FaultCode(StrEnum):
     CRASH = "crash"
     PROTOCOL = "protocol"
     INTERNAL = "internal"  # the controller (or the firmware) failed inside
+    NOT_AT_REST = "not_at_rest"  # a cold start (no retained state) found its machine mid-task
+    MISMATCH = "mismatch"  # the machine contradicts the controller's retained state
 
 
 # Which message's signal each vocabulary is the value table of (template name, signal).

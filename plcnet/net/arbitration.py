@@ -110,6 +110,22 @@ class Arbiter:
                 entry[0].last_winner = entry[1]
                 self._rerank(entry[0])
 
+    @property
+    def winners(self) -> tuple[int, ...]:
+        """Each rotation's last winner (its position in the rule), the arbiter's whole state."""
+        return tuple(block.last_winner for block in self._blocks)
+
+    def restore(self, winners: Iterable[int]) -> None:
+        """Take back the state `winners` gave (a restarted controller's retained arbitration)."""
+        winners = tuple(int(w) for w in winners)
+        if len(winners) != len(self._blocks) or any(
+            not -1 <= w < len(block.members) for w, block in zip(winners, self._blocks, strict=False)
+        ):
+            raise ValueError(f"arbitration state {list(winners)} does not fit the net's rotations")
+        for block, winner in zip(self._blocks, winners, strict=True):
+            block.last_winner = winner
+            self._rerank(block)
+
     def _rerank(self, block: _RotationBlock) -> None:
         size = len(block.members)
         for k, j in enumerate(block.members):

@@ -268,6 +268,26 @@ class Engine:
             touched |= self.set_signal(name, value)
         return frozenset(touched)
 
+    # -- retained state --------------------------------------------------------------------
+
+    @property
+    def arbitration_state(self) -> tuple[int, ...]:
+        """What the arbitration remembers (each rotation's last winner); with the marking, all
+        a restarted controller needs to go on exactly as before."""
+        return self._arbiter.winners
+
+    def restore(self, marking: Iterable[str], arbitration: Iterable[int] = ()) -> None:
+        """Continue from a retained marking and arbitration state (gate signals stay as they are:
+        they are inputs, read again from the bus)."""
+        bits = 0
+        for place in marking:
+            bits |= 1 << self._place(place)
+        arbitration = tuple(arbitration)
+        if arbitration or self._arbiter.winners:
+            self._arbiter.restore(arbitration)
+        self._marking = bits
+        self._evaluate_all()
+
     # -- marking changes -------------------------------------------------------------------
 
     def put(self, place: str) -> frozenset[str]:

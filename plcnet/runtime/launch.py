@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import threading
 from collections.abc import Callable, Iterable, Iterator
 from datetime import UTC, datetime
@@ -12,6 +13,7 @@ from plcnet import __version__
 from plcnet.cell.model import Cell
 from plcnet.control.machine import MachineController
 from plcnet.control.plan import CellPlan
+from plcnet.control.retain import design_digest, envelope, retained_attachment
 from plcnet.fieldbus import bus_node, cell_dbc_text, default_dbc_dir, device_node
 from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
 from plcnet.rulebook import load
@@ -57,6 +59,17 @@ def attachments(cell: Cell) -> list[tuple[str, str, bytes]]:
         files.append((f"dbc/{path.relative_to(dbc_dir)}", "text/x-dbc", path.read_bytes()))
     files.append((f"dbc/{cell.name}.generated.dbc", "text/x-dbc", cell_dbc_text(cell).encode()))
     return files
+
+
+def retained_attachments(run: CellRun) -> list[tuple[str, str, bytes]]:
+    """The retained state each controller restarted from (`retained/<name>.json`), so a replay
+    starts it where the run did."""
+    digest = design_digest(run.plan)
+    return [
+        (retained_attachment(name), "application/json",
+         json.dumps(envelope(run.plan, digest, name, node.restored_from)).encode())
+        for name, node in run.controllers.items() if node.restored
+    ]
 
 
 STATS_PERIOD_S = 10.0  # how often a recording gets each node's scan statistics
@@ -152,7 +165,7 @@ def open_recording(
             yield recording
         return
     metadata = _metadata(run, bus, clock)
-    with Recorder(path, metadata=metadata, attachments=attachments(run.cell),
+    with Recorder(path, metadata=metadata, attachments=attachments(run.cell) + retained_attachments(run),
                   clock=run.scheduler.now) as recorder:
         recording = Recording(recorder, run)
         run.add_observer(recording.observer)
@@ -184,6 +197,7 @@ def _metadata(run: CellRun, bus: str | None, clock: str) -> dict[str, str]:
     # What `plcnet replay --verify` needs besides the attachments.
     metadata["heartbeat_s"] = repr(run.plan.heartbeat_s)
     metadata["counter_gap"] = str(NODE_COUNTER_GAP)  # the alive-counter step the nodes accepted
+    metadata["retain"] = "on" if any(n.retain is not None for n in run.controllers.values()) else "off"
     if run.cell.file:
         metadata["cell_attachment"] = attachments(run.cell)[0][0]  # cell_files() lists it first
     retries = {n.participant.retry_s for n in run.controllers.values() if isinstance(n, MachineController)}
@@ -202,9 +216,13 @@ def _rotating_recording(
     # Small size limits need small chunks, or a file could only end every DEFAULT_CHUNK_SIZE.
     chunk = min(DEFAULT_CHUNK_SIZE, rotation.max_bytes // 4) if rotation.max_bytes else DEFAULT_CHUNK_SIZE
 
+    retained = retained_attachments(run)
+
     def opener(index: int) -> Recorder:
+        # The retained states a restarted run began from belong to its first file only.
         return Recorder(part_path(path, index), metadata={**metadata, "part": str(index)},
-                        attachments=files, clock=run.scheduler.now, chunk_size=chunk)
+                        attachments=files + (retained if index == 1 else []),
+                        clock=run.scheduler.now, chunk_size=chunk)
 
     recording = Recording(opener(1), run, rotation, opener)
     run.add_observer(recording.observer)

@@ -45,6 +45,7 @@ from plcnet.cell import load_cell
 from plcnet.control.machine import DEFAULT_RETRY_S
 from plcnet.control.observer import NullObserver
 from plcnet.control.plan import CellPlan
+from plcnet.control.retain import design_digest, opened, retained_attachment
 from plcnet.control.stepping import SteppedController
 from plcnet.errors import InputError
 from plcnet.fieldbus import Function, cell_database, function_of, messages_by_id
@@ -200,12 +201,14 @@ class _NodeReplay:
         on_grid: bool,
         retry_s: float,
         counter_gap: int,
+        retained: dict | None = None,
+        retaining: bool = False,
     ) -> None:
         self.name = name
         self.capture = _Capture(tuple(p.name for p in plan.controller(name).net.places))
         # The replay calls scans and heartbeats at the recorded times.
         self.stepped = SteppedController(plan, name, database, self.capture, origin=origin, retry_s=retry_s,
-                                         counter_gap=counter_gap)
+                                         counter_gap=counter_gap, retained=retained, retaining=retaining)
         self.origin = origin
         self.on_grid = on_grid
         self.describe = describe
@@ -369,14 +372,24 @@ def verify_recording(path: str | Path) -> VerifyReport:
     retry_s = float(run.metadata.get("retry_s", DEFAULT_RETRY_S))
     # Recordings made before nodes stepped over lost frames say nothing: they ran strict (gap 1).
     counter_gap = int(run.metadata.get("counter_gap", "1"))
-    replays = {
-        name: _NodeReplay(
-            plan, name, database, describe,
-            origin=seconds(starts.get(name, 0)), on_grid=run.clock == "sim", retry_s=retry_s,
-            counter_gap=counter_gap,
-        )
-        for name in run.nodes
-    }
+    digest = design_digest(plan)
+    retained: dict[str, dict | None] = {}
+    for name in run.nodes:
+        document = run.retained(name)
+        where = f"{run.path}: attachment {retained_attachment(name)}"
+        retained[name] = None if document is None else opened(document, digest, name, where)
+    try:
+        replays = {
+            name: _NodeReplay(
+                plan, name, database, describe,
+                origin=seconds(starts.get(name, 0)), on_grid=run.clock == "sim", retry_s=retry_s,
+                counter_gap=counter_gap, retained=retained[name], retaining=run.retaining,
+            )
+            for name in run.nodes
+        }
+    except (KeyError, TypeError, ValueError) as exc:
+        why = f"a retained state attached does not fit its controller: {exc!r}"
+        raise InputError(why, run.path) from None
     divergence: Divergence | None = None
     end = 0.0
     try:

@@ -21,6 +21,7 @@ A damaged recording raises `CorruptRecording` once the records before the damage
 
 from __future__ import annotations
 
+import json
 import os
 import posixpath
 from collections.abc import Iterable, Iterator
@@ -134,6 +135,22 @@ class RecordedRun:
                     )
             elif record.kind not in LIFE_EVENTS and record.node in wanted:  # a CellEvent
                 yield NodeEvent(record.time_ns, record.node, record.kind, record.text)
+
+    def retained(self, controller: str) -> dict | None:
+        """The retained state document `controller` restarted from, if it did."""
+        name = f"retained/{controller}.json"
+        for item in self.reader.attachments():
+            if item.name == name:
+                try:
+                    return json.loads(item.data)
+                except ValueError as exc:
+                    raise InputError(f"attachment {name}: not JSON ({exc})", self.path) from None
+        return None
+
+    @property
+    def retaining(self) -> bool:
+        """Whether the run's controllers retained their state (then they began by rejoining)."""
+        return self.metadata.get("retain") == "on"
 
     def start_times_ns(self) -> dict[str, int]:
         """Each node's first "start" event: when its scan and heartbeat tasks began."""

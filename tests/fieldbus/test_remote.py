@@ -42,7 +42,8 @@ with BusPort.open(cell_database(load_cell(cell)), "R", spec) as port:
             name, signals = "R_Report", {"GlobalId": 1 + i % 63, "State": "enabled", "Sequence": i, "Part": 2}
         elif i % 3 == 1:
             name, signals = "R_Heartbeat", {
-                "State": "run", "Lateness": i / 10, "Overruns": i, "Reports": i, "Fires": 2 * i}
+                "State": "run", "Lateness": i / 10, "Overruns": i, "Reports": i, "Fires": 2 * i,
+                "Starts": i % 16, "Fresh": i % 2}
         else:
             name, signals = "R_Fault", {"Node": 3, "Code": "interlock", "Detail": 1000 + i}
         msg = port.send(name, signals)

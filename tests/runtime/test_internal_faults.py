@@ -103,16 +103,16 @@ def test_a_fault_frame_that_cannot_be_sent_either_is_recorded_once_without_recur
     bad_run: CellRun,
 ):
     mc = bad_run.machine("MC")
-    send = mc.port.send
+    encode = mc.port.endpoint.encode
     calls: list[str] = []
 
     def no_fault_frames(name: str, *args: Any, **kwargs: Any) -> Any:
         calls.append(name)
         if name == "MC_Fault":
             raise InputError("MC_Fault: cannot encode: the bus driver refuses it")
-        return send(name, *args, **kwargs)
+        return encode(name, *args, **kwargs)
 
-    mc.port.send = no_fault_frames  # type: ignore[method-assign]
+    mc.port.endpoint.encode = no_fault_frames  # type: ignore[method-assign]
     # The Fault frame is lost, but the heartbeat says "fault": the cell holds all the same.
     run_to_hold(bad_run)
     bad_run.run(until=bad_run.scheduler.now() + 3.0)

@@ -164,6 +164,7 @@ class EventKind(StrEnum):
     WAITING = "waiting"  # waiting for a node to come up
     UP = "up"  # a node was heard from the first time
     BACK = "back"  # a node that had fallen silent is back
+    REJOIN = "rejoin"  # a controller restarted: with its retained state, or cold from its machine at rest
 
 
 EVENT_KINDS: tuple[str, ...] = tuple(kind.value for kind in EventKind)

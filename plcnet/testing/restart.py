@@ -1,0 +1,71 @@
+"""A controller killed and started again inside one process: what a process restart leaves.
+
+`plcnet run --node` in its own process restarts from its state file alone; in a test on the
+simulated clock the same happens when the old controller object is thrown away (nothing of its
+memory survives but what it retained) and a new one is built from the plan and restored from the
+retained document. `MemoryRetain` is the state file of such a test: the last document written.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from plcnet.control.build import build_controller, controller_port
+from plcnet.control.node import ControllerNode
+from plcnet.fieldbus import open_bus
+from plcnet.runtime.cellrun import CellRun
+
+
+class MemoryRetain:
+    """A retained-state sink that keeps the last document, as JSON would give it back."""
+
+    problem: str | None = None
+
+    def __init__(self) -> None:
+        self.state: dict[str, Any] | None = None
+        self.writes = 0
+
+    def write(self, state: Mapping[str, Any] | None, then: Callable[[], None] | None = None) -> None:
+        if state is not None:
+            self.state = json.loads(json.dumps(state))  # only what survives the file
+            self.writes += 1
+        if then is not None:
+            then()
+
+    def flush(self) -> None:
+        pass
+
+
+def retain_all(run: CellRun) -> dict[str, MemoryRetain]:
+    """A memory sink for every controller of `run` (before it starts)."""
+    sinks = {name: MemoryRetain() for name in run.controllers}
+    for name, node in run.controllers.items():
+        node.retain = sinks[name]
+    return sinks
+
+
+def kill(run: CellRun, name: str) -> None:
+    """The process of controller `name` dies: it stops at once, mid-whatever, and says nothing."""
+    node = run.controllers[name]
+    node.crash()
+    node.stop()
+
+
+def restart(run: CellRun, name: str, sink: MemoryRetain | None) -> ControllerNode:
+    """A new controller `name` on the run's bus and clock, from `sink`'s retained state (None or an
+    empty sink: a cold start), retaining into the same sink."""
+    old = run.controllers[name]
+    old.port.close()
+    port = controller_port(run.database, name, open_bus(run.bus_spec))
+    node = build_controller(run.plan, name, port, run.scheduler, run.observer)
+    if sink is not None and sink.state is not None:
+        node.restore(copy.deepcopy(sink.state))
+    node.retain = sink
+    if run.wire is not None:
+        node.attach(run.wire)
+    run.controllers[name] = node
+    node.start()
+    return node
