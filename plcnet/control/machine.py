@@ -131,7 +131,7 @@ class MachineController(ControllerNode):
         self.reports_sent = int(state["reports_sent"])
         self.fires_done = int(state["fires_done"])
         self.direct_firings = Counter({str(g): int(n) for g, n in state["direct_firings"].items()})
-        self.participant.restore(state["protocol"], self.scheduler.now())
+        self.participant.restore(state["protocol"], self.now())
 
     def start(self, at: float | None = None, *, scheduled: bool = True) -> None:
         super().start(at, scheduled=scheduled)
@@ -185,7 +185,11 @@ class MachineController(ControllerNode):
         in_flight = self.completed_seq != self.command_seq
         if in_flight and seq == self.command_seq:
             return None  # it has the command: the scans go on from what it reports
-        if seq not in (self.completed_seq, 0):
+        if seq == 0 and self.command_seq != 0:
+            return (f"{self.name}'s machine reports no command since it started, but the retained "
+                    f"state's last command is {self.command_seq}: the machine restarted and may "
+                    "not be where the net says")
+        if seq != self.completed_seq:
             return (f"{self.name}'s machine reports command {seq} ({own.get('Code')}), but the "
                     f"retained state's last command is {self.command_seq}"
                     f"{' (not yet taken)' if in_flight else ''}: it was commanded by someone else")
@@ -365,7 +369,7 @@ class MachineController(ControllerNode):
 
     def _send_command(self, signals: dict[str, Any]) -> None:
         self._command_frame = signals
-        self.command_sent_at = self._command_resent_at = self.scheduler.now()
+        self.command_sent_at = self._command_resent_at = self.now()
         self.send(self._command_name, signals)
 
     # -- health ------------------------------------------------------------------------------
@@ -374,7 +378,7 @@ class MachineController(ControllerNode):
         """Back after falling silent: the device's silence and the command's time while this
         controller was down are not the device's fault, so their clocks start again."""
         super().resume()
-        now = self.scheduler.now()
+        now = self.now()
         self.last_status_at = now
         if self.command_sent_at is not None:
             self.command_sent_at = self._command_resent_at = now

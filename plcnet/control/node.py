@@ -103,6 +103,7 @@ class ControllerNode:
         self._restored_state = NodeState.RUN
         self.restored_from: dict[str, Any] = {}
         self._late_failure: tuple[str, BaseException] | None = None
+        self._scan_now: float | None = None  # the time of the scan (or timer's work) that runs
         self._retained_last: dict[str, Any] | None = None
         self._outbox: list[tuple[can.Message, str, bool]] | None = None  # a scan's output image
         self._heartbeat_name = message_name(self.heartbeat_sender, Function.HEARTBEAT)
@@ -116,6 +117,11 @@ class ControllerNode:
     def heartbeat_counts(self) -> dict[str, int]:
         """Reports sent and Fires acted on, mod 256, for the coordinator's loss check."""
         return {"Reports": 0, "Fires": 0}
+
+    def now(self) -> float:
+        """The time of the scan that runs, else the clock's: whatever one scan sends, fires or
+        puts on record carries its time (the output image of one scan), as a replay re-executes it."""
+        return self._scan_now if self._scan_now is not None else self.scheduler.now()
 
     @property
     def fresh(self) -> bool:
@@ -225,7 +231,7 @@ class ControllerNode:
                 self.heartbeat_s, self.run_heartbeat, f"{self.name} heartbeat", at
             )
         how = f" from its retained state (start {self.starts})" if self.restored else ""
-        self.observer.event(self.scheduler.now(), "start", self.name, f"{self.name} started{how}")
+        self.observer.event(self.now(), "start", self.name, f"{self.name} started{how}")
 
     def stop(self) -> None:
         for task in (self._scan_task, self._heartbeat_task):
@@ -235,7 +241,7 @@ class ControllerNode:
             self.retain.flush()  # what the last scans sent is written and on the bus
         if self.state is not NodeState.FAULT:
             self.state = NodeState.STOP
-        self.observer.scan_stats(self.scheduler.now(), self.stats.summary())
+        self.observer.scan_stats(self.now(), self.stats.summary())
 
     def crash(self) -> None:
         """Fall silent (fault injection): no scans, no heartbeats, state kept."""
@@ -279,7 +285,7 @@ class ControllerNode:
         started = time.perf_counter()
         task = self._scan_task
         lateness = task.last_lateness if task else 0.0
-        now = self.scheduler.now()
+        now = self._scan_now = self.scheduler.now()
         frames: list[Frame] = []
         received = self.port.receive()
         if received:
@@ -298,6 +304,7 @@ class ControllerNode:
         except Exception as exc:  # a controller's bug holds the cell, it does not end the run
             self.internal(f"scan failed: {exception_text(exc)}", exc)
         self._write_outputs()
+        self._scan_now = None
         execution = time.perf_counter() - started if self.scheduler.clock.realtime else 0.0
         self.stats.add(lateness, execution, task.skipped if task else 0)
         if lateness > self.watchdog_s and self.state is NodeState.RUN:
@@ -327,10 +334,15 @@ class ControllerNode:
             return
         if self._outbox is not None:
             # On record in the order the scan made it; on the bus once the state is retained.
-            self.observer.frame(self.scheduler.now(), self.name, "tx", msg)
+            self.observer.frame(self.now(), self.name, "tx", msg)
             self._outbox.append((msg, name, wake))
+        elif self.retain is not None:
+            # Behind the output images still being written: a heartbeat never overtakes the
+            # frames its counts cover.
+            self.observer.frame(self.now(), self.name, "tx", msg)
+            self.retain.write(None, partial(self._transmit_all, [(msg, name, wake)]))
         elif self._transmit(msg, name, wake):
-            self.observer.frame(self.scheduler.now(), self.name, "tx", msg)
+            self.observer.frame(self.now(), self.name, "tx", msg)
 
     def _transmit(self, msg: can.Message, name: str, wake: bool) -> bool:
         try:
@@ -341,7 +353,7 @@ class ControllerNode:
 
     def fired(self, firing: Firing, gid: str | None = None) -> None:
         """After every firing: record it and check the place invariants."""
-        now = self.scheduler.now()
+        now = self.now()
         self._activity += 1
         self.firings += 1
         self.observer.firing(now, self.name, firing, gid)
@@ -359,7 +371,7 @@ class ControllerNode:
             return
         self.state = NodeState.FAULT
         self.faults.append(text)
-        self.observer.event(self.scheduler.now(), "fault", self.name, text, code=code, **fields)
+        self.observer.event(self.now(), "fault", self.name, text, code=code, **fields)
         self.send(self._fault_name, {"Node": self.me.node_id, "Code": code, "Detail": 0})
         self.run_heartbeat()
 
@@ -376,7 +388,7 @@ class ControllerNode:
         if text in self._failures or len(self._failures) >= MAX_FAILURES_ON_RECORD:
             return
         self._failures.add(text)
-        self.observer.event(self.scheduler.now(), "info", self.name, f"in fault: {text}",
+        self.observer.event(self.now(), "info", self.name, f"in fault: {text}",
                             what="internal", **detail(exc))
 
     def guarded(self, what: str, action: Callable[[], object]) -> None:
@@ -385,12 +397,14 @@ class ControllerNode:
         outer = self._outbox is None
         if outer:
             self._outbox = []
+            self._scan_now = self.scheduler.now()
         try:
             action()
         except Exception as exc:
             self.internal(f"{what} failed: {exception_text(exc)}", exc)
         if outer:
             self._write_outputs()
+            self._scan_now = None
 
     def run_heartbeat(self) -> None:
         """Send the heartbeat now (the heartbeat task's work; a stepped node's caller calls it)."""

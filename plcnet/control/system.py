@@ -121,7 +121,7 @@ class SystemController(ControllerNode):
     def start(self, at: float | None = None, *, scheduled: bool = True) -> None:
         super().start(at, scheduled=scheduled)
         if self.restored and self.hold_reason is not None:  # on record in this run's file too
-            self.observer.event(self.scheduler.now(), "hold", self.name, f"{self.hold_reason} (retained)")
+            self.observer.event(self.now(), "hold", self.name, f"{self.hold_reason} (retained)")
 
     def _start_state(self) -> NodeState:
         state = super()._start_state()
@@ -268,7 +268,7 @@ class SystemController(ControllerNode):
         spec = self.coordinator.specs[gid]
         seq = self.coordinator.fired(gid)
         self.send(self._fire_name, {"GlobalId": spec.number, "Sequence": seq})
-        now = self.scheduler.now()
+        now = self.now()
         for machine in spec.machines:
             self.fires_sent[machine] += 1
             self.fire_log[machine].append((now, gid, seq))
@@ -276,7 +276,7 @@ class SystemController(ControllerNode):
         if SYSTEM in spec.participants:
             self.fired(commit(self.engine, spec.part(SYSTEM)), gid)
         else:
-            self.observer.event(self.scheduler.now(), "global", self.name, f"{gid} fired", gid=gid)
+            self.observer.event(self.now(), "global", self.name, f"{gid} fired", gid=gid)
 
     # -- health ------------------------------------------------------------------------------
 
@@ -311,7 +311,7 @@ class SystemController(ControllerNode):
         if self.state is NodeState.FAULT:
             return
         super().fault(code, text, **fields)
-        self._hold(self.scheduler.now(), f"system fault {code}: {text}")
+        self._hold(self.now(), f"system fault {code}: {text}")
 
     def _faulted(self, now: float, node: str, text: str) -> None:
         if node not in self.faulted:

@@ -23,7 +23,7 @@ import json
 import os
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -52,7 +52,26 @@ def plant_elsewhere(run: CellRun) -> bool:
 
 
 def state_path(folder: Path, plan: CellPlan, controller: str) -> Path:
-    return folder / f"{plan.cell.name}-{controller}.state.json"
+    return state_file_of(folder, plan.cell.name, controller)
+
+
+def state_file_of(folder: Path, cell: str, controller: str) -> Path:
+    return folder / f"{cell}-{controller}.state.json"
+
+
+def clear_states(folder: Path, cell: str, controllers: Iterable[str]) -> list[Path]:
+    """Remove the retained states of a cell's controllers (after `plcnet home`): the ones removed."""
+    removed = []
+    for name in controllers:
+        path = state_file_of(folder, cell, name)
+        try:
+            path.unlink()
+        except FileNotFoundError:
+            continue
+        except OSError as exc:
+            raise InputError(f"cannot remove the retained state: {exc.strerror}", str(path)) from None
+        removed.append(path)
+    return removed
 
 
 class StateFile:
