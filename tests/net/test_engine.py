@@ -460,3 +460,27 @@ def test_a_promised_part_fires_on_its_places_whatever_its_gates_read_now():
     lost = r"promised part 't' lost its places: empty \['a'\], marked \['b'\]"
     with pytest.raises(EngineError, match=lost):
         engine.fire_promised("t")
+
+
+def test_an_engine_restored_from_marking_and_arbitration_goes_on_as_the_original():
+    """A restarted controller's engine: the retained marking and rotation state, nothing else,
+    give the same firings from there on as the engine that kept running."""
+    original = players(shared_input(Arbitration.ROTATION))
+    winners(original, 2)
+    original.scan()  # z holds the token: mid-round
+    restored = players(shared_input(Arbitration.ROTATION))
+    restored.restore(original.marking, original.arbitration_state)
+    assert restored.marking == original.marking
+    assert restored.enabled == original.enabled and restored.fireable == original.fireable
+    later = [f.transition for _ in range(9) for f in original.scan()]
+    assert [f.transition for _ in range(9) for f in restored.scan()] == later
+
+
+def test_a_restored_arbitration_state_must_fit_the_net():
+    engine = players(shared_input(Arbitration.ROTATION))
+    with pytest.raises(ValueError, match="does not fit"):
+        engine.restore(engine.marking, (7,))
+    with pytest.raises(ValueError, match="does not fit"):
+        engine.restore(engine.marking, ())
+    with pytest.raises(NetError, match="unknown place"):
+        engine.restore(["nowhere"], engine.arbitration_state)
