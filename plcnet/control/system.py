@@ -13,7 +13,8 @@ Restarts. A node's heartbeat says how often it started from its retained state (
 whether its protocol memory is new (`Fresh`: no report sent, no Fire acted on). A changed
 `Starts` is a node that rejoined with its memory: the coordinator takes its counts as they come
 and sends each Fire it missed again, at most REFIRE_LIMIT times in all, at most once a
-heartbeat; a node that still misses Fires after that holds the cell instead of a resend loop. A
+heartbeat; a node that still misses Fires GIVE_UP_HEARTBEATS after that holds the cell instead of
+a resend loop (a Fire still on its way behind a slow disk arrives meanwhile). A
 node that is fresh although the coordinator has taken its reports lost its memory, and a node
 that has acted on Fires while the coordinator has fired nothing means the coordinator lost its
 own: either way the rounds of the two no longer match, the cell holds, and no reset clears it
@@ -46,6 +47,7 @@ SILENT_HEARTBEATS = 3
 FIRE_LOG = 64  # Fires remembered per node, to send again what a heartbeat says it missed
 REFIRE_MARGIN = 4  # older Fires sent again with the missing ones (they may be the lost ones)
 REFIRE_LIMIT = 3  # sends of one Fire again to one node, in all, before the cell holds instead
+GIVE_UP_HEARTBEATS = 10  # heartbeats after the last of them before a node still missing one holds
 
 
 class SystemController(ControllerNode):
@@ -73,6 +75,7 @@ class SystemController(ControllerNode):
             g.part(SYSTEM): g.gid for g in self.coordinator.specs.values() if SYSTEM in g.participants
         }
         self.refired: dict[str, Counter[tuple[str, int]]] = {m: Counter() for m in self.node_ids}
+        self.exhausted_at: dict[str, float] = {}  # when a node's Fires were all sent again in vain
         self.starts_seen: dict[str, int] = {}  # each node's Starts, as its last heartbeat said
         self.heard_from: set[str] = set()  # nodes whose reports were ever taken
         self.lost_memory: dict[str, str] = {}  # node -> why its rounds and ours no longer match
@@ -224,6 +227,7 @@ class SystemController(ControllerNode):
         lost = (due - fires) % 256
         if not lost:
             self.refired[node].clear()
+            self.exhausted_at.pop(node, None)
             return
         if lost > (self.fires_sent[node] - fires) % 256 or node in self.lost_memory:
             return
@@ -236,7 +240,11 @@ class SystemController(ControllerNode):
         again = [(gid, seq) for _, gid, seq in recent[max(0, end - lost - REFIRE_MARGIN):end]
                  if budget[(gid, seq)] < REFIRE_LIMIT]
         if not again:
-            if node not in self.faulted:
+            # Quiet from here. Fires still on their way (a busy disk delays what a scan sends
+            # behind its retained state) come in and the counts match again; a node that still
+            # misses them GIVE_UP_HEARTBEATS later holds the cell.
+            since = self.exhausted_at.setdefault(node, now)
+            if now - since >= GIVE_UP_HEARTBEATS * self.heartbeat_s and node not in self.faulted:
                 self.faulted.add(node)  # an operator's reset clears it and sends them again
                 self._hold(now, f"{node} still misses {lost} Fire(s), each sent again {REFIRE_LIMIT} "
                            "times")
@@ -342,6 +350,7 @@ class SystemController(ControllerNode):
         self.faulted.clear()
         for budget in self.refired.values():
             budget.clear()
+        self.exhausted_at.clear()
         self.hold_reason = None
         if self.state in (NodeState.HOLD, NodeState.FAULT):
             self.state = NodeState.RUN
