@@ -2,12 +2,13 @@
 
 Lateness is how much later than its absolute deadline a scan started; an overrun is a scan whose
 own execution took longer than the cycle. Both are what a PLC engineer reads off a cycle-time
-monitor. Samples are kept in a bounded ring so a daemon that runs for weeks stays small.
+monitor. Lateness samples are kept in a ring of the last `window` scans: one float64 array, filled
+when the node is made, so a daemon that runs for weeks has the same size from its first scan (a
+ring of Python floats would cost four times as much and grow until the ring is full).
 """
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -42,16 +43,21 @@ class ScanSummary:
 
 def percentiles(values: Iterable[float], fractions: Sequence[float]) -> tuple[float, ...]:
     """Nearest-rank percentiles (numpy's "nearest": a value that occurred), 0.0 for no values."""
-    data = np.fromiter(values, dtype=float)
+    data = values if isinstance(values, np.ndarray) else np.fromiter(values, dtype=float)
     if not data.size:
         return tuple(0.0 for _ in fractions)
     return tuple(float(v) for v in np.percentile(data, [100 * f for f in fractions], method="nearest"))
 
 
-class ScanStats:
-    """Accumulates one node's scan timings."""
+WINDOW = 100_000  # scans the lateness percentiles are taken over (~17 min at a 10 ms cycle)
 
-    def __init__(self, node: str, cycle_s: float, window: int = 100_000) -> None:
+
+class ScanStats:
+    """Accumulates one node's scan timings; the percentiles are over the last `window` scans."""
+
+    def __init__(self, node: str, cycle_s: float, window: int = WINDOW) -> None:
+        if window < 1:
+            raise ValueError("window must be at least 1")
         self.node = node
         self.cycle_s = cycle_s
         self.scans = 0
@@ -59,19 +65,26 @@ class ScanStats:
         self.skipped = 0
         self.lateness_max_s = 0.0
         self.execution_max_s = 0.0
-        self._lateness: deque[float] = deque(maxlen=window)
+        # Written now (np.full touches every page), so the ring is resident before the first scan.
+        self._lateness = np.full(window, 0.0)
+        self._samples = 0  # lateness samples written to the ring, ever
 
     def add(self, lateness_s: float, execution_s: float, skipped: int = 0) -> None:
         self.scans += 1
-        self._lateness.append(lateness_s)
+        self._lateness[self._samples % self._lateness.size] = lateness_s
+        self._samples += 1
         self.lateness_max_s = max(self.lateness_max_s, lateness_s)
         self.execution_max_s = max(self.execution_max_s, execution_s)
         if execution_s > self.cycle_s:
             self.overruns += 1
         self.skipped = skipped
 
+    def recent_lateness(self) -> np.ndarray:
+        """The lateness of the last `window` scans (in ring order, not time order: a view)."""
+        return self._lateness[:min(self._samples, self._lateness.size)]
+
     def summary(self) -> ScanSummary:
-        p50, p99 = percentiles(self._lateness, (0.50, 0.99))
+        p50, p99 = percentiles(self.recent_lateness(), (0.50, 0.99))
         return ScanSummary(
             node=self.node,
             cycle_s=self.cycle_s,

@@ -14,15 +14,21 @@ when the world shows an operation done (the part appears, is released at the ope
 workplace, its program finishes, it leaves), and only for the part's next due operation, so a part
 may pass several machines and the firmware can ask what is done and what is due.
 
+A plant that runs for weeks stays the same size: it remembers the last `keep_left` parts that left
+the cell (their routes and paths, for the oracles; None: all) and the last `keep_left` exits, and
+counts every part made and every exit by conveyor, which is what conservation and the out counts
+read. A part in the cell keeps its whole history; that is bounded by the task.
+
 The plant holds mutable simulation state on purpose: it is the world, not a model object.
 """
 
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterable
+from collections import Counter, deque
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Protocol, overload
 
 from plcnet.cell.model import Cell, MachineKind, Operation, Workplace
 from plcnet.devices.route import RouteStep, due, in_operation_order, is_processing
@@ -65,6 +71,57 @@ class PartListener(Protocol):
     ) -> None: ...
 
 
+KEEP_LEFT = 128  # parts that left the cell a plant remembers (a test of that many judges them all)
+
+Exit = tuple[int, str, float]  # (workpiece id, conveyor or who took it out, time)
+
+
+class ExitLog(Sequence[Exit]):
+    """The parts that left, in order: the last `keep` exits (None: all), and counts of every one.
+
+    A sequence of the exits it holds (index 0 is the oldest held); `total` and `count(by)` count
+    every exit ever appended, so the books balance however long the plant runs.
+    """
+
+    def __init__(self, keep: int | None = KEEP_LEFT) -> None:
+        if keep is not None and keep < 1:
+            raise ValueError("keep must be at least 1 (or None: keep all)")
+        self._recent: deque[Exit] = deque(maxlen=keep)
+        self._by: Counter[str] = Counter()
+        self.total = 0
+
+    def append(self, exit_: Exit) -> None:
+        self._recent.append(exit_)
+        self._by[exit_[1]] += 1
+        self.total += 1
+
+    def count_by(self, by: str | None = None) -> int:
+        """Exits through `by` (a conveyor, or who took parts out), every one; None: all."""
+        return self.total if by is None else self._by[by]
+
+    @property
+    def dropped(self) -> int:
+        return self.total - len(self._recent)
+
+    def __len__(self) -> int:
+        return len(self._recent)
+
+    def __iter__(self) -> Iterator[Exit]:
+        return iter(self._recent)
+
+    @overload
+    def __getitem__(self, index: int) -> Exit: ...
+    @overload
+    def __getitem__(self, index: slice) -> list[Exit]: ...
+    def __getitem__(self, index: int | slice) -> Exit | list[Exit]:
+        if isinstance(index, slice):
+            return list(self._recent)[index]
+        return self._recent[index]
+
+    def __repr__(self) -> str:
+        return f"ExitLog(total={self.total}, recent={list(self._recent)!r})"
+
+
 @dataclass
 class RobotBody:
     position: str  # last position reached: a robot position or a workplace it is inside
@@ -89,10 +146,16 @@ class BeltBody:
 
 
 class Plant:
-    """The shared world of one process: every machine's body and every workpiece."""
+    """The shared world of one process: every machine's body and every workpiece.
 
-    def __init__(self, cell: Cell) -> None:
+    `keep_left`: how many of the parts that left it remembers (None: every one).
+    """
+
+    def __init__(self, cell: Cell, keep_left: int | None = KEEP_LEFT) -> None:
+        if keep_left is not None and keep_left < 1:
+            raise ValueError("keep_left must be at least 1 (or None: keep all)")
         self.cell = cell
+        self.keep_left = keep_left
         self.robots: dict[str, RobotBody] = {}
         self.vices: dict[str, ViceBody] = {}
         self.belts: dict[str, BeltBody] = {}
@@ -108,8 +171,8 @@ class Plant:
         self.parts: dict[int, Workpiece] = {}
         self._ids = itertools.count(1)
         self.created = 0
-        self.exited: list[tuple[int, str, float]] = []  # (workpiece id, conveyor, time)
-        self.retired: dict[int, Workpiece] = {}  # the parts that left, with their history
+        self.exited = ExitLog(keep_left)  # (workpiece id, conveyor, time) of the last parts out
+        self.retired: dict[int, Workpiece] = {}  # the last parts out by the exit, with their history
         self.version = 0  # advanced by every firmware state change (which is when the world changes)
         # Called with (part, location, time) whenever a workpiece appears, moves or leaves, and with
         # the step too when its route grows (a recorder).
@@ -212,6 +275,8 @@ class Plant:
         part.history.append((now, self.cell.exit))
         self.exited.append((part.id, conveyor, now))
         self.retired[part.id] = part
+        if self.keep_left is not None and len(self.retired) > self.keep_left:
+            del self.retired[next(iter(self.retired))]  # the oldest (dicts keep insertion order)
         self._moved(part, self.cell.exit, now)
         if op is not None and op.target == self.cell.exit and op.source == source:
             self._step(part, op, source, (conveyor,), None, now)
@@ -242,7 +307,8 @@ class Plant:
         return {part.id: part.location for part in self.parts.values()}
 
     def out_count(self, conveyor: str | None = None) -> int:
-        return sum(1 for _, by, _ in self.exited if conveyor is None or by == conveyor)
+        """Parts that left the cell (on `conveyor`), every one, remembered or not."""
+        return self.exited.count_by(conveyor)
 
     def check_conservation(self) -> bool:
         """No workpiece was made or lost except at the entry and the exit.
@@ -251,7 +317,7 @@ class Plant:
         holders and back, and a part held only by grippers is where its first holder carries it
         (a part two grippers hold counts once).
         """
-        if self.created != len(self.parts) + len(self.exited):
+        if self.created != len(self.parts) + self.exited.total:
             return False
         for name, body in self.robots.items():
             if body.holding is not None:
@@ -280,7 +346,8 @@ class Plant:
                 for p in self.parts.values()
             },
             "created": self.created,
-            "out": [{"id": i, "by": by, "t": t} for i, by, t in self.exited],
+            "out_count": self.exited.total,
+            "out": [{"id": i, "by": by, "t": t} for i, by, t in self.exited],  # the last ones
             "robots": {
                 n: {"position": b.position, "inside": b.inside, "moving": b.moving,
                     "holding": b.holding}

@@ -3,6 +3,11 @@
 `CellRun` is what `plcnet run` and the hardware-in-the-loop test fixtures both use: build it from a
 cell file, pick the bus and the clock, optionally only some nodes (the others run in other
 processes or are real hardware), inject faults, record to MCAP, run until a condition.
+
+A run may last weeks, so nothing it keeps grows with its length: its log holds the last
+`log_keep` firings and `event_keep` events (and counts them all), the plant the last parts that left
+(`plcnet.devices.plant.KEEP_LEFT`), each node's scan statistics a fixed ring. A recording, if
+any, holds everything.
 """
 
 from __future__ import annotations
@@ -28,6 +33,11 @@ from plcnet.fieldbus import cell_database, device_node, open_bus
 from plcnet.fieldbus.wire import Wire
 from plcnet.runtime.runlog import RunLog
 
+# Firings and events a run's log keeps: a test's run of 100 workpieces of the paper's cell (~3,900
+# firings, ~100 events) is judged whole; a daemon's log stays the same size (~0.8 MB at most).
+LOG_KEEP = 4096
+EVENT_KEEP = 1024
+
 
 class CellRun:
     """Builds every node of a cell and runs them on one scheduler.
@@ -35,7 +45,8 @@ class CellRun:
     `nodes` names the controllers to run here ("system" and machine names; None: all);
     `emulate` the machines whose firmware is emulated here (None: all, () none).
     `event_driven=False` makes simulated nodes scan every cycle, as on the real clock (the same
-    run, only slower: a test proves it).
+    run, only slower: a test proves it). `log_keep` and `event_keep`: the firings and the
+    events the log keeps (the last ones; None: all of them).
     """
 
     def __init__(
@@ -51,6 +62,8 @@ class CellRun:
         keep_frames: bool = False,
         retry_s: float = DEFAULT_RETRY_S,
         event_driven: bool = True,
+        log_keep: int | None = LOG_KEEP,
+        event_keep: int | None = EVENT_KEEP,
     ) -> None:
         self.plan = plan
         self.cell: Cell = plan.cell
@@ -60,7 +73,7 @@ class CellRun:
         self.scheduler = Scheduler(SimClock() if clock == "sim" else RealClock())
         self.database = cell_database(self.cell)
         self.bus_spec = bus
-        self.log = RunLog(keep_frames=keep_frames)
+        self.log = RunLog(keep_frames=keep_frames, keep=log_keep, keep_events=event_keep)
         self._fanout = FanOut(self.log, *observers)
         self.observer: Observer = self._fanout
         known = plan.names
