@@ -107,3 +107,39 @@ def test_a_restarted_system_without_its_state_holds_instead_of_firing_rounds_it_
         cell.reset()
         cell.run_for(2.0)
         assert cell.holding()
+
+
+def test_generated_cells_survive_a_controller_restart(tmp_path) -> None:
+    """The same on cells nobody wrote by hand (seeded): every cell the design accepts finishes its
+    workpieces along their route after any one of its controllers was killed and restarted."""
+    from plcnet.design.refine import RefinementError
+    from plcnet.errors import InputError
+    from plcnet.testing.cells import Limits, generate_cell, write_cell
+
+    tried = 0
+    for seed in range(12):
+        rng = random.Random(seed)
+        path = write_cell(generate_cell(seed, Limits.small()), tmp_path / str(seed))
+        try:
+            cell = start_cell(path)
+        except (InputError, RefinementError):
+            continue  # refused by the design: nothing to run
+        with cell:
+            tried += 1
+            victim = rng.choice(cell.plan.names)
+            sinks = retain_all(cell.run)
+            kill_at = rng.uniform(1.0, 20.0)
+            cell.run_for(kill_at)
+            kill(cell.run, victim)
+            cell.run_for(rng.uniform(0.1, 2.0))
+            restart(cell.run, victim, sinks[victim])
+            cell.run_for(1.0)
+            if cell.holding():
+                cell.reset()
+                cell.run_for(2.0)
+            context = f"seed {seed}, {victim} killed at {kill_at:.2f} s"
+            assert cell.run_workpieces(3, timeout=900.0), (context, cell.where(), cell.holds())
+            assert cell.faults() == [], context
+            assert route_problems(cell.plant) == [], context
+            assert global_firing_problems(cell.log, cell.plan, allow_in_flight=True, timed=False) == []
+    assert tried >= 6
