@@ -59,8 +59,10 @@ class ControllerProcesses:
         self.killed.append(self._current[name])
 
     def reset(self) -> None:
-        """The operator's reset: SIGUSR1 to the system controller's process."""
-        self.running["system"].send_signal(signal.SIGUSR1)
+        """The operator's reset of the cell: SIGUSR1 to every controller's process (a faulted
+        machine controller resets its machine, the system clears its hold once all are back)."""
+        for process in self.running.values():
+            process.send_signal(signal.SIGUSR1)
 
     def alive(self) -> dict[str, int | None]:
         return {name: process.poll() for name, process in self.running.items()}

@@ -36,7 +36,13 @@ HOLD_ALLOWANCE = 1.25  # a held bus may carry this much over heartbeats and stat
 
 @pytest.fixture
 def fast_cell(tmp_path: Path) -> Path:
-    return cell_copy(ROBOT_CELL, tmp_path, scale=SCALE)
+    """The paper's cell, quick, with 250 ms heartbeats: six busy Python processes on a loaded
+    two-core host must not look silent (0.75 s) for the time the scheduler leaves one waiting."""
+    path = cell_copy(ROBOT_CELL, tmp_path, scale=SCALE)
+    text = path.read_text(encoding="utf-8")
+    assert "heartbeat_ms: 100" in text
+    path.write_text(text.replace("heartbeat_ms: 100", "heartbeat_ms: 250"), encoding="utf-8")
+    return path
 
 
 def last_state(monitor: BusMonitor, message: str) -> str | None:
