@@ -13,6 +13,10 @@ real clock by default) for N minutes (default 60) and samples the resident set s
   RSS at the end is printed as a ratio of it);
 - workpieces out and scans of every controller.
 
+On the real clock a busy machine can make the cell hold (a node's heartbeat late: "silent");
+the benchmark then does what the operator of a daemon does, a reset (SIGUSR1 for `plcnet run`),
+and counts the holds, so the run goes on making workpieces.
+
 `--clock sim` runs the same cell on the simulated clock (minutes of simulated time, as fast as
 the CPU allows): a quick look, 60 simulated minutes in a couple of minutes. `--top K` also traces
 allocations (tracemalloc, slow: use it with the simulated clock) and prints the K places whose
@@ -40,6 +44,8 @@ from plcnet.runtime.launch import build_run
 ROOT = Path(__file__).resolve().parents[1]
 CELL = ROOT / "cells" / "robot_cell.yaml"
 TARGET_MB_PER_H = 1.0
+RESET_CHECK_S = 5.0  # how often (run time) the benchmark looks for a hold to reset
+RETRY_RESET_S = 30.0  # a hold a reset did not clear is reset again after this long
 
 
 def rss_mb() -> float:
@@ -156,21 +162,39 @@ def main() -> int:
                       flush=True)
             shown = len(sampler.samples)
 
+        holds: list[str] = []  # the reason of every hold reset
+        reset_at: list[float] = []  # when the hold that lasts now was last reset
+
+        def reset_a_hold() -> None:
+            if not run.holding:
+                reset_at.clear()
+                return
+            now = run.scheduler.now()
+            if not reset_at:
+                holds.append(run.system.hold_reason or "hold" if run.system else "hold")
+            elif now - reset_at[-1] < RETRY_RESET_S:
+                return
+            reset_at[:] = [now]
+            run.reset()
+
         sample_and_show()
         run.scheduler.every(args.every, sample_and_show, "benchmark.rss", args.every)
+        if args.clock == "real":
+            run.scheduler.every(RESET_CHECK_S, reset_a_hold, "benchmark.reset", RESET_CHECK_S)
         try:
             # As `plcnet run`: a simulated cell's hold ends the run (nobody resets it).
             run.run(until=args.minutes * 60, stop=lambda: args.clock == "sim" and run.holding)
+            if sampler.samples[-1].minute < run.scheduler.now() / 60 - 1e-9:
+                sample_and_show()
         finally:
             run.hold_and_stop()
-        if sampler.samples[-1].minute < run.scheduler.now() / 60 - 1e-9:
-            sample_and_show()
 
     samples = sampler.samples
     after = [s for s in samples if s.minute >= args.warmup]
     print(f"  {run.workpieces_out} workpieces out, {sampler.scans()} scans "
           f"({', '.join(f'{name} {node.stats.scans}' for name, node in run.controllers.items())})"
           + (f"; stopped by {stopped['by']}" if stopped["by"] else "")
+          + (f"; {len(holds)} holds reset (first: {holds[0]})" if holds else "")
           + (f"; HOLD: {run.system.hold_reason}" if run.system is not None and run.system.holding else ""))
     if len(after) < 2:
         print("  too short to measure growth after the warm-up")
@@ -180,7 +204,7 @@ def main() -> int:
     per_1000 = slope([float(s.workpieces) for s in after], [s.rss_mb for s in after]) * 1000
     first, last = after[0], after[-1]
     print(f"  RSS {samples[0].rss_mb:.1f} MB at the start, {first.rss_mb:.1f} MB at the warm-up end "
-          f"(min {first.minute:.0f}), {last.rss_mb:.1f} MB at the end (min {last.minute:.0f}): "
+          f"(min {first.minute:.1f}), {last.rss_mb:.1f} MB at the end (min {last.minute:.1f}): "
           f"x{last.rss_mb / first.rss_mb:.3f} of the warm-up end, {last.rss_mb - first.rss_mb:+.1f} MB "
           f"over {last.workpieces - first.workpieces} workpieces")
     print(f"  growth after the warm-up (least squares): {rate:+.2f} MB/h, {per_1000:+.2f} MB per 1000 "
