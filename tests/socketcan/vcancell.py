@@ -196,6 +196,29 @@ class BusWatch:
         with self.lock:
             return time.monotonic() - self.last_change >= seconds
 
+    def last(self, name: str) -> tuple[float, dict] | None:
+        """The newest frame of message `name` (its time and raw signals), or None: from the end,
+        so asking often costs little however long the run."""
+        with self.lock:
+            for t, n, s, _d in reversed(self.frames):
+                if n == name:
+                    return t, s
+        return None
+
+    def state(self, node: str) -> str | None:
+        """What controller `node`'s last heartbeat said (init, run, hold...), or None."""
+        name = heartbeat_name(node)
+        last = self.last(name)
+        if last is None:
+            return None
+        choices = self.db.get_message_by_name(name).get_signal_by_name("State").choices
+        return str(choices[last[1]["State"]])
+
+    def everything(self) -> list[tuple[float, str, dict, bytes]]:
+        """Every frame watched so far: (time, message, raw signals, data), in bus order."""
+        with self.lock:
+            return list(self.frames)
+
     def close(self) -> None:
         self._running = False
         self._thread.join(timeout=5)
@@ -232,3 +255,86 @@ def candump(tool: str, log: Path) -> subprocess.Popen[bytes]:
     """`candump -L vcan0` into `log`; stop it with SIGINT (it flushes and exits 0)."""
     with open(log, "wb") as out:
         return subprocess.Popen([tool, "-L", "vcan0"], stdout=out, stdin=subprocess.DEVNULL)
+
+
+def heartbeat_name(node: str) -> str:
+    """The heartbeat message of controller `node` ("system" sends SYS_Heartbeat)."""
+    return "SYS_Heartbeat" if node == "system" else f"{node}_Heartbeat"
+
+
+def watch_everything(dbc: Path) -> BusWatch:
+    """A BusWatch of every message of the cell's DBC, not only the default ones."""
+    return BusWatch(dbc, [m.name for m in BusWatch.load(dbc).messages])
+
+
+class RetainingControllers:
+    """The cell's controllers as daemons on vcan0 retaining into one state folder, each one
+    killed with SIGKILL and started again on demand (as `plcnet.testing.processes` does over
+    python-can-remote), with the guest's start-up measure: a start runs at the lowest priority
+    until `promote`. Every start has its own daemon name (`R-2`), output files and recording."""
+
+    def __init__(self, cell: Path, folder: Path) -> None:
+        self.cell = cell
+        self.folder = folder
+        self.state_dir = folder / "state"
+        self.running: dict[str, Daemon] = {}
+        self.started: list[Daemon] = []  # every start, in order, for a failure's outputs
+        self.recordings: list[Path] = []
+        self.killed: list[Path] = []  # recordings of killed processes (cut, never finished)
+        self._starts: dict[str, int] = {}
+        self._record: dict[str, Path] = {}
+
+    def start(self, node: str) -> Daemon:
+        if node in self.running:
+            raise RuntimeError(f"{node} is still running")
+        count = self._starts[node] = self._starts.get(node, 0) + 1
+        name = f"{node}-{count}"
+        record = self.folder / f"{name}.mcap"
+        daemon = Daemon(name, ["run", str(self.cell), "--node", node, "--bus", "socketcan:vcan0",
+                               "--clock", "real", "--workpieces", "0", "--quiet",
+                               "--state-dir", str(self.state_dir), "--record", str(record)],
+                        self.folder)
+        self.running[node] = daemon
+        self.started.append(daemon)
+        self.recordings.append(record)
+        self._record[node] = record
+        return daemon
+
+    def kill(self, node: str) -> None:
+        """SIGKILL: what a crash, a watchdog or a power cut leaves of the process."""
+        self.running.pop(node).kill()
+        self.killed.append(self._record[node])
+
+    def reset(self) -> None:
+        """The operator's reset: SIGUSR1 to the system controller's process."""
+        self.running["system"].signal(signal.SIGUSR1)
+
+    def stop(self, order: Iterable[Iterable[str]]) -> dict[str, int]:
+        """SIGTERM group by group (each group's daemons at once); each running start's exit code."""
+        codes: dict[str, int] = {}
+        for group in order:
+            daemons = [self.running.pop(node) for node in group if node in self.running]
+            for daemon in daemons:
+                daemon.signal(signal.SIGTERM)
+            for daemon in daemons:
+                codes[daemon.name] = daemon.wait()
+        return codes
+
+    def outputs(self) -> str:
+        """After a failure: stop whatever still runs and show what every start said."""
+        for daemon in self.running.values():
+            daemon.signal(signal.SIGTERM)
+        texts = []
+        for daemon in self.started:
+            try:
+                daemon.process.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                daemon.kill()
+            texts.append(f"=== {daemon.name}: {daemon.output()}")
+        self.running.clear()
+        return "\n".join(texts)
+
+    def close(self) -> None:
+        for daemon in self.started:
+            daemon.kill()
+        self.running.clear()
