@@ -39,14 +39,19 @@ def fast_copy(folder: Path, scan_ms: float) -> Path:
     return path
 
 
-def run(cell: Path, seconds: float, state: Path | None) -> dict[str, float]:
+def run(cell: Path, seconds: float, state: Path | None, only: str | None = None) -> dict[str, float]:
+    """One run; with `state`, every controller retains (or `only` that one); lateness of `only`'s
+    scans (or of every node's)."""
     plan = plan_for_cell(load_cell(cell))
     cell_run = CellRun(plan, bus=private_bus(), clock="real")
-    files = retain_in(state, plan, cell_run.controllers) if state is not None else {}
+    retaining = {n: c for n, c in cell_run.controllers.items() if only is None or n == only}
+    files = retain_in(state, plan, retaining) if state is not None else {}
     # Lateness and execution of every scan, read from each node's task as it goes.
     late: list[float] = []
     spent: list[float] = []
-    for node in cell_run.controllers.values():
+    for name, node in cell_run.controllers.items():
+        if only is not None and name != only:
+            continue
         add = node.stats.add
 
         def measured(lateness: float, execution: float, skipped: int, add=add) -> None:
@@ -80,7 +85,16 @@ def main() -> None:
         cell = fast_copy(Path(folder), args.scan_ms)
         base = run(cell, args.seconds, None)
         kept = run(cell, args.seconds, Path(folder) / "state")
+        base_r = run(cell, args.seconds, None, only="R")
+        kept_r = run(cell, args.seconds, Path(folder) / "state-r", only="R")
     print(f"paper's cell x0.15, scan {args.scan_ms:g} ms, {args.seconds:g} s real time per run")
+    print("R alone retaining (one writer thread, as a `plcnet run --node R` process has), R's scans:")
+    for name, r in (("without retained state", base_r), ("retaining (fsync)", kept_r)):
+        print(f"  {name:24s} scans {r['scans']:6d}  lateness p50 {r['p50']:.2f} p99 {r['p99']:.2f} "
+              f"max {r['max']:.2f} ms  exec p99 {r['exec_p99']:.2f} ms  overruns {r['overruns']}")
+    print(f"  ratio: lateness p99 {kept_r['p99'] / max(base_r['p99'], 1e-9):.2f}x, state writes "
+          f"{kept_r['writes']}, mean {kept_r['write_mean_ms']:.2f} ms, max {kept_r['write_max_ms']:.2f} ms")
+    print("all five controllers retaining in one process (five writer threads), every node's scans:")
     for name, r in (("without retained state", base), ("retaining (fsync)", kept)):
         print(f"  {name:24s} scans {r['scans']:6d}  lateness p50 {r['p50']:.2f} p99 {r['p99']:.2f} "
               f"max {r['max']:.2f} ms  exec p99 {r['exec_p99']:.2f} ms  overruns {r['overruns']}  "

@@ -104,6 +104,7 @@ class ControllerNode:
         self.restored_from: dict[str, Any] = {}
         self._late_failure: tuple[str, BaseException] | None = None
         self._scan_now: float | None = None  # the time of the scan (or timer's work) that runs
+        self._may_have_changed = True  # the scan that runs may have changed the retained state
         self._retained_last: dict[str, Any] | None = None
         self._outbox: list[tuple[can.Message, str, bool]] | None = None  # a scan's output image
         self._heartbeat_name = message_name(self.heartbeat_sender, Function.HEARTBEAT)
@@ -175,6 +176,8 @@ class ControllerNode:
         problem = self.retain.problem
         if problem is not None:  # a full disk holds the cell: restarting would lose a step
             self.internal(f"cannot retain state: {problem}", RuntimeError(problem))
+        if not outbox and not self._may_have_changed:
+            return
         state = self.retained()
         changed = state != self._retained_last
         if not changed and not outbox:
@@ -296,6 +299,8 @@ class ControllerNode:
             else:
                 frames.append(item)
         self._outbox = []
+        # Only inputs, the scan's own sends and firings, or a reset change what it retains.
+        self._may_have_changed = bool(received) or self.reset_requested or self._retained_last is None
         if self._late_failure is not None:
             (text, exc), self._late_failure = self._late_failure, None
             self.internal(text, exc)
@@ -355,6 +360,7 @@ class ControllerNode:
         """After every firing: record it and check the place invariants."""
         now = self.now()
         self._activity += 1
+        self._may_have_changed = True
         self.firings += 1
         self.observer.firing(now, self.name, firing, gid)
         problem = self.conformance.violation(firing.marking)
@@ -398,6 +404,7 @@ class ControllerNode:
         if outer:
             self._outbox = []
             self._scan_now = self.scheduler.now()
+            self._may_have_changed = True
         try:
             action()
         except Exception as exc:

@@ -89,7 +89,7 @@ class StateFile:
         self.problem: str | None = None  # why the last write failed
         self.background = background
         self._lock = threading.Condition()
-        self._state: Mapping[str, Any] | None = None  # the newest state not yet written
+        self._state: bytes | None = None  # the newest state not yet written
         self._then: list[Callable[[], None]] = []  # output images waiting for it, in order
         self._busy = False
         self._thread: threading.Thread | None = None
@@ -110,15 +110,16 @@ class StateFile:
 
     def write(self, state: Mapping[str, Any] | None, then: Callable[[], None] | None = None) -> None:
         """Make `state` (None: unchanged) durable, then call `then` (see `RetainSink`)."""
+        data = None if state is None else self._encode(state)  # here: the thread only does I/O
         if not self.background:
-            if state is not None:
-                self._write_now(state)
+            if data is not None:
+                self._write_now(data)
             if then is not None:
                 then()
             return
         with self._lock:
-            if state is not None:
-                self._state = state
+            if data is not None:
+                self._state = data
             if then is not None:
                 self._then.append(then)
             if self._thread is None:
@@ -154,11 +155,13 @@ class StateFile:
                     self._busy = False
                     self._lock.notify_all()
 
-    def _write_now(self, state: Mapping[str, Any]) -> None:
+    def _encode(self, state: Mapping[str, Any]) -> bytes:
+        document = envelope(self.plan, self.digest, self.controller, state)
+        return json.dumps(document, separators=(",", ":")).encode()
+
+    def _write_now(self, data: bytes) -> None:
         """Write, fsync, rename, fsync the folder: the old state or the new, whole."""
         started = time.perf_counter()
-        data = json.dumps(envelope(self.plan, self.digest, self.controller, state),
-                          separators=(",", ":")).encode()
         temporary = self.path.with_name(self.path.name + ".tmp")
         fd = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         try:
