@@ -143,3 +143,24 @@ def test_generated_cells_survive_a_controller_restart(tmp_path) -> None:
             assert route_problems(cell.plant) == [], context
             assert global_firing_problems(cell.log, cell.plan, allow_in_flight=True, timed=False) == []
     assert tried >= 6
+
+
+def test_a_machine_that_contradicts_the_retained_state_is_a_fault_naming_both_sides() -> None:
+    with start_cell(ROBOT_CELL) as cell:
+        sinks = retain_all(cell.run)
+        assert cell.run_until(lambda: cell.run.machine("R").completed_seq >= 1, timeout=60)
+        assert cell.run_until(lambda: cell.run.machine("R").completed_seq
+                              == cell.run.machine("R").command_seq, timeout=60)
+        kill(cell.run, "R")
+        state = sinks["R"].state
+        assert state is not None
+        where = state["actuated"]["Position"]
+        elsewhere = next(p for p in ("S11", "S31", "S41") if p != where)
+        state["actuated"]["Position"] = elsewhere  # what R believes; the robot is at `where`
+        node = restart(cell.run, "R", sinks["R"])
+        cell.run_for(0.5)
+        assert node.faults, node.snapshot()
+        text = node.faults[0]
+        assert f"Position {elsewhere}" in text and f"Position {where}" in text, text
+        (fault,) = [e for e in cell.log.events_of("fault") if e.node == "R"]
+        assert dict(fault.fields)["code"] == "mismatch"
