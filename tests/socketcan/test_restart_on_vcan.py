@@ -33,6 +33,7 @@ from vcancell import (
 from plcnet.control.node import STARTS_MODULO
 from plcnet.control.system import REFIRE_LIMIT, REFIRE_MARGIN
 from plcnet.runtime.replay import verify_recording
+from plcnet.trace.reader import TraceReader
 
 CONTROLLERS = ("system", *MACHINES)
 STARTUP_S = 60.0  # a Python process takes ~5 s to start in the guest, and they share one CPU
@@ -201,6 +202,16 @@ def test_r_and_the_system_killed_and_started_again_the_cell_rejoins_and_finishes
         assert rate <= quiet * HOLD_ALLOWANCE, (span, rate, quiet)
         # No Fire storm: the recent Fires a node missed, each sent again at most REFIRE_LIMIT times.
         assert fires_held <= REFIRE_LIMIT * (REFIRE_MARGIN + 4), (span, fires_held)
+
+    # Every frame a restarted node sends continues its alive counter from the retained state but
+    # the heartbeat's (it moves on between scans): a receiver refuses at most that first one, as
+    # a counter that skipped or repeated.
+    restarted = {watch.db.get_message_by_name(heartbeat_name(n)).frame_id for n in ("R", "system")}
+    for path in controllers.recordings:
+        refused = [(m.data["id"], m.data["reason"]) for m in TraceReader(path).messages(["/can/rejected"])]
+        assert all(frame in restarted and why in ("skipped_counter", "repeated_counter")
+                   for frame, why in refused), (path.name, refused)
+        assert len(refused) == len({frame for frame, _why in refused}), (path.name, refused)
 
     assert len(controllers.recordings) == len(CONTROLLERS) + 2
     for path in controllers.recordings:
