@@ -20,7 +20,8 @@ and counts the holds, so the run goes on making workpieces.
 `--clock sim` runs the same cell on the simulated clock (minutes of simulated time, as fast as
 the CPU allows): a quick look, 60 simulated minutes in a couple of minutes. `--top K` also traces
 allocations (tracemalloc, slow: use it with the simulated clock) and prints the K places whose
-allocations still alive grew most after the warm-up, per 1,000 workpieces.
+allocations still alive grew most after the warm-up, per 1,000 workpieces; the RSS then includes
+tracemalloc's own memory (its snapshots), so read the growth from the growers, not the RSS.
 SIGTERM or SIGINT ends the run early; what was sampled is printed.
 """
 
@@ -211,7 +212,8 @@ def main() -> int:
           f"workpieces; target <= {TARGET_MB_PER_H:g} MB/h: {rate / TARGET_MB_PER_H:.2f} of it "
           f"({'met' if rate <= TARGET_MB_PER_H else 'NOT met'})")
     if args.top and sampler.warm is not None and sampler.last is not None:
-        print(f"  top {args.top} growers after the warm-up (tracemalloc, per 1000 workpieces):")
+        print(f"  top {args.top} growers after the warm-up (tracemalloc, per 1000 workpieces; "
+              "the RSS above includes tracemalloc's own memory):")
         for line in top_growers(sampler.warm, sampler.last, args.top):
             print(line)
     return 0
