@@ -112,8 +112,10 @@ def top_growers(warm: tuple[int, tracemalloc.Snapshot], last: tuple[int, tracema
                 count: int) -> list[str]:
     out = last[0] - warm[0]
     per = 1000 / out if out else 0.0
-    lines = []
-    for stat in last[1].compare_to(warm[1], "lineno")[:count]:
+    stats = last[1].compare_to(warm[1], "lineno")
+    total = sum(stat.size_diff for stat in stats)
+    lines = [f"    {total * per / 1e6:+.3f} MB per 1000 workpieces in all ({out} workpieces), of which:"]
+    for stat in stats[:count]:
         frame = stat.traceback[0]
         path = Path(frame.filename)
         where = f"{path.relative_to(ROOT) if path.is_relative_to(ROOT) else path.name}:{frame.lineno}"
