@@ -272,7 +272,12 @@ def test_a_power_cut_of_every_controller_comes_back_and_a_reset_plant_needs_home
 
         for name in ("CV1", "R", "MC", "CV2", "system"):
             controllers.start(name)
-        assert plant.run_until(lambda: plant.run.workpieces_out >= 2, timeout=60.0), plant.where()
+        started = len(controllers.recordings) - len(CONTROLLERS)
+        ran = plant.run_until(lambda: plant.run.workpieces_out >= 2, timeout=60.0)
         codes = controllers.stop()
+        if not ran:
+            (tmp_path / "diagnosis.txt").write_text(
+                "\n".join([output, *events_of(controllers.recordings[started:])]))
+        assert ran, f"stuck after home: see {tmp_path / 'diagnosis.txt'}"
     assert codes == dict.fromkeys(CONTROLLERS, 0), {n: controllers.log(n)[-600:] for n in codes}
     assert route_problems(plant.plant) == [] and path_problems(plant.plant, PAPER_PATH) == []
