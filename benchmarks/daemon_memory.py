@@ -187,7 +187,7 @@ def main() -> int:
         try:
             # As `plcnet run`: a simulated cell's hold ends the run (nobody resets it).
             run.run(until=args.minutes * 60, stop=lambda: args.clock == "sim" and run.holding)
-            if sampler.samples[-1].minute < run.scheduler.now() / 60 - 1e-9:
+            if run.scheduler.now() - sampler.samples[-1].minute * 60 > 1.0:  # stopped between samples
                 sample_and_show()
         finally:
             run.hold_and_stop()
