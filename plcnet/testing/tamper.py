@@ -1,0 +1,157 @@
+"""Altering a recording on purpose: one message, or one attachment, changed; everything else kept.
+
+A verification is only as good as what it catches. `tamper` rewrites an MCAP recording with the
+nth message of one topic (that `where` selects) replaced by what `change` makes of its decoded
+JSON, and copies every other record as it was: the header, schemas, channels, messages (bytes,
+log and publish times, sequence numbers, in file order), attachments and metadata. Chunking is the
+writer's own, which changes no message. A test then runs `plcnet replay --verify` on the copy and
+expects the change found at `Tampered.time_ns`.
+
+The source may be cut (its writer killed): the copy holds what the stream reader read before the
+cut, and is finished.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+JsonChange = Callable[[Any], Any]
+
+
+@dataclass(frozen=True)
+class Tampered:
+    """The message that was changed: its topic, place among that topic's messages, log time, and
+    its JSON before and after."""
+
+    topic: str
+    index: int
+    time_ns: int
+    before: Any
+    after: Any
+
+
+class NothingToTamper(LookupError):
+    """No message (or attachment) matched: a test asked for something the recording lacks."""
+
+
+def flip_base64_bit(text: str, bit: int = 0) -> str:
+    """Base64 bytes (a frame's "data") with one bit flipped: bit 0 is the lowest of byte 0."""
+    data = bytearray(base64.b64decode(text))
+    if not data:
+        raise NothingToTamper("no bytes to flip a bit of")
+    data[bit // 8] ^= 1 << (bit % 8)
+    return base64.b64encode(bytes(data)).decode()
+
+
+def _copy(
+    source: str | os.PathLike[str],
+    target: str | os.PathLike[str],
+    on_message: Callable[[Channel, Message], bytes | None],
+    on_attachment: Callable[[Attachment], bytes | None],
+) -> None:
+    """Copy every record of `source` to `target`; the callbacks may return new bytes for one."""
+    with open(source, "rb") as src, open(target, "wb") as dst:
+        writer = Writer(dst, compression=CompressionType.ZSTD)
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        by_id: dict[int, Channel] = {}
+        started = False
+        try:
+            for record in StreamReader(src, skip_magic=False).records:
+                if isinstance(record, Header):
+                    writer.start(profile=record.profile, library=record.library)
+                    started = True
+                elif isinstance(record, Schema):
+                    if record.id not in schemas:
+                        schemas[record.id] = writer.register_schema(record.name, record.encoding, record.data)
+                elif isinstance(record, Channel):
+                    if record.id not in channels:
+                        channels[record.id] = writer.register_channel(
+                            record.topic, record.message_encoding, schemas.get(record.schema_id, 0),
+                            dict(record.metadata),
+                        )
+                        by_id[record.id] = record
+                elif isinstance(record, Message):
+                    data = on_message(by_id[record.channel_id], record)
+                    writer.add_message(
+                        channels[record.channel_id], record.log_time,
+                        record.data if data is None else data, record.publish_time, record.sequence,
+                    )
+                elif isinstance(record, Attachment):
+                    data = on_attachment(record)
+                    writer.add_attachment(
+                        record.log_time, record.create_time, record.name, record.media_type,
+                        record.data if data is None else data,
+                    )
+                elif isinstance(record, Metadata):
+                    writer.add_metadata(record.name, dict(record.metadata))
+        except Exception:  # a cut source: keep what was read before the cut
+            if not started:
+                raise
+        writer.finish()
+
+
+def tamper(
+    source: str | os.PathLike[str],
+    target: str | os.PathLike[str],
+    topic: str,
+    change: JsonChange,
+    *,
+    where: Callable[[Any], bool] | None = None,
+    nth: int = 0,
+) -> Tampered:
+    """Write `target`: `source` with the `nth` message of `topic` that `where` selects (file order)
+    replaced by `change(its JSON)`, re-encoded as compact JSON. `NothingToTamper` if none is."""
+    seen = 0
+    done: list[Tampered] = []
+
+    def on_message(channel: Channel, message: Message) -> bytes | None:
+        nonlocal seen
+        if done or channel.topic != topic:
+            return None
+        value = json.loads(message.data)
+        if where is not None and not where(value):
+            return None
+        seen += 1
+        if seen <= nth:
+            return None
+        before = json.loads(message.data)
+        after = change(value)
+        done.append(Tampered(topic, seen - 1, message.log_time, before, after))
+        return json.dumps(after, separators=(",", ":")).encode()
+
+    _copy(source, target, on_message, lambda _attachment: None)
+    if not done:
+        raise NothingToTamper(f"{os.fspath(source)}: {seen} message(s) of {topic} match, not {nth + 1}")
+    if done[0].before == done[0].after:
+        raise NothingToTamper(f"{os.fspath(source)}: the change left message {nth} of {topic} as it was")
+    return done[0]
+
+
+def tamper_attachment(
+    source: str | os.PathLike[str],
+    target: str | os.PathLike[str],
+    name: str,
+    change: Callable[[bytes], bytes],
+) -> None:
+    """Write `target`: `source` with attachment `name` replaced by `change(its bytes)`."""
+    found: list[str] = []
+
+    def on_attachment(attachment: Attachment) -> bytes | None:
+        if attachment.name != name or found:
+            return None
+        found.append(name)
+        return change(attachment.data)
+
+    _copy(source, target, lambda _channel, _message: None, on_attachment)
+    if not found:
+        raise NothingToTamper(f"{os.fspath(source)}: no attachment {name!r}")
