@@ -31,6 +31,8 @@ chunks rarely overlap, so about one chunk is held in memory. Equal times keep fi
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 import os
@@ -39,7 +41,7 @@ from bisect import bisect_left, bisect_right
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from operator import itemgetter
-from typing import IO, Any, NamedTuple, TypeVar
+from typing import IO, Any, BinaryIO, NamedTuple, TypeVar
 
 import can
 import zstandard
@@ -52,6 +54,7 @@ from mcap.summary import Summary
 
 from plcnet.errors import InputError
 from plcnet.trace.records import NS_PER_S, RECORD_TYPES, CanFrame, RecordError, TraceRecord
+from plcnet.trace.streams import stream_name
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 RECORD_HEADER = 9  # an MCAP record's opcode (1 byte) and length (8 bytes)
@@ -165,24 +168,65 @@ def _damage(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
-class TraceReader:
-    """A recording on disk. Each `records()`, `messages()` or `frames()` reads the file again."""
+def _size(file: IO[bytes]) -> int:
+    """How long the file is now (a file object need not have a descriptor to ask)."""
+    return file.seek(0, os.SEEK_END)
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
-        self.path = os.fspath(path)
+
+class TraceReader:
+    """A recording on disk, or in a seekable binary file object. Each `records()`, `messages()` or
+    `frames()` reads the file again (a file name: opening it each time; a file object: from its
+    first byte, where the recording starts).
+
+    A file object stays its owner's: the reader never closes it, and names it in errors by its
+    file name, or its type when it has none ("<BytesIO>"). Cut or damaged, it is judged as a file
+    on disk is, by where its data ends."""
+
+    def __init__(self, path: str | os.PathLike[str] | BinaryIO) -> None:
+        self._source: BinaryIO | None = None
+        if isinstance(path, (str, os.PathLike)):
+            self.path = os.fspath(path)
+        else:
+            self.path = stream_name(path)
+            if isinstance(path, io.TextIOBase):
+                raise TypeError(f"a recording is binary: {self.path} is a text file")
+            if not path.seekable():
+                raise TypeError(f"reading a recording seeks: {self.path} is not seekable")
+            self._source = path
         self.truncation: Truncation | None = None
         self.message_count: int | None = None
         self.topic_counts: dict[str, int] = {}
         self.log_times: tuple[int, int] | None = None
         try:
-            with open(self.path, "rb") as file:
+            with self._open() as file:
                 head = file.read(len(MCAP_MAGIC))
         except OSError as exc:
-            raise InputError(f"cannot read the recording: {exc.strerror}", self.path) from None
+            reason = exc.strerror or _damage(exc)
+            raise InputError(f"cannot read the recording: {reason}", self.path) from None
         if not head:
             raise InputError("empty file, not an MCAP recording", self.path)
         if head != MCAP_MAGIC[: len(head)]:
             raise InputError("not an MCAP recording (bad magic bytes)", self.path)
+
+    @contextlib.contextmanager
+    def _open(self) -> Iterator[IO[bytes]]:
+        """The file at its first byte: opened for the path (and closed after), or the file object
+        (left open; an unbuffered one read through a buffer that is detached after)."""
+        source = self._source
+        if source is None:
+            with open(self.path, "rb") as file:
+                yield file
+            return
+        if isinstance(source, io.RawIOBase):
+            buffered = io.BufferedReader(source)
+            try:
+                buffered.seek(0)
+                yield buffered
+            finally:
+                buffered.detach()
+            return
+        source.seek(0)
+        yield source
 
     # -- records -----------------------------------------------------------------------------
 
@@ -287,7 +331,8 @@ class TraceReader:
         record_last = -1  # of all its messages
         ordered = True
         make = tuple.__new__  # TraceMessage(...) without NamedTuple's Python-level __new__
-        with open(self.path, "rb") as file:
+        shared = self._source is not None  # others may move the file while a batch is out
+        with self._open() as file:
             tell = file.tell
             # validate_crcs: mcap checks each chunk's CRC (and the data section's, where written)
             records = StreamReader(file, emit_chunks=False, validate_crcs=True).records
@@ -302,6 +347,8 @@ class TraceReader:
                         if batch:
                             yield batch_end, batch, ordered
                             batch = []
+                            if shared:
+                                file.seek(here)
                         batch_end = here
                         latest = -1
                         ordered = True
@@ -369,7 +416,7 @@ class TraceReader:
     ) -> int | CorruptRecording | None:
         """Why reading stopped before the end of a finished file: the byte the file was cut at, the
         damage it met, or None (it did not)."""
-        size = os.fstat(file.fileno()).st_size
+        size = _size(file)
         if error is None:
             return None if self._finished(file, size) else size  # cut after its last message
         if self._is_cut(file, size, record_at):
@@ -410,7 +457,7 @@ class TraceReader:
     def _summary(self, file: IO[bytes]) -> Summary | None:
         """The summary section of a finished file, None without one (or with a damaged one: the
         records themselves are read then)."""
-        if not self._finished(file, os.fstat(file.fileno()).st_size):
+        if not self._finished(file, _size(file)):
             return None
         file.seek(0)
         try:
@@ -421,7 +468,7 @@ class TraceReader:
     def _layout(self) -> _Layout:
         """Every chunk's place and first log time: from the summary, else a pass over the chunk
         records (without decompressing them) as far as the file reads."""
-        with open(self.path, "rb") as file:
+        with self._open() as file:
             summary = self._summary(file)
             if summary is not None and summary.chunk_indexes:
                 spans = {
@@ -469,7 +516,7 @@ class TraceReader:
     def _records_of(self, kind: type) -> list[Any]:
         """Attachment or Metadata records: through the summary's index, else by a pass over the
         file's records (chunks not opened), as far as the file reads; damage there is an error."""
-        with open(self.path, "rb") as file:
+        with self._open() as file:
             if self._summary(file) is not None:
                 try:
                     reader = make_reader(file)
@@ -489,7 +536,7 @@ class TraceReader:
                     if isinstance(record, (DataEnd, Footer)):
                         break
             except _READ_ERRORS as exc:
-                size = os.fstat(file.fileno()).st_size
+                size = _size(file)
                 if not self._is_cut(file, size, begin):
                     raise CorruptRecording(self.path, _damage(exc), offset=begin) from None
             return found

@@ -17,6 +17,7 @@ does not keep a chunk open. The recorder is safe to call from several threads (o
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import threading
 import time
@@ -49,6 +50,7 @@ from plcnet.trace.records import (
     event_kind,
     time_ns_of,
 )
+from plcnet.trace.streams import stream_name
 
 METADATA_NAME = "plcnet"
 TRACE_FORMAT = "plcnet-trace/1"
@@ -57,12 +59,36 @@ DEFAULT_CHUNK_SIZE = 512 * 1024
 Attachment = tuple[str, str, bytes]
 
 
+def _output(target: str | os.PathLike[str] | BinaryIO) -> tuple[str, BinaryIO, io.RawIOBase | None]:
+    """The name, the buffered file to write and the unbuffered file under it (if one was handed
+    in) for a path (opened here) or a binary file object."""
+    if isinstance(target, (str, os.PathLike)):
+        path = os.fspath(target)
+        try:
+            return path, open(path, "wb"), None  # closed in Recorder.close()
+        except OSError as exc:
+            raise InputError(f"cannot write the recording: {exc.strerror}", path) from None
+    name = stream_name(target)
+    if isinstance(target, io.TextIOBase):
+        raise TypeError(f"a recording is binary: {name} is a text file")
+    if not target.seekable():  # MCAP's indexes hold each chunk's position in the file
+        raise TypeError(f"a recording needs a file that knows its positions: {name} is not seekable")
+    if target.tell() != 0:
+        raise ValueError(f"{name} is at byte {target.tell()}: a recording starts at the file's first byte")
+    if isinstance(target, io.RawIOBase):
+        return name, io.BufferedWriter(target), target  # type: ignore[return-value]
+    return name, target, None
+
+
 class Recorder:
-    """Writes one MCAP recording; use as a context manager, or call `close()`."""
+    """Writes one MCAP recording; use as a context manager, or call `close()`.
+
+    `path` is a file name, or a binary file object at its start (MCAP's indexes count from the
+    file's first byte); such a file stays its owner's, left open by `close()`."""
 
     def __init__(
         self,
-        path: str | os.PathLike[str],
+        path: str | os.PathLike[str] | BinaryIO,
         *,
         metadata: Mapping[str, str] | None = None,
         attachments: Iterable[Attachment] = (),
@@ -72,14 +98,12 @@ class Recorder:
         clock: Callable[[], float] = time.time,
         compression: CompressionType = CompressionType.ZSTD,
     ) -> None:
-        self.path = os.fspath(path)
         self._clock = clock
         self._fsync = fsync
         self._lock = threading.Lock()
-        try:
-            self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
-        except OSError as exc:
-            raise InputError(f"cannot write the recording: {exc.strerror}", self.path) from None
+        self._owns_file = isinstance(path, (str, os.PathLike))
+        # _raw: an unbuffered file handed in, written through a buffer of our own
+        self.path, self._file, self._raw = _output(path)
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=compression)
         self._writer.start(profile="", library=f"plcnet/{__version__}")
         self._pending = 0
@@ -103,6 +127,11 @@ class Recorder:
             target=self._flush_periodically, args=(flush_interval_s,), name="plcnet-recorder", daemon=True
         )
         self._flusher.start()
+
+    @property
+    def file(self) -> BinaryIO:
+        """The binary file being written (the one handed in, or the one opened for `path`)."""
+        return self._raw if self._raw is not None else self._file  # type: ignore[return-value]
 
     @property
     def flushing(self) -> bool:
@@ -271,7 +300,9 @@ class Recorder:
             self.flush()
 
     def close(self) -> None:
-        """Finish the file: last chunk, summary and footer. Idempotent."""
+        """Finish the file: last chunk, summary and footer. Idempotent. A file opened for `path`
+        is closed; a file object handed in is flushed (and fsynced, if it has a descriptor) but
+        left open, for its owner to read back or close."""
         if self._closed:
             return
         self._stop.set()
@@ -281,9 +312,15 @@ class Recorder:
             self._closed = True
             self._writer.finish()
             self._file.flush()
-            if self._fsync:
+            if self._fsync and self._owns_file:
                 os.fsync(self._file.fileno())
-            self._file.close()
+            elif self._fsync:
+                with contextlib.suppress(OSError, ValueError):  # no descriptor (io.BytesIO)
+                    os.fsync(self._file.fileno())
+            if self._owns_file:
+                self._file.close()
+            elif self._raw is not None:
+                self._file.detach()  # type: ignore[attr-defined]  # the buffer goes, the file stays open
 
     def __enter__(self) -> Self:
         return self
