@@ -17,7 +17,8 @@ from plcnet.trace.reader import TraceReader
 def export_frames(reader: TraceReader, out: str | os.PathLike[str]) -> int:
     """Write every recorded frame to `out` in the format its suffix names; return how many."""
     target = os.fspath(out)
-    if pathlib.PurePath(target).suffix.lower() == ".mcap":
+    suffixes = [suffix.lower() for suffix in pathlib.PurePath(target).suffixes]
+    if suffixes[-1:] == [".mcap"] or suffixes[-2:] == [".mcap", ".gz"]:
         raise InputError("export to .asc, .blf, .log or another python-can format, not .mcap", target)
     try:
         writer = can.Logger(target)

@@ -138,6 +138,15 @@ def test_export_to_unknown_suffix_is_bad_input(
     assert code == 2 and "x.unknown" in err and len(err.splitlines()) == 1
 
 
+@pytest.mark.parametrize("name", ["x.mcap", "x.MCAP.gz"])
+def test_export_to_mcap_is_bad_input(
+    sample: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str
+) -> None:
+    code, out, err = _run(capsys, str(sample), "--export", str(tmp_path / name))
+    assert (code, out) == (2, "") and name in err and len(err.splitlines()) == 1
+    assert not (tmp_path / name).exists()
+
+
 def test_truncated_file_still_summarised_with_a_warning(
     sample: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
