@@ -2,15 +2,21 @@
 
 - `--verify` (the default): rebuild the cell from the recording's attachments, re-execute every
   recorded controller on the simulated clock from its recorded inputs, and compare every frame it
-  sends and every firing with the recording, in order (heartbeats: their State only). The totals
-  say what was compared: scans (cycles with work: the recorded scans that read frames or acted,
+  sends, every firing, gate change and rejection with the recording, in order (heartbeats: every
+  signal but their scan timing); and check the recording's views against each other: every frame
+  a scan read was on the bus, sent before it by another node, every frame on the bus a controller
+  receives was read by exactly one of its scans (or was in flight at the end, drained stale when
+  a crashed controller resumed, or sent before the file began), and the decoded signals are those
+  of the frames. The first line says what the cross-checks compared, the last what the
+  re-execution compared: scans (cycles with work: the recorded scans that read frames or acted,
   not every cycle), frames sent byte for byte, heartbeat states and firings.
 - `--bus INTERFACE:CHANNEL [--speed X]`: send the recorded CAN frames (`/can/frames`, the bus as
   it was seen) onto the bus with their original timing, X times faster (absolute deadlines, like
   can-utils' canplayer), and print how late the frames went out.
 
 Exit codes: 0 everything matches (or every frame was sent); 1 the first divergence, printed as
-one line with the time, the controller, the expected and the produced frame or firing; also 1 for
+one line with the time, the node, the topic, what was expected there and what the recording
+holds (`divergence at t=12.345678 s R /control/inputs: expected ..., found ...`); also 1 for
 a cut recording (its writer killed), after verifying (or playing) every complete chunk, with a
 line saying the byte it was cut at; 2 bad input (not an MCAP recording, a damaged record, named
 with its topic and log time, no plcnet run metadata or attachments, a bad --bus or --speed).
@@ -58,9 +64,9 @@ def _verify(path: str) -> int:
         print(f"plcnet replay: {lines[0]}", file=sys.stderr)
         print(lines[1])
         return 1
-    print(lines[0])
+    print("\n".join(lines[:2]))
     if report.truncation is not None:
-        print(f"plcnet replay: {lines[1]}", file=sys.stderr)
+        print(f"plcnet replay: {lines[2]}", file=sys.stderr)
         return 1
     return 0
 

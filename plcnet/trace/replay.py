@@ -1,4 +1,4 @@
-"""What a replay reads from a recording: its run metadata, its files, and each controller's record.
+"""What a replay reads from a recording: its run metadata, its files, and its records in order.
 
 This is the reading half of `plcnet replay --verify` (the re-execution is the runtime's, in
 `plcnet.runtime.replay`, because only the runtime may build controllers). A recording is
@@ -6,15 +6,12 @@ self-contained: `RecordedRun.write_files(folder)` writes the attached cell file,
 the DBC files back into a folder, laid out as they were (`cells/robot_cell.yaml`,
 `cells/library/*.yaml`, `dbc/...`), so the cell loads and refines from them alone.
 
-`RecordedRun.records(nodes)` streams, in log-time order (equal times in file order, which is the
-order the single-threaded scheduler did things in), what a replay needs of the named controllers:
-
-- `ScanInputs`: the raw frames one scan read (a `ControlInputs` record), at the scan's time;
-- `SentFrame`: a frame the controller sent (a `CanFrame`, direction tx, node = the controller);
-- `FiredTransition`: a firing (a `NetFiring`) with its global id and the marking after it;
-- `NodeEvent`: an event the controller logged (a `CellEvent`, all but start and stop): it marks a
-  scan even when that scan read and sent nothing (a hold), and a `reset` or `resume` shows where
-  the operator's reset took effect (a reset is a signal to the process, not a frame).
+`RecordedRun.groups()` streams the records a replay checks (`REPLAYED`: every topic but device
+states, workpieces and scan statistics), typed (`plcnet.trace.records`), one list per log time,
+in log-time order; equal times keep file order, which is the order the single-threaded scheduler
+did things in. `owner(record)` names the controller a record is about (the sender of a frame it
+sent, the reader of an input image, the controller of a firing, a gate, a rejection or an event),
+None for what no controller did (a device's frame, a decoded frame).
 
 A damaged recording raises `CorruptRecording` once the records before the damage are read.
 """
@@ -24,57 +21,47 @@ from __future__ import annotations
 import json
 import os
 import posixpath
-from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
+from collections.abc import Iterator
+from itertools import groupby
 from pathlib import Path
-
-import can
 
 from plcnet.errors import InputError
 from plcnet.trace.reader import TraceReader, Truncation
 from plcnet.trace.recorder import METADATA_NAME
-from plcnet.trace.records import NS_PER_S, CanFrame, CellEvent, ControlInputs, EventKind, NetFiring
+from plcnet.trace.records import (
+    NS_PER_S,
+    CanDecoded,
+    CanFrame,
+    CanRejected,
+    CellEvent,
+    ControlInputs,
+    EventKind,
+    NetFiring,
+    NetGate,
+    TraceRecord,
+)
 
+REPLAYED: tuple[type[TraceRecord], ...] = (
+    CanFrame, CanDecoded, CanRejected, NetFiring, NetGate, CellEvent, ControlInputs,
+)
 OPERATOR_EVENTS = frozenset({EventKind.RESET, EventKind.RESUME})
 LIFE_EVENTS = frozenset({EventKind.START, EventKind.STOP})  # logged outside scans
-
-
-@dataclass(frozen=True, slots=True)
-class ScanInputs:
-    time_ns: int
-    node: str
-    messages: tuple[can.Message, ...]
-
-
-@dataclass(frozen=True, slots=True)
-class SentFrame:
-    time_ns: int
-    node: str
-    message: can.Message
-
-
-@dataclass(frozen=True, slots=True)
-class FiredTransition:
-    time_ns: int
-    node: str
-    transition: str
-    gid: str | None
-    marking: tuple[str, ...]
-
-
-@dataclass(frozen=True, slots=True)
-class NodeEvent:
-    time_ns: int
-    node: str
-    kind: str
-    text: str
-
-
-Record = ScanInputs | SentFrame | FiredTransition | NodeEvent
+WALL_START = "wall_start"  # metadata: the run's start on the wall clock (every time else is the run's)
 
 
 def seconds(time_ns: int) -> float:
     return time_ns / NS_PER_S
+
+
+def owner(record: TraceRecord) -> str | None:
+    """The controller (or node) a record is about; None for a device's frame or a decoded frame."""
+    if isinstance(record, CanFrame):
+        return record.node if record.direction == "tx" else None
+    if isinstance(record, NetFiring | NetGate):
+        return record.controller
+    if isinstance(record, ControlInputs | CanRejected | CellEvent):
+        return record.node
+    return getattr(record, "node", None)
 
 
 class RecordedRun:
@@ -89,12 +76,27 @@ class RecordedRun:
         self.metadata: dict[str, str] = info
         self.clock = info.get("clock", "")
         self.bus = info.get("bus", "")
-        self.nodes: tuple[str, ...] = tuple(n for n in info.get("nodes", "").split(",") if n)
+        self.nodes: tuple[str, ...] = _names(info.get("nodes", ""))
+        self.emulated: tuple[str, ...] = _names(info.get("emulated", ""))
 
     @property
     def truncation(self) -> Truncation | None:
-        """Set after `records()` has been read to its end when the file ends early."""
+        """Set after `groups()` has been read to its end when the file ends early."""
         return self.reader.truncation
+
+    @property
+    def stamps_on_run_clock(self) -> bool:
+        """Whether the frames inside input images carry the run's clock (recordings that keep the
+        wall-clock start in their metadata); older ones carry python-can's wall-clock stamps."""
+        return WALL_START in self.metadata
+
+    @property
+    def part(self) -> int:
+        """Which file of a rotated recording this is (1: the first, or not rotated)."""
+        text = self.metadata.get("part", "1")
+        if not text.isdigit():
+            raise InputError(f"metadata part {text!r} is not a number", self.path)
+        return int(text)
 
     # -- files -------------------------------------------------------------------------------
 
@@ -116,25 +118,16 @@ class RecordedRun:
             raise InputError("the recording has no DBC files attached", self.path)
         return root / _safe_name(cell, self.path)
 
-    # -- the record of the controllers -------------------------------------------------------
+    # -- the records -------------------------------------------------------------------------
 
-    def records(self, nodes: Iterable[str] | None = None) -> Iterator[Record]:
-        """The replay's records of `nodes` (default: every recorded controller), in log-time order."""
-        wanted = frozenset(self.nodes if nodes is None else nodes)
-        for record in self.reader.records(ControlInputs, CanFrame, NetFiring, CellEvent):
-            if isinstance(record, CanFrame):
-                if record.direction == "tx" and record.node in wanted:
-                    yield SentFrame(record.time_ns, record.node, record.to_message())
-            elif isinstance(record, ControlInputs):
-                if record.node in wanted:
-                    yield ScanInputs(record.time_ns, record.node, record.messages())
-            elif isinstance(record, NetFiring):
-                if record.controller in wanted:
-                    yield FiredTransition(
-                        record.time_ns, record.controller, record.transition, record.global_id, record.marking
-                    )
-            elif record.kind not in LIFE_EVENTS and record.node in wanted:  # a CellEvent
-                yield NodeEvent(record.time_ns, record.node, record.kind, record.text)
+    def records(self, *kinds: type[TraceRecord]) -> Iterator[TraceRecord]:
+        """The records of `kinds` (default `REPLAYED`), in log-time order."""
+        return self.reader.records(*(kinds or REPLAYED))
+
+    def groups(self, *kinds: type[TraceRecord]) -> Iterator[list[TraceRecord]]:
+        """`records(kinds)` one list per log time (file order inside it)."""
+        for _, group in groupby(self.records(*kinds), key=lambda r: r.time_ns):
+            yield list(group)
 
     def retained(self, controller: str) -> dict | None:
         """The retained state document `controller` restarted from, if it did."""
@@ -159,6 +152,10 @@ class RecordedRun:
             if event.kind is EventKind.START and event.node is not None:
                 starts.setdefault(event.node, event.time_ns)
         return starts
+
+
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(n for n in text.split(",") if n)
 
 
 def _safe_name(name: str, path: str) -> str:

@@ -153,21 +153,23 @@ def _rewrite(source: Path, target: Path, frame_id: int, old: bytes, new: bytes, 
     return changed
 
 
-def test_one_altered_status_frame_fails_at_that_frame(
+def test_one_altered_status_frame_fails_where_the_bus_carried_it(
     copy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    """The frame altered alike on the bus and in R's input image: the scans agree with the bus,
+    but the bus no longer decodes to what was recorded as decoded when the device sent it."""
     at_ns, frame_id, data = _status_frame_to_alter(copy)
+    sent_ns = max(f.time_ns for f in TraceReader(copy).records(CanFrame)
+                  if f.frame.frame_id == frame_id and f.frame.data == data and f.time_ns <= at_ns)
     tampered = tmp_path / "tampered.mcap"
     changed = _rewrite(copy, tampered, frame_id, data, _altered(data, frame_id), at_ns)
     assert changed >= 2  # the bus view and at least R's input image
     assert main(["replay", str(tampered), "--verify"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
-    assert f"t={at_ns / 1e9:.6f} s " in err[0]
-    node = re.search(r" s (\w+): expected", err[0])
-    assert node is not None and node.group(1) in ("R", "MC", "CV1", "CV2", "system")
+    assert f"t={sent_ns / 1e9:.6f} s R_DEV /can/decoded: expected R_Status " in err[0]
     report = verify_recording(tampered)
-    assert report.divergence is not None and abs(report.divergence.time - at_ns / 1e9) < 1e-9
+    assert report.divergence is not None and abs(report.divergence.time - sent_ns / 1e9) < 1e-9
 
 
 def test_the_altered_copy_is_still_accepted_by_every_endpoint(copy: Path, tmp_path: Path) -> None:

@@ -1,0 +1,97 @@
+"""What every part of `plcnet replay --verify` shares: a divergence, a replayer, frames in words.
+
+A replayer is one re-execution or cross-check stepped through the recording (`Replayer`): the
+verification walks the recording once, in log-time order, and hands each replayer every record of
+one log time (`step`), then tells it the recording ended (`finish`); the first divergence any of
+them returns is the verdict. A divergence names the time, the node, the topic where the recording
+disagrees, what the check expected there and what the recording holds ("found").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import can
+from cantools.database.can import Database
+
+from plcnet.fieldbus import messages_by_id
+from plcnet.fieldbus.e2e import CRC
+from plcnet.trace.records import RawFrame, TraceRecord
+
+FrameKey = tuple[int, bool, bool, bool, bool, bool, bool, int, bytes]
+
+
+@dataclass(frozen=True)
+class Divergence:
+    """Where the recording disagrees with a re-execution or with another of its views."""
+
+    time: float
+    node: str
+    topic: str
+    expected: str
+    found: str
+
+    def line(self) -> str:
+        return f"t={self.time:.6f} s {self.node} {self.topic}: expected {self.expected}, found {self.found}"
+
+
+class Replayer(Protocol):
+    """One re-execution or cross-check, stepped through the recording by `verify_recording`."""
+
+    def step(self, records: Sequence[TraceRecord]) -> Divergence | None:
+        """Every record of one log time (file order); the first divergence it shows, if any."""
+        ...
+
+    def finish(self, truncated: bool) -> Divergence | None:
+        """The recording ended (cut, if `truncated`): what must not be left over."""
+        ...
+
+
+def frame_key(frame: RawFrame) -> FrameKey:
+    """What makes two records the same frame on the wire: identifier, flags, length and bytes
+    (not the time, which each view stamps itself, nor the channel name a bus adds)."""
+    return (frame.frame_id, frame.extended, frame.remote, frame.error, frame.fd, frame.brs, frame.esi,
+            frame.dlc, frame.data)
+
+
+def message_key(msg: can.Message) -> FrameKey:
+    return frame_key(RawFrame.from_message(msg, 0))
+
+
+def plain(value: Any) -> Any:
+    """A decoded signal value as a recording keeps it (a named value as its name)."""
+    name = getattr(value, "name", None)
+    return name if isinstance(name, str) else value
+
+
+class Describer:
+    """Frames and firings as one readable phrase, with the DBC's names."""
+
+    def __init__(self, database: Database) -> None:
+        self.messages = messages_by_id(database)
+
+    def name(self, msg: can.Message) -> str | None:
+        message = self.messages.get(msg.arbitration_id)
+        return None if message is None or msg.is_extended_id else message.name
+
+    def signals(self, msg: can.Message) -> dict[str, Any]:
+        """The frame's signals (choices as names), as the recorder decodes them; {} when it does not
+        decode (unknown id, extended, too short)."""
+        message = self.messages.get(msg.arbitration_id)
+        if message is None or msg.is_extended_id:
+            return {}
+        try:
+            return {k: plain(v) for k, v in message.decode(bytes(msg.data), decode_choices=True,
+                                                           scaling=True).items()}
+        except Exception:  # a frame that does not decode is described by its bytes alone
+            return {}
+
+    def frame(self, msg: can.Message) -> str:
+        values = " ".join(f"{k}={v}" for k, v in self.signals(msg).items() if k != CRC)
+        name = self.name(msg) or f"0x{msg.arbitration_id:03X}"
+        return f"{name} {values} [{bytes(msg.data).hex(' ')}]".replace("  ", " ")
+
+    def raw(self, frame: RawFrame) -> str:
+        return self.frame(frame.to_message())

@@ -1,0 +1,335 @@
+"""One recorded controller re-executed from its recorded inputs and compared with its record.
+
+The controller is built again on a stepping bus and clock (`plcnet.control.stepping`) and stepped
+through its part of the recording, one log time at a time; at each recorded scan
+(`/control/inputs`) it gets exactly the raw frames that scan read, through a real `Endpoint` (so
+length, CRC and counter checks run again), at the recorded scan time. Where it sent a frame, fired
+or logged an event at a time it had no recorded scan (a scan that read nothing records no inputs),
+the replay scans there without inputs. The operator's reset reaches it at the scan where the record
+shows it took effect (a reset is a signal to the process, not a frame), and its own timers (the
+command repeated after a reset) run on the replay's clock.
+
+Compared in order, each stream on its own, what the re-execution produces ("expected") with what
+the recording holds ("found"): every frame it sent, byte for byte (counters and CRCs included;
+heartbeats every signal but their scan timing, `Lateness` and `Overruns`, and the CRC over them),
+every firing (transition, global id, marking after), every gate change (`/net/gates`) and every
+frame its endpoint rejected (`/can/rejected`: reason, detail and the frame).
+
+On the simulated clock a scan's time is start + k·cycle, computed as the scheduler computes it, so
+the controller sees the very same float the run saw (a recording keeps nanoseconds); on the real
+clock the recorded times are used as they are.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import deque
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import can
+from cantools.database.can import Database
+
+from plcnet.control.observer import NullObserver
+from plcnet.control.plan import CellPlan
+from plcnet.control.stepping import SteppedController
+from plcnet.fieldbus import Function, function_of
+from plcnet.fieldbus.e2e import CRC
+from plcnet.net.engine import Firing
+from plcnet.runtime.replay_base import Describer, Divergence, message_key
+from plcnet.trace.records import (
+    CanFrame,
+    CanRejected,
+    CellEvent,
+    ControlInputs,
+    NetFiring,
+    NetGate,
+    TraceRecord,
+)
+from plcnet.trace.replay import LIFE_EVENTS, OPERATOR_EVENTS, owner, seconds
+
+TIMER_SLACK_S = 1e-6  # a recorded time is rounded to the nanosecond; timers due that close run first
+GRID_SNAP_S = 1e-6  # a simulated-clock time this close to a scan deadline is that deadline
+HEARTBEAT_TIMING = frozenset({"Lateness", "Overruns", CRC})  # scan timing: not recorded per scan
+
+FRAMES, FIRINGS = CanFrame.TOPIC.topic, NetFiring.TOPIC.topic
+GATES, REJECTED = NetGate.TOPIC.topic, CanRejected.TOPIC.topic
+
+
+@dataclass(frozen=True)
+class Output:
+    """One thing a controller did, recorded or replayed: a frame sent or a transition fired."""
+
+    time: float
+    frame: can.Message | None = None
+    firing: tuple[str, str | None, tuple[str, ...]] | None = None  # transition, gid, marking
+
+    @property
+    def topic(self) -> str:
+        return FRAMES if self.frame is not None else FIRINGS
+
+
+@dataclass(frozen=True)
+class Gate:
+    time: float
+    signal: str
+    value: object
+
+
+@dataclass(frozen=True)
+class Rejection:
+    time: float
+    reason: str
+    detail: str
+    frame: can.Message
+
+
+@dataclass
+class NodeCounts:
+    """What a replay compared: scans re-executed (the recording's scans with work), frames other
+    than heartbeats (byte for byte), heartbeats, firings, gate changes and rejections."""
+
+    scans: int = 0
+    frames: int = 0
+    heartbeats: int = 0
+    firings: int = 0
+    gates: int = 0
+    rejections: int = 0
+
+
+class _Capture(NullObserver):
+    """Collects what the replayed controller sends, fires, sets and rejects, each in order."""
+
+    def __init__(self, places: tuple[str, ...]) -> None:
+        self.places = places
+        self.out: deque[Output] = deque()
+        self.gates: deque[Gate] = deque()
+        self.rejections: deque[Rejection] = deque()
+
+    def firing(self, time: float, node: str, firing: Firing, gid: str | None) -> None:
+        marking = tuple(p for p in self.places if p in firing.marking)
+        self.out.append(Output(time, firing=(firing.transition, gid, marking)))
+
+    def frame(self, time: float, node: str, direction: str, msg: can.Message) -> None:
+        if direction == "tx":
+            self.out.append(Output(time, frame=msg))
+
+    def gate(self, time: float, node: str, signal: str, value: bool) -> None:
+        self.gates.append(Gate(time, signal, value))
+
+    def rejected(self, time: float, node: str, msg: can.Message, reason: str, detail: str) -> None:
+        self.rejections.append(Rejection(time, reason, detail, msg))
+
+
+class ControllerReplay:
+    """One controller rebuilt on a stepping bus and clock, stepped through its part of the recording
+    (a `Replayer`: it takes the records of every node and keeps its own)."""
+
+    def __init__(
+        self,
+        plan: CellPlan,
+        name: str,
+        database: Database,
+        describe: Describer,
+        *,
+        origin: float,
+        on_grid: bool,
+        retry_s: float,
+        counter_gap: int,
+        retained: Mapping[str, Any] | None = None,
+        retaining: bool = False,
+    ) -> None:
+        self.name = name
+        self.capture = _Capture(tuple(p.name for p in plan.controller(name).net.places))
+        # The replay calls scans and heartbeats at the recorded times.
+        self.stepped = SteppedController(plan, name, database, self.capture, origin=origin, retry_s=retry_s,
+                                         counter_gap=counter_gap, retained=retained, retaining=retaining)
+        self.origin = origin
+        self.on_grid = on_grid
+        self.describe = describe
+        self.counts = NodeCounts()
+        self.last_scan_ns: int | None = None
+
+    def close(self) -> None:
+        self.stepped.close()
+
+    def end_state(self) -> dict[str, Any]:
+        """The controller's retained state now, as its state file would give it back."""
+        return json.loads(json.dumps(self.stepped.node.retained()))
+
+    # -- time --------------------------------------------------------------------------------
+
+    def _exact(self, time_ns: int, period: float) -> float:
+        """The float the run's scheduler had at this recorded time (on the simulated clock)."""
+        t = seconds(time_ns)
+        if self.on_grid:
+            grid = self.origin + round((t - self.origin) / period) * period
+            if abs(grid - t) <= GRID_SNAP_S:
+                return grid
+        return t
+
+    def _advance(self, time_ns: int) -> None:
+        """Run the controller's own timers that were due by this recorded time."""
+        self.stepped.advance(seconds(time_ns) + TIMER_SLACK_S)
+
+    # -- actions -----------------------------------------------------------------------------
+
+    def _scan(self, time_ns: int, messages: Iterable[can.Message], reset: bool) -> None:
+        self.stepped.scan(self._exact(time_ns, self.stepped.cycle_s), messages, reset=reset)
+        self.last_scan_ns = time_ns
+        self.counts.scans += 1
+
+    def _heartbeat(self, time_ns: int) -> None:
+        self.stepped.heartbeat(self._exact(time_ns, self.stepped.heartbeat_s))
+
+    # -- one time step of the recording ------------------------------------------------------
+
+    def step(self, records: Sequence[TraceRecord]) -> Divergence | None:
+        """Replay this controller's records of one recorded time (in file order)."""
+        mine = [r for r in records if owner(r) == self.name]
+        for index, record in enumerate(mine):
+            self._advance(record.time_ns)
+            divergence: Divergence | None = None
+            if isinstance(record, ControlInputs):
+                divergence = self._extra()
+                if divergence is None:
+                    self._scan(record.time_ns, record.messages(), _reset_follows(mine, index))
+            elif isinstance(record, CellEvent):
+                if record.kind not in LIFE_EVENTS and self.last_scan_ns != record.time_ns:
+                    divergence = self._extra()
+                    if divergence is None:
+                        self._scan(record.time_ns, (), _reset_follows(mine, index))
+            elif isinstance(record, CanFrame | NetFiring):
+                divergence = self._compare(mine, index)
+            elif isinstance(record, NetGate):
+                divergence = self._compare_gate(record)
+            elif isinstance(record, CanRejected):
+                divergence = self._compare_rejection(record)
+            if divergence is not None:
+                return divergence
+        return None
+
+    def _compare(self, records: list[TraceRecord], index: int) -> Divergence | None:
+        record = records[index]
+        found = _recorded_output(record)
+        is_beat = found.frame is not None and self._is_heartbeat(found.frame)
+        produced = self.capture.out
+        if not produced:
+            if is_beat:
+                self._heartbeat(record.time_ns)
+            elif self.last_scan_ns != record.time_ns:
+                self._scan(record.time_ns, (), _reset_follows(records, index))
+        got = produced.popleft() if produced else None
+        if got is None or not self._same(got, found, is_beat):
+            topic = found.topic if got is None else got.topic
+            return Divergence(found.time, self.name, topic, self._output(got), self._output(found))
+        if is_beat:
+            self.counts.heartbeats += 1
+        elif found.frame is not None:
+            self.counts.frames += 1
+        else:
+            self.counts.firings += 1
+        return None
+
+    def _compare_gate(self, record: NetGate) -> Divergence | None:
+        got = self.capture.gates.popleft() if self.capture.gates else None
+        time = seconds(record.time_ns)
+        found = Gate(time, record.signal, record.value)
+        same = got is not None and (got.signal, got.value) == (found.signal, found.value)
+        if not same or abs(got.time - time) > 1e-9:
+            return Divergence(time, self.name, GATES, _gate(got), _gate(found))
+        self.counts.gates += 1
+        return None
+
+    def _compare_rejection(self, record: CanRejected) -> Divergence | None:
+        got = self.capture.rejections.popleft() if self.capture.rejections else None
+        time = seconds(record.time_ns)
+        found = Rejection(time, record.reason, record.detail, record.frame.to_message())
+        same = got is not None and (got.reason, got.detail) == (found.reason, found.detail) and (
+            message_key(got.frame) == message_key(found.frame)) and abs(got.time - time) <= 1e-9
+        if not same:
+            return Divergence(time, self.name, REJECTED, self._rejection(got), self._rejection(found))
+        self.counts.rejections += 1
+        return None
+
+    def _is_heartbeat(self, msg: can.Message) -> bool:
+        name = self.describe.name(msg)
+        return name is not None and function_of(name) is Function.HEARTBEAT
+
+    def _same(self, got: Output, found: Output, is_beat: bool) -> bool:
+        if found.firing is not None or got.firing is not None:
+            if found.firing is None or got.firing is None:
+                return False
+            (t1, g1, m1), (t2, g2, m2) = found.firing, got.firing
+            return t1 == t2 and g1 == g2 and frozenset(m1) == frozenset(m2)
+        assert found.frame is not None and got.frame is not None
+        a, b = found.frame, got.frame
+        if a.arbitration_id != b.arbitration_id:
+            return False
+        if is_beat:
+            signals = self.describe.signals
+            return _without(signals(a), HEARTBEAT_TIMING) == _without(signals(b), HEARTBEAT_TIMING)
+        return message_key(a) == message_key(b)
+
+    def _extra(self) -> Divergence | None:
+        """Something the replay sent, fired, set or rejected that the recording does not have."""
+        capture = self.capture
+        if capture.out:
+            got = capture.out[0]
+            return Divergence(got.time, self.name, got.topic, self._output(got), "nothing")
+        if capture.gates:
+            gate = capture.gates[0]
+            return Divergence(gate.time, self.name, GATES, _gate(gate), "nothing")
+        if capture.rejections:
+            rejection = capture.rejections[0]
+            return Divergence(rejection.time, self.name, REJECTED, self._rejection(rejection), "nothing")
+        return None
+
+    def finish(self, truncated: bool) -> Divergence | None:
+        """At the end of the recording: nothing produced may be left over (unless the file was cut)."""
+        return None if truncated else self._extra()
+
+    # -- words -------------------------------------------------------------------------------
+
+    def _output(self, item: Output | None) -> str:
+        if item is None:
+            return "nothing"
+        if item.frame is not None:
+            return self.describe.frame(item.frame)
+        assert item.firing is not None
+        transition, gid, marking = item.firing
+        part = f" of {gid}" if gid else ""
+        return f"firing {transition}{part} -> {{{', '.join(marking)}}}"
+
+    def _rejection(self, item: Rejection | None) -> str:
+        if item is None:
+            return "nothing"
+        return f"{item.reason} ({item.detail}) of {self.describe.frame(item.frame)}"
+
+
+def _gate(item: Gate | None) -> str:
+    if item is None:
+        return "nothing"
+    return f"gate {item.signal}={json.dumps(item.value)} at t={item.time:.6f} s"
+
+
+def _without(signals: dict[str, Any], names: frozenset[str]) -> dict[str, Any]:
+    return {k: v for k, v in signals.items() if k not in names}
+
+
+def _recorded_output(record: TraceRecord) -> Output:
+    if isinstance(record, CanFrame):
+        return Output(seconds(record.time_ns), frame=record.to_message())
+    assert isinstance(record, NetFiring)
+    return Output(seconds(record.time_ns), firing=(record.transition, record.global_id, record.marking))
+
+
+def _reset_follows(records: list[TraceRecord], index: int) -> bool:
+    """Whether the scan that starts at `index` handled an operator reset (its event follows it)."""
+    for record in records[index:]:
+        if isinstance(record, ControlInputs) and record is not records[index]:
+            return False
+        if isinstance(record, CellEvent) and record.kind in OPERATOR_EVENTS:
+            return True
+    return False

@@ -1,0 +1,360 @@
+"""The views of one recording checked against each other: the bus, what each scan read, decoded.
+
+A recording holds the bus more than once: `/can/frames` (every frame as it went on the wire,
+recorded by its sender, or by the bus monitor for senders in other processes), `/control/inputs`
+(the raw frames each scan of a controller drained from its port) and `/can/decoded` (the signals
+of every frame on `/can/frames`). They must tell one story:
+
+- `InputViews`: every frame a scan read is on `/can/frames`, byte for byte (id, flags, dlc, data),
+  sent at or before that scan (equal times: earlier in the file) by a node other than the reader;
+  and every frame on `/can/frames` the reader's port accepts (its bus's acceptance filters; a
+  controller sets none today, so it receives every frame another node sends) is read by exactly
+  one of the reader's drains. The exceptions are checked, not excused, and counted: frames still
+  in flight when the recording ends (or where it was cut), frames a crashed controller's resume
+  drained as stale (a drain of their own on record), and frames a controller read that were sent
+  before the recording began (only in a file that does not begin the run: a later part of a
+  rotated recording, or a part replayed from a snapshot; and, on a bus shared with other
+  processes, frames of those processes in a controller's first drain, sent before the bus monitor
+  listened). In a recording whose frames carry the run's clock, each frame inside an input image
+  is stamped with the time its scan drained it.
+- `DecodedView`: every record on `/can/decoded` is the decode, with the attached DBC, of a frame
+  on `/can/frames` of the same time, and every frame that decodes has its record.
+
+How strictly the reads are matched depends on how the bus delivers:
+
+- exact (the simulated clock, or one process on python-can's `virtual` bus without a state
+  writer thread): every node runs on one scheduler and the bus delivers a frame to every other
+  bus object when it is sent, so a controller's drains read, in order, exactly the frames that
+  other nodes recorded since its last drain: no more, no fewer, none reordered.
+- shared (any other bus, or senders in other processes): a frame goes through a kernel or a
+  server and arrives a little later, and the bus monitor stamps a frame of another process when
+  its thread gets it, which may be after a scan here read it. Each frame read is matched with the
+  earliest unread frame of the same content; frames of this process must be on record at or
+  before the scan; a frame of another process may be on record up to `MONITOR_LAG_S` after the
+  scan that read it (the monitor and the node hear the bus through separate connections, a few
+  milliseconds apart; the window is kept well under the time an alive counter takes to come round,
+  so a frame read before the monitor listened is not taken for the next one of the same content);
+  a frame not read by any drain of its reader that began more than `ARRIVAL_WINDOW_S` after it was
+  recorded vanished. A host that holds the monitor's thread or a
+  frame longer than that cannot be recorded truthfully, and verification says so.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+
+import can
+from cantools.database.can import Database
+
+from plcnet.runtime.replay_base import Describer, Divergence, FrameKey, frame_key
+from plcnet.trace.records import NS_PER_S, CanDecoded, CanFrame, ControlInputs, RawFrame, TraceRecord
+from plcnet.trace.replay import seconds
+
+ARRIVAL_WINDOW_S = 1.0  # on a shared bus: the longest a frame may take from its record to a read
+MONITOR_LAG_S = 0.2  # on a shared bus: the longest the monitor may record a frame after a scan read it
+INPUTS, DECODED = ControlInputs.TOPIC.topic, CanDecoded.TOPIC.topic
+
+Accepts = Callable[[RawFrame], bool]
+_Drained = tuple[Divergence | None, int]  # the divergence, and the frames not yet counted as read
+
+
+@dataclass
+class ViewCounts:
+    """What the cross-checks compared: frames on the bus, decoded records, frames read by scans
+    (and drained at a resume), frames left in flight at the end, read but sent before the file."""
+
+    frames: int = 0
+    decoded: int = 0
+    reads: int = 0
+    stale: int = 0
+    in_flight: int = 0
+    carried: int = 0
+
+
+@dataclass(slots=True, eq=False)
+class _Sent:
+    """A frame on `/can/frames` that a reader has yet to read."""
+
+    key: FrameKey
+    time_ns: int
+    sender: str | None
+    monitored: bool  # recorded by the bus monitor (another process's frame, stamped on arrival)
+    frame: RawFrame
+    matched: bool = False
+
+
+@dataclass(slots=True, eq=False)
+class _Read:
+    """A frame a drain read that no frame on record matches yet (shared bus only)."""
+
+    key: FrameKey
+    time_ns: int
+    frame: RawFrame
+    first_drain: bool
+
+
+@dataclass(eq=False)
+class _Reader:
+    name: str
+    accepts: Accepts
+    queue: deque[_Sent] = field(default_factory=deque)  # not yet read, in file order
+    by_key: dict[FrameKey, deque[_Sent]] = field(default_factory=dict)  # shared bus: unread by content
+    pending: deque[_Read] = field(default_factory=deque)
+    drains: int = 0
+
+
+def port_filter(bus: can.BusABC) -> Accepts:
+    """Which frames a port on `bus` receives: python-can's acceptance filters of the bus (none:
+    every frame), with python-can's own rule (`BusABC._matches_filters`)."""
+    filters = bus.filters
+    if not filters:
+        return lambda _frame: True
+    rules = [(f.get("extended"), f["can_id"], f["can_mask"]) for f in filters]
+
+    def accepts(frame: RawFrame) -> bool:
+        for extended, can_id, can_mask in rules:
+            if extended is not None and extended != frame.extended:
+                continue
+            if (can_id ^ frame.frame_id) & can_mask == 0:
+                return True
+        return False
+
+    return accepts
+
+
+class InputViews:
+    """What each controller's scans read against the bus on record (a `Replayer`)."""
+
+    def __init__(
+        self,
+        readers: dict[str, Accepts],
+        describe: Describer,
+        *,
+        exact: bool,
+        carried_in: bool,
+        local_senders: Iterable[str],
+        monitored: bool,
+        stamps: bool,
+    ) -> None:
+        """`readers`: each replayed controller and what its port accepts; `carried_in`: the file
+        does not begin the run; `local_senders`: the DBC nodes of this process (a frame in a first
+        drain from any other may predate the monitor, when `monitored`); `stamps`: frames inside
+        input images carry their drain's time."""
+        self.readers = {name: _Reader(name, accepts) for name, accepts in readers.items()}
+        self.describe = describe
+        self.exact = exact
+        self.carried_in = carried_in
+        self.local = frozenset(local_senders)
+        self.monitored = monitored
+        self.stamps = stamps
+        self.lag_ns = int(MONITOR_LAG_S * NS_PER_S) if monitored else 0
+        self.window_ns = int(ARRIVAL_WINDOW_S * NS_PER_S)
+        self.counts = ViewCounts()
+        self._sender_of: dict[int, str | None] = {
+            frame_id: (message.senders[0] if message.senders else None)
+            for frame_id, message in describe.messages.items()
+        }
+
+    # -- the walk ----------------------------------------------------------------------------
+
+    def step(self, records: Sequence[TraceRecord]) -> Divergence | None:
+        for record in records:
+            divergence = None
+            if isinstance(record, CanFrame):
+                self._on_bus(record)
+            elif isinstance(record, ControlInputs) and record.node in self.readers:
+                divergence = self._drain(self.readers[record.node], record)
+            if divergence is not None:
+                return divergence
+        if not self.exact and records:
+            return self._expire(records[0].time_ns)
+        return None
+
+    def finish(self, truncated: bool) -> Divergence | None:
+        for reader in self.readers.values():
+            while reader.pending:
+                divergence = self._unmatched(reader, reader.pending.popleft())
+                if divergence is not None:
+                    return divergence
+            self.counts.in_flight += sum(1 for sent in reader.queue if not sent.matched)
+        return None
+
+    # -- the bus -----------------------------------------------------------------------------
+
+    def _on_bus(self, record: CanFrame) -> None:
+        self.counts.frames += 1
+        frame = record.frame
+        key = frame_key(frame)
+        monitored = record.direction == "rx"
+        for reader in self.readers.values():
+            if (record.direction == "tx" and record.node == reader.name) or not reader.accepts(frame):
+                continue
+            if not self.exact and monitored and self._read_earlier(reader, key, record.time_ns):
+                continue
+            sent = _Sent(key, record.time_ns, record.node, monitored, frame)
+            reader.queue.append(sent)
+            if not self.exact:
+                reader.by_key.setdefault(key, deque()).append(sent)
+
+    def _read_earlier(self, reader: _Reader, key: FrameKey, time_ns: int) -> bool:
+        """A frame of another process a scan here read before the monitor recorded it."""
+        for read in reader.pending:
+            if read.key == key and time_ns - read.time_ns <= self.lag_ns:
+                reader.pending.remove(read)
+                self.counts.reads += 1
+                return True
+        return False
+
+    # -- a drain -----------------------------------------------------------------------------
+
+    def _drain(self, reader: _Reader, record: ControlInputs) -> Divergence | None:
+        first = reader.drains == 0
+        reader.drains += 1
+        if self.stamps:
+            for raw in record.frames:
+                if raw.time_ns != record.time_ns:
+                    drained = seconds(record.time_ns)
+                    expected = f"{self.describe.raw(raw)} stamped t={drained:.6f} s (its drain's time)"
+                    return self._diverge(record, expected, f"it stamped t={seconds(raw.time_ns):.6f} s")
+        drain = self._exact_drain if self.exact else self._shared_drain
+        divergence, uncounted = drain(reader, record, first)
+        if divergence is None:
+            matched = len(record.frames) - uncounted
+            if getattr(record, "stale", False):
+                self.counts.stale += matched
+            else:
+                self.counts.reads += matched
+        return divergence
+
+    def _exact_drain(self, reader: _Reader, record: ControlInputs, first: bool) -> _Drained:
+        """Exactly the frames recorded since the reader's last drain, in order (a file that does
+        not begin the run: its first drain may begin with frames sent before the file)."""
+        frames, queue = record.frames, reader.queue
+        carried = max(len(frames) - len(queue), 0) if first and self.carried_in else 0
+        for index, raw in enumerate(frames[carried:]):
+            if index >= len(queue):
+                expected = "no more frames (nothing else was on the bus since its last drain)"
+                return self._diverge(record, expected, self.describe.raw(raw)), 0
+            sent = queue[index]
+            if sent.key != frame_key(raw):
+                return self._diverge(record, self._sent(sent), self.describe.raw(raw)), 0
+        if len(frames) - carried < len(queue):
+            sent = queue[len(frames) - carried]
+            return self._diverge(record, self._sent(sent), "nothing (the drain did not read it)"), 0
+        queue.clear()
+        self.counts.carried += carried
+        return None, carried
+
+    def _shared_drain(self, reader: _Reader, record: ControlInputs, first: bool) -> _Drained:
+        """Each frame read is the earliest unread one of its content; a frame recorded long enough
+        before this drain and never read vanished."""
+        pending = 0
+        for raw in record.frames:
+            key = frame_key(raw)
+            waiting = reader.by_key.get(key)
+            if waiting:
+                sent = waiting.popleft()
+                sent.matched = True
+                if not waiting:
+                    del reader.by_key[key]
+            elif self.lag_ns or (first and self.carried_in):
+                reader.pending.append(_Read(key, record.time_ns, raw, first))
+                pending += 1  # counted once it is matched
+            else:
+                expected = "a frame on /can/frames that another node sent at or before the scan"
+                return self._diverge(record, expected, self.describe.raw(raw)), 0
+        queue = reader.queue
+        while queue and queue[0].matched:
+            queue.popleft()
+        if queue and record.time_ns - queue[0].time_ns > self.window_ns:
+            return self._diverge(record, self._sent(queue[0]), "nothing (no drain read it)"), 0
+        return None, pending
+
+    def _expire(self, now_ns: int) -> Divergence | None:
+        """Reads no frame on record matched within the arrival window."""
+        for reader in self.readers.values():
+            while reader.pending and now_ns - reader.pending[0].time_ns > self.lag_ns:
+                divergence = self._unmatched(reader, reader.pending.popleft())
+                if divergence is not None:
+                    return divergence
+        return None
+
+    def _unmatched(self, reader: _Reader, read: _Read) -> Divergence | None:
+        if read.first_drain and (self.carried_in or self._elsewhere(read.frame)):
+            self.counts.carried += 1
+            return None
+        return Divergence(seconds(read.time_ns), reader.name, INPUTS,
+                          "a frame on /can/frames that another node sent at or before the scan",
+                          self.describe.raw(read.frame))
+
+    def _elsewhere(self, frame: RawFrame) -> bool:
+        """A frame of a sender outside this process (a monitor hears it only once it listens)."""
+        if not self.monitored:
+            return False
+        sender = None if frame.extended else self._sender_of.get(frame.frame_id)
+        return sender not in self.local
+
+    # -- words -------------------------------------------------------------------------------
+
+    def _sent(self, sent: _Sent) -> str:
+        by = sent.sender or "an unknown sender"
+        return f"{self.describe.raw(sent.frame)} (sent by {by} at t={seconds(sent.time_ns):.6f} s)"
+
+    def _diverge(self, record: ControlInputs, expected: str, found: str) -> Divergence:
+        return Divergence(seconds(record.time_ns), record.node, INPUTS, expected, found)
+
+
+class DecodedView:
+    """`/can/decoded` against a fresh decode of `/can/frames` with the attached DBC (a `Replayer`)."""
+
+    def __init__(self, database: Database, describe: Describer) -> None:
+        self.describe = describe
+        self.database = database
+        self.counts = ViewCounts()
+
+    def step(self, records: Sequence[TraceRecord]) -> Divergence | None:
+        waiting: deque[tuple[CanFrame, CanDecoded]] = deque()
+        for record in records:
+            if isinstance(record, CanFrame):
+                expected = self._decode(record)
+                if expected is not None:
+                    waiting.append((record, expected))
+            elif isinstance(record, CanDecoded):
+                match = next((item for item in waiting if item[1].frame_id == record.frame_id), None)
+                if match is None:
+                    return Divergence(seconds(record.time_ns), record.node or "bus", DECODED,
+                                      "nothing (no frame of this id and time on /can/frames)",
+                                      _decoded(record))
+                waiting.remove(match)
+                frame, expected = match
+                if expected != record:
+                    source = f" (decoded from {self.describe.raw(frame.frame)})"
+                    return Divergence(seconds(record.time_ns), record.node or "bus", DECODED,
+                                      _decoded(expected) + source, _decoded(record))
+                self.counts.decoded += 1
+        if waiting:
+            frame, expected = waiting[0]
+            return Divergence(seconds(frame.time_ns), frame.node or "bus", DECODED, _decoded(expected),
+                              "nothing")
+        return None
+
+    def finish(self, truncated: bool) -> Divergence | None:
+        return None
+
+    def _decode(self, record: CanFrame) -> CanDecoded | None:
+        """The record the recorder writes for this frame (`RecordingObserver.frame`), if any."""
+        frame = record.frame
+        message = self.describe.messages.get(frame.frame_id)
+        if message is None or frame.extended:
+            return None
+        signals = self.describe.signals(frame.to_message())
+        if not signals:
+            return None
+        return CanDecoded(record.time_ns, frame.frame_id, message.name, record.node, signals)
+
+
+def _decoded(record: CanDecoded) -> str:
+    values = " ".join(f"{k}={v}" for k, v in record.signals.items())
+    return f"{record.name} {values}".strip()
