@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import json
 import threading
+import time
 from collections.abc import Callable, Iterable, Iterator
 from datetime import UTC, datetime
 from pathlib import Path
@@ -22,6 +23,7 @@ from plcnet.runtime.plan import plan_for_design
 from plcnet.runtime.recording import BusMonitor, RecordingObserver
 from plcnet.runtime.rotation import Rotation, part_path
 from plcnet.trace.recorder import DEFAULT_CHUNK_SIZE, Recorder
+from plcnet.trace.replay import WALL_START
 
 ROTATION_CHECK_S = 0.1  # how often (run time) a rotating recording looks at its size and age
 
@@ -193,6 +195,8 @@ def _metadata(run: CellRun, bus: str | None, clock: str) -> dict[str, str]:
         "nodes": ",".join(run.controllers),
         "emulated": ",".join(run.emulator.nodes) if run.emulator else "",
         "plcnet_version": __version__,
+        # Every time in the recording is on the run's clock; the wall clock at its 0, once, here.
+        WALL_START: datetime.fromtimestamp(time.time() - run.scheduler.now(), UTC).isoformat(),
     }
     # What `plcnet replay --verify` needs besides the attachments.
     metadata["heartbeat_s"] = repr(run.plan.heartbeat_s)

@@ -216,8 +216,8 @@ class InputViews:
             for raw in record.frames:
                 if raw.time_ns != record.time_ns:
                     drained = seconds(record.time_ns)
-                    expected = f"{self.describe.raw(raw)} stamped t={drained:.6f} s (its drain's time)"
-                    return self._diverge(record, expected, f"it stamped t={seconds(raw.time_ns):.6f} s")
+                    expected = f"{self.describe.raw(raw)} stamped t={drained:.9f} s (its drain's time)"
+                    return self._diverge(record, expected, f"it stamped t={seconds(raw.time_ns):.9f} s")
         drain = self._exact_drain if self.exact else self._shared_drain
         divergence, uncounted = drain(reader, record, first)
         if divergence is None:

@@ -267,9 +267,12 @@ class Recorder:
     def record_inputs(
         self, node: str, messages: Iterable[can.Message], *, log_time: float | None = None
     ) -> None:
-        """The raw frames one scan of controller `node` read, in the order it read them."""
-        frames = tuple(RawFrame.from_message(msg) for msg in messages)
-        self.write(ControlInputs(self._time_ns(log_time), node, frames))
+        """The raw frames one scan of controller `node` read, in the order it read them, each
+        stamped with the scan's time: one clock in a recording (python-can stamps a received
+        frame with the wall clock, which a simulated run does not run on)."""
+        stamp = self._time_ns(log_time)
+        frames = tuple(RawFrame.from_message(msg, stamp) for msg in messages)
+        self.write(ControlInputs(stamp, node, frames))
 
     def add_attachment(self, name: str, media_type: str, data: bytes) -> None:
         """Attach a file later than at opening (attachments sit between chunks)."""

@@ -13,7 +13,8 @@
   at the scan's time: what `plcnet replay --verify` feeds the controller again.
 
 A frame's `timestamp` on `/can/frames` and `/can/rejected` is the message's log time; inside
-`/control/inputs` each frame keeps its own.
+`/control/inputs` each frame carries its scan's time (the run's clock, as every time in a
+recording; recordings without `wall_start` in their metadata kept python-can's wall-clock stamp).
 """
 
 from __future__ import annotations
