@@ -90,7 +90,9 @@ RECORDS: dict[type[TraceRecord], st.SearchStrategy[Any]] = {
                          st.none() | steps),
     CellEvent: st.builds(CellEvent, times, st.sampled_from(list(EventKind)), optional_names, names,
                          event_fields),
-    ControlInputs: st.builds(ControlInputs, times, names, st.lists(raw_frames, max_size=3).map(tuple)),
+    ControlInputs: st.builds(ControlInputs, times, names, st.lists(raw_frames, max_size=3).map(tuple),
+                             st.just(0.0) | st.floats(min_value=1e-9, max_value=1e4), st.integers(0, 9),
+                             st.booleans(), st.booleans()),
 }
 any_record = st.one_of(*RECORDS.values())
 
@@ -243,6 +245,9 @@ def test_the_schemas_are_those_of_old_recordings_the_event_kinds_grown() -> None
             new = copy.deepcopy(new)
             new_kinds = new["properties"].pop("kind")["enum"]
             assert new_kinds[: len(old_kinds)] == old_kinds and len(new_kinds) > len(old_kinds)
+        added = set(new["properties"]) - set(old["properties"])  # optional fields added later
+        assert not added & set(new["required"]), channel.topic
+        new = {**new, "properties": {k: v for k, v in new["properties"].items() if k not in added}}
         assert old == new, channel.topic
 
 

@@ -10,7 +10,9 @@
   `bad_checksum`, ...) and `detail` (one line for a person).
 - `/control/inputs` (`ControlInputs`): `node` (a controller) and `frames`, every raw frame one of
   its scans drained from its port (accepted or rejected, in order; each with the frame fields),
-  at the scan's time: what `plcnet replay --verify` feeds the controller again.
+  at the scan's time: what `plcnet replay --verify` feeds the controller again; and, where they
+  matter, the scan's timing (`lateness` in seconds, `skipped`, `overrun`) and `stale` for the drain
+  of a controller that resumes after falling silent (optional fields: absent, they are 0/false).
 
 A frame's `timestamp` on `/can/frames` and `/can/rejected` is the message's log time; inside
 `/control/inputs` each frame carries its scan's time (the run's clock, as every time in a
@@ -34,10 +36,12 @@ from plcnet.trace.records.base import (
     RecordError,
     TraceRecord,
     boolean,
+    count,
     field,
     integer,
     items,
     json_object,
+    number,
     one_of,
     optional_text,
     scalars,
@@ -377,31 +381,70 @@ CONTROL_INPUTS = Topic(
                 "description": "every frame the scan drained from its port, accepted or rejected, in order",
             },
         },
+        optional={
+            "lateness": {"type": "number", "minimum": 0,
+                         "description": "seconds the scan started after its deadline, where that mattered "
+                                        "(a new maximum, or over the watchdog limit); absent: 0"},
+            "skipped": {"type": "integer", "minimum": 1,
+                        "description": "deadlines the scan task missed since the scan before; absent: 0"},
+            "overrun": {"type": "boolean",
+                        "description": "the scan before ran longer than the cycle (counted at this scan)"},
+            "stale": {"type": "boolean",
+                      "description": "not a scan: a resumed controller drops what arrived while it was down"},
+        },
     ),
 )
 
 
 @dataclass(frozen=True, slots=True)
 class ControlInputs(TraceRecord):
-    """Every raw frame one scan of controller `node` drained from its port, in the order it read them."""
+    """Every raw frame one scan of controller `node` drained from its port, in the order it read
+    them, and the scan's timing where it changes what the node does or sends.
+
+    `lateness` (float seconds, exact through JSON), `skipped` and `overrun` are what the scan's
+    task measured (`plcnet.control.stats.ScanTiming`); a scan that read nothing is on record too
+    when one of them matters: a new maximum lateness (the heartbeat's `Lateness`), a lateness over
+    the watchdog limit, skipped deadlines, an overrun (the heartbeat's `Overruns`). `stale`: the
+    drain of a crashed controller as it resumes (what arrived while it was down, not acted on).
+    Each is written only when it is not its default, so recordings without them read the same.
+    """
 
     TOPIC: ClassVar[Topic] = CONTROL_INPUTS
 
     time_ns: int
     node: str
     frames: tuple[RawFrame, ...]
+    lateness: float = 0.0
+    skipped: int = 0
+    overrun: bool = False
+    stale: bool = False
 
     def messages(self) -> tuple[can.Message, ...]:
         return tuple(frame.to_message() for frame in self.frames)
 
     def to_json(self) -> dict[str, Any]:
-        return {
+        data: dict[str, Any] = {
             "timestamp": time_json(self.time_ns), "node": self.node,
             "frames": [frame.to_json() for frame in self.frames],
         }
+        if self.lateness:
+            data["lateness"] = self.lateness
+        if self.skipped:
+            data["skipped"] = self.skipped
+        if self.overrun:
+            data["overrun"] = True
+        if self.stale:
+            data["stale"] = True
+        return data
 
     @classmethod
     def from_json(cls, data: Any) -> Self:
         data = json_object(data)
         frames = tuple(RawFrame.from_json(frame) for frame in items(data, "frames"))
-        return cls(timestamp(data), text(data, "node"), frames)
+        lateness = number(data, "lateness") if "lateness" in data else 0.0
+        if lateness < 0:
+            raise RecordError(f"field 'lateness' is {lateness!r}, not a time >= 0")
+        skipped = count(data, "skipped") if "skipped" in data else 0
+        overrun = boolean(data, "overrun") if "overrun" in data else False
+        stale = boolean(data, "stale") if "stale" in data else False
+        return cls(timestamp(data), text(data, "node"), frames, float(lateness), skipped, overrun, stale)
