@@ -2,8 +2,9 @@
 from the errors only a bug can cause.
 
 Every layer raises `InputError` for bad input; the command line turns it into that one line and
-exit code 2. `InternalError` is a broken invariant inside plcnet (the engine asked to fire what is
-not fireable, a promised part that lost its places): never the user's mistake. The command line
+exit code 2; a `DesignCheckFailed` is one line and exit code 1. `InternalError` is a broken
+invariant inside plcnet (the engine asked to fire what is not fireable, a promised part that lost
+its places): never the user's mistake. The command line
 prints any such error, and anything else that escapes, as one "internal error" line, exit code 3,
 with the traceback under `plcnet --debug`.
 """
@@ -45,6 +46,11 @@ class InputError(Exception):
 
 class NetError(InputError):
     """A net that breaks the model's rules (a duplicate or unknown place, a bad weight, ...)."""
+
+
+class DesignCheckFailed(Exception):
+    """A well-formed cell whose design fails one of its checks (a refinement that breaks safeness
+    or liveness): not bad input (exit 2) but a failed check (exit 1)."""
 
 
 class InternalError(Exception):

@@ -2,9 +2,13 @@
 
 A subcommand's `run(args)` returns the exit code: 0 success, 1 a check failed, 2 bad input.
 `InputError` anywhere becomes one line on stderr and exit 2, never a traceback; a cell whose
-design fails a refinement check (`RefinementError`) one line and exit 1. Anything else is a bug in
+design fails a refinement check (`DesignCheckFailed`) one line and exit 1. Anything else is a bug in
 plcnet: one "internal error" line and exit 3, the traceback with `plcnet --debug` (or
 PLCNET_DEBUG=1).
+
+Only the subcommand that runs is imported (with what it needs: python-can for a bus, the design
+layer for a cell), so a small tool's start stays small: `plcnet check NET` loads no bus, `plcnet
+--help` no subcommand at all. `SUBCOMMANDS` is the one place a subcommand's one-line help is written.
 """
 
 from __future__ import annotations
@@ -15,30 +19,79 @@ import os
 import sys
 import traceback
 from collections.abc import Sequence
+from typing import Any
 
-from plcnet import __version__
-from plcnet.design import RefinementError
-from plcnet.errors import InputError
+from plcnet.errors import DesignCheckFailed, InputError
 
-SUBCOMMANDS = ("check", "fire", "tables", "graph", "design", "emulate", "run", "replay", "trace", "dbc",
-               "home")
+SUBCOMMANDS: dict[str, str] = {  # name -> the line `plcnet --help` shows for it
+    "check": "analyse a net or every level of a cell: safeness, deadlocks, liveness, reversibility",
+    "fire": "fire a transition sequence from the initial marking (gates free)",
+    "tables": "print a net in Table 1 notation",
+    "graph": "draw a net as SVG or Graphviz DOT",
+    "design": "refine a cell file into task, conceptual, detailed and local nets and the G-table",
+    "emulate": "run the cell's emulated machines on a bus",
+    "run": "run a cell on a CAN bus",
+    "replay": "verify a recording by re-execution, or play its frames onto a bus",
+    "trace": "summarise a recording, print its firings or export its frames",
+    "dbc": "generate the DBC file of a cell's bus",
+    "home": "bring every machine of a cell to rest (with its controllers stopped)",
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
+class _Version(argparse.Action):
+    """`--version`, reading the installed version only when asked (importlib.metadata is slow)."""
+
+    def __init__(self, option_strings: list[str], dest: str = argparse.SUPPRESS, **kwargs: Any) -> None:
+        super().__init__(option_strings, dest, nargs=0, help="show the version and exit", **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, *_: Any) -> None:
+        from plcnet import __version__
+
+        print(f"plcnet {__version__}")
+        parser.exit()
+
+
+class _HelpedSubparsers:
+    """The subparsers action as a subcommand's `register` sees it: its parser gets its help line
+    from `SUBCOMMANDS`."""
+
+    def __init__(self, subparsers: argparse._SubParsersAction) -> None:
+        self._subparsers = subparsers
+
+    def add_parser(self, name: str, **kwargs: Any) -> argparse.ArgumentParser:
+        return self._subparsers.add_parser(name, help=SUBCOMMANDS[name], **kwargs)
+
+
+def chosen_subcommand(argv: Sequence[str]) -> str | None:
+    """The subcommand named on the command line: its first word that is not an option."""
+    for word in argv:
+        if not word.startswith("-"):
+            return word if word in SUBCOMMANDS else None
+    return None
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The command's parser, with the full parser of the subcommand `argv` names (every one's when
+    `argv` is None) and a one-line entry for each of the others."""
     parser = argparse.ArgumentParser(
         prog="plcnet", description="Petri-net PLC for multi-robot cells on CAN."
     )
-    parser.add_argument("--version", action="version", version=f"plcnet {__version__}")
+    parser.add_argument("--version", action=_Version)
     parser.add_argument("--debug", action="store_true",
                         help="on an internal error (a bug, exit 3), print its traceback")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in SUBCOMMANDS:
-        importlib.import_module(f"plcnet.cli.{name}").register(subparsers)
+    wanted = chosen_subcommand(argv) if argv is not None else None
+    for name, help_line in SUBCOMMANDS.items():
+        if argv is None or name == wanted:
+            importlib.import_module(f"plcnet.cli.{name}").register(_HelpedSubparsers(subparsers))
+        else:
+            subparsers.add_parser(name, help=help_line)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     if not getattr(args, "run", None):
         parser.print_help(sys.stderr)
@@ -48,7 +101,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InputError as exc:
         print(f"plcnet {args.command}: {exc}", file=sys.stderr)
         return 2
-    except RefinementError as exc:  # the cell is well formed, but its design fails a check
+    except DesignCheckFailed as exc:  # the cell is well formed, but its design fails a check
         where = f"{args.cell}: " if getattr(args, "cell", None) else ""
         print(f"plcnet {args.command}: {where}{exc}", file=sys.stderr)
         return 1

@@ -16,7 +16,6 @@ import json
 from pathlib import Path
 
 from plcnet.cell import is_cell_file
-from plcnet.cli.design import check_cell
 from plcnet.errors import InputError
 from plcnet.net.analysis import DEFAULT_STATE_LIMIT, Report, analyse
 from plcnet.net.formats import load_net
@@ -25,7 +24,6 @@ from plcnet.net.formats import load_net
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "check",
-        help="analyse a net or every level of a cell: safeness, deadlocks, liveness, reversibility",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -48,6 +46,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--state-limit {args.state_limit}: must be at least 1")
     path = Path(args.net)
     if is_cell_file(path):
+        from plcnet.cli.design import check_cell  # the design layer, for cell files only
+
         return check_cell(path, args.json)  # refined into its nets, every level checked
     net = load_net(path)
     report = analyse(net, state_limit=args.state_limit, invariants=not args.no_invariants)

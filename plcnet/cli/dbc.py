@@ -17,7 +17,7 @@ from plcnet.rulebook import load
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "dbc", help="generate the DBC file of a cell's bus",
+        "dbc",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("cell", help="cell file (.yaml)")

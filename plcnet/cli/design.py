@@ -23,7 +23,6 @@ from plcnet.rulebook import load
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "design",
-        help="refine a cell file into task, conceptual, detailed and local nets and the G-table",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

@@ -28,7 +28,7 @@ STATUS_LINE_S = 0.25
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "emulate", help="run the cell's emulated machines on a bus",
+        "emulate",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("cell", help="cell file (.yaml)")

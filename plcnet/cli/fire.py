@@ -18,7 +18,7 @@ from plcnet.net.formats import load_net
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "fire", help="fire a transition sequence from the initial marking (gates free)",
+        "fire",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("net", help="net file (.yaml, .pnml or Table 1 text)")

@@ -21,7 +21,6 @@ LEVELS = ("conceptual", "detailed", "local")
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "graph",
-        help="draw a net as SVG or Graphviz DOT",
         description="Draw a net: places, transitions, arcs, gate arcs and output arcs, with a legend.",
     )
     parser.add_argument("net", help="net file (.yaml, .pnml or Table 1 text), or a cell file")

@@ -35,7 +35,7 @@ DEFAULT_TIMEOUT_S = 30.0
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "home", help="bring every machine of a cell to rest (with its controllers stopped)",
+        "home",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("cell", help="cell file (.yaml)")

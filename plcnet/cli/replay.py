@@ -35,7 +35,7 @@ from plcnet.errors import InputError
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "replay", help="verify a recording by re-execution, or play its frames onto a bus",
+        "replay",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("file", help="MCAP recording")

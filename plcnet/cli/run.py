@@ -42,7 +42,7 @@ from plcnet.runtime.wording import plural
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "run", help="run a cell on a CAN bus", description=__doc__,
+        "run", description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("cell", help="cell file (.yaml)")

@@ -15,7 +15,7 @@ from plcnet.net.formats import format_table, load_net
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "tables", help="print a net in Table 1 notation",
+        "tables",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("net", help="net file (.yaml, .pnml or Table 1 text)")

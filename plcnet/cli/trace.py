@@ -81,7 +81,7 @@ RATE_COLUMNS = (TOTAL, *FRAME_KINDS)  # the kinds' own names head the columns
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "trace", help="summarise a recording, print its firings or export its frames",
+        "trace",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("file", help="MCAP recording")

@@ -25,7 +25,7 @@ from plcnet.design.partition import partition
 from plcnet.design.roles import bind_roles, operation_where
 from plcnet.design.substitute import substitute
 from plcnet.design.task import task_net
-from plcnet.errors import InputError
+from plcnet.errors import DesignCheckFailed, InputError
 from plcnet.net.model import Net
 
 MAX_DEPTH = 32
@@ -55,7 +55,7 @@ class Step:
         return f"step {self.number} (substituting {libraries})"
 
 
-class RefinementError(Exception):
+class RefinementError(DesignCheckFailed):
     """A substitution broke safeness or liveness: names the step, the place and the subnet."""
 
     def __init__(self, step: int, substitution: Substitution, check: LevelCheck) -> None:

@@ -1,5 +1,9 @@
 """Behavioural properties read off a reachability graph: deadlocks, dead transitions, liveness and
-reversibility, all on the CSR edge arrays (strongly connected components by scipy).
+reversibility, all on the CSR edge arrays.
+
+Strongly connected components: scipy's for a large graph; for a small one (the nets a cell is made
+of, a few thousand markings) Tarjan's algorithm in plain Python, which answers before scipy has
+even loaded.
 """
 
 from __future__ import annotations
@@ -47,8 +51,14 @@ def behaviour(graph: ReachabilityGraph) -> Behaviour:
     return Behaviour(deadlocks, dead, live, count == 1, int(count), int(bottom.sum()))
 
 
+SMALL_GRAPH_STATES = 20_000  # up to here components are found in Python, without loading scipy
+
+
 def strong_components(graph: ReachabilityGraph) -> tuple[int, np.ndarray]:
     """(number of strongly connected components, component label of every state)."""
+    if graph.states <= SMALL_GRAPH_STATES:
+        count, labels = tarjan_components(graph.states, graph.indptr.tolist(), graph.dst.tolist())
+        return count, np.asarray(labels, dtype=np.int64)
     n = graph.states
     # scipy loads on first use: controllers import the analysis for invariants and never need it.
     from scipy.sparse import csr_matrix
@@ -57,3 +67,53 @@ def strong_components(graph: ReachabilityGraph) -> tuple[int, np.ndarray]:
     matrix = csr_matrix((np.ones(graph.edges, dtype=np.int8), graph.dst, graph.indptr), shape=(n, n))
     count, labels = connected_components(matrix, directed=True, connection="strong")
     return int(count), labels
+
+
+def tarjan_components(n: int, indptr: list[int], dst: list[int]) -> tuple[int, list[int]]:
+    """Strongly connected components of a CSR graph by Tarjan's algorithm, iterative (no recursion
+    limit): (count, component of every vertex)."""
+    index = [-1] * n
+    low = [0] * n
+    label = [-1] * n
+    stack: list[int] = []
+    on_stack = [False] * n
+    counter = count = 0
+    for root in range(n):
+        if index[root] >= 0:
+            continue
+        work = [(root, indptr[root])]
+        index[root] = low[root] = counter
+        counter += 1
+        stack.append(root)
+        on_stack[root] = True
+        while work:
+            v, edge = work[-1]
+            end = indptr[v + 1]
+            while edge < end:
+                w = dst[edge]
+                edge += 1
+                if index[w] < 0:
+                    work[-1] = (v, edge)
+                    index[w] = low[w] = counter
+                    counter += 1
+                    stack.append(w)
+                    on_stack[w] = True
+                    work.append((w, indptr[w]))
+                    break
+                if on_stack[w] and index[w] < low[v]:
+                    low[v] = index[w]
+            else:
+                work.pop()
+                if work:
+                    parent = work[-1][0]
+                    if low[v] < low[parent]:
+                        low[parent] = low[v]
+                if low[v] == index[v]:
+                    while True:
+                        w = stack.pop()
+                        on_stack[w] = False
+                        label[w] = count
+                        if w == v:
+                            break
+                    count += 1
+    return count, label
