@@ -1,0 +1,129 @@
+"""How long a CAN frame occupies the wire: its bits as a controller transmits them, stuff bits included.
+
+Why: a simulated bus predicts load and latency only if each frame lasts as long as on the real
+wire. A classic frame is SOF, identifier (11 bits, or 11 + SRR + IDE + 18 for an extended one),
+RTR, IDE/r1, r0, DLC, the data, and a 15-bit CRC over all of these, with a stuff bit after every
+five equal bits in that span; then, unstuffed, the CRC delimiter, ACK slot and delimiter, seven
+bits of end of frame and three of intermission before the next frame may start. The stuff bits
+depend on the actual bits, so they are counted on the frame itself, not estimated.
+
+CAN FD frames are counted with the FD layout at the nominal rate up to the bit-rate switch and the
+data rate after it (fixed stuff bits in the CRC field, dynamic stuffing before it, CRC-17 or
+CRC-21); the stuff count ahead of the CRC field is counted on the bits, the fixed ones by rule.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+
+import can
+
+CRC15_POLY = 0x4599
+TRAILER_BITS = 1 + 1 + 1 + 7 + 3  # CRC delimiter, ACK slot, ACK delimiter, EOF, intermission
+ERROR_FRAME_BITS = 6 + 6 + 8 + 3  # error flag, echoed flags (worst case), delimiter, intermission
+FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
+
+
+def _bits(value: int, width: int) -> Iterator[int]:
+    for shift in range(width - 1, -1, -1):
+        yield (value >> shift) & 1
+
+
+def crc(bits: Iterable[int], poly: int, width: int) -> int:
+    """CAN's CRC over a bit sequence (the polynomial without its top bit, initial value 0)."""
+    register = 0
+    top = 1 << (width - 1)
+    mask = (1 << width) - 1
+    for bit in bits:
+        feedback = bit ^ (1 if register & top else 0)
+        register = (register << 1) & mask
+        if feedback:
+            register ^= poly
+    return register
+
+
+def stuff_bits(bits: Iterable[int]) -> int:
+    """How many stuff bits a transmitter inserts in `bits` (after each run of five equal bits,
+    counting the stuff bit itself in the next run)."""
+    count = 0
+    run = 0
+    last = -1
+    for bit in bits:
+        if bit == last:
+            run += 1
+        else:
+            last, run = bit, 1
+        if run == 5:
+            count += 1
+            last, run = 1 - bit, 1  # the stuff bit, the complement, starts the next run
+    return count
+
+
+def _dlc_code(msg: can.Message) -> int:
+    if not msg.is_fd:
+        return min(msg.dlc, 15)
+    length = len(msg.data)
+    return next(code for code, size in enumerate(FD_LENGTHS) if size >= length)
+
+
+def _header(msg: can.Message) -> list[int]:
+    """SOF through DLC, as transmitted before stuffing."""
+    bits = [0]  # SOF, dominant
+    remote = 1 if msg.is_remote_frame and not msg.is_fd else 0
+    if msg.is_extended_id:
+        bits += _bits(msg.arbitration_id >> 18, 11)
+        bits += [1, 1]  # SRR, IDE recessive
+        bits += _bits(msg.arbitration_id & 0x3FFFF, 18)
+        bits += [remote] if not msg.is_fd else [0]  # RTR (classic) or RRS (FD)
+        bits += [0] if not msg.is_fd else []  # r1 (classic)
+    else:
+        bits += _bits(msg.arbitration_id & 0x7FF, 11)
+        bits += [remote] if not msg.is_fd else [0]  # RTR or RRS
+        bits += [0]  # IDE dominant
+    if msg.is_fd:
+        # FDF, r0, BRS, ESI
+        bits += [1, 0, 1 if msg.bitrate_switch else 0, 1 if msg.error_state_indicator else 0]
+    else:
+        bits += [0]  # r0
+    bits += _bits(_dlc_code(msg), 4)
+    return bits
+
+
+def _payload(msg: can.Message) -> list[int]:
+    if msg.is_remote_frame and not msg.is_fd:
+        return []
+    data = bytes(msg.data)
+    if msg.is_fd:
+        data = data.ljust(FD_LENGTHS[_dlc_code(msg)], b"\0")
+    return [bit for byte in data for bit in _bits(byte, 8)]
+
+
+def frame_bits(msg: can.Message) -> int:
+    """Bits on the wire of a classic frame (stuff bits, trailer and intermission included)."""
+    if msg.is_fd:
+        raise ValueError("a CAN FD frame has two bit rates: use frame_duration")
+    body = _header(msg) + _payload(msg)
+    body += list(_bits(crc(body, CRC15_POLY, 15), 15))
+    return len(body) + stuff_bits(body) + TRAILER_BITS
+
+
+def frame_duration(msg: can.Message, bitrate: int, data_bitrate: int | None = None) -> float:
+    """Seconds the frame occupies a wire at `bitrate` (FD data phase at `data_bitrate` when the
+    frame switches bit rate); 0 for an ideal wire (bitrate 0)."""
+    if bitrate <= 0:
+        return 0.0
+    if msg.is_error_frame:
+        return ERROR_FRAME_BITS / bitrate
+    if not msg.is_fd:
+        return frame_bits(msg) / bitrate
+    header, payload = _header(msg), _payload(msg)
+    switch = len(header) - 5  # after BRS: ESI and the DLC are sent at the data rate
+    arbitration, data_phase = header[:switch], header[switch:] + payload
+    nominal_stuff = stuff_bits(arbitration)
+    data_stuff = stuff_bits(arbitration + data_phase) - nominal_stuff
+    crc_width = 17 if len(payload) <= 128 else 21
+    crc_field = 4 + crc_width + (crc_width + 4) // 4 + 1  # stuff count, CRC, fixed stuff bits
+    fast = data_bitrate if msg.bitrate_switch and data_bitrate else bitrate
+    nominal_bits = len(arbitration) + nominal_stuff + TRAILER_BITS
+    data_bits = len(data_phase) + data_stuff + crc_field
+    return nominal_bits / bitrate + data_bits / fast

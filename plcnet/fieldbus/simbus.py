@@ -1,0 +1,337 @@
+"""`plcnet-sim`: a simulated CAN wire as a python-can interface, with the timing of a real bus.
+
+`can.Bus(interface="plcnet-sim", channel="cell", bitrate=500000)` in any python-can program opens
+a node on the wire named "cell" (python-can finds the interface through the `can.interface` entry
+point). Unlike python-can's `virtual` bus, which hands every receiver its own deep copy at once:
+
+- a frame is copied once, when it is sent, and that one immutable `WireFrame` is what every
+  receiver gets (receivers must not change it; nothing in plcnet does);
+- each receiver keeps only the frames its acceptance filters (`can_filters`, python-can's form)
+  pass, as a CAN controller's hardware filter does, so a node never even sees the others' frames;
+- delivery follows the wire: one frame on it at a time, lasting its actual bits (stuff bits
+  included, `plcnet.fieldbus.bits`) at `bitrate`; when the wire falls idle the lowest identifier
+  among the frames waiting wins arbitration, and each sender's frames go in the order it sent
+  them; a frame reaches the receivers when its last bit has passed. `bitrate=0` is an ideal wire:
+  every frame arrives the instant it is sent, as on `virtual`.
+- an injected error (`SimWire.inject_errors`) destroys a frame on the wire: it costs the frame's
+  bits and an error frame, then the sender retransmits it through arbitration again, as a real
+  CAN controller does; the receivers never see the destroyed copy.
+
+Each delivered frame carries its timing: `queued_at` (sent by its node), `started_at` (won the
+wire), `timestamp` (its end, when receivers got it), on the wire's clock.
+
+Time: given a `plcnet.clock.Scheduler` (as plcnet's simulated runs do) the wire is a discrete-event
+model on the scheduler: a frame ends at a scheduled instant, and `on_arrival` hooks run then (the
+event-driven scans' wake-ups). Without one, the wire runs on the monotonic clock and catches up
+whenever a node sends or receives. A wire is shared by name through `SimWire.named` (as `virtual`
+shares a channel name in one process), or passed to each bus as `wire=`.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import can
+
+from plcnet.clock import RealClock, Scheduler
+from plcnet.fieldbus.bits import ERROR_FRAME_BITS, frame_duration
+
+DEFAULT_BITRATE = 500_000
+LAST_AT_AN_INSTANT = 1 << 62  # scheduler rank: after every scan and timer due at the same time
+STANDARD_MASK, EXTENDED_MASK = 0x7FF, 0x1FFFFFFF
+
+
+class WireFrame(can.Message):
+    """A frame as the wire delivered it: shared by every receiver, with its timing on the wire."""
+
+    __slots__ = ("queued_at", "sender", "started_at")
+
+    def __init__(self, msg: can.Message, queued_at: float, sender: str, channel: Any) -> None:
+        super().__init__(
+            timestamp=queued_at, arbitration_id=msg.arbitration_id, is_extended_id=msg.is_extended_id,
+            is_remote_frame=msg.is_remote_frame, is_error_frame=msg.is_error_frame, channel=channel,
+            dlc=msg.dlc, data=bytes(msg.data), is_fd=msg.is_fd, bitrate_switch=msg.bitrate_switch,
+            error_state_indicator=msg.error_state_indicator, check=False,
+        )
+        self.queued_at = queued_at
+        self.started_at = queued_at
+        self.sender = sender
+
+
+@dataclass(frozen=True)
+class WireStats:
+    """What the wire carried: frames delivered, error frames, arbitration losses (a frame that had
+    to wait while another frame won the idle wire), and the seconds it was busy."""
+
+    frames: int
+    errors: int
+    arbitration_losses: int
+    busy_s: float
+
+
+class _Acceptance:
+    """A receiver's hardware filter, from python-can's `can_filters` (None: everything)."""
+
+    def __init__(self, filters: can.typechecking.CanFilters | None) -> None:
+        self.all = not filters
+        self.ids: set[tuple[int, bool]] = set()  # exact (id, extended) matches, the usual case
+        self.masks: list[tuple[int, int, bool | None]] = []
+        for f in filters or ():
+            extended = f.get("extended")
+            mask = f["can_mask"]
+            if extended is not None and mask == (EXTENDED_MASK if extended else STANDARD_MASK):
+                self.ids.add((f["can_id"] & mask, bool(extended)))
+            else:
+                self.masks.append((f["can_id"], mask, extended))
+
+    def accepts(self, msg: can.Message) -> bool:
+        if self.all or (msg.arbitration_id, msg.is_extended_id) in self.ids:
+            return True
+        for can_id, mask, extended in self.masks:
+            if extended is not None and extended != msg.is_extended_id:
+                continue
+            if (msg.arbitration_id ^ can_id) & mask == 0:
+                return True
+        return False
+
+
+def arbitration_key(msg: can.Message) -> tuple[int, ...]:
+    """The frame's arbitration field bit by bit as comparable numbers: the lowest key wins.
+
+    Base frame: identifier, RTR, IDE (dominant). Extended: the first 11 identifier bits, SRR and
+    IDE (recessive), the other 18, RTR. So a base data frame beats an extended frame that shares
+    its first 11 bits, and a data frame beats a remote frame of the same identifier."""
+    rtr = 1 if msg.is_remote_frame else 0
+    if msg.is_extended_id:
+        return (msg.arbitration_id >> 18, 1, 1, msg.arbitration_id & 0x3FFFF, rtr)
+    return (msg.arbitration_id, rtr, 0, 0, 0)
+
+
+@dataclass
+class _Transmission:
+    frame: WireFrame
+    sender: SimBus
+    end: float
+    destroyed: bool
+
+
+class SimWire:
+    """One simulated CAN wire: its nodes, the frames waiting, the one on the wire, its clock."""
+
+    _named: ClassVar[dict[str, SimWire]] = {}
+    _named_lock: ClassVar[threading.Lock] = threading.Lock()
+
+    def __init__(
+        self,
+        bitrate: int = DEFAULT_BITRATE,
+        scheduler: Scheduler | None = None,
+        *,
+        data_bitrate: int | None = None,
+        name: str = "plcnet-sim",
+    ) -> None:
+        if bitrate < 0:
+            raise ValueError(f"bitrate {bitrate}: must be 0 (ideal wire) or positive")
+        self.name = name
+        self.bitrate = bitrate
+        self.data_bitrate = data_bitrate
+        self.scheduler = scheduler
+        self._clock = scheduler.clock if scheduler is not None else RealClock()
+        self._lock = threading.RLock()
+        self._nodes: list[SimBus] = []
+        self._idle_at = 0.0  # when the wire is free for the next frame
+        self._on_wire: _Transmission | None = None
+        self._start_armed = False
+        self._errors_due: list[list[int | None]] = []  # [frame id or None for any, how many]
+        self._frames = self._error_frames = self._losses = 0
+        self._busy_s = 0.0
+        self.on_arrival: list[Callable[[WireFrame], None]] = []
+
+    @classmethod
+    def named(cls, name: str, bitrate: int, data_bitrate: int | None = None) -> SimWire:
+        """The wire of that name in this process (made on first use, forgotten with its last
+        node), so that separate `can.Bus(...)` calls with one channel share it, as on `virtual`."""
+        with cls._named_lock:
+            wire = cls._named.get(name)
+            if wire is None:
+                wire = cls._named[name] = SimWire(bitrate, data_bitrate=data_bitrate, name=name)
+            elif wire.bitrate != bitrate:
+                raise ValueError(f"wire {name!r} runs at {wire.bitrate} bit/s, not {bitrate}")
+            return wire
+
+    def join(self, bus: SimBus) -> None:
+        with self._lock:
+            self._nodes.append(bus)
+
+    def leave(self, bus: SimBus) -> None:
+        with self._lock:
+            if bus in self._nodes:
+                self._nodes.remove(bus)
+            bus.tx.clear()
+            empty = not self._nodes
+        if empty:
+            with SimWire._named_lock:
+                if SimWire._named.get(self.name) is self:
+                    del SimWire._named[self.name]
+
+    def now(self) -> float:
+        return self._clock.now()
+
+    @property
+    def stats(self) -> WireStats:
+        return WireStats(self._frames, self._error_frames, self._losses, self._busy_s)
+
+    def inject_errors(self, count: int = 1, frame_id: int | None = None) -> None:
+        """Destroy the next `count` transmissions (of `frame_id`, or of any frame) with an error."""
+        with self._lock:
+            self._errors_due.append([frame_id, count])
+
+    # -- the wire's events ----------------------------------------------------------------------
+
+    def send(self, bus: SimBus, msg: can.Message) -> None:
+        with self._lock:
+            self.catch_up()
+            frame = WireFrame(msg, self.now(), bus.channel_info, self.name)
+            if self.bitrate == 0:
+                self._deliver(frame, bus)
+                return
+            bus.tx.append(frame)
+            if self._on_wire is None:
+                self._start_soon()
+
+    def _start_soon(self) -> None:
+        """Start the next transmission once every node has sent what it sends at this instant
+        (on a scheduler: after every task due now), so frames sent together arbitrate together."""
+        if self.scheduler is None:
+            self._start()
+        elif not self._start_armed:
+            self._start_armed = True
+            self.scheduler.at(self.now(), self._start, "wire arbitration", rank=LAST_AT_AN_INSTANT)
+
+    def _start(self) -> None:
+        with self._lock:
+            self._start_armed = False
+            if self._on_wire is not None:
+                return
+            heads = [(node.tx[0], node) for node in self._nodes if node.tx]
+            if not heads:
+                return
+            # The wire starts when it is free and a frame waits; every frame waiting by then competes.
+            start = max(self._idle_at, min(frame.queued_at for frame, _ in heads))
+            ready = [(arbitration_key(frame), frame.queued_at, frame, node)
+                     for frame, node in heads if frame.queued_at <= start]
+            _, _, frame, sender = min(ready, key=lambda item: item[:2])
+            self._losses += len(ready) - 1
+            frame.started_at = start
+            duration = frame_duration(frame, self.bitrate, self.data_bitrate)
+            destroyed = self._destroyed(frame)
+            if destroyed:
+                duration += ERROR_FRAME_BITS / self.bitrate
+                self._error_frames += 1
+            self._busy_s += duration
+            self._idle_at = start + duration
+            self._on_wire = _Transmission(frame, sender, self._idle_at, destroyed)
+            if self.scheduler is not None:
+                self.scheduler.at(self._idle_at, self._end, "wire frame end", rank=LAST_AT_AN_INSTANT)
+
+    def _destroyed(self, frame: WireFrame) -> bool:
+        for due in self._errors_due:
+            if due[0] is None or due[0] == frame.arbitration_id:
+                due[1] = int(due[1] or 0) - 1
+                if not due[1]:
+                    self._errors_due.remove(due)
+                return True
+        return False
+
+    def _end(self) -> None:
+        with self._lock:
+            done, self._on_wire = self._on_wire, None
+            if done is None:
+                return
+            if not done.destroyed:  # a destroyed frame stays first in its sender's queue: resent
+                done.sender.tx.popleft()
+                done.frame.timestamp = done.end
+                self._deliver(done.frame, done.sender)
+            self._start()
+
+    def _deliver(self, frame: WireFrame, sender: SimBus) -> None:
+        self._frames += 1
+        for node in self._nodes:
+            if (node is not sender or node.receive_own_messages) and node.acceptance.accepts(frame):
+                node.rx.append(frame)
+        for hook in self.on_arrival:
+            hook(frame)
+
+    def catch_up(self) -> None:
+        """Without a scheduler: complete every transmission whose end has passed by now."""
+        if self.scheduler is not None:
+            return
+        with self._lock:
+            while self._on_wire is not None and self._on_wire.end <= self.now():
+                self._end()
+
+    def next_end(self) -> float | None:
+        """When the frame on the wire ends (None: the wire is idle)."""
+        return None if self._on_wire is None else self._on_wire.end
+
+
+class SimBus(can.BusABC):
+    """One node on a `SimWire` (python-can interface `plcnet-sim`)."""
+
+    def __init__(
+        self,
+        channel: Any = "plcnet-sim",
+        can_filters: can.typechecking.CanFilters | None = None,
+        *,
+        bitrate: int = DEFAULT_BITRATE,
+        data_bitrate: int | None = None,
+        wire: SimWire | None = None,
+        receive_own_messages: bool = False,
+        node: str | None = None,
+        **kwargs: Any,
+    ) -> None:
+        self.wire = wire if wire is not None else SimWire.named(str(channel), int(bitrate), data_bitrate)
+        self.channel_info = node or f"plcnet-sim node on {self.wire.name}"
+        self.receive_own_messages = receive_own_messages
+        self.acceptance = _Acceptance(None)
+        self.rx: deque[WireFrame] = deque()
+        self.tx: deque[WireFrame] = deque()
+        self._open = True
+        super().__init__(channel=self.wire.name, can_filters=can_filters, **kwargs)
+        self.wire.join(self)
+
+    def _apply_filters(self, filters: can.typechecking.CanFilters | None) -> None:
+        self.acceptance = _Acceptance(filters)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if not self._open:
+            raise can.CanOperationError("the bus is shut down")
+        self.wire.send(self, msg)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        if not self.rx:
+            self.wire.catch_up()
+        if self.rx:
+            return self.rx.popleft(), True
+        if timeout is None or timeout > 0:
+            deadline = None if timeout is None else time.monotonic() + timeout
+            while not self.rx and (deadline is None or time.monotonic() < deadline):
+                end = self.wire.next_end()
+                pause = 0.001 if end is None else max(0.0, end - self.wire.now())
+                if deadline is not None:
+                    pause = min(pause, max(0.0, deadline - time.monotonic()))
+                time.sleep(pause)
+                self.wire.catch_up()
+            if self.rx:
+                return self.rx.popleft(), True
+        return None, True
+
+    def shutdown(self) -> None:
+        if self._open:
+            self._open = False
+            self.wire.leave(self)
+        super().shutdown()
