@@ -14,12 +14,19 @@
   it was seen) onto the bus with their original timing, X times faster (absolute deadlines, like
   can-utils' canplayer), and print how late the frames went out.
 
+- `--verify PART1 PART2 ...` or `--verify FOLDER`: the parts of a rotated recording
+  (`--record-rotate`), ordered by their part number, verified as a chain: each part re-executed
+  from the `/snapshot` it begins with, and each snapshot checked against the state the replay of
+  the part before ended in (the first difference: time, controller, `/snapshot`, the key, what the
+  part before ended with and what the snapshot holds). A missing part is a gap in the chain.
+
 Exit codes: 0 everything matches (or every frame was sent); 1 the first divergence, printed as
 one line with the time, the node, the topic, what was expected there and what the recording
 holds (`divergence at t=12.345678 s R /control/inputs: expected ..., found ...`); also 1 for
-a cut recording (its writer killed), after verifying (or playing) every complete chunk, with a
-line saying the byte it was cut at; 2 bad input (not an MCAP recording, a damaged record, named
-with its topic and log time, no plcnet run metadata or attachments, a bad --bus or --speed).
+a gap in a chain of parts, and for a cut recording (its writer killed), after verifying (or
+playing) every complete chunk, with a line saying the byte it was cut at; 2 bad input (not an
+MCAP recording, a damaged record, named with its topic and log time, no plcnet run metadata or
+attachments, a bad --bus or --speed, parts of different runs).
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ import signal
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
 from plcnet.errors import InputError
 
@@ -38,7 +46,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "replay",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("file", help="MCAP recording")
+    parser.add_argument("files", nargs="+", metavar="FILE",
+                        help="MCAP recording; with --verify, several parts of a rotated recording, or "
+                             "a folder of them, verified as a chain")
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--verify", action="store_true", help="re-execute and compare (the default)")
     mode.add_argument("--bus", metavar="INTERFACE:CHANNEL", help="play the recorded frames onto this bus")
@@ -48,11 +58,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    files: list[str] = args.files
     if args.bus is None:
         if args.speed != 1.0:
-            raise InputError("--speed needs --bus", args.file)
-        return _verify(args.file)
-    return _play(args.file, args.bus, args.speed)
+            raise InputError("--speed needs --bus", files[0])
+        if len(files) > 1 or Path(files[0]).is_dir():
+            return _verify_chain(files)
+        return _verify(files[0])
+    if len(files) > 1:
+        raise InputError("--bus plays one recording, not several", files[1])
+    return _play(files[0], args.bus, args.speed)
 
 
 def _verify(path: str) -> int:
@@ -68,6 +83,30 @@ def _verify(path: str) -> int:
     if report.truncation is not None:
         print(f"plcnet replay: {lines[2]}", file=sys.stderr)
         return 1
+    return 0
+
+
+def _verify_chain(paths: list[str]) -> int:
+    from plcnet.runtime.replay_chain import verify_chain
+
+    chain = verify_chain(paths)
+    if chain.gap is not None:
+        print(f"plcnet replay: {' '.join(paths)}: {chain.gap}", file=sys.stderr)
+        return 1
+    for link in chain.links:
+        lines = link.report.lines()
+        if link.report.divergence is not None:
+            print(f"plcnet replay: {lines[0]}", file=sys.stderr)
+            print(lines[1])
+            return 1
+        print("\n".join(lines[:2]))
+        if link.report.truncation is not None:
+            print(f"plcnet replay: {lines[2]}", file=sys.stderr)
+            return 1
+    if chain.joint is not None:
+        print(f"plcnet replay: {chain.joint_path}: divergence at {chain.joint.line()}", file=sys.stderr)
+        return 1
+    print(chain.line())
     return 0
 
 

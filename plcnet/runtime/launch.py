@@ -4,25 +4,28 @@ from __future__ import annotations
 
 import contextlib
 import json
-import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 from plcnet import __version__
 from plcnet.cell.model import Cell
+from plcnet.control.continuation import live_state
 from plcnet.control.machine import MachineController
 from plcnet.control.plan import CellPlan
 from plcnet.control.retain import design_digest, envelope, retained_attachment
+from plcnet.control.stats import ScanSummary, percentiles
 from plcnet.fieldbus import bus_node, cell_dbc_text, default_dbc_dir, device_node
 from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
 from plcnet.rulebook import load
 from plcnet.runtime.cellrun import CellRun, cell_files
 from plcnet.runtime.plan import plan_for_design
 from plcnet.runtime.recording import BusMonitor, RecordingObserver
-from plcnet.runtime.rotation import Rotation, part_path
+from plcnet.runtime.rotation import Part, Rotation, Worker, part_path
 from plcnet.trace.recorder import DEFAULT_CHUNK_SIZE, Recorder
+from plcnet.trace.records import Snapshot, time_ns_of
 from plcnet.trace.replay import WALL_START
 
 ROTATION_CHECK_S = 0.1  # how often (run time) a rotating recording looks at its size and age
@@ -77,12 +80,40 @@ def retained_attachments(run: CellRun) -> list[tuple[str, str, bytes]]:
 STATS_PERIOD_S = 10.0  # how often a recording gets each node's scan statistics
 
 
+def stats_taker(run: CellRun) -> Callable[[], list[ScanSummary]]:
+    """Each node's scan statistics as they are now (copied on the scheduler thread: cheap), to
+    be summed up later on another thread (the percentiles: not on the scan path)."""
+    taken = [(node.stats, node.stats.scans, node.stats.recent_lateness().copy(), node.stats.lateness_max_s,
+              node.stats.overruns, node.stats.skipped, node.stats.execution_max_s)
+             for node in run.controllers.values()]
+
+    def summaries() -> list[ScanSummary]:
+        out = []
+        for stats, scans, ring, worst, overruns, skipped, execution in taken:
+            p50, p99 = percentiles(ring, (0.50, 0.99))
+            out.append(ScanSummary(stats.node, stats.cycle_s, scans, p50, p99, worst, overruns, skipped,
+                                   execution))
+        return out
+
+    return summaries
+
+
+def device_states(run: CellRun) -> dict[str, dict[str, Any]]:
+    """Each emulated device's saved state, where the run's emulation can give it (`saved()`)."""
+    saved = getattr(run.emulator, "saved", None)
+    if saved is None:
+        return {}
+    return {str(name): dict(state) for name, state in saved().items()}
+
+
 class Recording:
     """A recorder attached to a run, with what a recording adds at the end.
 
     With a `Rotation` and an `opener` (file number -> new Recorder) it starts a new file when the
-    current one is due: the old file gets the scan statistics so far and is finished in the
-    background, so the scan does not wait for its last chunk and footer.
+    current one is due, off the scan path (`plcnet.runtime.rotation`): at the rotation the scans
+    only see the cell's state taken and their records handed to the next `Part`; a `Worker`
+    opens its file, writes the `/snapshot` it begins with and what arrived meanwhile, and gives
+    the old file its scan statistics and finishes it.
     """
 
     def __init__(
@@ -91,22 +122,27 @@ class Recording:
         run: CellRun,
         rotation: Rotation | None = None,
         opener: Callable[[int], Recorder] | None = None,
+        path_of: Callable[[int], Path] | None = None,
     ) -> None:
-        self.recorder = recorder
+        """`opener(n)` opens file n of a rotated recording, `path_of(n)` names it."""
+        self.recorder: Recorder | Part = recorder
+        self._run = run
         places = {name: tuple(p.name for p in node.me.net.places) for name, node in run.controllers.items()}
         self.observer = RecordingObserver(recorder, run.database, places)
         self.rotation = rotation
         self._opener = opener
+        self._path_of = path_of
         self.paths = [Path(recorder.path)]
         self._opened_at = run.scheduler.now()
         self._head_bytes = recorder.file_size()  # metadata and attachments: not counted as data
-        self._closing: list[threading.Thread] = []
+        self._worker = Worker() if rotation is not None else None
+        self._digest = design_digest(run.plan)
         # Workpiece moves from the plant; frames of nodes in other processes from a bus monitor.
         self._plant = run.emulator.plant if run.emulator is not None else None
         if self._plant is not None:
             self._plant.listeners.append(self.observer.workpiece)
         # Scan statistics go on record now and then, so a long daemon run shows them as it goes.
-        self._stats = run.scheduler.every(STATS_PERIOD_S, lambda: self.finish(run), "recording.stats",
+        self._stats = run.scheduler.every(STATS_PERIOD_S, self._periodic_stats, "recording.stats",
                                           run.scheduler.now() + STATS_PERIOD_S)
         senders = local_senders(run)
         self.monitor: BusMonitor | None = None
@@ -123,32 +159,95 @@ class Recording:
             self._plant.listeners.remove(self.observer.workpiece)
 
     def finish(self, run: CellRun) -> None:
-        for node in run.controllers.values():
-            self.observer.scan_stats(run.scheduler.now(), node.stats.summary())
+        """Each node's scan statistics on record now (at the end of a run: here and now)."""
+        for summary in stats_taker(run)():
+            self.observer.scan_stats(run.scheduler.now(), summary)
+
+    def _periodic_stats(self) -> None:
+        if self._worker is None:
+            self.finish(self._run)
+            return
+        now, sink, summaries = self._run.scheduler.now(), self.recorder, stats_taker(self._run)
+        self._worker.submit(lambda: _write_stats(sink, now, summaries()))
+
+    # -- rotation ----------------------------------------------------------------------------
+
+    def _settle(self) -> None:
+        """A part whose file is open and filled: the scans write to its recorder directly."""
+        part = self.recorder
+        if isinstance(part, Part) and part.ready and part.recorder is not None:
+            self.recorder = part.recorder
+            self._head_bytes = part.head_bytes
+            if self.observer.recorder is part:
+                self.observer.recorder = part.recorder
+
+    def _data_size(self) -> int:
+        if isinstance(self.recorder, Part):
+            return self.recorder.data_size()
+        return self.recorder.file_size() - self._head_bytes
 
     def rotate_if_due(self, run: CellRun) -> bool:
-        """Start the next file if the rotation says so; True when it did."""
-        if self.rotation is None or self._opener is None:
+        """Start the next file if the rotation says so (a scheduler task: between scans); True
+        when it did."""
+        if self.rotation is None or self._opener is None or self._path_of is None or self._worker is None:
             return False
+        self._settle()
         now = run.scheduler.now()
-        if not self.rotation.due(self.recorder.file_size() - self._head_bytes, now - self._opened_at):
+        if isinstance(self.recorder, Part) and not self.recorder.ready:
+            return False  # the last part is still being opened: it is not due yet
+        if not self.rotation.due(self._data_size(), now - self._opened_at):
             return False
-        self.finish(run)
-        old, self.recorder = self.recorder, self._opener(len(self.paths) + 1)
-        self.observer.recorder = self.recorder
-        self.paths.append(Path(self.recorder.path))
+        index = len(self.paths) + 1
+        # The cell's state at this scan boundary, serialized here (cheap), written off-thread.
+        state = json.dumps(self._state(run))
+        summaries = stats_taker(run)
+        old, part = self.recorder, Part(self._path_of(index), index)
+        self.recorder = part
+        self.observer.recorder = part
+        self.paths.append(part.path)
         self._opened_at = now
-        self._head_bytes = self.recorder.file_size()
-        closer = threading.Thread(target=old.close, name="plcnet-recording-close")
-        closer.start()
-        self._closing.append(closer)
+        opener, time_ns = self._opener, time_ns_of(now)
+
+        def open_part() -> None:
+            snapshot = Snapshot(time_ns, index, **json.loads(state))
+            part.attach(opener(index), [snapshot])
+
+        def close_old() -> None:
+            _write_stats(old, now, summaries())
+            old.close()
+
+        self._worker.submit(open_part)
+        self._worker.submit(close_old)
         return True
+
+    def _state(self, run: CellRun) -> dict[str, dict[str, Any]]:
+        """Every controller's retained state (the document a restart reloads) and live state,
+        every emulated device's saved state."""
+        return {
+            "controllers": {name: envelope(run.plan, self._digest, name, node.retained())
+                            for name, node in run.controllers.items()},
+            "live": {name: live_state(node) for name, node in run.controllers.items()},
+            "devices": device_states(run),
+        }
 
     def close(self) -> None:
         """Finish the current file and wait for the ones still being finished."""
-        self.recorder.close()
-        for closer in self._closing:
-            closer.join()
+        if self._worker is None:
+            self.recorder.close()
+            return
+        current = self.recorder
+        self._worker.submit(current.close)
+        self._worker.close()
+
+
+def _write_stats(sink: Recorder | Part, now: float, summaries: list[ScanSummary]) -> None:
+    for summary in summaries:
+        sink.record_scan_stats(
+            summary.node, cycle_s=summary.cycle_s, scans=summary.scans,
+            lateness_p50_s=summary.lateness_p50_s, lateness_p99_s=summary.lateness_p99_s,
+            lateness_max_s=summary.lateness_max_s, overruns=summary.overruns,
+            skipped=summary.skipped, log_time=now,
+        )
 
 
 @contextlib.contextmanager
@@ -190,7 +289,7 @@ def _metadata(run: CellRun, bus: str | None, clock: str) -> dict[str, str]:
     metadata = {
         "cell": run.cell.name,
         "cell_file": run.cell.file,
-        "bus": bus or "virtual:plcnet",
+        "bus": bus or run.bus_spec or "virtual:plcnet",
         "clock": clock,
         "nodes": ",".join(run.controllers),
         "emulated": ",".join(run.emulator.nodes) if run.emulator else "",
@@ -201,6 +300,7 @@ def _metadata(run: CellRun, bus: str | None, clock: str) -> dict[str, str]:
     # What `plcnet replay --verify` needs besides the attachments.
     metadata["heartbeat_s"] = repr(run.plan.heartbeat_s)
     metadata["counter_gap"] = str(NODE_COUNTER_GAP)  # the alive-counter step the nodes accepted
+    metadata["scan_timing"] = "recorded"  # each scan's timing where it matters (`ControlInputs`)
     metadata["retain"] = "on" if any(n.retain is not None for n in run.controllers.values()) else "off"
     if run.cell.file:
         metadata["cell_attachment"] = attachments(run.cell)[0][0]  # cell_files() lists it first
@@ -228,7 +328,7 @@ def _rotating_recording(
                         attachments=files + (retained if index == 1 else []),
                         clock=run.scheduler.now, chunk_size=chunk)
 
-    recording = Recording(opener(1), run, rotation, opener)
+    recording = Recording(opener(1), run, rotation, opener, lambda index: part_path(path, index))
     run.add_observer(recording.observer)
     check = run.scheduler.every(ROTATION_CHECK_S, lambda: recording.rotate_if_due(run), "record rotation")
     try:

@@ -27,8 +27,12 @@ Interfaces for the code that builds on the replay:
   file that does not begin the run (such a part, or metadata `part` > 1) may carry frames in from
   before it: a controller's first drain may begin with frames not on record (counted as carried).
 - `VerifyReport.end_states`: each controller's retained state where the replay ended (the same
-  serialization, as JSON reads it back), so a chain of parts can check that each begins where the
-  one before ended.
+  serialization, as JSON reads it back), and `end_live` its live state, so a chain of parts can
+  check that each begins where the one before ended (`plcnet.runtime.replay_chain`).
+- A part of a rotated recording after the first (metadata `part` > 1) begins from its `/snapshot`:
+  each controller restored from the retained state in it and continued with its live state
+  (`plcnet.control.continuation`), from the start time the snapshot gives; such a part without
+  a snapshot is an `InputError`.
 - A replayer is anything with `step(records) -> Divergence | None` (every record of one log time,
   file order) and `finish(truncated) -> Divergence | None` (`plcnet.runtime.replay_base.Replayer`);
   `close()` is called at the end if it has one. A device re-execution plugs in as the module
@@ -44,9 +48,10 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import json
 import tempfile
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -54,17 +59,20 @@ from cantools.database.can import Database
 
 from plcnet.cell import load_cell
 from plcnet.cell.model import Cell
+from plcnet.control.continuation import continue_live, live_state
 from plcnet.control.machine import DEFAULT_RETRY_S
 from plcnet.control.plan import CellPlan
 from plcnet.control.retain import design_digest, opened, retained_attachment
 from plcnet.errors import InputError
 from plcnet.fieldbus import bus_node, cell_database, device_node
+from plcnet.runtime.cellrun import SIM_INTERFACE
 from plcnet.runtime.plan import plan_for_cell
 from plcnet.runtime.replay_base import Describer, Divergence, Replayer
 from plcnet.runtime.replay_node import ControllerReplay, NodeCounts
 from plcnet.runtime.replay_views import DecodedView, InputViews, ViewCounts, port_filter
 from plcnet.runtime.wording import CYCLES_WITH_WORK, plural
 from plcnet.trace.reader import Truncation
+from plcnet.trace.records import Snapshot
 from plcnet.trace.replay import RecordedRun, seconds
 
 DEVICE_REPLAYERS = "plcnet.runtime.replay_devices"  # plugs in with `replayers(context)`
@@ -95,6 +103,8 @@ class VerifyReport:
     views: ViewCounts
     end_states: dict[str, dict[str, Any]]
     exact: bool = True  # reads matched exactly (one process, in-process bus), else as a shared bus
+    # Each controller's live state where the replay ended (`plcnet.control.continuation`).
+    end_live: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -183,6 +193,24 @@ def _start_states(
     return states
 
 
+def part_snapshot(run: RecordedRun) -> Snapshot | None:
+    """The `/snapshot` a part of a rotated recording begins with (None: the part has none)."""
+    records = run.records(Snapshot)
+    try:
+        return next(iter(records), None)  # type: ignore[return-value]
+    finally:
+        close = getattr(records, "close", None)
+        if close is not None:
+            close()
+
+
+def _context(context: ReplayContext, snapshot: Snapshot | None) -> ReplayContext:
+    """The context with the devices' states of the part's snapshot, where it has a field for them."""
+    if snapshot is None or "device_states" not in {f.name for f in fields(ReplayContext)}:
+        return context
+    return replace(context, device_states=snapshot.devices)  # type: ignore[call-arg]
+
+
 def _plugged(context: ReplayContext) -> list[Replayer]:
     """The replayers of `DEVICE_REPLAYERS`, when that module exists."""
     if importlib.util.find_spec(DEVICE_REPLAYERS) is None:
@@ -200,8 +228,17 @@ def verify_recording(
         raise InputError("the recording names no controllers (metadata 'nodes'): nothing to verify", run.path)
     cell, plan, database = _rebuild(run)
     describe = Describer(database)
+    # A part after the first begins where its snapshot says (a run that went on, not a restart).
+    snapshot = part_snapshot(run) if run.part > 1 else None
+    if run.part > 1 and snapshot is None:
+        raise InputError(f"part {run.part} of a rotated recording has no /snapshot to begin from", run.path)
+    if snapshot is not None and start_states is None:
+        start_states = snapshot.controllers
     states = _start_states(run, plan, start_states)
     starts = run.start_times_ns()
+    live = snapshot.live if snapshot is not None else {}
+    origins = {name: float(live[name]["started_at"]) if name in live else seconds(starts.get(name, 0))
+               for name in run.nodes}
     retry_s = float(run.metadata.get("retry_s", DEFAULT_RETRY_S))
     # Recordings made before nodes stepped over lost frames say nothing: they ran strict (gap 1).
     counter_gap = int(run.metadata.get("counter_gap", "1"))
@@ -209,7 +246,7 @@ def verify_recording(
         controllers = {
             name: ControllerReplay(
                 plan, name, database, describe,
-                origin=seconds(starts.get(name, 0)), on_grid=run.clock == "sim", retry_s=retry_s,
+                origin=origins[name], on_grid=run.clock == "sim", retry_s=retry_s,
                 counter_gap=counter_gap, retained=states[name], retaining=run.retaining,
             )
             for name in run.nodes
@@ -217,17 +254,29 @@ def verify_recording(
     except (KeyError, TypeError, ValueError) as exc:
         why = f"a retained state does not fit its controller: {exc!r}"
         raise InputError(why, run.path) from None
+    try:
+        for name, replay in controllers.items():
+            if name in live:
+                continue_live(replay.stepped.node, live[name])
+    except (KeyError, TypeError, ValueError) as exc:
+        for replay in controllers.values():
+            replay.close()
+        why = f"the /snapshot's live state does not fit its controller: {exc!r}"
+        raise InputError(why, run.path) from None
     local = [bus_node(n) for n in run.nodes] + [device_node(m) for m in run.emulated]
     monitored = any(m.senders and m.senders[0] not in local for m in database.messages)
-    exact = (run.bus.partition(":")[0] == "virtual" and not monitored
-             and (run.clock == "sim" or not run.retaining))
+    # Reads follow the order of sending on an instant in-process bus; on a timed wire the frames
+    # arrive in the order arbitration gave them, so the reads are matched as on a shared bus.
+    instant = run.bus.partition(":")[0] == "virtual" or (
+        run.bus.partition(":")[0] == SIM_INTERFACE and cell.bus.bitrate == 0)
+    exact = instant and not monitored and (run.clock == "sim" or not run.retaining)
     inputs = InputViews(
         {name: port_filter(replay.stepped.bus) for name, replay in controllers.items()}, describe,
         exact=exact, carried_in=run.part > 1 or start_states is not None, local_senders=local,
         monitored=monitored, stamps=run.stamps_on_run_clock,
     )
     decoded = DecodedView(database, describe)
-    plugged = _plugged(ReplayContext(run, cell, plan, database, describe))
+    plugged = _plugged(_context(ReplayContext(run, cell, plan, database, describe), snapshot))
     replayers: list[Replayer] = [inputs, *controllers.values(), *plugged, decoded]
     divergence: Divergence | None = None
     end = 0.0
@@ -241,6 +290,8 @@ def verify_recording(
             truncated = run.truncation is not None
             divergence = _first(replayer.finish(truncated) for replayer in replayers)
         end_states = {name: replay.end_state() for name, replay in controllers.items()}
+        end_live = {name: json.loads(json.dumps(live_state(replay.stepped.node)))
+                    for name, replay in controllers.items()}
     finally:
         for replayer in replayers:
             close = getattr(replayer, "close", None)
@@ -249,7 +300,7 @@ def verify_recording(
     views = ViewCounts(**{**vars(inputs.counts), "decoded": decoded.counts.decoded})
     return VerifyReport(
         run.path, run.nodes, divergence, run.truncation if divergence is None else None,
-        {name: r.counts for name, r in controllers.items()}, end, views, end_states, exact,
+        {name: r.counts for name, r in controllers.items()}, end, views, end_states, exact, end_live,
     )
 
 

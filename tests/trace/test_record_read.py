@@ -59,7 +59,7 @@ def test_every_message_validates_against_its_channel_schema(sample: Path) -> Non
         for _, channel, message in reader.iter_messages():
             validators[channel.topic].validate(json.loads(message.data))
             seen.add(channel.topic)
-    assert seen == set(channels)
+    assert seen == set(channels) - {"/snapshot"}  # only where a rotated recording's part begins
 
 
 def test_frames_round_trip_exactly(tmp_path: Path) -> None:

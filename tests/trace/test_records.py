@@ -35,6 +35,7 @@ from plcnet.trace.records import (
     RawFrame,
     RecordError,
     ScanStats,
+    Snapshot,
     TraceRecord,
     Workpiece,
     WorkpieceStep,
@@ -93,6 +94,9 @@ RECORDS: dict[type[TraceRecord], st.SearchStrategy[Any]] = {
     ControlInputs: st.builds(ControlInputs, times, names, st.lists(raw_frames, max_size=3).map(tuple),
                              st.just(0.0) | st.floats(min_value=1e-9, max_value=1e4), st.integers(0, 9),
                              st.booleans(), st.booleans()),
+    Snapshot: st.builds(Snapshot, times, counts, st.dictionaries(names, json_objects, max_size=2),
+                        st.dictionaries(names, json_objects, max_size=2),
+                        st.dictionaries(names, json_objects, max_size=2)),
 }
 any_record = st.one_of(*RECORDS.values())
 
@@ -227,7 +231,7 @@ def test_an_old_recording_reads_into_records_that_write_the_same_json() -> None:
                 assert record.fields == {k: v for k, v in data["fields"].items() if k != "what"}
                 continue
             assert record.json_bytes() == message.data
-    assert seen == set(RECORD_TYPES)
+    assert seen == set(RECORD_TYPES) - {Snapshot}  # a part of a rotated recording begins with one
     assert [(event.kind, event.fields) for event in legacy] == [
         (EventKind.GLOBAL, {"gid": "G1"}), (EventKind.REFIRE, {}),
     ]

@@ -34,6 +34,7 @@ from plcnet.trace.records import (
     ControlInputs,
     DeviceState,
     NetFiring,
+    Snapshot,
     Workpiece,
 )
 from plcnet.trace.replay import RecordedRun
@@ -259,7 +260,8 @@ def test_a_real_clock_recording_verifies(tmp_path: Path, capsys: pytest.CaptureF
 def test_a_run_recording_is_self_contained(recording: Path) -> None:
     reader = TraceReader(recording)
     kinds = {type(record) for record in reader.records()}
-    assert set(RECORD_TYPES) - {CanRejected} <= kinds  # rejections only where a frame was bad
+    # rejections only where a frame was bad, snapshots where a rotated recording's part begins
+    assert set(RECORD_TYPES) - {CanRejected, Snapshot} <= kinds
     info = reader.metadata()["plcnet"]
     assert info["clock"] == "sim" and info["bus"] == "virtual:plcnet" and info["plcnet_version"]
     names = {a.name for a in reader.attachments()}

@@ -17,6 +17,7 @@ JSON schema). The topics, in the order a recording registers its channels:
 | `/cell/workpieces` | `Workpiece` (with a `WorkpieceStep` for a route step) |
 | `/cell/events` | `CellEvent` (its `EventKind`) |
 | `/control/inputs` | `ControlInputs` (the `RawFrame`s one scan read) |
+| `/snapshot` | `Snapshot` (the cell's state where a part of a rotated recording begins) |
 
 Each module's docstring describes its topics' fields.
 """
@@ -35,6 +36,7 @@ from plcnet.trace.records.cell import (
     event_kind,
 )
 from plcnet.trace.records.net import Command, NetFiring, NetGate, ScanStats
+from plcnet.trace.records.snapshot import Snapshot
 from plcnet.trace.schemas import Topic
 
 RECORD_TYPES: tuple[type[TraceRecord], ...] = (
@@ -48,6 +50,7 @@ RECORD_TYPES: tuple[type[TraceRecord], ...] = (
     Workpiece,
     CellEvent,
     ControlInputs,
+    Snapshot,
 )
 TOPICS: tuple[Topic, ...] = tuple(kind.TOPIC for kind in RECORD_TYPES)
 RECORD_BY_TOPIC: dict[str, type[TraceRecord]] = {kind.TOPIC.topic: kind for kind in RECORD_TYPES}
@@ -71,6 +74,7 @@ __all__ = [
     "RawFrame",
     "RecordError",
     "ScanStats",
+    "Snapshot",
     "TraceRecord",
     "Workpiece",
     "WorkpieceStep",
