@@ -7,6 +7,7 @@ read the same `Cell`, and it imports nothing above it.
 
 from plcnet.cell.load import is_cell_file, load_cell, parse_cell
 from plcnet.cell.model import (
+    BusTiming,
     Cell,
     Machine,
     MachineKind,
@@ -20,6 +21,7 @@ from plcnet.cell.participants import SYSTEM, Via
 
 __all__ = [
     "SYSTEM",
+    "BusTiming",
     "Cell",
     "Machine",
     "MachineKind",

@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from plcnet.cell.model import (
+    BusTiming,
     Cell,
     Machine,
     MachineKind,
@@ -21,8 +22,9 @@ from plcnet.yamldoc import Node, parse, read_text
 
 _TOP = {
     "name", "label", "system", "machines", "workplaces", "positions", "task", "arbitration",
-    "library", "seed",
+    "library", "seed", "bus",
 }
+_MAX_BITRATE = 1_000_000  # classic CAN
 _MACHINE = {"kind", "node", "scan_ms", "timings", "home", "resource", "faults", "label"}
 _TASK = {"entry", "exit", "operations"}
 _OPERATION = {"name", "subtask", "from", "to", "at", "machines", "roles", "params", "label"}
@@ -137,6 +139,7 @@ def parse_cell(text: str, file: str) -> Cell:
         exit=exit_,
         arbitration=tuple(rules),
         system=system,
+        bus=_bus(top["bus"]) if "bus" in top else BusTiming(),
         library=top["library"].text() if "library" in top else "library",
         seed=top["seed"].integer() if "seed" in top else 0,
         label=top["label"].text() if "label" in top else "",
@@ -196,6 +199,17 @@ def _system(node: Node) -> SystemNode:
     _check_node_id(system.node, node, "system")
     _check_cycle(system.scan_ms, node, "system")
     return system
+
+
+def _bus(node: Node) -> BusTiming:
+    fields = node.mapping({"bitrate"})
+    if "bitrate" not in fields:
+        return BusTiming()
+    bitrate = fields["bitrate"].integer()
+    if not 0 <= bitrate <= _MAX_BITRATE:
+        raise fields["bitrate"].error(
+            f"bus: bitrate {bitrate} outside 0..{_MAX_BITRATE} bit/s (0: ideal wire)")
+    return BusTiming(bitrate)
 
 
 def _check_node_id(node_id: int, node: Node, who: str) -> None:

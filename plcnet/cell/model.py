@@ -68,6 +68,14 @@ class SystemNode:
 
 
 @dataclass(frozen=True)
+class BusTiming:
+    """The cell's CAN bus as the simulated wire models it: its bit rate (0: an ideal wire, every
+    frame delivered the instant it is sent)."""
+
+    bitrate: int = 500_000
+
+
+@dataclass(frozen=True)
 class Workplace:
     """A place where a workpiece can be held, owned by a machine, with the robots' approach point."""
 
@@ -129,6 +137,7 @@ class Cell:
     exit: str = "exit"
     arbitration: tuple[ResourceRule, ...] = ()
     system: SystemNode = SystemNode()
+    bus: BusTiming = BusTiming()
     library: str = "library"  # folder of subtask nets, relative to the cell file
     seed: int = 0
     label: str = ""

@@ -49,7 +49,7 @@ STANDARD_MASK, EXTENDED_MASK = 0x7FF, 0x1FFFFFFF
 class WireFrame(can.Message):
     """A frame as the wire delivered it: shared by every receiver, with its timing on the wire."""
 
-    __slots__ = ("queued_at", "sender", "started_at")
+    __slots__ = ("origin", "queued_at", "sender", "started_at")
 
     def __init__(self, msg: can.Message, queued_at: float, sender: str, channel: Any) -> None:
         super().__init__(
@@ -61,6 +61,7 @@ class WireFrame(can.Message):
         self.queued_at = queued_at
         self.started_at = queued_at
         self.sender = sender
+        self.origin = msg  # the message its node sent (held until the frame arrives)
 
 
 @dataclass(frozen=True)
@@ -265,6 +266,7 @@ class SimWire:
                 node.rx.append(frame)
         for hook in self.on_arrival:
             hook(frame)
+        frame.origin = frame
 
     def catch_up(self) -> None:
         """Without a scheduler: complete every transmission whose end has passed by now."""

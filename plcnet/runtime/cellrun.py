@@ -17,6 +17,8 @@ from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+import can
+
 from plcnet.cell.model import Cell
 from plcnet.clock import RealClock, Scheduler, SimClock
 from plcnet.control.build import build_controller, controller_port
@@ -30,11 +32,14 @@ from plcnet.devices.emulator import Emulator
 from plcnet.devices.firmware import Firmware
 from plcnet.errors import InputError
 from plcnet.fieldbus import cell_database, device_node, open_bus
+from plcnet.fieldbus.simbus import SimWire
 from plcnet.fieldbus.wire import Wire
 from plcnet.runtime.runlog import RunLog
 
 # Firings and events a run's log keeps: a test's run of 100 workpieces of the paper's cell (~3,900
 # firings, ~100 events) is judged whole; a daemon's log stays the same size (~0.8 MB at most).
+SIM_INTERFACE = "plcnet-sim"
+SIM_BUS = f"{SIM_INTERFACE}:plcnet"  # the bus of `--clock sim` unless --bus names another
 LOG_KEEP = 4096
 EVENT_KEEP = 1024
 
@@ -72,7 +77,13 @@ class CellRun:
         self.clock_name = clock
         self.scheduler = Scheduler(SimClock() if clock == "sim" else RealClock())
         self.database = cell_database(self.cell)
+        if bus is None and clock == "sim":
+            bus = SIM_BUS  # the simulated clock's own wire, with the cell's bit rate
         self.bus_spec = bus
+        # One simulated wire for every node of this run, on its scheduler (not shared by name).
+        interface, _, channel = (bus or "").partition(":")
+        self.sim_wire = (SimWire(self.cell.bus.bitrate, self.scheduler, name=channel or "plcnet")
+                         if interface == SIM_INTERFACE else None)
         self.log = RunLog(keep_frames=keep_frames, keep=log_keep, keep_events=event_keep)
         self._fanout = FanOut(self.log, *observers)
         self.observer: Observer = self._fanout
@@ -85,7 +96,10 @@ class CellRun:
         self.controllers: dict[str, ControllerNode] = {}
         self.emulator: Emulator | None = None
         # On the simulated clock, nodes scan only when a frame for them arrived (same run, faster).
-        self.wire = Wire() if clock == "sim" and event_driven else None
+        self.wire = Wire(deferred=bool(self.sim_wire and self.sim_wire.bitrate)) if (
+            clock == "sim" and event_driven) else None
+        if self.wire is not None and self.sim_wire is not None and self.sim_wire.bitrate:
+            self.sim_wire.on_arrival.append(self.wire.arrived)
         try:
             for name in selected:
                 self.controllers[name] = self._controller(name, retry_s)
@@ -94,7 +108,8 @@ class CellRun:
             machines = self.cell.machine_names if emulate is None else tuple(emulate)
             if machines:
                 self.emulator = Emulator(self.cell, self.scheduler, bus=bus, only=machines,
-                                         faults=faults, database=self.database, wire=self.wire)
+                                         faults=faults, database=self.database, wire=self.wire,
+                                         bus_factory=self.open_bus)
                 self.emulator.add_tap(self._device_tap)
                 self.emulator.add_failure_listener(self._device_failure)
         except BaseException:
@@ -103,8 +118,14 @@ class CellRun:
         self.started = False
         self.failure: str | None = None  # what failed in the run outside every node, if anything
 
+    def open_bus(self) -> can.BusABC:
+        """A new node's bus: on the run's simulated wire, or as the spec says."""
+        if self.sim_wire is not None:
+            return open_bus(self.bus_spec, wire=self.sim_wire)
+        return open_bus(self.bus_spec)
+
     def _controller(self, name: str, retry_s: float) -> ControllerNode:
-        port = controller_port(self.database, name, open_bus(self.bus_spec))
+        port = controller_port(self.database, name, self.open_bus())
         return build_controller(self.plan, name, port, self.scheduler, self.observer, retry_s=retry_s)
 
     def _device_tap(self, machine: str, direction: str, msg: Any, time: float) -> None:

@@ -135,7 +135,9 @@ class Recording:
         self.paths = [Path(recorder.path)]
         self._opened_at = run.scheduler.now()
         self._head_bytes = recorder.file_size()  # metadata and attachments: not counted as data
-        self._worker = Worker() if rotation is not None else None
+        # On the simulated clock a part's slow work delays no scan (simulated time stands still
+        # while it runs), and done at once it rotates at the same run time in every run.
+        self._worker = Worker(inline=not run.scheduler.clock.realtime) if rotation is not None else None
         self._digest = design_digest(run.plan)
         # Workpiece moves from the plant; frames of nodes in other processes from a bus monitor.
         self._plant = run.emulator.plant if run.emulator is not None else None

@@ -148,26 +148,36 @@ class Worker:
     `close()` raises it, so a recording that could not go on does not fail silently.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, inline: bool = False) -> None:
+        """`inline`: every job runs at once, in the caller's thread (the simulated clock)."""
         self._jobs: queue.SimpleQueue[Callable[[], None] | None] = queue.SimpleQueue()
         self.problem: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, name="plcnet-recording-worker", daemon=True)
-        self._thread.start()
+        self._thread: threading.Thread | None = None
+        if not inline:
+            self._thread = threading.Thread(target=self._run, name="plcnet-recording-worker", daemon=True)
+            self._thread.start()
 
     def submit(self, job: Callable[[], None]) -> None:
-        self._jobs.put(job)
+        if self._thread is None:
+            self._do(job)
+        else:
+            self._jobs.put(job)
+
+    def _do(self, job: Callable[[], None]) -> None:
+        if self.problem is not None:
+            return
+        try:
+            job()
+        except BaseException as exc:  # handed to close(), where the run ends
+            self.problem = exc
 
     def _run(self) -> None:
         while (job := self._jobs.get()) is not None:
-            if self.problem is not None:
-                continue
-            try:
-                job()
-            except BaseException as exc:  # handed to close(), where the run ends
-                self.problem = exc
+            self._do(job)
 
     def close(self) -> None:
-        self._jobs.put(None)
-        self._thread.join()
+        if self._thread is not None:
+            self._jobs.put(None)
+            self._thread.join()
         if self.problem is not None:
             raise self.problem

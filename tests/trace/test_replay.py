@@ -263,7 +263,7 @@ def test_a_run_recording_is_self_contained(recording: Path) -> None:
     # rejections only where a frame was bad, snapshots where a rotated recording's part begins
     assert set(RECORD_TYPES) - {CanRejected, Snapshot} <= kinds
     info = reader.metadata()["plcnet"]
-    assert info["clock"] == "sim" and info["bus"] == "virtual:plcnet" and info["plcnet_version"]
+    assert info["clock"] == "sim" and info["bus"] == "plcnet-sim:plcnet" and info["plcnet_version"]
     names = {a.name for a in reader.attachments()}
     assert info["cell_attachment"] in names
     assert {"dbc/coordination.dbc", "dbc/kinds/robot.dbc", "dbc/robot_cell.generated.dbc"} <= names
