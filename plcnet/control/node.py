@@ -41,7 +41,7 @@ from plcnet.control.observer import NullObserver, Observer
 from plcnet.control.plan import CellPlan, ControllerPlan
 from plcnet.control.retain import RetainSink
 from plcnet.control.snapshot import ControllerCounts, ControllerSnapshot
-from plcnet.control.stats import ScanStats
+from plcnet.control.stats import ON_TIME, ScanStats, ScanTiming
 from plcnet.errors import InputError
 from plcnet.fieldbus import BusPort, FaultCode, Frame, Function, NodeState, Rejected, bus_node, message_name
 from plcnet.fieldbus.wire import Wire
@@ -103,6 +103,8 @@ class ControllerNode:
         self._restored_state = NodeState.RUN
         self.restored_from: dict[str, Any] = {}
         self._late_failure: tuple[str, BaseException] | None = None
+        self._overran = False  # the last scan ran longer than the cycle (counted by the next)
+        self._skipped_seen = 0  # deadlines the scan task had skipped at the last scan
         self._scan_now: float | None = None  # the time of the scan (or timer's work) that runs
         self._may_have_changed = True  # the scan that runs may have changed the retained state
         self._retained_last: dict[str, Any] | None = None
@@ -244,16 +246,30 @@ class ControllerNode:
             self.retain.flush()  # what the last scans sent is written and on the bus
         if self.state is not NodeState.FAULT:
             self.state = NodeState.STOP
+        self.stats.end(self._overran)
+        self._overran = False
         self.observer.scan_stats(self.now(), self.stats.summary())
 
     def crash(self) -> None:
-        """Fall silent (fault injection): no scans, no heartbeats, state kept."""
+        """Fall silent (fault injection): no scans, no heartbeats, state kept (on record, so a
+        replay falls silent there too)."""
+        if self.suspended:
+            return
         self.suspended = True
+        self.observer.event(self.now(), "crash", self.name, f"{self.name} fell silent")
 
     def resume(self) -> None:
+        """Back after falling silent: what arrived while it was down is stale, dropped unread (on
+        record as a stale drain, so every frame on the bus is accounted for), counters forgotten."""
+        if not self.suspended:
+            return
         self.suspended = False
-        self.port.receive()  # what arrived while it was down is stale
+        now = self.now()
+        stale = self.port.receive()
+        if stale:
+            self.observer.inputs(now, self.name, [item.message for item in stale], stale=True)
         self.port.endpoint.forget()
+        self.observer.event(now, "recover", self.name, f"{self.name} runs again after falling silent")
 
     def request_reset(self) -> None:
         """The operator's reset (a signal to the process, not a frame): handled at the next scan."""
@@ -276,23 +292,30 @@ class ControllerNode:
 
     # -- the scan ----------------------------------------------------------------------------
 
-    def run_scan(self) -> bool:
+    def run_scan(self, timing: ScanTiming | None = None) -> bool:
         """One scan now: read what the port received, evaluate, write the outputs.
 
         True when it did something (so the next cycle must look again). The scan task calls it
-        every cycle (or on demand); a node started with `scheduled=False` is scanned by its caller.
+        every cycle (or on demand); a node started with `scheduled=False` is scanned by its caller,
+        which gives the scan its `timing` (a replay: the recorded one; default: on time).
+
+        The input image goes on record with the timing where it matters (`_timing_on_record`),
+        and a scan that read nothing is on record too when its timing matters, so a replay
+        given the recorded timings sends the same heartbeats and trips the same watchdog.
         """
         if self.suspended:
             return False
         activity = self._activity
         started = time.perf_counter()
-        task = self._scan_task
-        lateness = task.last_lateness if task else 0.0
+        if timing is None:
+            timing = self._measured_timing()
         now = self._scan_now = self.scheduler.now()
         frames: list[Frame] = []
         received = self.port.receive()
-        if received:
-            self.observer.inputs(now, self.name, [item.message for item in received])
+        on_record = self._timing_on_record(timing)
+        if received or on_record is not ON_TIME:
+            self.observer.inputs(now, self.name, [item.message for item in received], timing=on_record)
+        self.stats.begin(timing)
         for item in received:
             if isinstance(item, Rejected):
                 self.observer.rejected(now, self.name, item.message, str(item.reason), item.detail)
@@ -304,6 +327,11 @@ class ControllerNode:
         if self._late_failure is not None:
             (text, exc), self._late_failure = self._late_failure, None
             self.internal(text, exc)
+        lateness = timing.lateness_s
+        if lateness > self.watchdog_s and self.state is NodeState.RUN:
+            # Before the evaluation: whatever this scan would find late (a device's silence) is
+            # the node's own lateness, and it must not act on it as if it had run on time.
+            self.fault(FaultCode.SCAN_OVERRUN, f"scan started {lateness * 1e3:.1f} ms late")
         try:
             self.scan(now, frames)
         except Exception as exc:  # a controller's bug holds the cell, it does not end the run
@@ -311,10 +339,27 @@ class ControllerNode:
         self._write_outputs()
         self._scan_now = None
         execution = time.perf_counter() - started if self.scheduler.clock.realtime else 0.0
-        self.stats.add(lateness, execution, task.skipped if task else 0)
-        if lateness > self.watchdog_s and self.state is NodeState.RUN:
-            self.fault(FaultCode.SCAN_OVERRUN, f"scan started {lateness * 1e3:.1f} ms late")
+        self._overran = self.stats.executed(execution)
         return bool(received) or self._activity != activity
+
+    def _measured_timing(self) -> ScanTiming:
+        """This scan's timing from its task: lateness, deadlines skipped since the last scan,
+        and whether the last scan overran."""
+        task = self._scan_task
+        skipped = task.skipped if task else 0
+        timing = ScanTiming(task.last_lateness if task else 0.0, skipped - self._skipped_seen, self._overran)
+        self._skipped_seen, self._overran = skipped, False
+        return timing
+
+    def _timing_on_record(self, timing: ScanTiming) -> ScanTiming:
+        """What of a scan's timing changes what the node does or sends: a lateness that is a new
+        maximum (the heartbeat's `Lateness`) or over the watchdog limit, skipped deadlines, an
+        overrun (the heartbeat's `Overruns`). ON_TIME when none does."""
+        late = timing.lateness_s
+        matters = late > self.stats.lateness_max_s or late > self.watchdog_s
+        if not matters and not timing.skipped and not timing.overrun:
+            return ON_TIME
+        return ScanTiming(late if matters else 0.0, timing.skipped, timing.overrun)
 
     def scan(self, now: float, frames: list[Frame]) -> None:
         """One scan over the frames of the input image; subclasses evaluate their nets here."""

@@ -10,13 +10,14 @@ from typing import Any, Protocol
 
 import can
 
-from plcnet.control.stats import ScanSummary
+from plcnet.control.stats import ON_TIME, ScanSummary, ScanTiming
 from plcnet.net.engine import Firing
 
 
 class Observer(Protocol):
     """`inputs` gives every frame a controller's scan read (its input image, raw), so a replay
-    can feed a controller exactly what it saw, scan by scan."""
+    can feed a controller exactly what it saw, scan by scan, with the scan's `timing` where it
+    matters; `stale`: not a scan, what a resumed controller dropped unread."""
 
     def firing(self, time: float, node: str, firing: Firing, gid: str | None) -> None: ...
 
@@ -28,7 +29,8 @@ class Observer(Protocol):
 
     def rejected(self, time: float, node: str, msg: can.Message, reason: str, detail: str) -> None: ...
 
-    def inputs(self, time: float, node: str, messages: list[can.Message]) -> None: ...
+    def inputs(self, time: float, node: str, messages: list[can.Message], *,
+               timing: ScanTiming = ON_TIME, stale: bool = False) -> None: ...
 
     def scan_stats(self, time: float, summary: ScanSummary) -> None: ...
 
@@ -51,7 +53,8 @@ class NullObserver:
     def rejected(self, time: float, node: str, msg: can.Message, reason: str, detail: str) -> None:
         pass
 
-    def inputs(self, time: float, node: str, messages: list[can.Message]) -> None:
+    def inputs(self, time: float, node: str, messages: list[can.Message], *,
+               timing: ScanTiming = ON_TIME, stale: bool = False) -> None:
         pass
 
     def scan_stats(self, time: float, summary: ScanSummary) -> None:
@@ -84,9 +87,10 @@ class FanOut:
         for o in self.observers:
             o.rejected(time, node, msg, reason, detail)
 
-    def inputs(self, time: float, node: str, messages: list[can.Message]) -> None:
+    def inputs(self, time: float, node: str, messages: list[can.Message], *,
+               timing: ScanTiming = ON_TIME, stale: bool = False) -> None:
         for o in self.observers:
-            o.inputs(time, node, messages)
+            o.inputs(time, node, messages, timing=timing, stale=stale)
 
     def scan_stats(self, time: float, summary: ScanSummary) -> None:
         for o in self.observers:

@@ -24,6 +24,7 @@ from plcnet.control.node import ControllerNode
 from plcnet.control.observer import Observer
 from plcnet.control.plan import CellPlan
 from plcnet.control.snapshot import ControllerSnapshot
+from plcnet.control.stats import ON_TIME, ScanTiming
 from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
 
 
@@ -127,14 +128,28 @@ class SteppedController:
         """Frames for the next scan's input image (raw: the controller's endpoint checks them)."""
         self.bus.deliver(messages)
 
-    def scan(self, at: float, messages: Iterable[can.Message] = (), *, reset: bool = False) -> bool:
+    def scan(
+        self, at: float, messages: Iterable[can.Message] = (), *, reset: bool = False,
+        timing: ScanTiming = ON_TIME,
+    ) -> bool:
         """One scan at time `at` over what was delivered and `messages`; `reset`: the operator's
-        reset reached the controller just before it. True when the scan did something."""
+        reset reached the controller just before it; `timing`: how late it started (the run's,
+        so its heartbeats and watchdog are the run's). True when the scan did something."""
         self.clock.set(at)
         if reset:
             self.node.request_reset()
         self.bus.deliver(messages)
-        return self.node.run_scan()
+        return self.node.run_scan(timing)
+
+    def crash(self, at: float) -> None:
+        """The controller falls silent at time `at` (as `ControllerNode.crash`)."""
+        self.clock.set(at)
+        self.node.crash()
+
+    def resume(self, at: float) -> None:
+        """It runs again at time `at`, dropping what was delivered meanwhile (`ControllerNode.resume`)."""
+        self.clock.set(at)
+        self.node.resume()
 
     def heartbeat(self, at: float) -> None:
         """The heartbeat the periodic task would send at time `at`."""

@@ -17,7 +17,7 @@ from typing import Any
 import can
 from cantools.database.can import Database
 
-from plcnet.control.stats import ScanSummary
+from plcnet.control.stats import ON_TIME, ScanSummary, ScanTiming
 from plcnet.fieldbus import Function, messages_by_id, open_monitor, parse_message_name
 from plcnet.fieldbus.e2e import E2E_SIGNALS
 from plcnet.net.engine import Firing
@@ -91,8 +91,12 @@ class RecordingObserver:
     def rejected(self, time: float, node: str, msg: can.Message, reason: str, detail: str) -> None:
         self.recorder.record_rejected(msg, node=node, reason=reason, detail=detail, log_time=time)
 
-    def inputs(self, time: float, node: str, messages: list[can.Message]) -> None:
-        self.recorder.record_inputs(node, messages, log_time=time)
+    def inputs(self, time: float, node: str, messages: list[can.Message], *,
+               timing: ScanTiming = ON_TIME, stale: bool = False) -> None:
+        self.recorder.record_inputs(
+            node, messages, log_time=time, lateness=timing.lateness_s, skipped=timing.skipped,
+            overrun=timing.overrun, stale=stale,
+        )
 
     def scan_stats(self, time: float, summary: ScanSummary) -> None:
         self.recorder.record_scan_stats(

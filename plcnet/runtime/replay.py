@@ -248,6 +248,7 @@ def verify_recording(
                 plan, name, database, describe,
                 origin=origins[name], on_grid=run.clock == "sim", retry_s=retry_s,
                 counter_gap=counter_gap, retained=states[name], retaining=run.retaining,
+                timing_recorded=run.metadata.get("scan_timing") == "recorded",
             )
             for name in run.nodes
         }

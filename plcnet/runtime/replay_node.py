@@ -4,14 +4,19 @@ The controller is built again on a stepping bus and clock (`plcnet.control.stepp
 through its part of the recording, one log time at a time; at each recorded scan
 (`/control/inputs`) it gets exactly the raw frames that scan read, through a real `Endpoint` (so
 length, CRC and counter checks run again), at the recorded scan time. Where it sent a frame, fired
-or logged an event at a time it had no recorded scan (a scan that read nothing records no inputs),
-the replay scans there without inputs. The operator's reset reaches it at the scan where the record
-shows it took effect (a reset is a signal to the process, not a frame), and its own timers (the
-command repeated after a reset) run on the replay's clock.
+or logged an event at a time it had no recorded scan (a scan that read nothing and whose timing did
+not matter records no inputs), the replay scans there without inputs. Each recorded scan gets the
+timing the run measured (`ControlInputs.lateness`, `skipped`, `overrun`), so the replayed
+controller's statistics, heartbeats and watchdog are the run's. The operator's reset reaches it at
+the scan where the record shows it took effect (a reset is a signal to the process, not a frame),
+and its own timers (the command repeated after a reset) run on the replay's clock. Where the record
+shows it fell silent (a `crash` event) it falls silent, and where it runs again (`recover`) it
+resumes, dropping the frames its stale drain on record shows.
 
 Compared in order, each stream on its own, what the re-execution produces ("expected") with what
-the recording holds ("found"): every frame it sent, byte for byte (counters and CRCs included;
-heartbeats every signal but their scan timing, `Lateness` and `Overruns`, and the CRC over them),
+the recording holds ("found"): every frame it sent, byte for byte (counters and CRCs included; in
+recordings made before scan timings were recorded, metadata without `scan_timing`, heartbeats every
+signal but their scan timing, `Lateness` and `Overruns`, and the CRC over them),
 every firing (transition, global id, marking after), every gate change (`/net/gates`) and every
 frame its endpoint rejected (`/can/rejected`: reason, detail and the frame).
 
@@ -33,6 +38,7 @@ from cantools.database.can import Database
 
 from plcnet.control.observer import NullObserver
 from plcnet.control.plan import CellPlan
+from plcnet.control.stats import ON_TIME, ScanTiming
 from plcnet.control.stepping import SteppedController
 from plcnet.fieldbus import Function, function_of
 from plcnet.fieldbus.e2e import CRC
@@ -43,17 +49,21 @@ from plcnet.trace.records import (
     CanRejected,
     CellEvent,
     ControlInputs,
+    EventKind,
     NetFiring,
     NetGate,
     TraceRecord,
 )
 from plcnet.trace.replay import LIFE_EVENTS, OPERATOR_EVENTS, owner, seconds
 
+SILENCE_EVENTS = frozenset({EventKind.CRASH, EventKind.RECOVER})  # logged outside scans
 TIMER_SLACK_S = 1e-6  # a recorded time is rounded to the nanosecond; timers due that close run first
 GRID_SNAP_S = 1e-6  # a simulated-clock time this close to a scan deadline is that deadline
-HEARTBEAT_TIMING = frozenset({"Lateness", "Overruns", CRC})  # scan timing: not recorded per scan
+# What an old recording's heartbeats are not compared on: scan timing, not recorded per scan then.
+HEARTBEAT_TIMING = frozenset({"Lateness", "Overruns", CRC})
 
 FRAMES, FIRINGS = CanFrame.TOPIC.topic, NetFiring.TOPIC.topic
+INPUTS = ControlInputs.TOPIC.topic
 GATES, REJECTED = NetGate.TOPIC.topic, CanRejected.TOPIC.topic
 
 
@@ -139,8 +149,12 @@ class ControllerReplay:
         counter_gap: int,
         retained: Mapping[str, Any] | None = None,
         retaining: bool = False,
+        timing_recorded: bool = True,
     ) -> None:
+        """`timing_recorded`: the recording has each scan's timing where it matters, so heartbeats
+        are compared byte for byte (else on every signal but their timing)."""
         self.name = name
+        self.timing_recorded = timing_recorded
         self.capture = _Capture(tuple(p.name for p in plan.controller(name).net.places))
         # The replay calls scans and heartbeats at the recorded times.
         self.stepped = SteppedController(plan, name, database, self.capture, origin=origin, retry_s=retry_s,
@@ -175,10 +189,37 @@ class ControllerReplay:
 
     # -- actions -----------------------------------------------------------------------------
 
-    def _scan(self, time_ns: int, messages: Iterable[can.Message], reset: bool) -> None:
-        self.stepped.scan(self._exact(time_ns, self.stepped.cycle_s), messages, reset=reset)
+    def _scan(
+        self, time_ns: int, messages: Iterable[can.Message], reset: bool, timing: ScanTiming = ON_TIME
+    ) -> None:
+        self.stepped.scan(self._exact(time_ns, self.stepped.cycle_s), messages, reset=reset, timing=timing)
         self.last_scan_ns = time_ns
         self.counts.scans += 1
+
+    def _silence(self, event: CellEvent) -> None:
+        """The controller falls silent, or runs again, where the record says it did."""
+        at = seconds(event.time_ns)
+        if event.kind is EventKind.CRASH:
+            self.stepped.crash(at)
+        else:
+            self.stepped.resume(at)
+
+    def _timing_problem(self, record: ControlInputs) -> Divergence | None:
+        """A scan on record that the controller could not have made: one while it was silent, or a
+        lateness on record where it changed nothing (a controller records it only where it is a
+        new maximum or over the watchdog limit)."""
+        node = self.stepped.node
+        time = seconds(record.time_ns)
+        if node.suspended:
+            return Divergence(time, self.name, INPUTS, "nothing (the controller had fallen silent)",
+                              f"a scan reading {len(record.frames)} frame(s)")
+        late = record.lateness
+        if late and late <= node.stats.lateness_max_s and late <= node.watchdog_s:
+            worst = node.stats.lateness_max_s
+            expected = (f"no lateness, or one over {worst * 1e3:.6f} ms (the maximum so far) "
+                        f"or {node.watchdog_s * 1e3:.1f} ms (the watchdog)")
+            return Divergence(time, self.name, INPUTS, expected, f"lateness {late * 1e3:.6f} ms")
+        return None
 
     def _heartbeat(self, time_ns: int) -> None:
         self.stepped.heartbeat(self._exact(time_ns, self.stepped.heartbeat_s))
@@ -192,9 +233,17 @@ class ControllerReplay:
             self._advance(record.time_ns)
             divergence: Divergence | None = None
             if isinstance(record, ControlInputs):
+                if record.stale:  # dropped unread where it recovers (the event that follows)
+                    self.stepped.deliver(record.messages())
+                    continue
+                divergence = self._extra() or self._timing_problem(record)
+                if divergence is None:
+                    timing = ScanTiming(record.lateness, record.skipped, record.overrun)
+                    self._scan(record.time_ns, record.messages(), _reset_follows(mine, index), timing)
+            elif isinstance(record, CellEvent) and record.kind in SILENCE_EVENTS:
                 divergence = self._extra()
                 if divergence is None:
-                    self._scan(record.time_ns, record.messages(), _reset_follows(mine, index))
+                    self._silence(record)
             elif isinstance(record, CellEvent):
                 if record.kind not in LIFE_EVENTS and self.last_scan_ns != record.time_ns:
                     divergence = self._extra()
@@ -203,7 +252,14 @@ class ControllerReplay:
             elif isinstance(record, CanFrame | NetFiring):
                 divergence = self._compare(mine, index)
             elif isinstance(record, NetGate):
-                divergence = self._compare_gate(record)
+                if not self.capture.gates and self.last_scan_ns != record.time_ns:
+                    # A scan that read nothing (no inputs on record) set it: a first scan, or one
+                    # before a frame on a timed wire arrived.
+                    divergence = self._extra()
+                    if divergence is None:
+                        self._scan(record.time_ns, (), _reset_follows(mine, index))
+                if divergence is None:
+                    divergence = self._compare_gate(record)
             elif isinstance(record, CanRejected):
                 divergence = self._compare_rejection(record)
             if divergence is not None:
@@ -267,7 +323,7 @@ class ControllerReplay:
         a, b = found.frame, got.frame
         if a.arbitration_id != b.arbitration_id:
             return False
-        if is_beat:
+        if is_beat and not self.timing_recorded:
             signals = self.describe.signals
             return _without(signals(a), HEARTBEAT_TIMING) == _without(signals(b), HEARTBEAT_TIMING)
         return message_key(a) == message_key(b)

@@ -16,7 +16,7 @@ from typing import Any, Generic, TypeVar
 
 import can
 
-from plcnet.control.stats import ScanSummary
+from plcnet.control.stats import ON_TIME, ScanSummary, ScanTiming
 from plcnet.net.engine import Firing
 
 T = TypeVar("T")
@@ -129,7 +129,8 @@ class RunLog:
     def rejected(self, time: float, node: str, msg: can.Message, reason: str, detail: str) -> None:
         self.rejections[(node, reason)] += 1
 
-    def inputs(self, time: float, node: str, messages: list[can.Message]) -> None:
+    def inputs(self, time: float, node: str, messages: list[can.Message], *,
+               timing: ScanTiming = ON_TIME, stale: bool = False) -> None:
         pass
 
     def scan_stats(self, time: float, summary: ScanSummary) -> None:

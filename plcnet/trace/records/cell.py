@@ -165,6 +165,8 @@ class EventKind(StrEnum):
     UP = "up"  # a node was heard from the first time
     BACK = "back"  # a node that had fallen silent is back
     REJOIN = "rejoin"  # a controller restarted: with its retained state, or cold from its machine at rest
+    CRASH = "crash"  # a controller fell silent (no scans, no heartbeats; its state kept)
+    RECOVER = "recover"  # a controller that fell silent runs again
 
 
 EVENT_KINDS: tuple[str, ...] = tuple(kind.value for kind in EventKind)
