@@ -118,13 +118,17 @@ class Scheduler:
         name: str = "",
         start: float | None = None,
         rank: int | None = None,
+        index: int = 0,
     ) -> Task:
-        """Run `callback` at start + k·period for k = 0, 1, 2, ... (absolute deadlines)."""
+        """Run `callback` at start + k·period for k = index, index + 1, ... (absolute deadlines;
+        `index` > 0 continues a grid that began earlier, e.g. a restored device's)."""
         if period <= 0:
             raise ValueError("period must be positive")
         origin = self.now() if start is None else start
-        task = Task(callback, period, name, origin, rank=self.new_rank() if rank is None else rank)
-        heapq.heappush(self._heap, _Entry(origin, task.rank, next(self._seq), task))
+        task = Task(callback, period, name, origin, rank=self.new_rank() if rank is None else rank,
+                    index=index)
+        heapq.heappush(self._heap, _Entry(origin + index * period if index else origin, task.rank,
+                                          next(self._seq), task))
         return task
 
     def cyclic(
@@ -134,10 +138,12 @@ class Scheduler:
         name: str = "",
         start: float | None = None,
         on_demand: bool | None = None,
+        index: int = 0,
     ) -> CyclicTask:
-        """A cyclic task (see `CyclicTask`); on demand by default on the simulated clock."""
+        """A cyclic task (see `CyclicTask`); on demand by default on the simulated clock; `index`:
+        its first run at the earliest at start + index·period (a grid that began earlier)."""
         demand = (not self.clock.realtime) if on_demand is None else on_demand
-        return CyclicTask(self, period, callback, name, start, demand)
+        return CyclicTask(self, period, callback, name, start, demand, index)
 
     def stop(self) -> None:
         """Make `run` return after the callback that is running now."""
@@ -202,6 +208,7 @@ class CyclicTask:
         name: str = "",
         start: float | None = None,
         on_demand: bool = False,
+        index: int = 0,
     ) -> None:
         self.scheduler = scheduler
         self.period = period
@@ -214,9 +221,10 @@ class CyclicTask:
         self._armed: Task | None = None
         self._periodic: Task | None = None
         if on_demand:
-            self._arm(max(0, _ceil_index(scheduler.now() - self.origin, period)))
+            self._arm(max(index, _ceil_index(scheduler.now() - self.origin, period)))
         else:
-            self._periodic = scheduler.every(period, self._run_periodic, name, self.origin, rank=self.rank)
+            self._periodic = scheduler.every(period, self._run_periodic, name, self.origin, rank=self.rank,
+                                             index=index)
 
     @property
     def last_lateness(self) -> float:

@@ -46,15 +46,21 @@ class Conveyor(Firmware):
                 return Refuse(Error.NO_PART)  # nothing comes in from this end of the belt
             if part is not None:
                 return Refuse(Error.PART_PRESENT)
-            return self._run(lambda: self.plant.create_part(self.workplace, self.scheduler.now(), self.name))
+            return self.action(code, signals, {})
         # carry_out
         if not self.drains:
             return Refuse(Error.BAD_TARGET)  # this belt does not lead out of the cell
         if part is None:
             return Refuse(Error.NO_PART)
-        return self._run(lambda: self.plant.remove_part(part, self.name, self.scheduler.now()))
+        return self.action(code, signals, {"part": part.id})
 
-    def _run(self, effect: Any) -> Action:
+    def action(self, code: str, signals: Mapping[str, Any], memo: Mapping[str, Any]) -> Action:
+        if code == "carry_in":
+            return self._run(lambda: self.plant.create_part(self.workplace, self.scheduler.now(), self.name))
+        part = self.part(memo["part"])
+        return self._run(lambda: self.plant.remove_part(part, self.name, self.scheduler.now()), memo)
+
+    def _run(self, effect: Any, memo: Mapping[str, Any] | None = None) -> Action:
         def start() -> None:
             self.belt.running = True
 
@@ -65,7 +71,7 @@ class Conveyor(Firmware):
             stop()
             effect()
 
-        return Action(self.duration("carry_s"), finish, start, stop)
+        return Action(self.duration("carry_s"), finish, start, stop, dict(memo or {}))
 
     def flags(self) -> dict[str, Any]:
         return {

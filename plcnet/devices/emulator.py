@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
@@ -12,7 +13,7 @@ from plcnet.cell.model import Cell, Machine, MachineKind
 from plcnet.clock import CyclicTask, Scheduler, Task
 from plcnet.devices.conveyor import Conveyor
 from plcnet.devices.faults import FaultPlan, device_random, machine_faults, parse_faults
-from plcnet.devices.firmware import FailureListener, Firmware
+from plcnet.devices.firmware import FailureListener, Firmware, Timer
 from plcnet.devices.machining_center import MachiningCenter
 from plcnet.devices.node import DEFAULT_CYCLE_S, DeviceNode, Tap
 from plcnet.devices.plant import Plant
@@ -89,6 +90,10 @@ class Emulator:
             self.close()
             raise
         self.started = False
+        self.started_at: float | None = None
+        self._cycle: CyclicTask | None = None
+        self._status: dict[float, Task] = {}
+        self._resume: dict[str, Any] | None = None  # the timing a restore continues on
 
     def _plan(self, machine: Machine, override: Mapping[str, Any] | FaultPlan | None) -> FaultPlan:
         if override is None:
@@ -106,18 +111,28 @@ class Emulator:
         if self.started:
             return self
         self.started = True
+        resume = self._resume or {}
+        now = self.scheduler.now()
+        self.started_at = float(resume.get("started_at", now))
         nodes = list(self.nodes.values())
         for node in nodes:
             node.start(cyclic=False)
         if not nodes:
             return self
-        every, now = self.scheduler.every, self.scheduler.now()
+        every = self.scheduler.every
 
         def cycle_all() -> bool:
             return any([n.cycle() for n in nodes])  # every node cycles; no short-circuit
 
         on_demand = None if self.wire is not None else False
-        cycle = self.scheduler.cyclic(self.cycle_s, cycle_all, "devices.cycle", now, on_demand)
+        # The cycle's grid begins at the start; a restored one stays on it (on demand: it looks at
+        # once, which changes nothing when nothing is new).
+        first = 0
+        if self._resume is not None:
+            first = max(0, math.ceil((now - self.started_at) / self.cycle_s - 1e-9))
+        cycle = self.scheduler.cyclic(self.cycle_s, cycle_all, "devices.cycle", self.started_at, on_demand,
+                                      first)
+        self._cycle = cycle
         self._tasks.append(cycle)
         if self.wire is not None:
             self.wire.listen({n.port.endpoint.database.get_message_by_name(n.command_name).frame_id
@@ -128,12 +143,49 @@ class Emulator:
         periods: dict[float, list[DeviceNode]] = {}
         for node in nodes:
             periods.setdefault(node.status_cycle_s, []).append(node)
+        saved_status = {float(k): v for k, v in resume.get("status", {}).items()}
         for period, group in periods.items():
-            self._tasks.append(every(
-                period, lambda group=group: [n.publish_cyclic() for n in group], "devices.status",
-                now + period,
-            ))
+            first, index = self.started_at + period, 0
+            if period in saved_status:
+                first, index = float(saved_status[period]["origin"]), int(saved_status[period]["index"])
+            task = every(period, lambda group=group: [n.publish_cyclic() for n in group], "devices.status",
+                         first, index=index)
+            self._status[period] = task
+            self._tasks.append(task)
         return self
+
+    # --- saved state ----------------------------------------------------------------------------
+    def saved(self) -> dict[str, dict[str, Any]]:
+        """Every emulated device and the plant as JSON (`restore` continues from it): "plant", one
+        entry per machine under "devices", and "emulator" (the time, where the tasks are on their
+        grids)."""
+        return {
+            "emulator": {
+                "time": self.scheduler.now(),
+                "started_at": self.started_at,
+                "status": {repr(p): {"origin": t.origin, "index": t.index} for p, t in self._status.items()},
+            },
+            "plant": self.plant.saved(),
+            "devices": {name: node.saved() for name, node in self.nodes.items()},
+        }
+
+    def restore(self, state: Mapping[str, Mapping[str, Any]]) -> None:
+        """Continue from `saved()` of the same cell's emulator: call it on a new emulator before
+        `start`, with its scheduler at the saved time. Timers due at one instant are scheduled in
+        the order they were first scheduled."""
+        if self.started:
+            raise ValueError("restore an emulator before it starts")
+        devices = state["devices"]
+        if set(devices) != set(self.nodes):
+            raise ValueError(f"saved devices {sorted(devices)} are not the emulated {sorted(self.nodes)}")
+        self.plant.restore(dict(state["plant"]))
+        timers: list[Timer] = []
+        for name, node in self.nodes.items():
+            timers.extend(node.restore(dict(devices[name])))
+        for _due, _since, arm in sorted(timers, key=lambda timer: (timer[0], timer[1])):
+            arm()
+        emulator = state["emulator"]
+        self._resume = {k: v for k, v in emulator.items() if v is not None}
 
     def close(self) -> None:
         for task in self._tasks:

@@ -23,6 +23,7 @@ disturb each other's streams.
 
 from __future__ import annotations
 
+import dataclasses
 import random
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -85,6 +86,29 @@ class FaultPlan:
     @property
     def touches_frames(self) -> bool:
         return any(p > 0 for p in (self.drop, self.corrupt, self.duplicate, self.delay))
+
+    def to_json(self) -> dict[str, Any]:
+        """The plan as JSON (every field), so a recording keeps the plan as it ran."""
+        data = dataclasses.asdict(self)
+        for key in ("stall", "fail"):
+            data[key] = [[f["code"], f["nth"], f["error"]] for f in data[key]]
+        data["slow"] = [list(pair) for pair in self.slow]
+        return data
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> FaultPlan:
+        """The plan `to_json` gave; a field it does not know is a ValueError."""
+        fields = dict(data)
+        unknown = set(fields) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise ValueError(f"unknown fault plan field(s) {', '.join(sorted(unknown))}")
+        for key in ("stall", "fail"):
+            if key in fields:
+                fields[key] = tuple(CommandFault(str(c), None if n is None else int(n), str(e))
+                                    for c, n, e in fields[key])
+        if "slow" in fields:
+            fields["slow"] = tuple((str(code), float(k)) for code, k in fields["slow"])
+        return cls(**fields)
 
 
 def device_random(cell: Cell, machine: Machine, plan: FaultPlan) -> random.Random:

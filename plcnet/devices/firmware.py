@@ -19,13 +19,13 @@ from __future__ import annotations
 import traceback
 from collections import Counter
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from plcnet.cell.model import Cell, Machine, MachineKind
 from plcnet.clock import Scheduler, Task
 from plcnet.devices.faults import FaultPlan, check_timings
-from plcnet.devices.plant import Plant
+from plcnet.devices.plant import Plant, Workpiece
 from plcnet.devices.vocabulary import CODES, DEFAULT_TIMINGS, NONE, RESET, Error, State
 from plcnet.errors import InputError
 
@@ -36,12 +36,17 @@ def _nothing() -> None:
 
 @dataclass(frozen=True)
 class Action:
-    """A command that may run: `start` now, `finish` after `duration`, `abort` on reset."""
+    """A command that may run: `start` now, `finish` after `duration`, `abort` on reset.
+
+    `memo` is what the plan chose that the command's signals do not say (the part it acts on), as
+    JSON, so the same action can be built again for a command already running (`Firmware.action`).
+    """
 
     duration: float
     finish: Callable[[], None]
     start: Callable[[], None] = _nothing
     abort: Callable[[], None] = _nothing
+    memo: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -62,6 +67,10 @@ Plan = Action | Refuse | Trip
 
 # (firmware, what failed as "Type: message", the traceback)
 FailureListener = Callable[["Firmware", str, str], None]
+
+# A timer a restored device must schedule again: (due, scheduled at, schedule it). Tasks due at one
+# instant run in the order they were scheduled, so a restore schedules them in (due, at) order.
+Timer = tuple[float, float, Callable[[], None]]
 
 
 class Firmware:
@@ -98,6 +107,8 @@ class Firmware:
         self._last: tuple[Any, ...] | None = None
         self._task: Task | None = None
         self._action: Action | None = None
+        self._signals: dict[str, Any] = {}  # the command of the action in progress
+        self._began_at = 0.0  # when it began (its timer was scheduled then)
 
     # --- the kind's part ----------------------------------------------------------------------
 
@@ -118,6 +129,16 @@ class Firmware:
     def params(self, signals: Mapping[str, Any]) -> tuple[Any, ...]:
         """The command's parameters that make two frames with the same Seq different commands."""
         return ()
+
+    def action(self, code: str, signals: Mapping[str, Any], memo: Mapping[str, Any]) -> Action:
+        """The action `plan` gives for a command it accepts, built again without the checks:
+        what a restored device needs for the command it is running (`Action.memo`)."""
+        raise NotImplementedError
+
+    def part(self, part_id: int) -> Workpiece:
+        """A part an action acts on, by id: in the cell, or one that left meanwhile."""
+        part = self.plant.parts.get(part_id) or self.plant.retired.get(part_id)
+        return part if part is not None else Workpiece(part_id, "gone", left=True)
 
     # --- timing -------------------------------------------------------------------------------
     def duration(self, key: str) -> float:
@@ -162,6 +183,8 @@ class Firmware:
             self.refused += 1
             self._set(State.FAULT, code, seq, plan.error)
         else:
+            self._signals = {k: _json_value(v) for k, v in signals.items()}
+            self._began_at = self.scheduler.now()
             self._begin(code, seq, plan)
 
     def _begin(self, code: str, seq: int, action: Action) -> None:
@@ -176,14 +199,17 @@ class Firmware:
             return  # accepted, busy for ever (until a reset)
         failure = self.faults.failure(code, run)
         delay = action.duration * self.faults.slow_factor(code)
+        self._arm(code, self.scheduler.now() + max(0.0, delay), failure)
+
+    def _arm(self, code: str, due: float, failure: str | None) -> None:
         if failure is not None:
-            self._task = self.scheduler.after(
-                delay, lambda: self.guarded(f"{code} failing", lambda: self._fail(Error(failure))),
+            self._task = self.scheduler.at(
+                due, lambda: self.guarded(f"{code} failing", lambda: self._fail(Error(failure))),
                 f"{self.name}.fail",
             )
         else:
-            self._task = self.scheduler.after(
-                delay, lambda: self.guarded(f"{code} finishing", self._finish), f"{self.name}.{code}"
+            self._task = self.scheduler.at(
+                due, lambda: self.guarded(f"{code} finishing", self._finish), f"{self.name}.{code}"
             )
 
     def _finish(self) -> None:
@@ -259,6 +285,49 @@ class Firmware:
         for listener in self.listeners:
             listener(self)
 
+    # --- saved state ----------------------------------------------------------------------------
+    def saved(self) -> dict[str, Any]:
+        """The state machine as JSON: state, counters, the command in progress and its timer."""
+        running = None
+        if self.running is not None and self._action is not None:
+            task = self._task
+            code = self.running[0]
+            running = {
+                "code": code, "seq": self.running[1], "signals": dict(self._signals),
+                "memo": dict(self._action.memo), "began_at": self._began_at,
+                "due": None if task is None or task.cancelled else task.origin,  # None: stalled
+                "failure": self.faults.failure(code, self.runs[code]),
+            }
+        return {
+            "state": self.state.value, "code": self.code, "seq": self.seq, "error": self.error.value,
+            "runs": dict(self.runs), "accepted": self.accepted, "refused": self.refused,
+            "repeats": self.repeats, "failure": self.failure,
+            "last": None if self._last is None else list(self._last), "running": running,
+        }
+
+    def restore(self, state: Mapping[str, Any]) -> list[Timer]:
+        """Take over `saved()` (the plant restored first); the timer of the command in progress,
+        for the caller to schedule (it is not scheduled here)."""
+        self.state, self.error = State(state["state"]), Error(state["error"])
+        self.code, self.seq = state["code"], int(state["seq"])
+        self.runs = Counter({str(k): int(v) for k, v in state["runs"].items()})
+        self.accepted, self.refused = int(state["accepted"]), int(state["refused"])
+        self.repeats, self.failure = int(state["repeats"]), state["failure"]
+        self._last = None if state["last"] is None else tuple(state["last"])
+        running = state["running"]
+        self.running, self._action, self._task = None, None, None
+        if running is None:
+            return []
+        code, seq = str(running["code"]), int(running["seq"])
+        self.running = (code, seq)
+        self._signals = dict(running["signals"])
+        self._began_at = float(running["began_at"])
+        self._action = self.action(code, self._signals, running["memo"])
+        if running["due"] is None:
+            return []
+        due, failure = float(running["due"]), running["failure"]
+        return [(due, self._began_at, lambda: self._arm(code, due, failure))]
+
     # --- status -------------------------------------------------------------------------------
     def status(self) -> dict[str, Any]:
         """The Status signals (without E2E), enumerations as names.
@@ -273,3 +342,10 @@ class Firmware:
             "State": self.state.value, "Code": self.code, "Seq": self.seq,
             "Error": self.error.value, **flags,
         }
+
+
+def _json_value(value: Any) -> Any:
+    """A decoded signal as JSON keeps it (a named value as its name)."""
+    if isinstance(value, bool | int | float | str) or value is None:
+        return value
+    return str(value)

@@ -44,21 +44,11 @@ class MachiningCenter(Firmware):
                 return Refuse(Error.VICE_CLAMPED)
             if part is None:
                 return Refuse(Error.NO_PART)
-
-            def clamp() -> None:
-                vice.moving, vice.clamped, part.clamped = False, True, True
-
-            return Action(self.duration("clamp_s"), clamp, self._vice_moving, self._vice_still)
+            return self.action(code, signals, {"part": part.id})
         if code == "unclamp":
             if not vice.clamped:
                 return Refuse(Error.VICE_OPEN)
-
-            def unclamp() -> None:
-                vice.moving, vice.clamped = False, False
-                if part is not None:
-                    part.clamped = False
-
-            return Action(self.duration("unclamp_s"), unclamp, self._vice_moving, self._vice_still)
+            return self.action(code, signals, {"part": None if part is None else part.id})
         # process
         if not vice.clamped:
             return Refuse(Error.VICE_OPEN)
@@ -70,6 +60,31 @@ class MachiningCenter(Firmware):
             return Refuse(operation)
         if self.plant.robots_in(self.workplace):
             return Refuse(Error.ROBOT_IN_WORKSPACE)
+        return self.action(code, signals, {"part": part.id, "operation": operation.name})
+
+    def action(self, code: str, signals: Mapping[str, Any], memo: Mapping[str, Any]) -> Action:
+        vice = self.vice
+        part = None if memo.get("part") is None else self.part(memo["part"])
+        if code == "clamp":
+            assert part is not None
+
+            def clamp() -> None:
+                vice.moving, vice.clamped, part.clamped = False, True, True
+
+            return Action(self.duration("clamp_s"), clamp, self._vice_moving, self._vice_still, dict(memo))
+        if code == "unclamp":
+
+            def unclamp() -> None:
+                vice.moving, vice.clamped = False, False
+                if part is not None:
+                    part.clamped = False
+
+            return Action(self.duration("unclamp_s"), unclamp, self._vice_moving, self._vice_still,
+                          dict(memo))
+        # process
+        assert part is not None
+        program = int(signals.get("Program", 0))
+        operation = next(op for op in self.processings if op.name == memo["operation"])
 
         def start() -> None:
             vice.processing = True
@@ -81,7 +96,7 @@ class MachiningCenter(Firmware):
             stop()
             self.plant.program_finished(part, operation, self.name, program, self.scheduler.now())
 
-        return Action(self.duration("process_s"), done, start, stop)
+        return Action(self.duration("process_s"), done, start, stop, dict(memo))
 
     def operation_for(self, part: Workpiece, program: int) -> Operation | Error:
         """Which operation of the part's route a `process` with `program` is, or why it may not run.

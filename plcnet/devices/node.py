@@ -27,7 +27,7 @@ from cantools.database.can import Database
 
 from plcnet.clock import Scheduler, Task
 from plcnet.devices.faults import FaultPlan
-from plcnet.devices.firmware import Firmware
+from plcnet.devices.firmware import Firmware, Timer
 from plcnet.devices.takeout import take_out
 from plcnet.fieldbus import BusPort, Endpoint, Frame, Function, device_node, message_name
 from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
@@ -79,8 +79,12 @@ class DeviceNode:
         self.published = 0
         self.frame_faults: Counter[str] = Counter()  # dropped, corrupted, duplicated, delayed, babbled
         self._last_status: dict[str, Any] | None = None
+        self.last_status_sent: can.Message | None = None  # the last Status that went on the wire
         self._seen_version = -1
         self._tasks: list[Task] = []
+        self._babble: Task | None = None
+        self._delayed: list[tuple[float, float, can.Message, bool]] = []  # (due, since, frame, wake)
+        self._resume_babble: tuple[float, int] | None = None  # (origin, next index) of a restore
         firmware.listeners.append(lambda _fw: self.publish())
 
     @property
@@ -100,6 +104,8 @@ class DeviceNode:
     def start(self, cyclic: bool = True) -> None:
         """Schedule the node's tasks; `cyclic=False` leaves the cycle and cyclic Status to a caller
         that runs several nodes' cycles in one task (the emulator: fewer scheduler entries)."""
+        if self.crashed:  # restored after its crash: silent for good
+            return
         every = self.scheduler.every
         if cyclic:
             self._tasks.append(every(self.cycle_s, self.cycle, f"{self.name}.cycle"))
@@ -110,9 +116,10 @@ class DeviceNode:
         if plan.crash_at is not None:
             self._tasks.append(self.scheduler.at(plan.crash_at, self.crash, f"{self.name}.crash"))
         if plan.babble_period_s is not None:
-            self._tasks.append(
-                every(plan.babble_period_s, self.babble, f"{self.name}.babble", start=plan.babble_start_s)
-            )
+            origin, index = self._resume_babble or (plan.babble_start_s, 0)
+            period = plan.babble_period_s
+            self._babble = every(period, self.babble, f"{self.name}.babble", start=origin, index=index)
+            self._tasks.append(self._babble)
 
     def crash(self) -> None:
         """Fall silent for good: no frames in or out, the running command never ends."""
@@ -209,20 +216,88 @@ class DeviceNode:
                 self.frame_faults["corrupted"] += 1
             if plan.delay and rng.random() < plan.delay:
                 self.frame_faults["delayed"] += 1
-                self.scheduler.after(plan.delay_s, lambda: self._send(msg, wake), f"{self.name}.delayed")
+                now = self.scheduler.now()
+                self._delay((now + max(0.0, plan.delay_s), now, msg, wake))
                 return
             if plan.duplicate and rng.random() < plan.duplicate:
                 self.frame_faults["duplicated"] += 1
                 self._send(msg, wake)
         self._send(msg, wake)
 
+    def _delay(self, entry: tuple[float, float, can.Message, bool]) -> None:
+        """Send a held-back frame at its due time."""
+
+        def send() -> None:
+            self._delayed.remove(entry)
+            self._send(entry[2], entry[3])
+
+        self._delayed.append(entry)
+        self.scheduler.at(entry[0], send, f"{self.name}.delayed")
+
     def _send(self, msg: can.Message, wake: bool = True) -> None:
         if self.crashed or self.closed:
             return
         now = self.scheduler.now()
         if self.port.send_raw(_copy(msg, msg.data), self.status_name, wake):
+            self.last_status_sent = msg
             for tap in self.taps:
                 tap(self.name, "tx", msg, now)
+
+    # --- saved state ----------------------------------------------------------------------------
+    def saved(self) -> dict[str, Any]:
+        """The node as JSON: its firmware, E2E counters, random stream, frames held back, what it
+        last published, and where its babbling is on its grid."""
+        endpoint = self.endpoint
+        babble = self._babble
+        return {
+            "firmware": self.firmware.saved(),
+            "crashed": self.crashed,
+            "taken_out": self.taken_out,
+            "published": self.published,
+            "frame_faults": dict(self.frame_faults),
+            "last_status": self._last_status,
+            "last_status_sent": None if self.last_status_sent is None else _frame_json(self.last_status_sent),
+            "seen_version": self._seen_version,
+            "random": random_json(self.rng),
+            "endpoint": {
+                "tx": endpoint.tx_counters(),
+                # the receive side has no accessor; the controllers' continuation reads it the same way
+                "rx": {str(i): c for i, c in endpoint._rx_counter.items()},
+                "accepted": endpoint.accepted, "rejected": dict(endpoint.rejected), "lost": endpoint.lost,
+            },
+            "delayed": [{"due": due, "since": since, "frame": _frame_json(msg), "wake": wake}
+                        for due, since, msg, wake in self._delayed],
+            "babble": None if babble is None else {"origin": babble.origin, "index": babble.index},
+        }
+
+    def restore(self, state: dict[str, Any]) -> list[Timer]:
+        """Take over `saved()` before `start` (the plant restored first); the timers to schedule
+        again (the firmware's command in progress, frames held back)."""
+        timers = self.firmware.restore(state["firmware"])
+        self.taken_out, self.published = int(state["taken_out"]), int(state["published"])
+        self.frame_faults = Counter({str(k): int(v) for k, v in state["frame_faults"].items()})
+        self._last_status = state["last_status"]
+        sent = state["last_status_sent"]
+        self.last_status_sent = None if sent is None else _frame_of(sent)
+        self._seen_version = int(state["seen_version"])
+        random_restore(self.rng, state["random"])
+        endpoint, counters = self.endpoint, state["endpoint"]
+        endpoint.continue_counters(dict(counters["tx"]))
+        endpoint._rx_counter.clear()
+        endpoint._rx_counter.update({int(k): int(v) for k, v in counters["rx"].items()})
+        endpoint.accepted, endpoint.lost = int(counters["accepted"]), int(counters["lost"])
+        endpoint.rejected = Counter({str(k): int(v) for k, v in counters["rejected"].items()})
+        babble = state["babble"]
+        self._resume_babble = None if babble is None else (float(babble["origin"]), int(babble["index"]))
+        if state["crashed"]:
+            self.crashed = True
+            self.firmware.halt()
+            self.port.close()
+            return []
+        for held in state["delayed"]:
+            entry = (float(held["due"]), float(held["since"]), _frame_of(held["frame"]), bool(held["wake"]))
+            timers.append((entry[0], entry[1], lambda entry=entry: self._delay(entry)))
+        return timers
 
     def babble(self) -> None:
         """Send one garbage frame: any 11-bit id, any length, any bytes."""
@@ -241,6 +316,25 @@ class DeviceNode:
         if self.port.send_raw(msg, "babble"):
             for tap in self.taps:
                 tap(self.name, "tx", msg, now)
+
+
+def _frame_json(msg: can.Message) -> dict[str, Any]:
+    return {"id": msg.arbitration_id, "data": bytes(msg.data).hex()}
+
+
+def _frame_of(data: dict[str, Any]) -> can.Message:
+    return _copy(can.Message(arbitration_id=int(data["id"])), bytes.fromhex(data["data"]))
+
+
+def random_json(rng: random.Random) -> list[Any]:
+    """`random.Random.getstate()` as JSON."""
+    version, internal, gauss = rng.getstate()
+    return [version, list(internal), gauss]
+
+
+def random_restore(rng: random.Random, state: list[Any]) -> None:
+    version, internal, gauss = state
+    rng.setstate((version, tuple(internal), gauss))
 
 
 def _copy(msg: can.Message, data: bytes | bytearray) -> can.Message:

@@ -24,7 +24,7 @@ The plant holds mutable simulation state on purpose: it is the world, not a mode
 
 from __future__ import annotations
 
-import itertools
+import dataclasses
 from collections import Counter, deque
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -169,7 +169,7 @@ class Plant:
             else:
                 self.belts[machine.name] = BeltBody()
         self.parts: dict[int, Workpiece] = {}
-        self._ids = itertools.count(1)
+        self._next_id = 1
         self.created = 0
         self.exited = ExitLog(keep_left)  # (workpiece id, conveyor, time) of the last parts out
         self.retired: dict[int, Workpiece] = {}  # the last parts out by the exit, with their history
@@ -223,7 +223,8 @@ class Plant:
     # --- actuators -----------------------------------------------------------------------------
     def create_part(self, workplace: str, now: float, conveyor: str | None = None) -> Workpiece:
         """A part appears on `workplace` (carried in by `conveyor`, default its owner): carry_in."""
-        part = Workpiece(next(self._ids), workplace, history=[(now, workplace)])
+        part = Workpiece(self._next_id, workplace, history=[(now, workplace)])
+        self._next_id += 1
         self.parts[part.id] = part
         self.created += 1
         self._moved(part, workplace, now)
@@ -356,6 +357,63 @@ class Plant:
             "vices": {n: {"clamped": v.clamped, "processing": v.processing} for n, v in self.vices.items()},
             "belts": {n: {"running": b.running} for n, b in self.belts.items()},
         }
+
+
+    # --- saved state ----------------------------------------------------------------------------
+    def saved(self) -> dict[str, Any]:
+        """Everything the world holds, as JSON: bodies, parts in the cell (whole), the last parts out
+        and the books, so `restore` into a fresh plant of the same cell continues where this is."""
+        return {
+            "next_id": self._next_id,
+            "created": self.created,
+            "version": self.version,
+            "robots": {n: dataclasses.asdict(b) for n, b in self.robots.items()},
+            "vices": {n: dataclasses.asdict(b) for n, b in self.vices.items()},
+            "belts": {n: dataclasses.asdict(b) for n, b in self.belts.items()},
+            "parts": [_part_json(p) for p in self.parts.values()],
+            "retired": [_part_json(p) for p in self.retired.values()],
+            "exited": {"recent": [list(e) for e in self.exited], "by": dict(self.exited._by),
+                       "total": self.exited.total},
+        }
+
+    def restore(self, state: dict[str, Any]) -> None:
+        """Take over `saved()` of a plant of the same cell. Bodies are updated in place (the
+        firmware holds them); parts are new objects."""
+        for bodies, key in ((self.robots, "robots"), (self.vices, "vices"), (self.belts, "belts")):
+            saved = state[key]
+            if set(saved) != set(bodies):
+                raise ValueError(f"saved {key} {sorted(saved)} are not the cell's {sorted(bodies)}")
+            for name, body in bodies.items():
+                for key_, value in saved[name].items():
+                    setattr(body, key_, value)
+        self._next_id = int(state["next_id"])
+        self.created = int(state["created"])
+        self.version = int(state["version"])
+        self.parts = {p.id: p for p in map(_part_of, state["parts"])}
+        self.retired = {p.id: p for p in map(_part_of, state["retired"])}
+        exited = ExitLog(self.keep_left)
+        for i, by, t in state["exited"]["recent"]:
+            exited._recent.append((int(i), str(by), float(t)))
+        exited._by.update({str(k): int(v) for k, v in state["exited"]["by"].items()})
+        exited.total = int(state["exited"]["total"])
+        self.exited = exited
+
+
+def _part_json(part: Workpiece) -> dict[str, Any]:
+    return {
+        "id": part.id, "location": part.location, "holders": list(part.holders),
+        "clamped": part.clamped, "route": [step.to_json() for step in part.route],
+        "carriers": list(part.carriers), "left": part.left,
+        "history": [[t, where] for t, where in part.history],
+    }
+
+
+def _part_of(data: dict[str, Any]) -> Workpiece:
+    route = [RouteStep(s["operation"], s["subtask"], s["workplace"], tuple(s["machines"]), s["program"],
+                       float(s["time"])) for s in data["route"]]
+    return Workpiece(int(data["id"]), str(data["location"]), list(data["holders"]), bool(data["clamped"]),
+                     route, list(data["carriers"]), bool(data["left"]),
+                     [(float(t), str(where)) for t, where in data["history"]])
 
 
 def _is_workplace(cell: Cell, name: str) -> bool:

@@ -56,7 +56,7 @@ class Robot(Firmware):
                 return Refuse(Error.WRONG_POSITION)
             if self._pinned() and target != body.position:
                 return Trip(Error.PART_CLAMPED)
-            return self._travel(target, self._move_time(target))
+            return self.action(code, signals, {})
         if code == "approach":
             if target not in self.approach_of:
                 return Refuse(Error.BAD_TARGET)
@@ -64,11 +64,11 @@ class Robot(Firmware):
                 return Refuse(Error.WRONG_POSITION)
             if self._pinned():
                 return Trip(Error.PART_CLAMPED)
-            return self._enter(target)
+            return self._enter(target) or self.action(code, signals, {})
         if code == "retreat":
             if body.inside is None:
                 return Refuse(Error.WRONG_POSITION)
-            return self._leave(self.approach_of.get(body.inside, body.position), 0.0)
+            return self._leave() or self.action(code, signals, {})
         if code == "grip":
             return self._grip()
         if code == "release":
@@ -77,8 +77,28 @@ class Robot(Firmware):
         if self._pinned() and self.home != body.position:
             return Trip(Error.PART_CLAMPED)
         if body.inside is not None:
+            return self._leave() or self.action(code, signals, {})
+        return self.action(code, signals, {})
+
+    def action(self, code: str, signals: Mapping[str, Any], memo: Mapping[str, Any]) -> Action:
+        target = str(signals.get("Target", "none"))
+        body = self.body
+        if code == "move":
+            return self._travel(target, self._move_time(target))
+        if code == "approach":
+            return self._entering(target)
+        if code == "retreat":
+            return self._leaving(self.approach_of.get(body.inside or "", body.position), 0.0)
+        if code == "grip":
+            part = self.part(memo["part"])
+            meets = memo.get("meets")
+            return self._taking_over(meets, part) if meets is not None else self._gripping(part)
+        if code == "release":
+            return self._releasing(self.part(memo["part"]))
+        # home
+        if body.inside is not None:
             approach = self.approach_of.get(body.inside, body.position)
-            return self._leave(self.home, self._move_time(self.home, approach))
+            return self._leaving(self.home, self._move_time(self.home, approach))
         return self._travel(self.home, self._move_time(self.home))
 
     def _grip(self) -> Plan:
@@ -89,25 +109,28 @@ class Robot(Firmware):
         if body.holding is not None:
             return Refuse(Error.GRIPPER_FULL)
         if meets is not None:
-            return self._take_over(meets)
+            offered = self.plant.held_out_at(meets)
+            if offered is None or len(offered[1].holders) != 1:
+                return Refuse(Error.NO_PART)
+            return self._taking_over(meets, offered[1])
         assert body.inside is not None
         part = self.plant.part_at(body.inside)
         if part is None or part.holders:
             return Refuse(Error.NO_PART)
+        return self._gripping(part)
+
+    def _gripping(self, part: Workpiece) -> Action:
+        body = self.body
 
         def grip() -> None:
             body.gripper_closed, body.holding = True, part.id
             self.plant.grip(part, self.name)
 
-        return Action(self.duration("grip_s"), grip)
+        return Action(self.duration("grip_s"), grip, memo={"part": part.id})
 
-    def _take_over(self, meets: str) -> Plan:
+    def _taking_over(self, meets: str, part: Workpiece) -> Action:
         """Grip, at a meeting point, the part the robot at the paired position holds out."""
         body = self.body
-        offered = self.plant.held_out_at(meets)
-        if offered is None or len(offered[1].holders) != 1:
-            return Refuse(Error.NO_PART)
-        part = offered[1]
 
         def grip() -> None:
             body.gripper_closed = True
@@ -117,7 +140,7 @@ class Robot(Firmware):
                 self.plant.grip(part, self.name)
             # otherwise the part was taken away meanwhile: the gripper closes on nothing
 
-        return Action(self.duration("grip_s"), grip)
+        return Action(self.duration("grip_s"), grip, memo={"part": part.id, "meets": meets})
 
     def _release(self) -> Plan:
         body = self.body
@@ -126,6 +149,10 @@ class Robot(Firmware):
         held = self.plant.parts[body.holding]
         if body.inside is None and not self._others_hold(held):
             return Trip(Error.MID_AIR_RELEASE)
+        return self._releasing(held)
+
+    def _releasing(self, held: Workpiece) -> Action:
+        body = self.body
 
         def start() -> None:
             body.releasing = True
@@ -137,7 +164,7 @@ class Robot(Firmware):
         def abort() -> None:
             body.releasing = False
 
-        return Action(self.duration("release_s"), release, start, abort)
+        return Action(self.duration("release_s"), release, start, abort, {"part": held.id})
 
     def _others_hold(self, part: Workpiece) -> bool:
         """Another gripper holds the part and is not letting go of it."""
@@ -159,8 +186,9 @@ class Robot(Firmware):
 
         return Action(duration, arrive, self._set_moving, self._stop)
 
-    def _enter(self, workplace: str) -> Plan:
-        body = self.plant.robots[self.name]
+    def _enter(self, workplace: str) -> Trip | None:
+        """The interlocks of entering `workplace` (None: it may)."""
+        body = self.body
         others = [r for r in self.plant.robots_in(workplace) if r != self.name]
         if others:
             return Trip(Error.COLLISION)
@@ -168,6 +196,10 @@ class Robot(Firmware):
             return Trip(Error.INTERLOCK)
         if body.holding is not None and self.plant.part_at(workplace) is not None:
             return Trip(Error.COLLISION)
+        return None
+
+    def _entering(self, workplace: str) -> Action:
+        body = self.body
 
         def start() -> None:
             body.moving, body.passage = True, workplace
@@ -179,12 +211,17 @@ class Robot(Firmware):
 
         return Action(self.duration("approach_s"), arrive, start, self._stop)
 
-    def _leave(self, target: str, extra: float) -> Plan:
+    def _leave(self) -> Trip | None:
+        """The interlock of leaving the workplace the robot is in (None: it may)."""
+        body = self.body
+        if body.holding is not None and self.plant.parts[body.holding].clamped:
+            return Trip(Error.PART_CLAMPED)
+        return None
+
+    def _leaving(self, target: str, extra: float) -> Action:
         body = self.body
         workplace = body.inside
         assert workplace is not None
-        if body.holding is not None and self.plant.parts[body.holding].clamped:
-            return Trip(Error.PART_CLAMPED)
 
         def start() -> None:
             body.moving, body.passage = True, workplace
