@@ -7,6 +7,11 @@ log and publish times, sequence numbers, in file order), attachments and metadat
 writer's own, which changes no message. A test then runs `plcnet replay --verify` on the copy and
 expects the change found at `Tampered.time_ns`.
 
+A binary channel (plcnet's protobuf batches, many records per message) is tampered with record by
+record, as if each were its own JSON message: `where` and `change` see a record's JSON
+(`to_json()`), `nth` counts records, and the changed record goes back into its batch, which is
+encoded again (the others, and every record's place in the write order, as they were).
+
 The source may be cut (its writer killed): the copy holds what the stream reader read before the
 cut, and is finished.
 """
@@ -24,7 +29,11 @@ from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
+from plcnet.trace.codec import BatchCodec, channel_codec
+from plcnet.trace.records import RecordError
+
 JsonChange = Callable[[Any], Any]
+NewMessage = tuple[bytes, int] | None  # a message's new data and log time, None: as it was
 
 
 @dataclass(frozen=True)
@@ -55,7 +64,7 @@ def flip_base64_bit(text: str, bit: int = 0) -> str:
 def _copy(
     source: str | os.PathLike[str],
     target: str | os.PathLike[str],
-    on_message: Callable[[Channel, Message], bytes | None],
+    on_message: Callable[[Channel, Message, BatchCodec | None], NewMessage],
     on_attachment: Callable[[Attachment], bytes | None],
 ) -> None:
     """Copy every record of `source` to `target`; the callbacks may return new bytes for one."""
@@ -64,6 +73,8 @@ def _copy(
         schemas: dict[int, int] = {}
         channels: dict[int, int] = {}
         by_id: dict[int, Channel] = {}
+        codecs: dict[int, BatchCodec | None] = {}
+        schema_names: dict[int, str] = {}
         started = False
         try:
             for record in StreamReader(src, skip_magic=False).records:
@@ -73,6 +84,7 @@ def _copy(
                 elif isinstance(record, Schema):
                     if record.id not in schemas:
                         schemas[record.id] = writer.register_schema(record.name, record.encoding, record.data)
+                        schema_names[record.id] = record.name
                 elif isinstance(record, Channel):
                     if record.id not in channels:
                         channels[record.id] = writer.register_channel(
@@ -80,11 +92,15 @@ def _copy(
                             dict(record.metadata),
                         )
                         by_id[record.id] = record
+                        codecs[record.id] = channel_codec(
+                            record.message_encoding, schema_names.get(record.schema_id)
+                        )
                 elif isinstance(record, Message):
-                    data = on_message(by_id[record.channel_id], record)
+                    new = on_message(by_id[record.channel_id], record, codecs[record.channel_id])
+                    data, log_time = (record.data, record.log_time) if new is None else new
+                    publish_time = record.publish_time if log_time == record.log_time else log_time
                     writer.add_message(
-                        channels[record.channel_id], record.log_time,
-                        record.data if data is None else data, record.publish_time, record.sequence,
+                        channels[record.channel_id], log_time, data, publish_time, record.sequence
                     )
                 elif isinstance(record, Attachment):
                     data = on_attachment(record)
@@ -110,14 +126,41 @@ def tamper(
     nth: int = 0,
 ) -> Tampered:
     """Write `target`: `source` with the `nth` message of `topic` that `where` selects (file order)
-    replaced by `change(its JSON)`, re-encoded as compact JSON. `NothingToTamper` if none is."""
+    replaced by `change(its JSON)`, re-encoded as compact JSON (in a binary channel: the `nth`
+    record, re-encoded in its batch). `NothingToTamper` if none is."""
     seen = 0
     done: list[Tampered] = []
 
-    def on_message(channel: Channel, message: Message) -> bytes | None:
+    def in_batch(message: Message, codec: BatchCodec) -> NewMessage:
+        nonlocal seen
+        entries = codec.records(message.data)
+        for index, (time_ns, _seq, record) in enumerate(entries):
+            value = record.to_json()
+            if where is not None and not where(value):
+                continue
+            seen += 1
+            if seen <= nth:
+                continue
+            before = record.to_json()
+            after = change(value)
+            try:
+                changed = codec.kind.from_json(after)
+            except (RecordError, ValueError, TypeError) as exc:
+                detail = f"{topic} is binary, it holds records only: the change is not one ({exc})"
+                raise ValueError(detail) from None
+            done.append(Tampered(topic, seen - 1, time_ns, before, after))
+            records = [entry[2] for entry in entries]
+            records[index] = changed
+            log_time, data = codec.encode(records, [entry[1] for entry in entries])
+            return data, log_time
+        return None
+
+    def on_message(channel: Channel, message: Message, codec: BatchCodec | None) -> NewMessage:
         nonlocal seen
         if done or channel.topic != topic:
             return None
+        if codec is not None:
+            return in_batch(message, codec)
         value = json.loads(message.data)
         if where is not None and not where(value):
             return None
@@ -127,7 +170,7 @@ def tamper(
         before = json.loads(message.data)
         after = change(value)
         done.append(Tampered(topic, seen - 1, message.log_time, before, after))
-        return json.dumps(after, separators=(",", ":")).encode()
+        return json.dumps(after, separators=(",", ":")).encode(), message.log_time
 
     _copy(source, target, on_message, lambda _attachment: None)
     if not done:
@@ -152,6 +195,6 @@ def tamper_attachment(
         found.append(name)
         return change(attachment.data)
 
-    _copy(source, target, lambda _channel, _message: None, on_attachment)
+    _copy(source, target, lambda _channel, _message, _codec: None, on_attachment)
     if not found:
         raise NothingToTamper(f"{os.fspath(source)}: no attachment {name!r}")

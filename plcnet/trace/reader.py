@@ -48,11 +48,12 @@ import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Message, Metadata
+from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.summary import Summary
 
 from plcnet.errors import InputError
+from plcnet.trace.codec import BatchCodec, Entry, channel_codec, unwrap
 from plcnet.trace.records import NS_PER_S, RECORD_TYPES, CanFrame, RecordError, TraceRecord
 from plcnet.trace.streams import stream_name
 
@@ -63,10 +64,11 @@ RECORD_HEADER = 9  # an MCAP record's opcode (1 byte) and length (8 bytes)
 # it was is decided from where the file ends (see `TraceReader._is_cut`).
 _READ_ERRORS = (McapError, ValueError, KeyError, struct.error, zstandard.ZstdError, RuntimeError, EOFError)
 # What decoding one message's JSON into its record raises when the message is damaged.
-_DECODE_ERRORS = (ValueError, TypeError, RecordError)
+_DECODE_ERRORS = (ValueError, TypeError, IndexError, KeyError, RecordError)
 
 R = TypeVar("R", bound=TraceRecord)
 Decoder = Callable[[bytes], Any]
+Item = tuple[int, int, str, Any]  # (log time, place in the write order, topic, value)
 _JSON = json.JSONDecoder()
 
 
@@ -143,8 +145,20 @@ class CorruptRecording(InputError):
 
 @dataclass(frozen=True)
 class _Channel:
+    """How the messages of one channel are read: one value each (`decode`), many (`batch`: a
+    plcnet batch), or only counted (a topic not asked for; `count` for a batch's records)."""
+
     topic: str
-    decode: Decoder | None  # None: a topic not asked for (counted, not decoded)
+    decode: Decoder | None = None
+    batch: Callable[[bytes], list[Entry]] | None = None
+    count: Callable[[bytes], tuple[int, int, int]] | None = None
+
+
+View = Callable[[Channel, BatchCodec | None], _Channel]
+
+
+def _counted(channel: Channel, codec: BatchCodec | None) -> _Channel:
+    return _Channel(channel.topic, count=None if codec is None else codec.count)
 
 
 @dataclass(frozen=True)
@@ -238,28 +252,49 @@ class TraceReader:
         topic and `log_times` the first and last log time of any of them."""
         by_topic = {kind.TOPIC.topic: kind for kind in (kinds or RECORD_TYPES)}
 
-        def decoder(channel: Channel) -> Decoder | None:
+        def view(channel: Channel, codec: BatchCodec | None) -> _Channel:
             kind = by_topic.get(channel.topic)
             if kind is None:
-                return None
+                return _counted(channel, codec)
+            if codec is not None and codec.kind is kind:
+                return _Channel(channel.topic, batch=codec.records)
             if channel.message_encoding != "json":
                 encoding = channel.message_encoding
 
                 def not_json(_data: bytes) -> Any:
                     raise RecordError(f"the channel's encoding is {encoding!r}, not json")
 
-                return not_json
+                return _Channel(channel.topic, not_json)
             from_json = kind.from_json
             decode = _JSON.decode
-            return lambda data: from_json(decode(data.decode()))
+            return _Channel(channel.topic, lambda data: from_json(decode(data.decode())))
 
-        for message in self._ordered(decoder):
-            yield message[2]
+        for item in self._ordered(view):
+            yield item[3]
 
     def frames(self) -> Iterator[can.Message]:
-        """The recorded CAN frames as python-can messages, in time order."""
-        for frame in self.records(CanFrame):
-            yield frame.to_message()
+        """The recorded CAN frames as python-can messages, in time order (from a binary channel
+        straight to the messages, no record between)."""
+        topic = CanFrame.TOPIC.topic
+
+        def view(channel: Channel, codec: BatchCodec | None) -> _Channel:
+            if channel.topic != topic:
+                return _counted(channel, codec)
+            if codec is not None and codec.kind is CanFrame and codec.messages is not None:
+                return _Channel(topic, batch=codec.messages)
+            if channel.message_encoding != "json":
+                encoding = channel.message_encoding
+
+                def not_json(_data: bytes) -> Any:
+                    raise RecordError(f"the channel's encoding is {encoding!r}, not json")
+
+                return _Channel(topic, not_json)
+            decode = _JSON.decode
+            from_json = CanFrame.from_json
+            return _Channel(topic, lambda data: from_json(decode(data.decode())).to_message())
+
+        for item in self._ordered(view):
+            yield item[3]
 
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[TraceMessage]:
         """Every message (of `topics`, if given) in log-time order, JSON decoded (raw bytes for
@@ -267,14 +302,20 @@ class TraceReader:
         wanted = None if topics is None else frozenset(topics)
         decode = _JSON.decode
 
-        def decoder(channel: Channel) -> Decoder | None:
+        def view(channel: Channel, codec: BatchCodec | None) -> _Channel:
             if wanted is not None and channel.topic not in wanted:
-                return None
+                return _counted(channel, codec)
+            if codec is not None:
+                records = codec.records
+                return _Channel(channel.topic, batch=lambda data: [
+                    (stamp, seq, record.to_json()) for stamp, seq, record in records(data)
+                ])
             if channel.message_encoding == "json":
-                return lambda data: decode(data.decode())
-            return bytes
+                return _Channel(channel.topic, lambda data: decode(data.decode()))
+            return _Channel(channel.topic, bytes)
 
-        return self._ordered(decoder)
+        make = tuple.__new__  # TraceMessage(...) without NamedTuple's Python-level __new__
+        return (make(TraceMessage, (item[2], item[0], item[3])) for item in self._ordered(view))
 
     def first_log_time_ns(self) -> int | None:
         """The earliest log time of any chunk, None for a recording without a complete chunk."""
@@ -282,21 +323,24 @@ class TraceReader:
 
     # -- log-time order ----------------------------------------------------------------------
 
-    def _ordered(self, decoder: Callable[[Channel], Decoder | None]) -> Iterator[TraceMessage]:
+    def _ordered(self, view: View) -> Iterator[Item]:
+        """Every wanted item in log-time order, and at equal times in the order it was written
+        (its place in the write order where the recording numbers its records, else file order)."""
         layout = self._layout()
-        held: list[TraceMessage] = []
-        by_time = itemgetter(1)
+        held: list[Item] = []
+        by_time = itemgetter(0)
+        by_order = itemgetter(0, 1)
         damage: list[CorruptRecording] = []
-        for end, batch, ordered in self._batches(decoder, layout, damage):
+        for end, batch, ordered in self._batches(view, layout, damage):
             if batch:
-                overlaps = bool(held) and batch[0][1] < held[-1][1]
+                overlaps = bool(held) and by_order(batch[0]) < by_order(held[-1])
                 held.extend(batch)
                 if overlaps or not ordered:
-                    held.sort(key=by_time)
+                    held.sort(key=by_order)
             if not held:
                 continue
             watermark = layout.later_start(end)
-            if watermark > held[-1][1]:
+            if watermark > held[-1][0]:
                 yield from held
                 held = []
                 continue
@@ -309,12 +353,15 @@ class TraceReader:
             raise damage[0]
 
     def _batches(
-        self, decoder: Callable[[Channel], Decoder | None], layout: _Layout, damage: list[CorruptRecording]
-    ) -> Iterator[tuple[int, list[TraceMessage], bool]]:
+        self, view: View, layout: _Layout, damage: list[CorruptRecording]
+    ) -> Iterator[tuple[int, list[Item], bool]]:
         """The wanted messages of each top-level record (a chunk, or a message outside chunks),
         with the byte it ends at and whether their log times never decrease; sets `truncation`
         or appends to `damage` where reading stops."""
         channels: dict[int, _Channel] = {}
+        schemas: dict[int, str] = {}
+        numbered = False  # a recording with plcnet batches numbers its JSON messages too
+        near = 0  # the last place in the write order read, to unwrap a message's 32-bit sequence
         per_channel: dict[int, int] = {}
         count = 0
         first_ns: int | None = None
@@ -325,12 +372,11 @@ class TraceReader:
         self.topic_counts = {}
         self.log_times = None
         damaged: CorruptRecording | None = None
-        batch: list[TraceMessage] = []
+        batch: list[Item] = []
         batch_end = len(MCAP_MAGIC)  # where the last record read whole ends
         latest = -1  # of the wanted messages of the record being read
         record_last = -1  # of all its messages
         ordered = True
-        make = tuple.__new__  # TraceMessage(...) without NamedTuple's Python-level __new__
         shared = self._source is not None  # others may move the file while a batch is out
         with self._open() as file:
             tell = file.tell
@@ -354,15 +400,41 @@ class TraceReader:
                         ordered = True
                     kind = type(record)
                     if kind is Message:
-                        count += 1
                         channel_id = record.channel_id
                         info = channels.get(channel_id)
                         if info is None:
                             detail = f"a message on channel {channel_id}, never defined"
                             damaged = CorruptRecording(self.path, detail, log_time_ns=record.log_time)
                             break
-                        per_channel[channel_id] += 1
                         stamp = record.log_time
+                        if info.batch is not None or info.count is not None:
+                            # a plcnet batch: its records are counted, and their times
+                            try:
+                                entries = self._entries(info, record)
+                            except _DECODE_ERRORS as exc:
+                                damaged = CorruptRecording(
+                                    self.path, _damage(exc), topic=info.topic, log_time_ns=stamp
+                                )
+                                break
+                            if not entries:
+                                continue
+                            n, low, high = entries[0]
+                            count += n
+                            per_channel[channel_id] += n
+                            if first_ns is None or low < first_ns:
+                                first_ns = low
+                            if high > last_ns:
+                                last_ns = high
+                            if high > record_last:
+                                record_last = high
+                            if len(entries) > 1:
+                                topic = info.topic
+                                batch.extend([(t, seq, topic, value) for t, seq, value in entries[1]])
+                                near = entries[1][0][1]
+                                ordered = False
+                            continue
+                        count += 1
+                        per_channel[channel_id] += 1
                         if first_ns is None or stamp < first_ns:
                             first_ns = stamp
                         if stamp > last_ns:
@@ -381,10 +453,17 @@ class TraceReader:
                         if stamp < latest:
                             ordered = False
                         latest = max(latest, stamp)
-                        batch.append(make(TraceMessage, (info.topic, stamp, value)))
+                        seq = 0
+                        if numbered:
+                            seq = near = unwrap(record.sequence, near)
+                        batch.append((stamp, seq, info.topic, value))
                     elif kind is Channel:
-                        channels[record.id] = _Channel(record.topic, decoder(record))
+                        codec = channel_codec(record.message_encoding, schemas.get(record.schema_id))
+                        numbered = numbered or codec is not None
+                        channels[record.id] = view(record, codec)
                         per_channel.setdefault(record.id, 0)
+                    elif kind is Schema:
+                        schemas[record.id] = record.name
                     elif kind is DataEnd or kind is Footer:
                         break
             except _READ_ERRORS as exc:
@@ -410,6 +489,24 @@ class TraceReader:
                     self.truncation = Truncation(self.path, stop, batch_end, count, last_s)
             if damaged is not None:
                 damage.append(damaged)
+
+    @staticmethod
+    def _entries(info: _Channel, record: Message) -> tuple[Any, ...]:
+        """A batch message's (count, earliest, latest time), and its entries if they are wanted.
+        A record earlier than its message's log time is damage: the chunk's start time, which
+        the log-time order relies on, would not bound it."""
+        if info.batch is None:
+            counted = info.count(record.data)  # type: ignore[misc]
+            entries: list[Entry] | None = None
+        else:
+            entries = info.batch(record.data)
+            times = [entry[0] for entry in entries]
+            counted = (len(entries), min(times, default=0), max(times, default=0))
+        if not counted[0]:
+            return ()
+        if counted[1] < record.log_time:
+            raise RecordError("a record of the batch is earlier than the batch's log time")
+        return (counted,) if entries is None else (counted, entries)
 
     def _stop_reason(
         self, file: IO[bytes], error: BaseException | None, stopped_at: int, record_at: int, layout: _Layout

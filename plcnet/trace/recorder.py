@@ -30,11 +30,12 @@ from mcap.writer import CompressionType, Writer
 
 from plcnet import __version__
 from plcnet.errors import InputError
+from plcnet.trace.codec import JSON
+from plcnet.trace.codec.writer import BATCH_RECORDS, ChannelWriter
 from plcnet.trace.records import (
     NS_PER_S,
     RECORD_TYPES,
     CanDecoded,
-    CanFrame,
     CanRejected,
     CellEvent,
     Command,
@@ -97,6 +98,8 @@ class Recorder:
         fsync: bool = True,
         clock: Callable[[], float] = time.time,
         compression: CompressionType = CompressionType.ZSTD,
+        encoding: str = JSON,
+        batch_records: int = BATCH_RECORDS,
     ) -> None:
         self._clock = clock
         self._fsync = fsync
@@ -115,13 +118,9 @@ class Recorder:
         self._writer.add_metadata(METADATA_NAME, info)
         for name, media_type, data in attachments:
             self._writer.add_attachment(now_ns, now_ns, name, media_type, data)
-        self._channels: dict[type[TraceRecord], int] = {}
-        for kind in RECORD_TYPES:
-            topic = kind.TOPIC
-            schema_id = self._writer.register_schema(topic.schema_name, "jsonschema", topic.schema_bytes())
-            self._channels[kind] = self._writer.register_channel(topic.topic, "json", schema_id)
+        # the busy topics in protobuf batches, the rest in JSON (encoding="json": all, as of old)
+        self._channels = ChannelWriter(self._writer, RECORD_TYPES, encoding, batch_records)
         self._file.flush()  # a run killed before its first chunk still leaves a recognisable MCAP file
-        self._frames_channel = self._channels[CanFrame]
         self._stop = threading.Event()
         self._flusher = threading.Thread(
             target=self._flush_periodically, args=(flush_interval_s,), name="plcnet-recorder", daemon=True
@@ -140,13 +139,10 @@ class Recorder:
 
     def write(self, record: TraceRecord) -> None:
         """One record, on its topic, at its own time."""
-        self._add(self._channels[type(record)], record.time_ns, record.json_bytes())
-
-    def _add(self, channel: int, stamp: int, data: bytes) -> None:
         with self._lock:
             if self._closed:
                 raise ValueError("the recorder is closed")
-            self._writer.add_message(channel, stamp, data, stamp)
+            self._channels.write(record)
             self._pending += 1
             self.messages_written += 1
 
@@ -168,7 +164,12 @@ class Recorder:
         elif direction != "rx" and direction != "tx":
             raise ValueError(f"direction must be 'rx' or 'tx', not {direction!r}")
         stamp = time_ns_of(msg.timestamp if log_time is None else log_time)
-        self._add(self._frames_channel, stamp, CanFrame.encode(msg, stamp, node, direction))
+        with self._lock:
+            if self._closed:
+                raise ValueError("the recorder is closed")
+            self._channels.write_frame(msg, stamp, node, direction)
+            self._pending += 1
+            self.messages_written += 1
 
     # -- everything else, from what the runtime has at hand -----------------------------------
 
@@ -265,14 +266,16 @@ class Recorder:
         self.write(CellEvent(self._time_ns(log_time), event_kind(kind), node, text, fields))
 
     def record_inputs(
-        self, node: str, messages: Iterable[can.Message], *, log_time: float | None = None
+        self, node: str, messages: Iterable[can.Message], *, log_time: float | None = None,
+        lateness: float = 0.0, skipped: int = 0, overrun: bool = False, stale: bool = False,
     ) -> None:
         """The raw frames one scan of controller `node` read, in the order it read them, each
         stamped with the scan's time: one clock in a recording (python-can stamps a received
-        frame with the wall clock, which a simulated run does not run on)."""
+        frame with the wall clock, which a simulated run does not run on); with the scan's timing
+        where it matters, or `stale` for a resumed controller's drain (`ControlInputs`)."""
         stamp = self._time_ns(log_time)
         frames = tuple(RawFrame.from_message(msg, stamp) for msg in messages)
-        self.write(ControlInputs(stamp, node, frames))
+        self.write(ControlInputs(stamp, node, frames, lateness, skipped, overrun, stale))
 
     def add_attachment(self, name: str, media_type: str, data: bytes) -> None:
         """Attach a file later than at opening (attachments sit between chunks)."""
@@ -288,6 +291,7 @@ class Recorder:
             if self._closed:
                 return
             if self._pending:
+                self._channels.flush()  # the batches in progress go into the chunk
                 self._writer.flush()
                 self._pending = 0
         if self._fsync:
@@ -313,6 +317,7 @@ class Recorder:
             self._flusher.join()
         with self._lock:
             self._closed = True
+            self._channels.flush()
             self._writer.finish()
             self._file.flush()
             if self._fsync and self._owns_file:

@@ -383,7 +383,7 @@ def test_a_cut_file_object_is_a_truncation_naming_it(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
     whole = tmp_path / "whole.mcap"
-    with Recorder(whole, chunk_size=1024) as recorder:
+    with Recorder(whole, chunk_size=1024, encoding="json") as recorder:  # a message per frame
         for i in range(400):
             frame = can.Message(timestamp=UNIX_TIME + i * 1e-3, arbitration_id=i, data=bytes(8))
             recorder.record_frame(frame)

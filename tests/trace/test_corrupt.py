@@ -118,14 +118,14 @@ def test_damage_in_the_recorders_compressed_chunks_is_an_error(tmp_path: Path) -
     """The recorder's own files: JSON changed in an uncompressed one (the chunk CRC catches it), and
     bytes changed inside the zstd data of a compressed one."""
     plain = tmp_path / "plain.mcap"
-    with Recorder(plain, compression=CompressionType.NONE, chunk_size=1024) as recorder:
+    with Recorder(plain, compression=CompressionType.NONE, chunk_size=1024, encoding="json") as recorder:
         for i in range(200):
             recorder.record_gate("system", "s", i, log_time=START + i * 1e-3)
     _replace_once(plain, b'"value":150}', b'"value":151}')
     with pytest.raises(CorruptRecording, match="crc validation failed"):
         list(TraceReader(plain).records())
     packed = tmp_path / "packed.mcap"
-    with Recorder(packed, chunk_size=1024) as recorder:
+    with Recorder(packed, chunk_size=1024, encoding="json") as recorder:  # a message per record
         for i in range(2000):
             recorder.record_gate("system", "s", i, log_time=START + i * 1e-3)
     layout = chunk_layout(packed)

@@ -13,6 +13,7 @@ import can
 import jsonschema
 import pytest
 from cantools.database.namedsignalvalue import NamedSignalValue
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
@@ -52,12 +53,22 @@ def test_every_message_validates_against_its_channel_schema(sample: Path) -> Non
         validators = {}
         for topic, channel in channels.items():
             schema = summary.schemas[channel.schema_id]
+            if channel.message_encoding == "protobuf":  # a batch: its schema, as Foxglove reads it
+                assert schema.encoding == "protobuf"
+                files = descriptor_pb2.FileDescriptorSet.FromString(schema.data)
+                pool = descriptor_pool.DescriptorPool()
+                for file_proto in files.file:
+                    pool.Add(file_proto)
+                parse = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name)).FromString
+                validators[topic] = lambda data, parse=parse: parse(data).time or 1 / 0  # no empty batch
+                continue
             assert (schema.encoding, channel.message_encoding) == ("jsonschema", "json")
             assert json.loads(schema.data) == RECORD_BY_TOPIC[topic].TOPIC.schema
-            validators[topic] = jsonschema.Draft202012Validator(json.loads(schema.data))
+            validators[topic] = jsonschema.Draft202012Validator(json.loads(schema.data)).validate
         seen = set()
         for _, channel, message in reader.iter_messages():
-            validators[channel.topic].validate(json.loads(message.data))
+            data = message.data if channel.message_encoding == "protobuf" else json.loads(message.data)
+            validators[channel.topic](data)
             seen.add(channel.topic)
     assert seen == set(channels) - {"/snapshot"}  # only where a rotated recording's part begins
 
@@ -164,7 +175,7 @@ def test_metadata_and_attachments(sample: Path, tmp_path: Path) -> None:
 def test_messages_come_in_log_time_order_across_overlapping_chunks(tmp_path: Path) -> None:
     rng = random.Random(7)
     path = tmp_path / "jitter.mcap"
-    with Recorder(path, chunk_size=2048) as recorder:
+    with Recorder(path, chunk_size=2048, encoding="json") as recorder:  # a message per record
         for i in range(3000):
             recorder.record_gate("system", "g", i, log_time=START + 0.001 + i * 1e-3 + rng.uniform(0, 0.02))
         recorder.record_gate("system", "late", -1, log_time=START)  # behind everything, in the last chunk
@@ -191,7 +202,7 @@ def test_order_is_a_stable_sort_of_file_order(
     """Whatever the times, complete or cut short: the complete chunks' messages, file order stably
     sorted by log time."""
     path = tmp_path / "order.mcap"
-    with Recorder(path, chunk_size=chunk_size) as recorder:
+    with Recorder(path, chunk_size=chunk_size, encoding="json") as recorder:  # a message per record
         for index, offset in enumerate(offsets):
             recorder.record_gate("c", "s", index, log_time=START + offset * 1e-4)
     layout = chunk_layout(path)

@@ -97,7 +97,7 @@ def test_idle_recorder_flushes_on_its_own(tmp_path: Path) -> None:
 
 
 def _many_chunks(path: Path) -> None:
-    with Recorder(path, chunk_size=4096) as recorder:
+    with Recorder(path, chunk_size=4096, encoding="json") as recorder:  # a message per record
         for i in range(4000):
             recorder.record_gate("system", "s", i, log_time=START + i * 1e-3)
 

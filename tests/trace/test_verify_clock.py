@@ -21,6 +21,7 @@ from mcap.writer import CompressionType, Writer
 
 from plcnet.cli import main
 from plcnet.testing.tamper import tamper
+from plcnet.trace.codec import channel_codec
 from plcnet.trace.records import NS_PER_S, CellEvent, ControlInputs, EventKind
 from plcnet.trace.replay import WALL_START, RecordedRun
 
@@ -50,13 +51,22 @@ def _stamps(value: Any) -> Iterator[int]:
             yield from _stamps(item)
 
 
+def _json_of(schema: Any, channel: Any, data: bytes) -> list[Any]:
+    """A message's JSON: the message itself, or each record of a binary batch."""
+    codec = channel_codec(channel.message_encoding, schema.name)
+    if codec is None:
+        return [json.loads(data)]
+    return [record.to_json() for _t, _seq, record in codec.records(data)]
+
+
 def _every_time(path: Path) -> dict[str, list[int]]:
     """Per topic: each message's log and publish time and every time inside it."""
     times: dict[str, list[int]] = {}
     with open(path, "rb") as file:
-        for _schema, channel, message in make_reader(file).iter_messages():
+        for schema, channel, message in make_reader(file).iter_messages():
             found = times.setdefault(channel.topic, [])
-            found += [message.log_time, message.publish_time, *_stamps(json.loads(message.data))]
+            found += [message.log_time, message.publish_time]
+            found += _stamps(_json_of(schema, channel, message.data))
     return times
 
 
@@ -150,9 +160,14 @@ def _rewrite_old(source: Path, target: Path, change: Any) -> None:
                    for sid, s in summary.schemas.items()}
         channels = {cid: writer.register_channel(c.topic, c.message_encoding, schemas[c.schema_id])
                     for cid, c in summary.channels.items()}
-        for _schema, channel, message in reader.iter_messages(log_time_order=False):
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
             data = message.data
-            if channel.topic == INPUTS:
+            codec = channel_codec(channel.message_encoding, schema.name)
+            if channel.topic == INPUTS and codec is not None:  # a batch: each record changed
+                entries = codec.records(data)
+                changed = [ControlInputs.from_json(change(record.to_json())) for _t, _seq, record in entries]
+                _log_time, data = codec.encode(changed, [entry[1] for entry in entries])
+            elif channel.topic == INPUTS:
                 data = json.dumps(change(json.loads(data)), separators=(",", ":")).encode()
             writer.add_message(channels[channel.id], message.log_time, data, message.publish_time,
                                message.sequence)
