@@ -15,6 +15,7 @@ import numpy as np
 from plcnet.net.analysis.compiled import CompiledNet
 from plcnet.net.analysis.contacts import ContactTally, GuardContact
 from plcnet.net.analysis.encodings import BitEncoding, CountEncoding, NeedCounting, NeedWider
+from plcnet.net.analysis.hashed import HashedVisited
 from plcnet.net.analysis.visited import GrowableArray, VisitedSet, group_keys, row_keys
 from plcnet.net.model import Net
 
@@ -161,8 +162,10 @@ def _search(
     degree = GrowableArray(np.int64)
     dst = GrowableArray(np.int32)
     via = GrowableArray(np.int32)
-    visited = VisitedSet()
     start_key, _ = row_keys(start, exact)
+    # 64-bit keys (one-word markings, or hashes of wider ones) go in a hash table; exact keys of
+    # wider markings are byte strings, kept in sorted runs.
+    visited = HashedVisited() if start_key.dtype == np.uint64 else VisitedSet()
     visited.add(start_key, np.zeros(1, dtype=np.int64))
     overflow = _initial_overflow(compiled, encoding)
     tally = ContactTally(guard)
@@ -215,7 +218,7 @@ def _search(
 def _resolve(
     successors: np.ndarray,
     rows: GrowableArray,
-    visited: VisitedSet,
+    visited: HashedVisited | VisitedSet,
     exact: bool,
     state_limit: int,
 ) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -225,24 +228,27 @@ def _resolve(
     discovery order, whether the state limit left every new state in).
     """
     keys, keys_exact = row_keys(successors, exact)
-    groups = group_keys(keys)
-    if not keys_exact and np.any(successors != successors[groups.first[groups.inverse]]):
+    # Every successor is looked up as it comes (repeats and all): only the misses, a fraction
+    # of the successors, are then grouped by a sort.
+    found, ids, slots = visited.lookup(keys)
+    if not keys_exact and found.any() and np.any(rows.view[ids[found]] != successors[found]):
         raise HashCollision
-    found, ids = visited.lookup(groups.keys)
-    if not keys_exact and found.any():
-        known = rows.view[ids[found]]
-        if np.any(known != successors[groups.first[found]]):
-            raise HashCollision
-    new_groups = np.flatnonzero(~found)
-    new_groups = new_groups[np.argsort(groups.first[new_groups], kind="stable")]
+    miss = np.flatnonzero(~found)
+    groups = group_keys(keys[miss])
+    first = miss[groups.first]
+    if not keys_exact and np.any(successors[miss] != successors[first[groups.inverse]]):
+        raise HashCollision
+    order = np.argsort(first)  # the new states in discovery order (first occurrences differ)
     room = state_limit - len(rows)
-    complete = len(new_groups) <= room
+    complete = len(order) <= room
     if not complete:
-        new_groups = new_groups[:room]
-    ids[new_groups] = len(rows) + np.arange(len(new_groups))
-    keep = np.sort(new_groups)
-    visited.add(groups.keys[keep], ids[keep])
-    return ids[groups.inverse].astype(np.int32), groups.first[new_groups], complete
+        order = order[:room]
+    new_id = np.full(len(first), -1, dtype=np.int64)
+    new_id[order] = len(rows) + np.arange(len(order))
+    ids[miss] = new_id[groups.inverse]
+    keep = np.sort(order) if not complete else np.arange(len(first))
+    visited.add(groups.keys[keep], new_id[keep], None if slots is None else slots[first[keep]])
+    return ids.astype(np.int32), first[order], complete
 
 
 def _initial_overflow(compiled: CompiledNet, encoding: BitEncoding | CountEncoding) -> Overflow | None:

@@ -76,17 +76,18 @@ class VisitedSet:
     def __init__(self) -> None:
         self._runs: list[tuple[np.ndarray, np.ndarray]] = []
 
-    def lookup(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """For sorted unique `keys`: (found mask, state id or -1)."""
+    def lookup(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, None]:
+        """For sorted unique `keys`: (found mask, state id or -1, None: no slots, as in
+        `hashed.HashedVisited`)."""
         ids = np.full(len(keys), -1, dtype=np.int64)
         for run_keys, run_ids in self._runs:
             pos = np.searchsorted(run_keys, keys)
             np.minimum(pos, len(run_keys) - 1, out=pos)
             hit = run_keys[pos] == keys
             ids[hit] = run_ids[pos[hit]]
-        return ids >= 0, ids
+        return ids >= 0, ids, None
 
-    def add(self, keys: np.ndarray, ids: np.ndarray) -> None:
+    def add(self, keys: np.ndarray, ids: np.ndarray, slots: None = None) -> None:
         """Insert sorted unique keys not yet present, with their state ids."""
         if not len(keys):
             return
