@@ -50,6 +50,13 @@ def _pack_bits(vectors: np.ndarray, width: int) -> np.ndarray:
     return words
 
 
+def _pairs(enabled: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(row, column) of every True of a C-ordered 2-D bool array, in row-major order: like
+    np.nonzero, from the flat positions, which numpy finds about twice as fast."""
+    flat = np.flatnonzero(enabled)
+    return np.divmod(flat, max(1, enabled.shape[1]))
+
+
 class BitEncoding:
     """Markings as bitsets. Safe nets use the paper's rule, P/T nets the standard one.
 
@@ -67,7 +74,7 @@ class BitEncoding:
         post = (compiled.post > 0).astype(np.int64)
         pure_post = post * (1 - pre)
         keep = compiled.fireable
-        self.transitions = np.flatnonzero(keep)
+        self.transitions = np.flatnonzero(keep).astype(np.int32)
         self.pre = _pack_bits(pre[keep], self.width)
         self.post = _pack_bits(post[keep], self.width)
         self.pure_post = _pack_bits(pure_post[keep], self.width)
@@ -92,7 +99,7 @@ class BitEncoding:
     def expand(self, rows: np.ndarray, want_witness: bool) -> Expansion:
         # One mask test per transition over the whole chunk finds the (row, transition) pairs
         # with every input marked; the pure outputs are then tested on those pairs only.
-        source, column_index = np.nonzero(self._test(rows, self.pre, self.pre))
+        source, column_index = _pairs(self._test(rows, self.pre, self.pre))
         marked = rows[source]
         blocked = np.any(marked & self.pure_post[column_index], axis=1)
         witness = contacts = None
@@ -156,7 +163,7 @@ class CountEncoding:
         self.width = max(1, (self.n_places * item + 7) // 8)
         self.padded = self.width * 8 // item
         keep = compiled.fireable
-        self.transitions = np.flatnonzero(keep)
+        self.transitions = np.flatnonzero(keep).astype(np.int32)
         self.pre = compiled.pre[keep]
         self.delta = (compiled.post - compiled.pre)[keep]
         self.inputs = [np.flatnonzero(row) for row in self.pre]
@@ -190,7 +197,7 @@ class CountEncoding:
             if len(places):
                 need = self.pre[column, places]
                 enabled[:, column] = np.all(counts[:, places] >= need, axis=1)
-        source, column_index = np.nonzero(enabled)
+        source, column_index = _pairs(enabled)
         successors = counts[source].astype(np.int64) + self.delta[column_index]
         if successors.size and successors.max() > self.maximum:
             raise NeedWider

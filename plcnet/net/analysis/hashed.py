@@ -3,21 +3,26 @@
 Membership costs about one random memory access per key (linear probing at most half full),
 where the sorted runs of `visited.VisitedSet` cost a binary search per key and run. Keys are
 raw uint64 words (one-word markings) or 64-bit hashes of wider ones; any value is a valid key.
+
+A slot is two words, key then state id, so that a probe reads both from one cache line: the
+table is too large for any cache, and these random reads are most of the search's time.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-_EMPTY = np.uint64(0xFFFFFFFFFFFFFFFF)  # marks a free slot; a key of this value is kept aside
+# Marks a free slot; a key of this value (the empty marking) is kept aside. Zero, so that a new
+# table is calloc's lazily zeroed memory rather than a pass writing a marker into every slot.
+_EMPTY = np.uint64(0)
 _M1 = np.uint64(0xFF51AFD7ED558CCD)
 _M2 = np.uint64(0xC4CEB9FE1A85EC53)
 MIN_BITS = 10
 
 
 class HashedVisited:
-    """Keys and their state ids in two parallel arrays of a power-of-two size, grown by doubling
-    so that at most half the slots are used (short probe runs)."""
+    """Keys and their state ids in a (2^bits, 2) word table, grown by doubling so that at most
+    half the slots are used (short probe runs)."""
 
     def __init__(self, bits: int = MIN_BITS) -> None:
         self._allocate(max(MIN_BITS, bits))
@@ -30,8 +35,8 @@ class HashedVisited:
     def _allocate(self, bits: int) -> None:
         self._bits = bits
         self._mask = (1 << bits) - 1
-        self._keys = np.full(1 << bits, _EMPTY, dtype=np.uint64)
-        self._ids = np.empty(1 << bits, dtype=np.int32)
+        self._table = np.zeros((1 << bits, 2), dtype=np.uint64)
+        self._flat = self._table.reshape(-1)  # key of slot s at 2s, its id at 2s + 1
 
     def _home(self, keys: np.ndarray) -> np.ndarray:
         """The first slot of each key: the top bits of a mixed key (every key bit matters)."""
@@ -45,27 +50,29 @@ class HashedVisited:
     def lookup(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For unique `keys`: (found mask, state id or -1, slot where a missing key would go).
 
-        The slots are valid for `add` until the table changes.
+        The slots are valid for `add` until the table changes; a found key's slot is meaningless.
         """
-        n = len(keys)
-        ids = np.full(n, -1, dtype=np.int64)
-        free = np.zeros(n, dtype=np.int64)
-        pending = np.arange(n)
         slot = self._home(keys)
-        probe = keys
+        # Most keys end at their home slot (a hit or a free slot): one pass over all of them,
+        # then a probe loop over the few that met another key.
+        at = np.take(self._table, slot, axis=0)
+        hit = at[:, 0] == keys
+        ids = np.where(hit, at[:, 1].view(np.int64), -1)
+        pending = np.flatnonzero(~hit & (at[:, 0] != _EMPTY))
+        step = (slot[pending] + 1) & self._mask
+        probe = keys[pending]
         while len(pending):
-            at = self._keys[slot]
-            hit = at == probe
-            if hit.any():
-                ids[pending[hit]] = self._ids[slot[hit]]
-            empty = at == _EMPTY
-            free[pending[empty]] = slot[empty]
+            at = np.take(self._table, step, axis=0)
+            hit = at[:, 0] == probe
+            empty = at[:, 0] == _EMPTY
+            ids[pending[hit]] = at[hit, 1].view(np.int64)
+            slot[pending[empty]] = step[empty]
             go = ~(hit | empty)
-            pending, slot, probe = pending[go], (slot[go] + 1) & self._mask, probe[go]
+            pending, step, probe = pending[go], (step[go] + 1) & self._mask, probe[go]
         special = keys == _EMPTY
         if special.any():
             ids[special] = self._empty_id
-        return ids >= 0, ids, free
+        return ids >= 0, ids, slot
 
     def add(self, keys: np.ndarray, ids: np.ndarray, slots: np.ndarray | None = None) -> None:
         """Insert unique keys not yet present with their ids, from `slots` of the last `lookup`
@@ -79,28 +86,31 @@ class HashedVisited:
         if not len(keys):
             return
         need = self._size + len(keys)
-        if 2 * need > len(self._keys):
+        if 2 * need > len(self._table):
             self._grow(need)
             slots = None
-        self._place(keys, ids, self._home(keys) if slots is None else slots)
+        self._place(keys, ids.astype(np.uint64), self._home(keys) if slots is None else slots)
         self._size = need
 
     def _grow(self, need: int) -> None:
-        used = self._keys != _EMPTY
-        old_keys, old_ids = self._keys[used], self._ids[used]
+        used = self._table[:, 0] != _EMPTY
+        old = self._table[used]
+        del used
         self._allocate(max(self._bits + 1, (2 * need - 1).bit_length()))
-        self._place(old_keys, old_ids, self._home(old_keys))
+        self._place(old[:, 0], old[:, 1], self._home(old[:, 0]))
 
     def _place(self, keys: np.ndarray, ids: np.ndarray, slot: np.ndarray) -> None:
         """Write keys known to be absent: on a free slot one of the keys aiming at it wins (the one
         read back), the others and those on a used slot move on to the next slot."""
+        flat = self._flat
         pending = np.arange(len(keys))
         while len(pending):
-            free = self._keys[slot] == _EMPTY
-            aim, where = pending[free], slot[free]
-            self._keys[where] = keys[aim]
-            won = self._keys[where] == keys[aim]
-            self._ids[where[won]] = ids[aim[won]]
+            where = 2 * slot
+            free = flat[where] == _EMPTY
+            aim, where = pending[free], where[free]
+            flat[where] = keys[aim]
+            won = flat[where] == keys[aim]
+            flat[where[won] + 1] = ids[aim[won]]
             moved = np.ones(len(pending), dtype=bool)
             moved[np.flatnonzero(free)[won]] = False
             pending, slot = pending[moved], (slot[moved] + 1) & self._mask

@@ -3,7 +3,9 @@ reversibility, all on the CSR edge arrays.
 
 Strongly connected components: scipy's for a large graph; for a small one (the nets a cell is made
 of, a few thousand markings) Tarjan's algorithm in plain Python, which answers before scipy has
-even loaded.
+even loaded. A large graph is first searched backwards from the initial marking
+(`backward.reaches_back`): when every marking reaches it, the graph is one component and the
+components are not needed.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from plcnet.net.analysis.backward import reaches_back
 from plcnet.net.analysis.reachability import ReachabilityGraph
 
 
@@ -38,6 +41,9 @@ def behaviour(graph: ReachabilityGraph) -> Behaviour:
         return Behaviour(deadlocks, None, live, reversible, None, None)
     fired = np.bincount(graph.transition, minlength=n_transitions) > 0
     dead = tuple(int(t) for t in np.flatnonzero(~fired))
+    if graph.states > SMALL_GRAPH_STATES and reaches_back(graph.states, graph.indptr, graph.dst):
+        # One strongly connected component, bottom and all: live iff every transition fires in it.
+        return Behaviour(deadlocks, dead, not dead, True, 1, 1)
     count, labels = strong_components(graph)
     src_label = labels[graph.src]
     dst_label = labels[graph.dst]

@@ -16,7 +16,7 @@ from plcnet.net.analysis.compiled import CompiledNet
 from plcnet.net.analysis.contacts import ContactTally, GuardContact
 from plcnet.net.analysis.encodings import BitEncoding, CountEncoding, NeedCounting, NeedWider
 from plcnet.net.analysis.hashed import HashedVisited
-from plcnet.net.analysis.visited import GrowableArray, VisitedSet, group_keys, row_keys
+from plcnet.net.analysis.visited import GrowableArray, PieceList, VisitedSet, group_keys, row_keys
 from plcnet.net.model import Net
 
 DEFAULT_STATE_LIMIT = 5_000_000
@@ -155,13 +155,14 @@ def _search(
     start = encoding.encode(compiled.initial)
     rows = GrowableArray(np.uint64, encoding.width)
     rows.append(start)
-    parent = GrowableArray(np.int32)
+    # Written once and read only at the end: kept as pieces (no regrowth copies).
+    parent = PieceList(np.int32)
     parent.append(np.array([-1], dtype=np.int32))
-    parent_t = GrowableArray(np.int32)
+    parent_t = PieceList(np.int32)
     parent_t.append(np.array([-1], dtype=np.int32))
-    degree = GrowableArray(np.int64)
-    dst = GrowableArray(np.int32)
-    via = GrowableArray(np.int32)
+    degree = PieceList(np.int64)
+    dst = PieceList(np.int32)
+    via = PieceList(np.int32)
     start_key, _ = row_keys(start, exact)
     # 64-bit keys (one-word markings, or hashes of wider ones) go in a hash table; exact keys of
     # wider markings are byte strings, kept in sorted runs.
@@ -183,23 +184,20 @@ def _search(
         successors = expansion.successors
         targets, new_first, complete = _resolve(successors, rows, visited, exact, state_limit)
         if len(new_first):
-            rows.append(successors[new_first])
-            parent.append((lo + expansion.source[new_first]).astype(np.int32))
-            parent_t.append(expansion.transition[new_first].astype(np.int32))
+            new_rows = successors[new_first]
+            rows.append(new_rows)
+            new_parent = (lo + expansion.source[new_first]).astype(np.int32)
+            new_parent_t = expansion.transition[new_first]
+            parent.append(new_parent)
+            parent_t.append(new_parent_t)
             if overflow is None and isinstance(encoding, CountEncoding):
-                overflow = _counted_overflow(
-                    encoding,
-                    rows.view[-len(new_first) :],
-                    len(rows) - len(new_first),
-                    parent.view,
-                    parent_t.view,
-                )
+                overflow = _counted_overflow(encoding, new_rows, new_parent, new_parent_t)
         degree.append(np.bincount(expansion.source, minlength=hi - lo))
         dst.append(targets)
-        via.append(expansion.transition.astype(np.int32))
+        via.append(expansion.transition)
         lo = hi
     indptr = np.zeros(len(degree) + 1, dtype=np.int64)
-    np.cumsum(degree.view, out=indptr[1:])
+    np.cumsum(degree.finish(), out=indptr[1:])
     return ReachabilityGraph(
         compiled=compiled,
         encoding=encoding,
@@ -258,21 +256,17 @@ def _initial_overflow(compiled: CompiledNet, encoding: BitEncoding | CountEncodi
 
 
 def _counted_overflow(
-    encoding: CountEncoding,
-    new_rows: np.ndarray,
-    first_id: int,
-    parent: np.ndarray,
-    parent_t: np.ndarray,
+    encoding: CountEncoding, new_rows: np.ndarray, parent: np.ndarray, parent_t: np.ndarray
 ) -> Overflow | None:
-    """The first new marking with two tokens in a place, as the firing that produced it."""
+    """The first new marking with two tokens in a place, as the firing that produced it (the
+    parents are those of the new rows)."""
     counts = encoding.tokens(new_rows)
     over = np.flatnonzero(counts.max(axis=1) >= 2)
     if not len(over):
         return None
     row = int(over[0])
-    state = first_id + row
     place = int(np.argmax(counts[row] >= 2))
-    return Overflow(int(parent[state]), int(parent_t[state]), place)
+    return Overflow(int(parent[row]), int(parent_t[row]), place)
 
 
 def reachable_markings(net: Net, state_limit: int = 100_000) -> Iterator[frozenset[str]]:

@@ -40,6 +40,37 @@ class GrowableArray:
         return self._data[: self._size].copy()
 
 
+class PieceList:
+    """An append-only array kept as the pieces appended, joined once at the end: no regrowth
+    copies while it grows, and joining frees each piece as it is copied, so the peak is about
+    the final size (a doubling array peaks at up to three times it while it is finished)."""
+
+    def __init__(self, dtype: np.dtype | type) -> None:
+        self._dtype = np.dtype(dtype)
+        self._pieces: list[np.ndarray] = []
+        self._size = 0
+
+    def __len__(self) -> int:
+        return self._size
+
+    def append(self, values: np.ndarray) -> None:
+        if len(values):
+            self._pieces.append(values)
+            self._size += len(values)
+
+    def finish(self) -> np.ndarray:
+        """The pieces as one compact array; the list is empty afterwards."""
+        out = np.empty(self._size, dtype=self._dtype)
+        at = 0
+        self._pieces.reverse()
+        while self._pieces:
+            piece = self._pieces.pop()
+            out[at : at + len(piece)] = piece
+            at += len(piece)
+        self._size = 0
+        return out
+
+
 @dataclass(frozen=True)
 class Groups:
     """Candidate keys grouped: unique sorted keys, the first candidate of each, candidate->group."""
