@@ -226,7 +226,8 @@ class ControllerNode:
         """Run from `at` (default: now). `scheduled=False` starts no scan or heartbeat task: the
         caller steps the node with `run_scan` and `run_heartbeat` (a replay, a test)."""
         self.state = self._start_state()
-        self.started_at = self.scheduler.now() if at is None else at
+        now = self.scheduler.now()  # once: the start event carries the time the node started at
+        self.started_at = now if at is None else at
         if scheduled:
             on_demand = None if self.port.wire is not None else False
             self._scan_task = self.scheduler.cyclic(
@@ -236,7 +237,7 @@ class ControllerNode:
                 self.heartbeat_s, self.run_heartbeat, f"{self.name} heartbeat", at
             )
         how = f" from its retained state (start {self.starts})" if self.restored else ""
-        self.observer.event(self.now(), "start", self.name, f"{self.name} started{how}")
+        self.observer.event(now, "start", self.name, f"{self.name} started{how}")
 
     def stop(self) -> None:
         for task in (self._scan_task, self._heartbeat_task):
