@@ -79,9 +79,10 @@ def _verify(path: str) -> int:
         print(f"plcnet replay: {lines[0]}", file=sys.stderr)
         print(lines[1])
         return 1
-    print("\n".join(lines[:2]))
-    if report.truncation is not None:
-        print(f"plcnet replay: {lines[2]}", file=sys.stderr)
+    cut = report.truncation is not None  # then the last line says where the recording was cut
+    print("\n".join(lines[:-1] if cut else lines))
+    if cut:
+        print(f"plcnet replay: {lines[-1]}", file=sys.stderr)
         return 1
     return 0
 
@@ -99,9 +100,10 @@ def _verify_chain(paths: list[str]) -> int:
             print(f"plcnet replay: {lines[0]}", file=sys.stderr)
             print(lines[1])
             return 1
-        print("\n".join(lines[:2]))
-        if link.report.truncation is not None:
-            print(f"plcnet replay: {lines[2]}", file=sys.stderr)
+        cut = link.report.truncation is not None
+        print("\n".join(lines[:-1] if cut else lines))
+        if cut:
+            print(f"plcnet replay: {lines[-1]}", file=sys.stderr)
             return 1
     if chain.joint is not None:
         print(f"plcnet replay: {chain.joint_path}: divergence at {chain.joint.line()}", file=sys.stderr)

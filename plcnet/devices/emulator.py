@@ -22,6 +22,8 @@ from plcnet.errors import InputError
 from plcnet.fieldbus import cell_database, open_bus
 from plcnet.fieldbus.wire import Wire
 
+EMULATION = "emulation"  # run metadata: `Emulator.recipe()` as JSON, what a replay rebuilds it from
+
 FIRMWARE: dict[MachineKind, type[Firmware]] = {
     MachineKind.CONVEYOR: Conveyor,
     MachineKind.ROBOT: Robot,
@@ -153,6 +155,16 @@ class Emulator:
             self._status[period] = task
             self._tasks.append(task)
         return self
+
+    def recipe(self) -> dict[str, Any]:
+        """What the cell file does not say about this emulation, as JSON: the machines emulated,
+        the firmware cycle and every machine's fault plan as it runs (a test's overrides included),
+        so a recording can build the very same emulator again."""
+        return {
+            "machines": list(self.nodes),
+            "cycle_s": self.cycle_s,
+            "faults": {name: node.faults.to_json() for name, node in self.nodes.items()},
+        }
 
     # --- saved state ----------------------------------------------------------------------------
     def saved(self) -> dict[str, dict[str, Any]]:

@@ -17,6 +17,7 @@ from plcnet.control.machine import MachineController
 from plcnet.control.plan import CellPlan
 from plcnet.control.retain import design_digest, envelope, retained_attachment
 from plcnet.control.stats import ScanSummary, percentiles
+from plcnet.devices.emulator import EMULATION
 from plcnet.fieldbus import bus_node, cell_dbc_text, default_dbc_dir, device_node
 from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
 from plcnet.rulebook import load
@@ -303,6 +304,8 @@ def _metadata(run: CellRun, bus: str | None, clock: str) -> dict[str, str]:
     metadata["heartbeat_s"] = repr(run.plan.heartbeat_s)
     metadata["counter_gap"] = str(NODE_COUNTER_GAP)  # the alive-counter step the nodes accepted
     metadata["scan_timing"] = "recorded"  # each scan's timing where it matters (`ControlInputs`)
+    if run.emulator is not None:  # so a replay re-executes the devices too
+        metadata[EMULATION] = json.dumps(run.emulator.recipe())
     metadata["retain"] = "on" if any(n.retain is not None for n in run.controllers.values()) else "off"
     if run.cell.file:
         metadata["cell_attachment"] = attachments(run.cell)[0][0]  # cell_files() lists it first

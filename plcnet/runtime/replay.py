@@ -73,7 +73,7 @@ from plcnet.runtime.replay_views import DecodedView, InputViews, ViewCounts, por
 from plcnet.runtime.wording import CYCLES_WITH_WORK, plural
 from plcnet.trace.reader import Truncation
 from plcnet.trace.records import Snapshot
-from plcnet.trace.replay import RecordedRun, seconds
+from plcnet.trace.replay import REPLAYED, RecordedRun, seconds
 
 DEVICE_REPLAYERS = "plcnet.runtime.replay_devices"  # plugs in with `replayers(context)`
 
@@ -90,6 +90,8 @@ class ReplayContext:
     plan: CellPlan
     database: Database
     describe: Describer
+    origins: Mapping[str, float] = field(default_factory=dict)  # each controller's start: its grids
+    device_states: Mapping[str, Any] | None = None  # a part's devices begin from its /snapshot
 
 
 @dataclass(frozen=True)
@@ -105,6 +107,9 @@ class VerifyReport:
     exact: bool = True  # reads matched exactly (one process, in-process bus), else as a shared bus
     # Each controller's live state where the replay ended (`plcnet.control.continuation`).
     end_live: dict[str, dict[str, Any]] = field(default_factory=dict)
+    # The re-executed devices' saved state where the replay ended (none: the devices were inputs).
+    end_devices: dict[str, Any] | None = None
+    plugged: tuple[str, ...] = ()  # what each plugged-in replayer compared, one line each
 
     @property
     def ok(self) -> bool:
@@ -140,7 +145,8 @@ class VerifyReport:
         last line saying it matches, and a line for a cut recording."""
         if self.divergence is not None:
             return [f"{self.path}: divergence at {self.divergence.line()}", self.head() + " before it"]
-        lines = [self.views_line(), self.head() + " match the recording"]
+        lines = [self.views_line(), *(f"{self.path}: {line}" for line in self.plugged),
+                 self.head() + " match the recording"]
         if self.truncation is not None:
             lines.append(f"truncated: {self.truncation.line()}; verified up to there")
         return lines
@@ -277,12 +283,13 @@ def verify_recording(
         monitored=monitored, stamps=run.stamps_on_run_clock,
     )
     decoded = DecodedView(database, describe)
-    plugged = _plugged(_context(ReplayContext(run, cell, plan, database, describe), snapshot))
+    plugged = _plugged(_context(ReplayContext(run, cell, plan, database, describe, origins), snapshot))
     replayers: list[Replayer] = [inputs, *controllers.values(), *plugged, decoded]
+    kinds = tuple(dict.fromkeys(k for replayer in plugged for k in getattr(replayer, "kinds", ())))
     divergence: Divergence | None = None
     end = 0.0
     try:
-        for group in run.groups():
+        for group in run.groups(*REPLAYED, *kinds):
             end = seconds(group[0].time_ns)
             divergence = _first(replayer.step(group) for replayer in replayers)
             if divergence is not None:
@@ -293,6 +300,8 @@ def verify_recording(
         end_states = {name: replay.end_state() for name, replay in controllers.items()}
         end_live = {name: json.loads(json.dumps(live_state(replay.stepped.node)))
                     for name, replay in controllers.items()}
+        ends = [replayer.end_state() for replayer in plugged if hasattr(replayer, "end_state")]
+        said = tuple(replayer.summary() for replayer in plugged if hasattr(replayer, "summary"))
     finally:
         for replayer in replayers:
             close = getattr(replayer, "close", None)
@@ -302,6 +311,7 @@ def verify_recording(
     return VerifyReport(
         run.path, run.nodes, divergence, run.truncation if divergence is None else None,
         {name: r.counts for name, r in controllers.items()}, end, views, end_states, exact, end_live,
+        ends[0] if ends else None, said,
     )
 
 

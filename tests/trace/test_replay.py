@@ -158,7 +158,7 @@ def test_one_altered_status_frame_fails_where_the_bus_carried_it(
     copy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """The frame altered alike on the bus and in R's input image: the scans agree with the bus,
-    but the bus no longer decodes to what was recorded as decoded when the device sent it."""
+    but the device, re-executed, sent another frame there (nor does the bus decode as recorded)."""
     at_ns, frame_id, data = _status_frame_to_alter(copy)
     sent_ns = max(f.time_ns for f in TraceReader(copy).records(CanFrame)
                   if f.frame.frame_id == frame_id and f.frame.data == data and f.time_ns <= at_ns)
@@ -168,7 +168,7 @@ def test_one_altered_status_frame_fails_where_the_bus_carried_it(
     assert main(["replay", str(tampered), "--verify"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
-    assert f"t={sent_ns / 1e9:.6f} s R_DEV /can/decoded: expected R_Status " in err[0]
+    assert f"t={sent_ns / 1e9:.6f} s R_DEV /can/frames: expected R_Status " in err[0]
     report = verify_recording(tampered)
     assert report.divergence is not None and abs(report.divergence.time - sent_ns / 1e9) < 1e-9
 

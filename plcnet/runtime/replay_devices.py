@@ -1,0 +1,317 @@
+"""The emulated devices of a recording re-executed: a device's frame is proved where it was sent.
+
+Where the run emulated its machines in its own process on the simulated clock (metadata
+`emulation`: the machines, their firmware cycle and fault plans as they ran; the cell's seed is in
+the attached cell file), the replay builds that emulator again on a clock of its own, with its own
+simulated wire (the cell's bit rate on `plcnet-sim`, an ideal wire for `virtual`), and walks each
+recorded instant in file order, which is the order things happened in: another node's frame goes
+on the wire from its sender when its turn comes, at the float the sender's scheduler had (its scan
+or heartbeat grid point; a scan woken late by a device sends at the device's time, so it is due
+in the past here too and runs next), and each record of the devices is awaited, their tasks
+running until they produce it. So each device receives what it received when it received it, and
+what it sends is compared with the recording, stream by stream and in order: every frame it sent
+(time and bytes), `/device/state` and `/cell/workpieces`. The first difference is a `Divergence`
+(time, node, topic, expected, found); something the devices did that the record lacks shows at the
+next recorded time after it (at the last one it is not held against them: a run stops in the
+middle of an instant).
+
+A part of a rotated recording begins with the devices' saved state in its `/snapshot`
+(`Emulator.saved`); `end_state()` is where the devices ended. Where a device was real or in
+another process, or the clock was real (when a frame reached a device is not on record), there is
+nothing to re-execute: the device frames stay the inputs they are for the controllers' replay
+(`replayers` gives none).
+"""
+
+from __future__ import annotations
+
+import json
+from collections import deque
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import can
+
+from plcnet.clock import Scheduler
+from plcnet.control.stepping import StepClock
+from plcnet.devices.emulator import EMULATION, Emulator
+from plcnet.devices.faults import FaultPlan
+from plcnet.errors import InputError
+from plcnet.fieldbus import Function, bus_node, device_node, function_of
+from plcnet.fieldbus.e2e import E2E_SIGNALS
+from plcnet.fieldbus.simbus import SimBus, SimWire
+from plcnet.fieldbus.wire import Wire
+from plcnet.runtime.cellrun import SIM_INTERFACE
+from plcnet.runtime.recording import RecordingObserver
+from plcnet.runtime.replay import ReplayContext
+from plcnet.runtime.replay_base import Divergence, Replayer, frame_key, message_key
+from plcnet.runtime.wording import plural
+from plcnet.trace.records import CanFrame, DeviceState, TraceRecord, Workpiece, WorkpieceStep, time_ns_of
+from plcnet.trace.replay import seconds
+
+KINDS: tuple[type[TraceRecord], ...] = (DeviceState, Workpiece)  # read besides the controllers' kinds
+FRAMES, STATES, WORKPIECES = CanFrame.TOPIC.topic, DeviceState.TOPIC.topic, Workpiece.TOPIC.topic
+GRID_SNAP_S = 1e-6  # a recorded time this close to a sender's grid point is that point
+HALF_NS = 0.5e-9  # what a recorded time may differ from the run's float
+
+
+def replayers(context: ReplayContext) -> list[Replayer]:
+    """The device re-execution of this recording, where it has one to re-execute."""
+    recipe = emulation(context)
+    return [] if recipe is None else [DeviceReplay(context, recipe)]
+
+
+def emulation(context: ReplayContext) -> dict[str, Any] | None:
+    """The recorded emulation, where the devices can be re-executed (see the module docstring)."""
+    run = context.run
+    text = run.metadata.get(EMULATION)
+    interface = run.bus.partition(":")[0]
+    if not text or not run.emulated or run.clock != "sim" or interface not in ("virtual", SIM_INTERFACE):
+        return None
+    local = {bus_node(n) for n in run.nodes} | {device_node(m) for m in run.emulated}
+    if any(m.senders and m.senders[0] not in local for m in context.database.messages):
+        return None  # a sender elsewhere: its frames were monitored at arrival, not sent here
+    try:
+        recipe = json.loads(text)
+        machines = [str(m) for m in recipe["machines"]]
+        recipe["faults"] = {str(m): FaultPlan.from_json(recipe["faults"][m]) for m in machines}
+        recipe["cycle_s"] = float(recipe["cycle_s"])
+    except (ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"metadata {EMULATION!r} is not an emulation this plcnet rebuilds: {exc}",
+                         run.path) from None
+    unknown = [m for m in machines if m not in context.cell.machine_names]
+    if unknown:
+        raise InputError(f"metadata {EMULATION!r}: machine(s) {', '.join(unknown)} not in the attached cell",
+                         run.path)
+    recipe["machines"] = machines
+    return recipe
+
+
+class _Sink:
+    """Where the replayed devices' observer writes: what they sent, their states, the workpieces."""
+
+    def __init__(self) -> None:
+        self.frames: dict[str, deque[tuple[int, can.Message]]] = {}
+        self.states: dict[str, deque[DeviceState]] = {}
+        self.workpieces: deque[Workpiece] = deque()
+
+    def record_frame(self, msg: can.Message, node: str | None = None, direction: str | None = None,
+                     log_time: float | None = None) -> None:
+        self.frames.setdefault(str(node), deque()).append((time_ns_of(log_time or 0.0), msg))
+
+    def record_decoded(self, *_args: Any, **_kwargs: Any) -> None:
+        """The decode is `DecodedView`'s to check."""
+
+    def record_device_state(self, machine: str, state: Mapping[str, object], *,
+                            log_time: float | None = None) -> None:
+        self.states.setdefault(machine, deque()).append(
+            DeviceState(time_ns_of(log_time or 0.0), machine, dict(state)))
+
+    def record_workpiece(self, workpiece: str | int, position: str, *, step: WorkpieceStep | None = None,
+                         log_time: float | None = None) -> None:
+        self.workpieces.append(Workpiece(time_ns_of(log_time or 0.0), workpiece, position, step))
+
+
+class DeviceReplay:
+    """The recorded emulation rebuilt and stepped through the recording (a `Replayer`)."""
+
+    kinds = KINDS
+
+    def __init__(self, context: ReplayContext, recipe: Mapping[str, Any]) -> None:
+        run, cell = context.run, context.cell
+        self.context = context
+        self.describe = context.describe
+        saved = context.device_states or None
+        start = float(saved["emulator"]["time"]) if saved else 0.0
+        self.clock = StepClock(start)
+        self.scheduler = Scheduler(self.clock)
+        timed = run.bus.partition(":")[0] == SIM_INTERFACE and cell.bus.bitrate > 0
+        self.wire = SimWire(cell.bus.bitrate if timed else 0, self.scheduler, name="replay")
+        self.wakes = Wire(deferred=timed)
+        if timed:
+            self.wire.on_arrival.append(self.wakes.arrived)
+        self.sink = _Sink()
+        self.observer = RecordingObserver(self.sink, context.database, {})  # type: ignore[arg-type]
+        self.emulator = Emulator(
+            cell, self.scheduler, only=recipe["machines"], faults=recipe["faults"], cycle_s=recipe["cycle_s"],
+            database=context.database, wire=self.wakes, bus_factory=lambda: SimBus(wire=self.wire),
+        )
+        self.nodes = {device_node(name): name for name in self.emulator.nodes}
+        self.senders: dict[str, SimBus] = {}
+        try:
+            self.emulator.add_tap(self._tap)
+            self.emulator.plant.listeners.append(self.observer.workpiece)
+            if saved:
+                self._restore(saved)
+            self.emulator.start()
+        except (KeyError, TypeError, ValueError) as exc:
+            self.close()
+            raise InputError(f"the /snapshot's device state does not fit the emulation: {exc!r}",
+                             run.path) from None
+        # Frames from the recording go on the wire after every device task of their instant.
+        self.rank = self.scheduler.new_rank()
+        self.counts = {"frames": 0, "states": 0, "workpieces": 0}
+
+    def _restore(self, saved: Mapping[str, Any]) -> None:
+        """Continue from the snapshot, the recorder's memory of each last state included."""
+        self.emulator.restore(saved)
+        for name, node in self.emulator.nodes.items():
+            last = node.last_status_sent
+            signals = self.describe.signals(last) if last is not None else {}
+            if signals:  # the observer records a state only where it changed
+                known = self.observer._device_states
+                known[name] = {k: v for k, v in signals.items() if k not in E2E_SIGNALS}
+
+    def _tap(self, machine: str, direction: str, msg: can.Message, time: float) -> None:
+        if direction == "tx":
+            self.observer.frame(time, device_node(machine), "tx", msg)
+
+    # -- the recording's frames on the replay's wire -----------------------------------------
+
+    def _exact(self, record: CanFrame, heartbeat: bool) -> float:
+        """The float the sender's scheduler had: its scan or heartbeat grid point, if it is one."""
+        t = seconds(record.time_ns)
+        origin = self.context.origins.get(str(record.node))
+        if origin is None:
+            return t
+        plan = self.context.plan
+        period = plan.heartbeat_s if heartbeat else plan.controller(str(record.node)).cycle_s
+        grid = origin + round((t - origin) / period) * period
+        return grid if abs(grid - t) <= GRID_SNAP_S else t
+
+    def _inject(self, record: CanFrame) -> float:
+        """Put the recorded frame on the wire from its sender at the float its scheduler had (a
+        task run late, woken by what a device did, sends at the device's time: then it is due
+        in the past here too, and runs next); when."""
+        msg = record.to_message()
+        name = self.describe.name(msg)
+        heartbeat = name is not None and function_of(name) is Function.HEARTBEAT
+        sender = self.senders.get(str(record.node))
+        if sender is None:
+            sender = self.senders[str(record.node)] = SimBus(wire=self.wire, node=str(record.node))
+
+        def send() -> None:
+            sender.send(msg)
+            if not heartbeat:  # as the run's ports: heartbeats only refresh, they wake nobody
+                self.wakes.sent(msg)
+
+        when = self._exact(record, heartbeat)
+        self.scheduler.at(when, send, "replayed frame", rank=self.rank)
+        return when
+
+    # -- one recorded time -------------------------------------------------------------------
+
+    def step(self, records: Sequence[TraceRecord]) -> Divergence | None:
+        """The records of one recorded time in their file order, which is the order things happened
+        in: a device's record is awaited (its tasks run until it is produced), another node's frame
+        goes on the wire when its turn comes (after the device work of its instant before it)."""
+        time_ns = records[0].time_ns
+        at = seconds(time_ns)
+        self.scheduler.run(until=at - HALF_NS)
+        divergence = self._overdue(time_ns)
+        for record in records:
+            if divergence is not None:
+                return divergence
+            if isinstance(record, CanFrame) and not (record.direction == "tx" and record.node in self.nodes):
+                self.scheduler.run(until=self._inject(record))
+            elif isinstance(record, CanFrame | DeviceState | Workpiece):
+                produced = self._stream(record)
+                if not produced:
+                    self.scheduler.run(until=at + HALF_NS, stop=lambda produced=produced: bool(produced))
+                divergence = self._match(record)
+        if divergence is None:
+            self.scheduler.run(until=at + HALF_NS)  # the rest of the instant
+        return divergence
+
+    def _stream(self, record: CanFrame | DeviceState | Workpiece) -> deque[Any]:
+        """Where the replay puts what it produces of the record's kind (and node)."""
+        sink = self.sink
+        if isinstance(record, CanFrame):
+            return sink.frames.setdefault(str(record.node), deque())
+        if isinstance(record, DeviceState):
+            return sink.states.setdefault(record.machine, deque())
+        return sink.workpieces
+
+    def finish(self, truncated: bool) -> Divergence | None:
+        """What the devices did at the last recorded time and the record lacks is not held against
+        them: a run stops in the middle of an instant."""
+        return None
+
+    def summary(self) -> str:
+        """What the re-execution compared."""
+        c = self.counts
+        return (f"{', '.join(self.nodes)} re-executed: {plural(c['frames'], 'frame')} they sent "
+                f"(time and bytes), {plural(c['states'], 'device state')} and "
+                f"{plural(c['workpieces'], 'workpiece move')}, each as on record")
+
+    def end_state(self) -> dict[str, Any]:
+        """The devices' saved state where the replay ended (`Emulator.saved`, as JSON reads it)."""
+        return json.loads(json.dumps(self.emulator.saved()))
+
+    def close(self) -> None:
+        self.emulator.close()
+        for bus in self.senders.values():
+            bus.shutdown()
+        self.senders.clear()
+
+    # -- comparing -----------------------------------------------------------------------------
+
+    def _overdue(self, time_ns: int) -> Divergence | None:
+        """The earliest thing the devices did before this recorded time that the record lacks."""
+        heads: list[tuple[int, str, str, str]] = []
+        for node, frames in self.sink.frames.items():
+            if frames and frames[0][0] < time_ns:
+                heads.append((frames[0][0], node, FRAMES, self.describe.frame(frames[0][1])))
+        for machine, states in self.sink.states.items():
+            if states and states[0].time_ns < time_ns:
+                heads.append((states[0].time_ns, machine, STATES, _state(states[0])))
+        pieces = self.sink.workpieces
+        if pieces and pieces[0].time_ns < time_ns:
+            heads.append((pieces[0].time_ns, "plant", WORKPIECES, _workpiece(pieces[0])))
+        if not heads:
+            return None
+        when, node, topic, expected = min(heads)
+        return Divergence(seconds(when), node, topic, expected, "nothing")
+
+    def _match(self, record: TraceRecord) -> Divergence | None:
+        at = seconds(record.time_ns)
+        if isinstance(record, CanFrame):
+            frames = self.sink.frames.get(str(record.node))
+            got = frames.popleft() if frames and frames[0][0] == record.time_ns else None
+            if got is None or message_key(got[1]) != frame_key(record.frame):
+                expected = "nothing" if got is None else self.describe.frame(got[1])
+                return Divergence(at, str(record.node), FRAMES, expected, self.describe.raw(record.frame))
+            self.counts["frames"] += 1
+            return None
+        if isinstance(record, DeviceState):
+            states = self.sink.states.get(record.machine)
+            state = states.popleft() if states and states[0].time_ns == record.time_ns else None
+            if state is None or _plain(state.state) != _plain(record.state):
+                return Divergence(at, record.machine, STATES, _state(state), _state(record))
+            self.counts["states"] += 1
+            return None
+        assert isinstance(record, Workpiece)
+        pieces = self.sink.workpieces
+        piece = pieces.popleft() if pieces and pieces[0].time_ns == record.time_ns else None
+        if piece is None or _plain(piece.to_json()) != _plain(record.to_json()):
+            return Divergence(at, "plant", WORKPIECES, _workpiece(piece), _workpiece(record))
+        self.counts["workpieces"] += 1
+        return None
+
+
+def _plain(value: Any) -> str:
+    """A JSON value as the recording keeps it, comparable."""
+    return json.dumps(value, sort_keys=True)
+
+
+def _state(record: DeviceState | None) -> str:
+    return "nothing" if record is None else f"state {_plain(record.state)}"
+
+
+def _workpiece(record: Workpiece | None) -> str:
+    if record is None:
+        return "nothing"
+    step = "" if record.step is None else f" after {record.step.operation} (step {record.step.step})"
+    return f"workpiece {record.workpiece} at {record.position}{step}"
+
+
+__all__ = ["KINDS", "DeviceReplay", "emulation", "replayers"]
