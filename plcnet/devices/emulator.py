@@ -127,13 +127,21 @@ class Emulator:
             return any([n.cycle() for n in nodes])  # every node cycles; no short-circuit
 
         on_demand = None if self.wire is not None else False
-        # The cycle's grid begins at the start; a restored one stays on it (on demand: it looks at
-        # once, which changes nothing when nothing is new).
+        # The cycle's grid begins at the start; a restored one stays on it, and on demand it is
+        # armed where it was armed, or idle until a wake-up if it was idle: frames waiting on a
+        # bus are read when they were read (saved states of before: it looks at once).
         first = 0
         if self._resume is not None:
             first = max(0, math.ceil((now - self.started_at) / self.cycle_s - 1e-9))
+        demand = dict(resume.get("cycle", {}))
+        if demand.get("armed") is not None:
+            first = max(first, int(demand["armed"]))
         cycle = self.scheduler.cyclic(self.cycle_s, cycle_all, "devices.cycle", self.started_at, on_demand,
                                       first)
+        if cycle.on_demand and demand:
+            cycle._last_index = int(demand["last"])
+            if demand.get("armed") is None:
+                cycle.cancel()  # idle: the next wake-up arms it
         self._cycle = cycle
         self._tasks.append(cycle)
         if self.wire is not None:
@@ -176,10 +184,21 @@ class Emulator:
                 "time": self.scheduler.now(),
                 "started_at": self.started_at,
                 "status": {repr(p): {"origin": t.origin, "index": t.index} for p, t in self._status.items()},
+                "cycle": self._demand(),
             },
             "plant": self.plant.saved(),
             "devices": {name: node.saved() for name, node in self.nodes.items()},
         }
+
+    def _demand(self) -> dict[str, Any]:
+        """Where the on-demand cycle is: the grid index it is armed at (None: idle) and the last
+        it ran at ({} when it runs every cycle, or has not started)."""
+        cycle = self._cycle
+        if cycle is None or not cycle.on_demand:
+            return {}
+        armed = cycle._armed  # the task has no public view of it
+        index = None if armed is None else round((armed.origin - cycle.origin) / cycle.period)
+        return {"armed": index, "last": cycle._last_index}
 
     def restore(self, state: Mapping[str, Mapping[str, Any]]) -> None:
         """Continue from `saved()` of the same cell's emulator: call it on a new emulator before

@@ -18,7 +18,7 @@ machine by hand (`plcnet.devices.takeout`). It is heard only while the firmware 
 from __future__ import annotations
 
 import random
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from typing import Any
 
@@ -29,7 +29,7 @@ from plcnet.clock import Scheduler, Task
 from plcnet.devices.faults import FaultPlan
 from plcnet.devices.firmware import Firmware, Timer
 from plcnet.devices.takeout import take_out
-from plcnet.fieldbus import BusPort, Endpoint, Frame, Function, device_node, message_name
+from plcnet.fieldbus import BusPort, Endpoint, Frame, Function, Rejected, device_node, message_name
 from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
 from plcnet.fieldbus.operator_dbc import NODE_SIGNAL, TAKE_OUT, operator_database
 
@@ -85,6 +85,8 @@ class DeviceNode:
         self._babble: Task | None = None
         self._delayed: list[tuple[float, float, can.Message, bool]] = []  # (due, since, frame, wake)
         self._resume_babble: tuple[float, int] | None = None  # (origin, next index) of a restore
+        # Frames that had reached the node's bus when its state was saved, read before the bus.
+        self._pending: deque[can.Message] = deque()
         firmware.listeners.append(lambda _fw: self.publish())
 
     @property
@@ -158,7 +160,7 @@ class DeviceNode:
             return True
 
     def _cycle(self) -> bool:
-        received = self.port.receive(MAX_FRAMES_PER_CYCLE)
+        received = self._receive(MAX_FRAMES_PER_CYCLE)
         for item in received:
             now = self.scheduler.now()
             for tap in self.taps:
@@ -174,6 +176,16 @@ class DeviceNode:
             if self.firmware.status() != self._last_status:
                 self.publish()
         return bool(received) or changed
+
+    def _receive(self, limit: int) -> list[Frame | Rejected]:
+        """What arrived, checked: first what was waiting when the state was saved, then the bus."""
+        pending, decode = self._pending, self.endpoint.decode
+        items: list[Frame | Rejected] = []
+        while pending and len(items) < limit:
+            items.append(decode(pending.popleft()))
+        if len(items) < limit:
+            items.extend(self.port.receive(limit - len(items)))
+        return items
 
     def _take_out(self, signals: dict[str, Any]) -> None:
         """The operator takes this machine's workpieces out (not while it runs a command)."""
@@ -246,9 +258,13 @@ class DeviceNode:
     # --- saved state ----------------------------------------------------------------------------
     def saved(self) -> dict[str, Any]:
         """The node as JSON: its firmware, E2E counters, random stream, frames held back, what it
-        last published, and where its babbling is on its grid."""
+        last published, where its babbling is on its grid, and the frames that reached its bus
+        and wait for its next cycle (taken off the bus now, read first by that cycle)."""
         endpoint = self.endpoint
         babble = self._babble
+        if not (self.crashed or self.closed):  # what reached the bus and waits for the next cycle
+            while (msg := self.port.bus.recv(0)) is not None:
+                self._pending.append(msg)
         return {
             "firmware": self.firmware.saved(),
             "crashed": self.crashed,
@@ -268,6 +284,7 @@ class DeviceNode:
             "delayed": [{"due": due, "since": since, "frame": _frame_json(msg), "wake": wake}
                         for due, since, msg, wake in self._delayed],
             "babble": None if babble is None else {"origin": babble.origin, "index": babble.index},
+            "received": [_frame_json(msg) for msg in self._pending],
         }
 
     def restore(self, state: dict[str, Any]) -> list[Timer]:
@@ -289,6 +306,7 @@ class DeviceNode:
         endpoint.rejected = Counter({str(k): int(v) for k, v in counters["rejected"].items()})
         babble = state["babble"]
         self._resume_babble = None if babble is None else (float(babble["origin"]), int(babble["index"]))
+        self._pending = deque(_frame_of(frame) for frame in state.get("received", ()))
         if state["crashed"]:
             self.crashed = True
             self.firmware.halt()
