@@ -1,7 +1,7 @@
 """Benchmark: the vectorised reachability search against the plain breadth-first search.
 
-Run: `python benchmarks/analysis.py [--skip-plain-above N] [NET ...]`. For each net it prints the
-states per second and the peak memory of
+Run: `python benchmarks/analysis.py [--skip-plain-above N] [--repeat N] [NET ...]`. For each net
+it prints the states per second and the peak memory of
 
 - plain: `plain_reachability`, frozenset/tuple markings, a dict of visited states, one Python
   loop per state (the baseline of DESIGN.md's performance table), and
@@ -10,8 +10,10 @@ states per second and the peak memory of
 with the ratios (target: >= 10x the states/s, <= the plain search's memory). Both build the same
 graph (states and edges). Each run is a fresh subprocess that unpickles the net, so the peak RSS
 (ru_maxrss) minus the RSS before the search is the search's own memory and no run inherits
-another's heap. The last column is the whole `analyse(invariants=False)`: graph, safeness,
-deadlocks and, on the CSR edges, strongly connected components for liveness and reversibility.
+another's heap. Then the whole `analyse(invariants=False)` (graph, safeness, deadlocks, liveness and
+reversibility) in seconds, and the whole command, `plcnet check NET.yaml` on the net written to a
+file (start-up, parsing, the analysis and invariants, the report), in seconds and its process's
+peak RSS, with `whole`: the plain search's time over the command's (target: >= 10x in every run).
 
 Nets: the largest of the PNML corpus in tests/data/pnml (mcc/), Philosophers-10 (59k states) and a
 cell-shaped safe net (11 machine cycles sharing robots, 147k states: the 125k-state class of
@@ -111,6 +113,20 @@ def worker(mode: str, pickled: str) -> None:
                       "memory": max(0, peak - before)}))  # fmt: skip
 
 
+def measure_check(path: str) -> dict:
+    """`plcnet check` as its own process: wall time and the child's peak RSS (from wait4)."""
+    start = time.perf_counter()
+    child = subprocess.Popen([sys.executable, "-m", "plcnet", "check", path],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+    _, status, usage = os.wait4(child.pid, 0)
+    seconds = time.perf_counter() - start
+    child.returncode = os.waitstatus_to_exitcode(status)
+    if child.returncode not in (0, 1):  # 1: a property failed, still a complete analysis
+        raise RuntimeError(f"plcnet check {path}: exit {child.returncode}: {child.stderr.read().decode()}")
+    child.stderr.close()
+    return {"seconds": seconds, "memory": usage.ru_maxrss * 1024}
+
+
 def measure(mode: str, pickled: str) -> dict:
     out = subprocess.run(
         [sys.executable, __file__, "--worker", mode, pickled],
@@ -124,43 +140,53 @@ def main() -> None:
     parser.add_argument("nets", nargs="*", help=f"MCC names or cell-N (default {MCC}, cell-11)")
     parser.add_argument("--skip-plain-above", type=int, default=0, metavar="N",
                         help="do not run the plain search on nets with more than N states")  # fmt: skip
+    parser.add_argument("--repeat", type=int, default=1, metavar="N", help="measure every net N times")
     parser.add_argument("--worker", nargs=2, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
         worker(*args.worker)
         return
+    from plcnet.net.formats import save_net
+
     mb = 1 << 20
     print(f"{'net':28} {'states':>9} {'edges':>9} | {'plain st/s':>10} {'MB':>6} | "
-          f"{'vector st/s':>11} {'MB':>6} | {'speed':>6} {'memory':>6} | {'analyse s':>9}")  # fmt: skip
+          f"{'vector st/s':>11} {'MB':>6} | {'speed':>6} {'memory':>6} | {'analyse s':>9} | "
+          f"{'check s':>7} {'MB':>6} {'whole':>6}")  # fmt: skip
     for net in nets(args.nets):
-        with tempfile.NamedTemporaryFile(suffix=".pickle", delete=False) as f:
-            pickle.dump(net, f)
-        try:
-            fast = measure("vectorised", f.name)
-            whole = measure("analyse", f.name)
-            if args.skip_plain_above and fast["states"] > args.skip_plain_above:
-                plain = None
-            else:
-                plain = measure("plain", f.name)
-        finally:
-            os.unlink(f.name)
-        if plain is not None:
-            assert (plain["states"], plain["edges"]) == (fast["states"], fast["edges"])
-        fast_rate = fast["states"] / fast["seconds"]
-        line = f"{net.name:28} {fast['states']:9d} {fast['edges']:9d} | "
-        if plain is None:
-            line += f"{'-':>10} {'-':>6} | "
-        else:
-            plain_rate = plain["states"] / plain["seconds"]
-            line += f"{plain_rate:10.0f} {plain['memory'] / mb:6.0f} | "
-        line += f"{fast_rate:11.0f} {fast['memory'] / mb:6.0f} | "
-        if plain is None:
-            line += f"{'-':>6} {'-':>6} | "
-        else:
-            memory_ratio = fast["memory"] / max(1, plain["memory"])
-            line += f"{fast_rate / plain_rate:5.1f}x {memory_ratio:5.2f}x | "
-        line += f"{whole['seconds']:9.2f}"
-        print(line, flush=True)
+        with tempfile.TemporaryDirectory() as folder:
+            pickled, written = Path(folder, "net.pickle"), Path(folder, f"{net.name}.yaml")
+            pickled.write_bytes(pickle.dumps(net))
+            save_net(net, written)
+            for _ in range(args.repeat):
+                print(run_once(net, str(pickled), str(written), args.skip_plain_above, mb), flush=True)
+
+
+def run_once(net: Net, pickled: str, written: str, skip_plain_above: int, mb: int) -> str:
+    """One line of the table: every measurement of one net, each in a fresh process."""
+    fast = measure("vectorised", pickled)
+    whole = measure("analyse", pickled)
+    check = measure_check(written)
+    if skip_plain_above and fast["states"] > skip_plain_above:
+        plain = None
+    else:
+        plain = measure("plain", pickled)
+        assert (plain["states"], plain["edges"]) == (fast["states"], fast["edges"])
+    fast_rate = fast["states"] / fast["seconds"]
+    line = f"{net.name:28} {fast['states']:9d} {fast['edges']:9d} | "
+    if plain is None:
+        line += f"{'-':>10} {'-':>6} | "
+    else:
+        plain_rate = plain["states"] / plain["seconds"]
+        line += f"{plain_rate:10.0f} {plain['memory'] / mb:6.0f} | "
+    line += f"{fast_rate:11.0f} {fast['memory'] / mb:6.0f} | "
+    if plain is None:
+        line += f"{'-':>6} {'-':>6} | "
+    else:
+        memory_ratio = fast["memory"] / max(1, plain["memory"])
+        line += f"{fast_rate / plain_rate:5.1f}x {memory_ratio:5.2f}x | "
+    line += f"{whole['seconds']:9.2f} | {check['seconds']:7.2f} {check['memory'] / mb:6.0f} "
+    line += f"{'-':>6}" if plain is None else f"{plain['seconds'] / check['seconds']:5.1f}x"
+    return line
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """The shortcuts of the large-graph analysis against plain references on generated inputs: the
 backward search that stands in for the strongly connected components (liveness, reversibility),
-the reversed CSR it runs on, the hash table of visited markings and the piece-wise edge store."""
+the reversed CSR it runs on, the hash table of visited markings and the block-wise edge store."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from plcnet.net.analysis import analyse
 from plcnet.net.analysis.backward import reaches_back, reverse_csr
 from plcnet.net.analysis.hashed import HashedVisited
 from plcnet.net.analysis.plain import PlainGraph, plain_reachability
-from plcnet.net.analysis.visited import PieceList
+from plcnet.net.analysis.visited import BlockArray
 from plcnet.net.model import Arc, Net, Place, Transition
 
 LIMIT = 400
@@ -161,11 +161,31 @@ def test_hash_table_keeps_colliding_keys_apart_through_growth() -> None:
     assert found.all() and ids.tolist() == list(range(len(keys)))
 
 
+def test_hash_table_grows_with_keys_that_wrap_round_its_end() -> None:
+    # Keys whose home is the last slot at 10, 11 and 12 bits: moved to a larger table, their
+    # run goes past the end and must go on at slot 0, where keys of their own live too.
+    candidates = np.random.default_rng(7).integers(1, 2**63, 400_000, dtype=np.uint64)
+    homes = HashedVisited(bits=12)._home(candidates)
+    last, first = candidates[homes == 4095][:30], candidates[homes == 0][:10]
+    others = candidates[(homes > 0) & (homes < 4095)]
+    table, every = HashedVisited(), []
+    for batch in (np.concatenate([last, first, others[:300]]), others[300:700], others[700:3000]):
+        batch = np.unique(batch)
+        found, _, slots = table.lookup(batch)
+        assert not found.any()
+        table.add(batch, np.arange(len(every), len(every) + len(batch), dtype=np.int64), slots)
+        every += batch.tolist()
+    found, ids, _ = table.lookup(np.array(every, dtype=np.uint64))
+    assert len(last) == 30 and found.all() and ids.tolist() == list(range(len(every)))
+
+
 @given(st.lists(st.lists(st.integers(-(2**31), 2**31 - 1), max_size=20), max_size=20))
-def test_piece_list_joins_its_pieces_in_order(pieces: list[list[int]]) -> None:
-    store = PieceList(np.int32)
-    for piece in pieces:
-        store.append(np.array(piece, dtype=np.int32))
-    assert len(store) == sum(map(len, pieces))
-    joined = store.finish()
+def test_block_array_joins_what_was_appended_in_order(pieces: list[list[int]]) -> None:
+    # Blocks of 4 and 16 elements, so that appends cross blocks and the first block moves.
+    with mock.patch.multiple("plcnet.net.analysis.visited", FIRST_BLOCK=4, BLOCK_BYTES=64):
+        store = BlockArray(np.int32)
+        for piece in pieces:
+            store.append(np.array(piece, dtype=np.int32))
+        assert len(store) == sum(map(len, pieces))
+        joined = store.finish()
     assert joined.dtype == np.int32 and joined.tolist() == [v for piece in pieces for v in piece]

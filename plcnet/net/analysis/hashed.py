@@ -18,6 +18,7 @@ _EMPTY = np.uint64(0)
 _M1 = np.uint64(0xFF51AFD7ED558CCD)
 _M2 = np.uint64(0xC4CEB9FE1A85EC53)
 MIN_BITS = 10
+_BLOCK = 1 << 18  # keys a growing table moves at once
 
 
 class HashedVisited:
@@ -97,7 +98,41 @@ class HashedVisited:
         old = self._table[used]
         del used
         self._allocate(max(self._bits + 1, (2 * need - 1).bit_length()))
-        self._place(old[:, 0], old[:, 1], self._home(old[:, 0]))
+        self._build(old[:, 0], old[:, 1])
+
+    def _build(self, keys: np.ndarray, ids: np.ndarray) -> None:
+        """Write keys into an empty table in one pass, where inserting them one by one would put
+        them: taken in order of their home slot, each goes to its home or just after the one
+        before, whichever is later (a running maximum); those run past the end wrap round.
+
+        One sort of plain integers orders them (home in the high half, index in the low); the rest
+        goes a block at a time, so that no temporary is as large as the keys.
+        """
+        n = len(keys)
+        packed = np.empty(n, dtype=np.int64)
+        for lo in range(0, n, _BLOCK):
+            hi = min(n, lo + _BLOCK)
+            packed[lo:hi] = (self._home(keys[lo:hi]) << 32) | np.arange(lo, hi, dtype=np.int64)
+        packed.sort()
+        carry = -1  # the slot of the last key placed, minus its rank
+        wrapped: list[tuple[np.ndarray, np.ndarray]] = []
+        for lo in range(0, n, _BLOCK):
+            block = packed[lo : lo + _BLOCK]
+            order = block & 0xFFFFFFFF
+            rank = np.arange(lo, lo + len(block), dtype=np.int64)
+            room = (block >> 32) - rank
+            room[0] = max(int(room[0]), carry)
+            np.maximum.accumulate(room, out=room)
+            carry = int(room[-1])
+            at = room + rank
+            inside = at <= self._mask
+            if not inside.all():
+                wrapped.append((order[~inside], at[~inside] & self._mask))
+                order, at = order[inside], at[inside]
+            self._flat[2 * at] = keys[order]
+            self._flat[2 * at + 1] = ids[order]
+        for order, at in wrapped:  # past the end: from slot 0 on, after the keys placed there
+            self._place(keys[order], ids[order], at)
 
     def _place(self, keys: np.ndarray, ids: np.ndarray, slot: np.ndarray) -> None:
         """Write keys known to be absent: on a free slot one of the keys aiming at it wins (the one

@@ -16,7 +16,7 @@ from plcnet.net.analysis.compiled import CompiledNet
 from plcnet.net.analysis.contacts import ContactTally, GuardContact
 from plcnet.net.analysis.encodings import BitEncoding, CountEncoding, NeedCounting, NeedWider
 from plcnet.net.analysis.hashed import HashedVisited
-from plcnet.net.analysis.visited import GrowableArray, PieceList, VisitedSet, group_keys, row_keys
+from plcnet.net.analysis.visited import BlockArray, GrowableArray, VisitedSet, group_keys, row_keys
 from plcnet.net.model import Net
 
 DEFAULT_STATE_LIMIT = 5_000_000
@@ -155,14 +155,14 @@ def _search(
     start = encoding.encode(compiled.initial)
     rows = GrowableArray(np.uint64, encoding.width)
     rows.append(start)
-    # Written once and read only at the end: kept as pieces (no regrowth copies).
-    parent = PieceList(np.int32)
+    # Written once and read only at the end: kept in blocks (no regrowth copies).
+    parent = BlockArray(np.int32)
     parent.append(np.array([-1], dtype=np.int32))
-    parent_t = PieceList(np.int32)
+    parent_t = BlockArray(np.int32)
     parent_t.append(np.array([-1], dtype=np.int32))
-    degree = PieceList(np.int64)
-    dst = PieceList(np.int32)
-    via = PieceList(np.int32)
+    degree = BlockArray(np.int64)
+    dst = BlockArray(np.int32)
+    via = BlockArray(np.int32)
     start_key, _ = row_keys(start, exact)
     # 64-bit keys (one-word markings, or hashes of wider ones) go in a hash table; exact keys of
     # wider markings are byte strings, kept in sorted runs.

@@ -40,34 +40,66 @@ class GrowableArray:
         return self._data[: self._size].copy()
 
 
-class PieceList:
-    """An append-only array kept as the pieces appended, joined once at the end: no regrowth
-    copies while it grows, and joining frees each piece as it is copied, so the peak is about
-    the final size (a doubling array peaks at up to three times it while it is finished)."""
+BLOCK_BYTES = 1 << 27  # a block of a BlockArray after its first: mapped on its own, touched as written
+FIRST_BLOCK = 1 << 16  # elements of the first block, enough for a small net's whole graph
+
+
+class BlockArray:
+    """An append-only array written into blocks that never move: no regrowth copies.
+
+    Past a small first block, blocks are large: the allocator maps each on its own (in huge
+    pages where the kernel gives them), where many small pieces would cost a page fault every
+    few kilobytes, and only the part written is ever backed by memory. `finish` returns the one
+    block as it is, or joins several, freeing each once copied.
+    """
 
     def __init__(self, dtype: np.dtype | type) -> None:
         self._dtype = np.dtype(dtype)
-        self._pieces: list[np.ndarray] = []
+        self._full: list[np.ndarray] = []
+        self._block = np.empty(FIRST_BLOCK, dtype=self._dtype)
+        self._used = 0
         self._size = 0
 
     def __len__(self) -> int:
         return self._size
 
     def append(self, values: np.ndarray) -> None:
-        if len(values):
-            self._pieces.append(values)
-            self._size += len(values)
+        done = 0
+        while done < len(values):
+            if self._used == len(self._block):
+                self._next_block()
+            take = min(len(values) - done, len(self._block) - self._used)
+            self._block[self._used : self._used + take] = values[done : done + take]
+            self._used += take
+            done += take
+        self._size += len(values)
+
+    def _next_block(self) -> None:
+        """A new large block for a full current one; the first, small block moves into it."""
+        large = np.empty(max(2 * FIRST_BLOCK, BLOCK_BYTES // self._dtype.itemsize), dtype=self._dtype)
+        if self._full or len(self._block) > FIRST_BLOCK:
+            self._full.append(self._block)
+            self._used = 0
+        else:
+            large[: self._used] = self._block
+        self._block = large
 
     def finish(self) -> np.ndarray:
-        """The pieces as one compact array; the list is empty afterwards."""
-        out = np.empty(self._size, dtype=self._dtype)
-        at = 0
-        self._pieces.reverse()
-        while self._pieces:
-            piece = self._pieces.pop()
-            out[at : at + len(piece)] = piece
-            at += len(piece)
-        self._size = 0
+        """The values as one array (a view of the only block, or a joined copy); empties this."""
+        if not self._full:
+            out = self._block[: self._used]
+            out = out.copy() if len(self._block) == FIRST_BLOCK else out
+        else:
+            out = np.empty(self._size, dtype=self._dtype)
+            at = 0
+            self._full.reverse()
+            while self._full:
+                block = self._full.pop()
+                out[at : at + len(block)] = block
+                at += len(block)
+            out[at:] = self._block[: self._used]
+        self._block = np.empty(0, dtype=self._dtype)
+        self._used = self._size = 0
         return out
 
 
