@@ -1,7 +1,15 @@
 """Benchmark: the runtime on the paper's cell (cells/robot_cell.yaml).
 
-Run: `python benchmarks/runtime.py [--workpieces N] [--real-s S]`. In one process it prints:
+Run: `python benchmarks/runtime.py [--workpieces N] [--real-s S] [--speed-workpieces M]`. In one
+process it prints:
 
+- the simulated clock as `plcnet run --clock sim` runs it (the whole run: build, run, recording
+  finished), M workpieces (default 100) of the paper's cell on plcnet-sim (500 kbit/s, every frame
+  timed) and on python-can's virtual bus, each with and without recording, and the two-robot cell
+  with recording: simulated seconds per wall second and per CPU second of this process (the CPU
+  figure is what a loaded host does not distort), targets >= 200x with recording, >= 400x
+  without, >= 150x for the two-robot cell, and each against the virtual bus without recording
+  (the baseline, same run);
 - simulated seconds per wall second for N workpieces on the simulated clock, event-driven scans
   against scanning every cycle (the baseline, same run), target >= 1000x;
 - scan lateness p50/p99/max per node in real time at 10 ms and at 1 ms cycles (a copy of the
@@ -30,12 +38,51 @@ from plcnet.cell.model import Cell, MachineKind
 from plcnet.control.plan import SYSTEM, Via
 from plcnet.fieldbus import function_of, messages_by_id
 from plcnet.runtime.cellrun import CellRun
+from plcnet.runtime.launch import build_run, open_recording
 from plcnet.runtime.plan import plan_for_cell
 from plcnet.testing.hil import COORDINATION, coordination_floor, fire_times, private_bus
 
 ROOT = Path(__file__).resolve().parents[1]
 CELL = ROOT / "cells" / "robot_cell.yaml"
+TWO_ROBOTS = ROOT / "cells" / "two_robot_cell.yaml"
 SPEED_TARGET = 1000.0
+TARGETS = {(True, CELL): 200.0, (False, CELL): 400.0, (True, TWO_ROBOTS): 150.0}  # (recorded, cell)
+
+
+def cli_speed(
+    cell: Path, workpieces: int, bus: str | None, folder: Path | None
+) -> tuple[float, float, float]:
+    """(simulated s, wall s, CPU s) of a whole `plcnet run --clock sim` of the cell: built as the
+    command builds it, recorded to `folder` (None: not recorded) and the recording finished."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    run, _plan = build_run(cell, bus=bus, clock="sim")
+    path = None if folder is None else folder / f"{cell.stem}-{bus or 'sim'}.mcap".replace(":", "_")
+    with run, open_recording(run, path, bus, "sim") as recording:
+        run.start()
+        run.run(stop=lambda: run.workpieces_out >= workpieces or run.holding)
+        run.hold_and_stop()
+        if recording is not None:
+            recording.finish(run)
+    return run.scheduler.now(), time.perf_counter() - wall, time.process_time() - cpu
+
+
+def speeds(workpieces: int) -> None:
+    rows = [(CELL, None, False), (CELL, None, True), (CELL, "virtual:bench", False),
+            (CELL, "virtual:bench", True), (TWO_ROBOTS, None, True)]
+    results = {}
+    with tempfile.TemporaryDirectory() as folder:
+        for cell, bus, recorded in rows:
+            into = Path(folder) if recorded else None
+            results[cell, bus, recorded] = cli_speed(cell, workpieces, bus, into)
+    base_sim, _, base_cpu = results[CELL, "virtual:bench", False]
+    for (cell, bus, recorded), (sim, wall, cpu) in results.items():
+        target = TARGETS.get((recorded, cell)) if bus is None else None
+        goal = f", target {target:,.0f}x: {sim / cpu / target:.2f} of it (CPU)" if target else ""
+        kept = "recorded" if recorded else "not recorded"
+        print(f"  {cell.stem:<15} {bus or 'plcnet-sim 500k':<15} {kept:<12} "
+              f"{sim:7.1f} s sim in {wall:6.2f} s wall ({sim / wall:5.0f}x), {cpu:6.2f} s CPU "
+              f"({sim / cpu:5.0f}x; {sim / cpu / (base_sim / base_cpu):.2f} of the virtual bus unrecorded)"
+              f"{goal}")
 
 
 def simulated_speed(workpieces: int, event_driven: bool) -> tuple[float, float, CellRun]:
@@ -163,9 +210,13 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workpieces", type=int, default=20)
     parser.add_argument("--real-s", type=float, default=4.0)
+    parser.add_argument("--speed-workpieces", type=int, default=100)
     parser.add_argument("--no-vcan", action="store_true",
                         help="skip the same figures on vcan0 (runtime_vcan.py, in a user-mode Linux guest)")
     args = parser.parse_args()
+
+    print(f"plcnet run --clock sim, {args.speed_workpieces} workpieces, the whole command in this process:")
+    speeds(args.speed_workpieces)
 
     print(f"simulated clock, {args.workpieces} workpieces of {CELL.name}:")
     sim, wall, run = simulated_speed(args.workpieces, event_driven=True)

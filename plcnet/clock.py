@@ -13,7 +13,8 @@ import heapq
 import itertools
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import NamedTuple
 
 
 class SimClock:
@@ -52,12 +53,14 @@ class RealClock:
 Clock = SimClock | RealClock
 
 
-@dataclass(order=True)
-class _Entry:
+class _Entry(NamedTuple):
+    """A heap entry, ordered as a tuple (in C): due time, rank, then the unique sequence number,
+    so the task itself is never compared."""
+
     due: float
     rank: int
     seq: int
-    task: Task = field(compare=False)
+    task: Task
 
 
 @dataclass

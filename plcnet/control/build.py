@@ -37,13 +37,22 @@ def build_controller(
     *,
     retry_s: float = DEFAULT_RETRY_S,
     watchdog_s: float | None = None,
+    filtered: bool = True,
 ) -> ControllerNode:
     """The controller `name` of the plan (the system controller or a machine's), not started.
 
     `retry_s` is a machine controller's repeat time for unanswered reports and requests (the
-    system controller repeats nothing on a timer); `watchdog_s` overrides the scan watchdog.
+    system controller repeats nothing on a timer); `watchdog_s` overrides the scan watchdog;
+    `filtered`: its port receives only what it reads (`ControllerNode.reads`; False: every frame,
+    as controllers did before acceptance filters, for replaying their recordings).
     """
     me = plan.controller(name)
+    node: ControllerNode
     if name == SYSTEM:
-        return SystemController(plan, me, port, scheduler, observer, watchdog_s)
-    return MachineController(plan, me, port, scheduler, observer, watchdog_s, retry_s=retry_s)
+        node = SystemController(plan, me, port, scheduler, observer, watchdog_s)
+    else:
+        node = MachineController(plan, me, port, scheduler, observer, watchdog_s, retry_s=retry_s)
+    if filtered:
+        database = port.endpoint.database
+        port.accept_only(database.get_message_by_name(message).frame_id for message in node.reads())
+    return node

@@ -209,6 +209,11 @@ class ControllerNode:
         """The messages whose arrival should wake this node's scan on the simulated clock."""
         raise NotImplementedError
 
+    def reads(self) -> set[str]:
+        """Every message this node's scans act on: its acceptance filter (`BusPort.accept_only`);
+        what wakes it (`interest`) and what it reads at its next scan anyway."""
+        return self.interest()
+
     def attach(self, wire: Wire) -> None:
         """Take part in in-process wake-ups (event-driven scans on the simulated clock)."""
         self.port.wire = wire

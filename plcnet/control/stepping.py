@@ -97,16 +97,18 @@ class SteppedController:
         counter_gap: int = NODE_COUNTER_GAP,
         retained: Mapping[str, Any] | None = None,
         retaining: bool = False,
+        filtered: bool = True,
     ) -> None:
         """`retained`: the state the controller continues from (a restarted run's); `retaining`:
-        it retains its state as the run did (into nothing), so it begins by rejoining too."""
+        it retains its state as the run did (into nothing), so it begins by rejoining too;
+        `filtered`: its port receives only what it reads, as the run's did (see `build_controller`)."""
         self.name = name
         self.clock = StepClock(origin)
         self.scheduler = Scheduler(self.clock)
         self.bus = StepBus()
         port = controller_port(database, name, self.bus, counter_gap)
         self.node: ControllerNode = build_controller(plan, name, port, self.scheduler, observer,
-                                                     retry_s=retry_s)
+                                                     retry_s=retry_s, filtered=filtered)
         if retained is not None:
             self.node.restore(retained)
         if retaining:

@@ -135,6 +135,10 @@ class SystemController(ControllerNode):
         names = {controller_node(m) for m in self.machines}
         return {message_name(n, f) for n in names for f in (Function.REPORT, Function.FAULT)}
 
+    def reads(self) -> set[str]:
+        """What wakes it, and every machine controller's heartbeat (silence, counts, restarts)."""
+        return self.interest() | {message_name(controller_node(m), Function.HEARTBEAT) for m in self.machines}
+
     def snapshot(self) -> ControllerSnapshot:
         mine = super().snapshot()
         return ControllerSnapshot(mine.name, mine.state, mine.marking, mine.faults, mine.counts,

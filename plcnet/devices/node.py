@@ -1,8 +1,9 @@
 """One emulated machine on the bus: its firmware behind its own bus object and E2E endpoint.
 
-The node knows only its own two messages (`<M>_Command` in, `<M>_Status` out), so its endpoint
-rejects and counts every other frame on the bus, whatever it is, exactly as a device's receive
-filter and E2E check would. A firmware cycle task (every `cycle_s`) drains the bus, hands each
+The node knows only its own two messages (`<M>_Command` in, `<M>_Status` out): its receive filter
+passes only its command (and the operator's `TakeOut`), and its E2E check rejects and counts what
+of those is damaged, exactly as a device's hardware filter and E2E check would. A firmware cycle
+task (every `cycle_s`) drains the bus, hands each
 accepted command to the firmware and publishes Status when it changed; Status also goes out at the
 message's cycle time (the DBC's GenMsgCycleTime) and at once when the firmware itself changes
 state. Frame faults (drop, corrupt, duplicate, delay), crashes and babbling are applied here.
@@ -72,6 +73,9 @@ class DeviceNode:
         heard = Database(messages=[*mine.messages, operator_database().get_message_by_name(TAKE_OUT)],
                          nodes=[], strict=False)
         self.port = BusPort(bus, Endpoint(heard, device_node(self.name), NODE_COUNTER_GAP))
+        # Its receive filter: only its command and the operator's TakeOut reach its E2E check.
+        read = (self.command_name, TAKE_OUT)
+        self.port.accept_only(heard.get_message_by_name(name).frame_id for name in read)
         self.taken_out = 0  # workpieces the operator took out of this machine (TakeOut frames)
         self.taps: list[Tap] = []
         self.crashed = False
@@ -99,7 +103,7 @@ class DeviceNode:
 
     @property
     def rejected(self) -> int:
-        """Frames the E2E receiver refused (every frame on the bus that is not a valid command)."""
+        """Frames the E2E receiver refused (of those its filter passed: damaged commands)."""
         return sum(self.endpoint.rejected.values())
 
     # --- life ---------------------------------------------------------------------------------

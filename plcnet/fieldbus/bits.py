@@ -14,6 +14,7 @@ CRC-21); the stuff count ahead of the CRC field is counted on the bits, the fixe
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable, Iterator
 
 import can
@@ -22,6 +23,22 @@ CRC15_POLY = 0x4599
 TRAILER_BITS = 1 + 1 + 1 + 7 + 3  # CRC delimiter, ACK slot, ACK delimiter, EOF, intermission
 ERROR_FRAME_BITS = 6 + 6 + 8 + 3  # error flag, echoed flags (worst case), delimiter, intermission
 FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
+_RUN = re.compile(r"0+|1+")
+
+
+def _crc15_table() -> tuple[int, ...]:
+    """CRC-15 of each byte value on a zero register, to take the CRC a byte at a time."""
+    table = []
+    for byte in range(256):
+        register = byte << 7
+        for _ in range(8):
+            register = ((register << 1) ^ CRC15_POLY) if register & 0x4000 else register << 1
+            register &= 0x7FFF
+        table.append(register)
+    return tuple(table)
+
+
+_CRC15_TABLE = _crc15_table()
 
 
 def _bits(value: int, width: int) -> Iterator[int]:
@@ -102,9 +119,58 @@ def frame_bits(msg: can.Message) -> int:
     """Bits on the wire of a classic frame (stuff bits, trailer and intermission included)."""
     if msg.is_fd:
         raise ValueError("a CAN FD frame has two bit rates: use frame_duration")
-    body = _header(msg) + _payload(msg)
-    body += list(_bits(crc(body, CRC15_POLY, 15), 15))
-    return len(body) + stuff_bits(body) + TRAILER_BITS
+    body = _classic_body(msg)
+    return len(body) + 15 + _stuff_count(body + format(_crc15(body), "015b")) + TRAILER_BITS
+
+
+def _crc15(bits: str) -> int:
+    """`crc(bits, CRC15_POLY, 15)` of a string of bits: the bits before the last whole bytes one
+    at a time, then a byte at a time by table."""
+    register = 0
+    lead = len(bits) % 8
+    for bit in bits[:lead]:
+        feedback = (bit == "1") ^ (register >> 14)
+        register = (register << 1) & 0x7FFF
+        if feedback:
+            register ^= CRC15_POLY
+    rest = bits[lead:]
+    if rest:
+        table = _CRC15_TABLE
+        for byte in int(rest, 2).to_bytes(len(rest) // 8, "big"):
+            register = ((register << 8) & 0x7FFF) ^ table[((register >> 7) ^ byte) & 0xFF]
+    return register
+
+
+def _classic_body(msg: can.Message) -> str:
+    """SOF through the data of a classic frame as a string of 0s and 1s (the same bits as
+    `_header` + `_payload`, built in one go: the simulated wire times every frame)."""
+    remote = 1 if msg.is_remote_frame else 0
+    dlc = min(msg.dlc, 15)
+    if msg.is_extended_id:
+        ident = msg.arbitration_id
+        head = f"0{ident >> 18:011b}11{ident & 0x3FFFF:018b}{remote}00{dlc:04b}"
+    else:
+        head = f"0{msg.arbitration_id & 0x7FF:011b}{remote}00{dlc:04b}"
+    if remote or not msg.data:
+        return head
+    data = bytes(msg.data)
+    return head + format(int.from_bytes(data, "big"), f"0{8 * len(data)}b")
+
+
+def _stuff_count(bits: str) -> int:
+    """`stuff_bits` over a string of bits, a run of equal bits at a time: a run of L bits that
+    starts with `carry` equal bits before it (a stuff bit of the same value) gets a stuff bit
+    after each five, and one that ends on a stuff bit hands the next run a carry of one."""
+    count = 0
+    carry = 0
+    for run in _RUN.finditer(bits):
+        length = run.end() - run.start() + carry
+        carry = 0
+        if length >= 5:
+            count += length // 5
+            if length % 5 == 0:
+                carry = 1  # the run ends on a stuff bit: the complement, which the next run continues
+    return count
 
 
 def frame_duration(msg: can.Message, bitrate: int, data_bitrate: int | None = None) -> float:

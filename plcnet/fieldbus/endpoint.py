@@ -2,6 +2,11 @@
 
 A frame that fails a check is counted by reason and returned as `Rejected`, never acted on. The
 per-identifier lookups are built once, so decoding a frame costs one dict lookup before cantools.
+
+cantools stays the codec: what it encoded for a message's signal values (counter included) and
+what it decoded from a payload is remembered per message, a bounded table each, because a cell
+sends the same few values again and again (a status, a heartbeat, their counters). The checks
+that depend on what came before (the alive counter) run on every frame.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from plcnet.fieldbus.crc import TABLE, XOR_OUT, data_id_state
 from plcnet.fieldbus.e2e import COUNTER, COUNTER_MODULO, CRC, check_e2e_layout
 
 Value = int | float | str
+CODEC_KEPT = 4096  # payloads remembered per message (then forgotten, all at once)
 
 
 class Reason(StrEnum):
@@ -69,8 +75,8 @@ class _Spec:
     """Everything decode and encode need about one message, looked up once by id or name."""
 
     __slots__ = (
-        "choices", "crc_byte", "defaults", "frame_id", "length", "message", "name", "names",
-        "sender", "start",
+        "checked", "choices", "crc_byte", "decoded", "defaults", "encoded", "frame_id", "length", "message",
+        "name", "names", "sender", "start",
     )
 
     def __init__(self, message: Message) -> None:
@@ -90,6 +96,9 @@ class _Spec:
             signal.name: _default(signal) for signal in message.signals if signal.name not in (COUNTER, CRC)
         }
         self.names = frozenset(self.defaults)
+        self.encoded: dict[tuple[Any, ...], bytes] = {}  # signal values (counter included) -> payload
+        self.decoded: dict[bytes, tuple[dict[str, Value], int, int, int]] = {}  # payload -> see decode
+        self.checked: set[tuple[str, Any]] = set()  # (signal, value) pairs cantools found encodable
 
     def crc(self, data: bytes | bytearray) -> int:
         """CRC-8 over the data id and every data byte except the CRC byte."""
@@ -166,13 +175,31 @@ class Endpoint:
             values.update(signals)
         counter = self._tx_counter.get(name, 0)
         values[COUNTER] = counter
-        values[CRC] = 0
         try:
-            data = spec.message.encode(values, strict=True)
-        except (CantoolsError, KeyError, ValueError, TypeError) as exc:
-            raise InputError(f"{name}: cannot encode: {exc}") from exc
-        values[CRC] = spec.crc(data)
-        data = spec.message.encode(values, strict=False)
+            key: tuple[Any, ...] | None = tuple(values.items())
+            data = spec.encoded.get(key)  # type: ignore[arg-type]
+        except TypeError:  # a value that cannot be a key (cantools will say whether it encodes)
+            key, data = None, None
+        if data is None:
+            values[CRC] = 0
+            # cantools checks each signal's value on its own: once a value has passed its check
+            # it is encoded without it (the check costs as much as the encoding).
+            checked = spec.checked
+            strict = not all(pair in checked for pair in values.items())
+            try:
+                payload = bytearray(spec.message.encode(values, strict=strict))
+            except (CantoolsError, KeyError, ValueError, TypeError) as exc:
+                raise InputError(f"{name}: cannot encode: {exc}") from exc
+            if strict:
+                if len(checked) >= CODEC_KEPT:
+                    checked.clear()
+                checked.update(values.items())
+            payload[spec.crc_byte] = spec.crc(payload)  # a plain, byte-aligned signal (the E2E layout)
+            data = bytes(payload)
+            if key is not None:
+                if len(spec.encoded) >= CODEC_KEPT:
+                    spec.encoded.clear()
+                spec.encoded[key] = data
         self._tx_counter[name] = (counter + 1) % COUNTER_MODULO
         return can.Message(
             arbitration_id=spec.frame_id, data=data, is_extended_id=False, dlc=spec.length
@@ -202,14 +229,24 @@ class Endpoint:
             return self._reject(
                 msg, Reason.WRONG_LENGTH, f"{spec.name}: {len(data)} bytes, expected {spec.length}"
             )
-        signals = spec.message.decode(data, decode_choices=False, scaling=True)
-        expected_crc = spec.crc(data)
-        crc = signals.pop(CRC)
+        payload = bytes(data)
+        known = spec.decoded.get(payload)
+        if known is None:
+            decoded = spec.message.decode(data, decode_choices=False, scaling=True)
+            crc = decoded.pop(CRC)
+            counter = decoded.pop(COUNTER)
+            for signal, table in spec.choices:
+                value = decoded[signal]
+                decoded[signal] = table.get(value, value)
+            known = (decoded, crc, spec.crc(data), counter)
+            if len(spec.decoded) >= CODEC_KEPT:
+                spec.decoded.clear()
+            spec.decoded[payload] = known
+        signals, crc, expected_crc, counter = known
         if crc != expected_crc:
             return self._reject(
                 msg, Reason.BAD_CRC, f"{spec.name}: CRC 0x{crc:02X}, expected 0x{expected_crc:02X}"
             )
-        counter = signals.pop(COUNTER)
         last = self._rx_counter.get(spec.frame_id)
         if last is not None:
             step = (counter - last) % COUNTER_MODULO
@@ -225,11 +262,8 @@ class Endpoint:
             self.lost += step - 1
         else:
             self._rx_counter[spec.frame_id] = counter
-        for signal, table in spec.choices:
-            value = signals[signal]
-            signals[signal] = table.get(value, value)
         self.accepted += 1
-        return Frame(spec.name, spec.sender, signals, counter, msg)
+        return Frame(spec.name, spec.sender, dict(signals), counter, msg)
 
     def _reject(self, msg: can.Message, reason: Reason, detail: str) -> Rejected:
         self.rejected[reason] += 1

@@ -7,6 +7,7 @@ gives up after a timeout and counts the failure instead of hanging on a full que
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Iterable
 from typing import Any
 
 import can
@@ -37,6 +38,28 @@ class BusPort:
         self.last_send_error: str | None = None
         self.sent = 0
         self.wire: Wire | None = None  # in-process wake-ups (plcnet.fieldbus.wire), if any
+        self.filters: tuple[dict[str, Any], ...] | None = None  # acceptance filters (`accept_only`)
+        self._software_filter: frozenset[int] | None = None  # standard ids, where the bus has none
+
+    def accept_only(self, frame_ids: Iterable[int]) -> None:
+        """Receive only these 11-bit identifiers: the node's acceptance filter, as a CAN
+        controller's hardware filter, so the node never checks or decodes a frame it does not read.
+
+        The filters go to the bus (python-can's `can_filters`; kernel `CAN_RAW_FILTER`s on
+        SocketCAN, the receiver's filter on plcnet-sim). Where python-can would filter in software
+        instead (the virtual bus), the port filters as it drains: python-can's `recv(0)` gives up
+        at the first frame its filters refuse, which would leave the frames behind it unread.
+        """
+        ids = frozenset(frame_ids)
+        if not ids:
+            raise ValueError("a node that reads no identifier would receive every frame")
+        self.filters = tuple({"can_id": i, "can_mask": 0x7FF, "extended": False} for i in sorted(ids))
+        self.bus.set_filters(list(self.filters))
+        if getattr(self.bus, "_is_filtered", False):  # python-can's flag: filtered before the queue
+            self._software_filter = None
+        else:
+            self.bus.set_filters(None)
+            self._software_filter = ids
 
     @classmethod
     def open(
@@ -79,10 +102,13 @@ class BusPort:
         results: list[Frame | Rejected] = []
         recv = self.bus.recv
         decode = self.endpoint.decode
+        accepted = self._software_filter
         while limit is None or len(results) < limit:
             msg = recv(0)
             if msg is None:
                 break
+            if accepted is not None and (msg.is_extended_id or msg.arbitration_id not in accepted):
+                continue
             results.append(decode(msg))
         return results
 

@@ -43,6 +43,7 @@ from plcnet.fieldbus.bits import ERROR_FRAME_BITS, frame_duration
 
 DEFAULT_BITRATE = 500_000
 LAST_AT_AN_INSTANT = 1 << 62  # scheduler rank: after every scan and timer due at the same time
+DURATIONS_KEPT = 1 << 16  # frame contents whose wire time is remembered (then forgotten, all at once)
 STANDARD_MASK, EXTENDED_MASK = 0x7FF, 0x1FFFFFFF
 
 
@@ -150,6 +151,7 @@ class SimWire:
         self._errors_due: list[list[int | None]] = []  # [frame id or None for any, how many]
         self._frames = self._error_frames = self._losses = 0
         self._busy_s = 0.0
+        self._durations: dict[tuple[Any, ...], float] = {}
         self.on_arrival: list[Callable[[WireFrame], None]] = []
 
     @classmethod
@@ -228,7 +230,7 @@ class SimWire:
             _, _, frame, sender = min(ready, key=lambda item: item[:2])
             self._losses += len(ready) - 1
             frame.started_at = start
-            duration = frame_duration(frame, self.bitrate, self.data_bitrate)
+            duration = self._duration(frame)
             destroyed = self._destroyed(frame)
             if destroyed:
                 duration += ERROR_FRAME_BITS / self.bitrate
@@ -238,6 +240,18 @@ class SimWire:
             self._on_wire = _Transmission(frame, sender, self._idle_at, destroyed)
             if self.scheduler is not None:
                 self.scheduler.at(self._idle_at, self._end, "wire frame end", rank=LAST_AT_AN_INSTANT)
+
+    def _duration(self, frame: WireFrame) -> float:
+        """The frame's time on the wire; remembered by content, since a cell sends the same few
+        hundred frames (a status, a heartbeat and its counter values) again and again."""
+        key = (frame.arbitration_id, frame.is_extended_id, frame.is_remote_frame, frame.is_error_frame,
+               frame.is_fd, frame.bitrate_switch, frame.dlc, bytes(frame.data))
+        duration = self._durations.get(key)
+        if duration is None:
+            if len(self._durations) >= DURATIONS_KEPT:
+                self._durations.clear()
+            duration = self._durations[key] = frame_duration(frame, self.bitrate, self.data_bitrate)
+        return duration
 
     def _destroyed(self, frame: WireFrame) -> bool:
         for due in self._errors_due:
@@ -308,6 +322,7 @@ class SimBus(can.BusABC):
 
     def _apply_filters(self, filters: can.typechecking.CanFilters | None) -> None:
         self.acceptance = _Acceptance(filters)
+        self._is_filtered = True  # python-can's flag: filtered before the queue, as in a kernel
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         if not self._open:

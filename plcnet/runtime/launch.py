@@ -304,6 +304,7 @@ def _metadata(run: CellRun, bus: str | None, clock: str) -> dict[str, str]:
     metadata["heartbeat_s"] = repr(run.plan.heartbeat_s)
     metadata["counter_gap"] = str(NODE_COUNTER_GAP)  # the alive-counter step the nodes accepted
     metadata["scan_timing"] = "recorded"  # each scan's timing where it matters (`ControlInputs`)
+    metadata["filters"] = "reads"  # each node's port receives only what it reads (acceptance filters)
     if run.emulator is not None:  # so a replay re-executes the devices too
         metadata[EMULATION] = json.dumps(run.emulator.recipe())
     metadata["retain"] = "on" if any(n.retain is not None for n in run.controllers.values()) else "off"

@@ -255,6 +255,7 @@ def verify_recording(
                 origin=origins[name], on_grid=run.clock == "sim", retry_s=retry_s,
                 counter_gap=counter_gap, retained=states[name], retaining=run.retaining,
                 timing_recorded=run.metadata.get("scan_timing") == "recorded",
+                filtered=run.metadata.get("filters") == "reads",
             )
             for name in run.nodes
         }
@@ -278,7 +279,8 @@ def verify_recording(
         run.bus.partition(":")[0] == SIM_INTERFACE and cell.bus.bitrate == 0)
     exact = instant and not monitored and (run.clock == "sim" or not run.retaining)
     inputs = InputViews(
-        {name: port_filter(replay.stepped.bus) for name, replay in controllers.items()}, describe,
+        {name: port_filter(replay.stepped.node.port.filters) for name, replay in controllers.items()},
+        describe,
         exact=exact, carried_in=run.part > 1 or start_states is not None, local_senders=local,
         monitored=monitored, stamps=run.stamps_on_run_clock,
     )

@@ -150,6 +150,7 @@ class ControllerReplay:
         retained: Mapping[str, Any] | None = None,
         retaining: bool = False,
         timing_recorded: bool = True,
+        filtered: bool = True,
     ) -> None:
         """`timing_recorded`: the recording has each scan's timing where it matters, so heartbeats
         are compared byte for byte (else on every signal but their timing)."""
@@ -158,7 +159,8 @@ class ControllerReplay:
         self.capture = _Capture(tuple(p.name for p in plan.controller(name).net.places))
         # The replay calls scans and heartbeats at the recorded times.
         self.stepped = SteppedController(plan, name, database, self.capture, origin=origin, retry_s=retry_s,
-                                         counter_gap=counter_gap, retained=retained, retaining=retaining)
+                                         counter_gap=counter_gap, retained=retained, retaining=retaining,
+                                         filtered=filtered)
         self.origin = origin
         self.on_grid = on_grid
         self.describe = describe

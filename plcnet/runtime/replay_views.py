@@ -7,8 +7,8 @@ of every frame on `/can/frames`). They must tell one story:
 
 - `InputViews`: every frame a scan read is on `/can/frames`, byte for byte (id, flags, dlc, data),
   sent at or before that scan (equal times: earlier in the file) by a node other than the reader;
-  and every frame on `/can/frames` the reader's port accepts (its bus's acceptance filters; a
-  controller sets none today, so it receives every frame another node sends) is read by exactly
+  and every frame on `/can/frames` the reader's port accepts (its acceptance filters: what the
+  controller reads; none in recordings made before filters) is read by exactly
   one of the reader's drains. The exceptions are checked, not excused, and counted: frames still
   in flight when the recording ends (or where it was cut), frames a crashed controller's resume
   drained as stale (a drain of their own on record), and frames a controller read that were sent
@@ -42,10 +42,10 @@ How strictly the reads are matched depends on how the bus delivers:
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
-import can
 from cantools.database.can import Database
 
 from plcnet.runtime.replay_base import Describer, Divergence, FrameKey, frame_key
@@ -105,10 +105,9 @@ class _Reader:
     drains: int = 0
 
 
-def port_filter(bus: can.BusABC) -> Accepts:
-    """Which frames a port on `bus` receives: python-can's acceptance filters of the bus (none:
-    every frame), with python-can's own rule (`BusABC._matches_filters`)."""
-    filters = bus.filters
+def port_filter(filters: Sequence[Mapping[str, Any]] | None) -> Accepts:
+    """Which frames a port with these acceptance filters receives (none: every frame), with
+    python-can's own rule (`BusABC._matches_filters`)."""
     if not filters:
         return lambda _frame: True
     rules = [(f.get("extended"), f["can_id"], f["can_mask"]) for f in filters]

@@ -59,8 +59,8 @@ def test_a_robot_emulated_in_another_process_is_driven_over_the_remote_bus(
     assert process.returncode == 0, stderr
     summary = re.search(r"R: (\d+) sent, (\d+) accepted, (\d+) rejected", stderr)
     assert summary is not None, stderr
-    assert int(summary.group(2)) == 4  # four R commands; CV1's command was rejected (unknown id)
-    assert int(summary.group(3)) >= 1
+    # four R commands; CV1's command never reached R's check (its receive filter passes R's command)
+    assert (int(summary.group(2)), int(summary.group(3))) == (4, 0)
     assert "Traceback" not in stderr
 
 

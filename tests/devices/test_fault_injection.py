@@ -7,6 +7,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import can
 import pytest
 from devicerig import PAPER_SEQUENCE, Rig, cell_with_faults
 
@@ -130,15 +131,24 @@ def test_crash_falls_silent_at_its_time(rig_factory: MakeRig) -> None:
 
 def test_babble_floods_garbage_that_every_receiver_rejects(rig_factory: MakeRig) -> None:
     rig = rig_factory(faults={"CV2": {"babble": {"period_s": 0.002, "start_s": 0.0, "stop_s": 30.0}}})
+    sent: list[can.Message] = []  # CV2's frames as they went on the wire: its Status and the garbage
+    rig.emulator.nodes["CV2"].taps.append(lambda _m, way, msg, _t: sent.append(msg) if way == "tx" else None)
     results = rig.run_sequence(PAPER_SEQUENCE)
     assert all(s["State"] == "done" for s in results)
     assert rig.plant.out_count("CV2") == 1
     babbled = rig.emulator.nodes["CV2"].frame_faults["babbled"]
     assert babbled > 1000
+    reaching = 0
     for name, node in rig.emulator.nodes.items():
         if name != "CV2":
-            assert node.rejected >= babbled, name  # every garbage frame reached it and was refused
-    assert len(rig.driver.rejected) >= babbled * 0.9
+            # the garbage its filter passes (an identifier it reads) reached its check and was refused;
+            # the rest never reached it
+            reads = {f["can_id"] for f in node.port.filters}
+            passed = sum(1 for msg in sent if msg.arbitration_id in reads)
+            assert node.rejected == passed, name
+            reaching += passed
+    assert reaching > 0  # random identifiers: some hit what the devices read
+    assert len(rig.driver.rejected) >= babbled * 0.9  # the driver (no filter) refuses them all
 
 
 # --- reproducibility and the cell file --------------------------------------------------------

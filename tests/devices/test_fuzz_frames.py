@@ -3,7 +3,8 @@
 Frames are made to be invalid in every way the E2E receiver checks (unknown ids, wrong lengths,
 bad CRCs, repeated and skipped counters, extended/remote/error/FD frames) while still reaching the
 nodes' own Command identifiers. The nodes' cycles are run by hand between frames, so the count of
-rejected frames is exact: each frame is one rejection at every node.
+rejected frames is exact: each frame is one rejection at every node whose acceptance filter passes
+it (a standard frame of an identifier the node reads), and reaches no other node's check.
 """
 
 from __future__ import annotations
@@ -53,6 +54,11 @@ class FuzzRig:
 
     def rejected(self) -> list[int]:
         return [node.rejected for node in self.rig.emulator.nodes.values()]
+
+    def passes(self, msg: can.Message) -> list[int]:
+        """1 for each node whose acceptance filter lets `msg` through, else 0."""
+        return [int(not msg.is_extended_id and msg.arbitration_id in {f["can_id"] for f in node.port.filters})
+                for node in self.rig.emulator.nodes.values()]
 
 
 @pytest.fixture(scope="module")
@@ -116,10 +122,11 @@ def test_random_frames_change_nothing_and_are_all_counted(
 ) -> None:
     before = fuzz.picture()
     rejected = fuzz.rejected()
-    fuzz.bus.send(_build(fuzz, kind, frame_id, which, payload, length, step))
+    msg = _build(fuzz, kind, frame_id, which, payload, length, step)
+    fuzz.bus.send(msg)
     fuzz.drain()  # raises if anything escapes a node
     assert fuzz.picture() == before
-    assert fuzz.rejected() == [r + 1 for r in rejected]
+    assert fuzz.rejected() == [r + p for r, p in zip(rejected, fuzz.passes(msg), strict=True)]
 
 
 def test_the_fuzzed_nodes_still_obey_a_good_command(fuzz: FuzzRig) -> None:

@@ -171,15 +171,18 @@ def _stuffed(bits: list[int]) -> list[int]:
     return out
 
 
-@settings(max_examples=200, derandomize=True, deadline=None)
-@given(st.integers(0, 0x7FF), st.binary(max_size=8))
-def test_a_frame_lasts_its_stuffed_bits(frame_id: int, data: bytes) -> None:
-    """The count equals the length of the frame actually stuffed, whose CRC checks."""
+@settings(max_examples=300, derandomize=True, deadline=None)
+@given(st.integers(0, 0x1FFFFFFF), st.binary(max_size=8), st.booleans(), st.booleans())
+def test_a_frame_lasts_its_stuffed_bits(frame_id: int, data: bytes, extended: bool, remote: bool) -> None:
+    """The count equals the length of the frame actually stuffed bit by bit, whose CRC checks."""
     from plcnet.fieldbus.bits import CRC15_POLY, TRAILER_BITS, _header, _payload
 
-    msg = _message(frame_id, data)
+    msg = can.Message(arbitration_id=frame_id if extended else frame_id & 0x7FF, data=data,
+                      is_extended_id=extended, is_remote_frame=remote, dlc=len(data))
     body = _header(msg) + _payload(msg)
     body += [(crc(body, CRC15_POLY, 15) >> s) & 1 for s in range(14, -1, -1)]
     assert crc(body, CRC15_POLY, 15) == 0  # a receiver's check of the whole field passes
     assert frame_bits(msg) == len(_stuffed(body)) + TRAILER_BITS
-    assert 47 + 8 * len(data) <= frame_bits(msg) <= 47 + 8 * len(data) + (34 + 8 * len(data) - 1) // 4
+    payload = 0 if remote else 8 * len(data)
+    header = 67 if extended else 47
+    assert header + payload <= frame_bits(msg) <= header + payload + (header - 13 + payload - 1) // 4

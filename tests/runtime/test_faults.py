@@ -7,6 +7,7 @@ from __future__ import annotations
 from collections import Counter
 from pathlib import Path
 
+import can
 import pytest
 from runtime_cells import PAPER_PATH, ROBOT_CELL
 
@@ -166,11 +167,19 @@ def test_garbage_frames_are_counted_and_ignored(hil_cell) -> None:
     assert quiet.run_workpieces(2, timeout=60.0)
     babbled: HilCell = hil_cell(ROBOT_CELL, faults={"MC": {"babble": {"period_s": 0.002, "stop_s": 8.0}}})
     monitor = babbled.monitor()
+    sent: list[can.Message] = []  # MC's frames as they went on the wire: Status and garbage
+    mc = babbled.run.emulator.nodes["MC"]
+    mc.taps.append(lambda _m, way, msg, _t: sent.append(msg) if way == "tx" else None)
     assert babbled.run_workpieces(2, timeout=60.0)
     garbage = babbled.run.emulator.nodes["MC"].frame_faults["babbled"]
     assert garbage >= 3000
-    rejected = sum(babbled.log.rejections.values())
-    assert rejected >= garbage * len(babbled.run.controllers) * 0.9  # each controller hears each
+    status_id = babbled.run.database.get_message_by_name("MC_Status").frame_id
+    for name, node in babbled.run.controllers.items():
+        # each controller checks (and refuses) the garbage its acceptance filter passes, no other
+        reads = {f["can_id"] for f in node.port.filters}
+        passed = sum(1 for msg in sent if msg.arbitration_id in reads and msg.arbitration_id != status_id)
+        refused = sum(n for (node_name, _reason), n in babbled.log.rejections.items() if node_name == name)
+        assert refused >= passed * 0.9 and refused <= passed + 5, (name, refused, passed)
     assert sum(monitor.rejected.values()) >= garbage * 0.9
     # Nothing acted on: the same firings at the same times as without the garbage.
     def run_of(cell: HilCell) -> list[tuple[float, str, str]]:

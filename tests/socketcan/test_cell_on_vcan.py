@@ -4,7 +4,8 @@ Why: production is one process per controller on SocketCAN, stopped by a service
 run here (module fixture) starts `plcnet emulate` and `plcnet run --node M` for CV1, R, MC, CV2
 and `--node system`, all daemons (--workpieces 0, real clock, recording), under `candump -L`;
 after the first workpiece `cansend` puts a frame with an unknown id and two with a wrong CRC
-byte on the bus; after the third every daemon gets SIGTERM. The tests check what that run left:
+byte on the bus (each node's kernel filter passes only what it reads); after the third every
+daemon gets SIGTERM. The tests check what that run left:
 exit codes, recordings, the capture, the rejections. `plcnet emulate` records the whole bus in
 one time base; the replay fixture exports that with `plcnet trace --export`, keeps the
 controllers' Command frames (each gap 80 ms longer, see `commands_only`) and plays them with
@@ -38,12 +39,17 @@ from vcancell import (
     wait_for,
 )
 
+from plcnet.cell import load_cell
 from plcnet.cli import main
+from plcnet.clock import Scheduler, SimClock
+from plcnet.control.build import build_controller, controller_port
+from plcnet.fieldbus import cell_database
+from plcnet.runtime.plan import plan_for_cell
 from plcnet.trace.reader import TraceReader
 from plcnet.trace.summary import summarise
 
 WORKPIECES = 3
-GARBAGE = "05A#DEADBEEF"  # function 0 is no function of the protocol: an unknown id for every node
+GARBAGE = "05A#DEADBEEF"  # function 0 is no function of the protocol: an id no node reads
 CONTROLLERS = ("system", *MACHINES)
 STARTUP_S = 60.0  # a Python process takes ~5 s to start in the guest, and they share one CPU
 RUN_S = 60.0
@@ -216,19 +222,40 @@ def test_candump_captured_the_run_and_cantools_decodes_every_frame(cell_run: Cel
     assert len(fires) >= len(cell_run.fired), fires[:3]
 
 
+def reads(cell: Path, node: str) -> set[int]:
+    """The identifiers controller `node`'s acceptance filter passes (what it reads), as built."""
+    loaded = load_cell(cell)
+    plan = plan_for_cell(loaded)
+    database = cell_database(loaded)
+    with can.Bus(interface="virtual", channel=f"reads-{node}") as bus:
+        port = controller_port(database, node, bus)
+        build_controller(plan, node, port, Scheduler(SimClock()))
+        return {f["can_id"] for f in port.filters or ()}
+
+
 def test_garbage_and_bad_crc_frames_are_counted_and_ignored_and_the_run_goes_on(
     cell_run: CellRun, capsys: pytest.CaptureFixture[str]
 ) -> None:
     assert main(["trace", "--json", str(cell_run.recording("system"))]) == 0
     system = json.loads(capsys.readouterr().out)
-    assert system["rejected_by_reason"].get("unknown_id", 0) >= 1, system["rejected_by_reason"]
-    assert system["rejected_by_reason"].get("bad_crc", 0) == 2, system["rejected_by_reason"]
+    assert system["rejected_by_reason"].get("bad_crc", 0) == 1, system["rejected_by_reason"]
     rejected = {node: [m.data for m in TraceReader(cell_run.recording(node)).messages(["/can/rejected"])]
                 for node in CONTROLLERS}
-    # every node checks every frame on the bus: each refused all three, once each
+    # Each node's kernel filter (CAN_RAW_FILTER) passes only what it reads: the unknown id reaches
+    # no node's check; a damaged frame is refused, once, by exactly the nodes that read its id.
+    damaged = (0x203, 0x384)
     for node, records in rejected.items():
-        assert [r["id"] for r in records if r["reason"] == "unknown_id"] == [0x05A], (node, records[:3])
-        assert sorted(r["id"] for r in records if r["reason"] == "bad_crc") == [0x203, 0x384], node
+        read = reads(cell_run.cell, node)
+        assert [r for r in records if r["reason"] == "unknown_id"] == [], (node, records[:3])
+        expected = [frame_id for frame_id in damaged if frame_id in read]
+        assert sorted(r["id"] for r in records if r["reason"] == "bad_crc") == expected, node
+    assert 0x384 in reads(cell_run.cell, "MC") and 0x203 in reads(cell_run.cell, "system")
+    # the whole bus, as `plcnet emulate` recorded it, has the three frames
+    bus = TraceReader(cell_run.recording("emulate")).frames()
+    frames = {(m.arbitration_id, bytes(m.data).hex().upper()) for m in bus}
+    for frame in cell_run.injected:
+        frame_id, data = frame.split("#")
+        assert (int(frame_id, 16), data) in frames, frame
     # unharmed: workpieces kept coming out, nobody faulted or held
     assert len(cell_run.fired) >= len(cell_run.fired_at_injection) + 2
     assert not system["faults"] and not system["holds"]
