@@ -68,7 +68,7 @@ _DECODE_ERRORS = (ValueError, TypeError, IndexError, KeyError, RecordError)
 
 R = TypeVar("R", bound=TraceRecord)
 Decoder = Callable[[bytes], Any]
-Item = tuple[int, int, str, Any]  # (log time, place in the write order, topic, value)
+Item = tuple[int, int, Any]  # (log time, place in the write order, value): a batch's entries as they are
 _JSON = json.JSONDecoder()
 
 
@@ -270,7 +270,7 @@ class TraceReader:
             return _Channel(channel.topic, lambda data: from_json(decode(data.decode())))
 
         for item in self._ordered(view):
-            yield item[3]
+            yield item[2]
 
     def frames(self) -> Iterator[can.Message]:
         """The recorded CAN frames as python-can messages, in time order (from a binary channel
@@ -293,8 +293,10 @@ class TraceReader:
             from_json = CanFrame.from_json
             return _Channel(topic, lambda data: from_json(decode(data.decode())).to_message())
 
+        message = can.Message
         for item in self._ordered(view):
-            yield item[3]
+            value = item[2]  # a batch's frame: the message's arguments (see `codec.batches`)
+            yield message(*value) if type(value) is tuple else value
 
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[TraceMessage]:
         """Every message (of `topics`, if given) in log-time order, JSON decoded (raw bytes for
@@ -305,17 +307,18 @@ class TraceReader:
         def view(channel: Channel, codec: BatchCodec | None) -> _Channel:
             if wanted is not None and channel.topic not in wanted:
                 return _counted(channel, codec)
+            topic = channel.topic  # each value: (topic, its JSON)
             if codec is not None:
                 records = codec.records
-                return _Channel(channel.topic, batch=lambda data: [
-                    (stamp, seq, record.to_json()) for stamp, seq, record in records(data)
+                return _Channel(topic, batch=lambda data: [
+                    (stamp, seq, (topic, record.to_json())) for stamp, seq, record in records(data)
                 ])
             if channel.message_encoding == "json":
-                return _Channel(channel.topic, lambda data: decode(data.decode()))
-            return _Channel(channel.topic, bytes)
+                return _Channel(topic, lambda data: (topic, decode(data.decode())))
+            return _Channel(topic, lambda data: (topic, bytes(data)))
 
         make = tuple.__new__  # TraceMessage(...) without NamedTuple's Python-level __new__
-        return (make(TraceMessage, (item[2], item[0], item[3])) for item in self._ordered(view))
+        return (make(TraceMessage, (item[2][0], item[0], item[2][1])) for item in self._ordered(view))
 
     def first_log_time_ns(self) -> int | None:
         """The earliest log time of any chunk, None for a recording without a complete chunk."""
@@ -428,8 +431,7 @@ class TraceReader:
                             if high > record_last:
                                 record_last = high
                             if len(entries) > 1:
-                                topic = info.topic
-                                batch.extend([(t, seq, topic, value) for t, seq, value in entries[1]])
+                                batch.extend(entries[1])  # no copy: fewer objects for the collector
                                 near = entries[1][0][1]
                                 ordered = False
                             continue
@@ -456,7 +458,7 @@ class TraceReader:
                         seq = 0
                         if numbered:
                             seq = near = unwrap(record.sequence, near)
-                        batch.append((stamp, seq, info.topic, value))
+                        batch.append((stamp, seq, value))
                     elif kind is Channel:
                         codec = channel_codec(record.message_encoding, schemas.get(record.schema_id))
                         numbered = numbered or codec is not None

@@ -8,10 +8,18 @@ from what the runtime has at hand (a python-can message, a firing's commands, ..
 carries its log time as `timestamp`. Every `record_*` method takes `log_time` in float seconds;
 without it a frame uses its own timestamp and everything else the recorder's clock.
 
-A killed run (SIGKILL, power cut) loses at most what arrived since the last flush: the mcap
-Writer's public `flush()` closes the chunk in progress and flushes the file, and a background
-thread calls it every `flush_interval_s` (and then fsyncs, unless `fsync=False`), so an idle bus
-does not keep a chunk open. The recorder is safe to call from several threads (one lock).
+The busy topics (frames, decoded signals, gate changes, input images) go in protobuf batches,
+many records per MCAP message (`plcnet.trace.codec`; metadata `trace_format` "plcnet-trace/2"),
+the rest in JSON; `encoding="json"` writes every topic in JSON, as older recordings are. A batch
+holds at most what fits a chunk (`chunk_size`), so a small chunk size keeps its meaning, and a
+chunk is closed only once every batch in progress is in it: the complete chunks of a cut file hold
+everything recorded before some moment, every topic alike.
+
+A killed run (SIGKILL, power cut) loses at most what arrived since the last flush: a flush writes
+the batches in progress, then the mcap Writer's public `flush()` closes the chunk in progress and
+flushes the file, and a background thread flushes every `flush_interval_s` (and then fsyncs,
+unless `fsync=False`), so an idle bus keeps neither a batch nor a chunk open. The recorder is safe
+to call from several threads (one lock).
 """
 
 from __future__ import annotations
@@ -30,8 +38,9 @@ from mcap.writer import CompressionType, Writer
 
 from plcnet import __version__
 from plcnet.errors import InputError
-from plcnet.trace.codec import JSON
-from plcnet.trace.codec.writer import BATCH_RECORDS, ChannelWriter
+from plcnet.trace.codec import PROTOBUF
+from plcnet.trace.codec import TRACE_FORMAT as BATCHED_FORMAT
+from plcnet.trace.codec.writer import BATCH_RECORDS, UNCHUNKED_BY_SIZE, ChannelWriter
 from plcnet.trace.records import (
     NS_PER_S,
     RECORD_TYPES,
@@ -54,7 +63,7 @@ from plcnet.trace.records import (
 from plcnet.trace.streams import stream_name
 
 METADATA_NAME = "plcnet"
-TRACE_FORMAT = "plcnet-trace/1"
+TRACE_FORMAT = "plcnet-trace/1"  # every topic in JSON (encoding="json"); batched: BATCHED_FORMAT
 DEFAULT_CHUNK_SIZE = 512 * 1024
 
 Attachment = tuple[str, str, bytes]
@@ -98,7 +107,7 @@ class Recorder:
         fsync: bool = True,
         clock: Callable[[], float] = time.time,
         compression: CompressionType = CompressionType.ZSTD,
-        encoding: str = JSON,
+        encoding: str = PROTOBUF,
         batch_records: int = BATCH_RECORDS,
     ) -> None:
         self._clock = clock
@@ -107,19 +116,21 @@ class Recorder:
         self._owns_file = isinstance(path, (str, os.PathLike))
         # _raw: an unbuffered file handed in, written through a buffer of our own
         self.path, self._file, self._raw = _output(path)
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=compression)
+        # the chunks are closed by the channels, after the batches in progress (see codec.writer)
+        self._writer = Writer(self._file, chunk_size=UNCHUNKED_BY_SIZE, compression=compression)
         self._writer.start(profile="", library=f"plcnet/{__version__}")
         self._pending = 0
         self._closed = False
         self.messages_written = 0
         now_ns = int(clock() * NS_PER_S)
-        info = {"trace_format": TRACE_FORMAT, "plcnet_version": __version__}
+        trace_format = BATCHED_FORMAT if encoding == PROTOBUF else TRACE_FORMAT
+        info = {"trace_format": trace_format, "plcnet_version": __version__}
         info.update({str(key): str(value) for key, value in (metadata or {}).items()})
         self._writer.add_metadata(METADATA_NAME, info)
         for name, media_type, data in attachments:
             self._writer.add_attachment(now_ns, now_ns, name, media_type, data)
         # the busy topics in protobuf batches, the rest in JSON (encoding="json": all, as of old)
-        self._channels = ChannelWriter(self._writer, RECORD_TYPES, encoding, batch_records)
+        self._channels = ChannelWriter(self._writer, RECORD_TYPES, encoding, batch_records, chunk_size)
         self._file.flush()  # a run killed before its first chunk still leaves a recognisable MCAP file
         self._stop = threading.Event()
         self._flusher = threading.Thread(
@@ -281,6 +292,7 @@ class Recorder:
         """Attach a file later than at opening (attachments sit between chunks)."""
         now_ns = int(self._clock() * NS_PER_S)
         with self._lock:
+            self._channels.close_chunk()  # the attachment goes after every record before it
             self._writer.add_attachment(now_ns, now_ns, name, media_type, data)
 
     # -- durability --------------------------------------------------------------------------
@@ -291,8 +303,7 @@ class Recorder:
             if self._closed:
                 return
             if self._pending:
-                self._channels.flush()  # the batches in progress go into the chunk
-                self._writer.flush()
+                self._channels.close_chunk()  # the batches in progress go into the chunk first
                 self._pending = 0
         if self._fsync:
             with contextlib.suppress(OSError, ValueError):  # closed meanwhile, or not a real file

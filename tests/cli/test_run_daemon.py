@@ -66,7 +66,9 @@ def whole(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     return [folder / "whole.mcap"]
 
 
-@pytest.mark.parametrize("spec", ["40KB", "2s"])
+# a run of 2 workpieces records about 40 KB of data, and each part after the first begins with a
+# snapshot of about 20 KB
+@pytest.mark.parametrize("spec", ["25KB", "2s"])
 def test_rotated_files_are_self_contained_and_hold_exactly_one_run(
     tmp_path: Path, whole: list[Path], spec: str
 ) -> None:

@@ -359,7 +359,7 @@ def test_two_iterations_over_one_file_object_do_not_disturb_each_other(tmp_path:
         assert a.arbitration_id == b.arbitration_id
         ids.append(a.arbitration_id)
         if a.arbitration_id == 300:
-            assert reader.metadata()["plcnet"]["trace_format"] == "plcnet-trace/1"
+            assert reader.metadata()["plcnet"]["trace_format"] == "plcnet-trace/2"
     assert ids == list(range(600))
 
 

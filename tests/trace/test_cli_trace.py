@@ -8,7 +8,7 @@ from pathlib import Path
 
 import can
 import pytest
-from trace_samples import TABLE2, sample_frames
+from trace_samples import TABLE2, cut_inside_data, sample_frames
 
 from plcnet.cli import main
 
@@ -161,15 +161,14 @@ def test_truncated_file_still_summarised_with_a_warning(
                 ),
                 node="R",
             )
-    data = path.read_bytes()
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[: len(data) // 2])
+    size = cut_inside_data(path, cut)
     code, out, err = _run(capsys, str(cut), "--json")
     assert code == 1
     s = json.loads(out)
     assert 0 < s["frames"] < 2000 and s["frames_by_node"] == {"R": s["frames"]}
     assert err.startswith(
-        f"plcnet trace: warning: {cut}: cut at byte {len(data) // 2} after {s['messages']} "
+        f"plcnet trace: warning: {cut}: cut at byte {size} after {s['messages']} "
         "messages (last complete chunk at "
     )
     assert len(err.splitlines()) == 1 and s["truncated"] in err

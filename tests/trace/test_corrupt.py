@@ -182,7 +182,8 @@ def test_replay_of_a_damaged_recording_is_exit_2_with_one_line(
     shutil.copyfile(run_recording, damaged)
     layout = chunk_layout(damaged)
     data = bytearray(damaged.read_bytes())
-    middle = (layout[1].start + layout[1].end) // 2
+    chunk = layout[-1]  # a short run's batches may fill one chunk
+    middle = (chunk.start + chunk.end) // 2
     data[middle : middle + 8] = bytes(8)
     damaged.write_bytes(bytes(data))
     capsys.readouterr()
@@ -190,5 +191,5 @@ def test_replay_of_a_damaged_recording_is_exit_2_with_one_line(
     for argv in (["replay", str(damaged), "--verify"], playback):
         assert main(argv) == 2
         err = capsys.readouterr().err
-        assert err.startswith(f"plcnet replay: {damaged}: corrupt record at byte {layout[1].start} (")
+        assert err.startswith(f"plcnet replay: {damaged}: corrupt record at byte {chunk.start} (")
         assert len(err.splitlines()) == 1

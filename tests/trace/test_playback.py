@@ -16,6 +16,7 @@ from pathlib import Path
 
 import can
 import pytest
+from trace_samples import cut_inside_data
 
 from plcnet.cli import main
 from plcnet.trace.playback import play
@@ -151,7 +152,7 @@ def test_a_cut_recording_plays_what_it_has_and_says_so(
                             data=index.to_bytes(2, "big")),
             )
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    cut_inside_data(path, cut)
     channel = f"playback-{uuid.uuid4().hex}"
     monitor = can.Bus(interface="virtual", channel=channel)
     try:

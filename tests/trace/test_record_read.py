@@ -161,7 +161,7 @@ def test_non_json_values_are_converted(tmp_path: Path) -> None:
 def test_metadata_and_attachments(sample: Path, tmp_path: Path) -> None:
     reader = TraceReader(sample)
     meta = reader.metadata()["plcnet"]
-    assert meta["cell"] == "paper-cell" and meta["trace_format"] == "plcnet-trace/1"
+    assert meta["cell"] == "paper-cell" and meta["trace_format"] == "plcnet-trace/2"
     assert reader.attachment("cell.yaml").data == b"machines: [R, MC]\n"
     assert reader.attachment("cell.yaml").media_type == "application/yaml"
     with pytest.raises(InputError, match="no attachment named 'x'"):

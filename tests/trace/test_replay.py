@@ -12,21 +12,26 @@ import base64
 import re
 import shutil
 import threading
+from dataclasses import replace
+from functools import partial
 from itertools import pairwise
 from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
-from trace_samples import write_sample
+from trace_samples import cut_inside_data, write_sample
 
 from plcnet.cell.load import load_cell
 from plcnet.cli import main
 from plcnet.fieldbus import cell_database, crc8_sae_j1850
 from plcnet.fieldbus.crc import data_id_state
 from plcnet.fieldbus.e2e import check_e2e_layout
+from plcnet.runtime import launch
 from plcnet.runtime.replay import verify_recording
+from plcnet.trace.codec import BatchCodec, channel_codec
 from plcnet.trace.reader import TraceReader
+from plcnet.trace.recorder import Recorder
 from plcnet.trace.records import (
     RECORD_TYPES,
     CanFrame,
@@ -34,6 +39,7 @@ from plcnet.trace.records import (
     ControlInputs,
     DeviceState,
     NetFiring,
+    RawFrame,
     Snapshot,
     Workpiece,
 )
@@ -118,9 +124,33 @@ def _altered(data: bytes, frame_id: int) -> bytes:
 
 
 def _rewrite(source: Path, target: Path, frame_id: int, old: bytes, new: bytes, at_ns: int) -> int:
-    """Copy a recording with mcap's writer, replacing one frame's data in inputs and frames."""
+    """Copy a recording with mcap's writer, replacing one frame's data in inputs and frames (in a
+    JSON message, or record by record in a binary batch)."""
     old_b64, new_b64 = base64.b64encode(old).decode(), base64.b64encode(new).decode()
     changed = 0
+    topics = (ControlInputs.TOPIC.topic, CanFrame.TOPIC.topic)
+
+    def near(time_ns: int) -> bool:
+        return abs(time_ns - at_ns) <= 20_000_000  # the frame was sent before the scan
+
+    def swap(frame: RawFrame) -> RawFrame:
+        nonlocal changed
+        if frame.frame_id != frame_id or frame.data != old:
+            return frame
+        changed += 1
+        return replace(frame, data=new)
+
+    def in_batch(codec: BatchCodec, data: bytes) -> tuple[int, bytes]:
+        records, seqs = [], []
+        for time_ns, seq, record in codec.records(data):
+            if near(time_ns) and isinstance(record, CanFrame):
+                record = replace(record, frame=swap(record.frame))
+            elif near(time_ns) and isinstance(record, ControlInputs):
+                record = replace(record, frames=tuple(swap(frame) for frame in record.frames))
+            records.append(record)
+            seqs.append(seq)
+        return codec.encode(records, seqs)
+
     with open(source, "rb") as src, open(target, "wb") as out:
         reader = make_reader(src)
         writer = Writer(out, compression=CompressionType.ZSTD)
@@ -140,16 +170,18 @@ def _rewrite(source: Path, target: Path, frame_id: int, old: bytes, new: bytes, 
             cid: writer.register_channel(c.topic, c.message_encoding, schema_ids[c.schema_id])
             for cid, c in summary.channels.items()
         }
-        for _schema, channel, message in reader.iter_messages(log_time_order=False):
-            data = message.data
-            near = abs(message.log_time - at_ns) <= 20_000_000  # the frame was sent before the scan
-            if near and channel.topic in (ControlInputs.TOPIC.topic, CanFrame.TOPIC.topic):
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
+            data, log_time = message.data, message.log_time
+            codec = channel_codec(channel.message_encoding, None if schema is None else schema.name)
+            if channel.topic in topics and codec is not None:
+                log_time, data = in_batch(codec, data)
+            elif channel.topic in topics and near(log_time):
                 text = data.decode()
                 pattern = f'"id": ?{frame_id},(.*?)"data": ?"{re.escape(old_b64)}"'
                 text, n = re.subn(pattern, lambda m: m.group(0).replace(old_b64, new_b64), text)
                 changed += n
                 data = text.encode()
-            writer.add_message(channel_ids[channel.id], message.log_time, data, message.publish_time)
+            writer.add_message(channel_ids[channel.id], log_time, data, log_time, message.sequence)
         writer.finish()
     return changed
 
@@ -191,10 +223,16 @@ def test_the_altered_copy_is_still_accepted_by_every_endpoint(copy: Path, tmp_pa
 
 
 def test_a_cut_recording_verifies_its_complete_chunks_and_says_so(
-    copy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    cut = tmp_path / "cut.mcap"
-    cut.write_bytes(copy.read_bytes()[: copy.stat().st_size // 2])
+    """A run recorded in small chunks (a run's own chunks are as many as its flushes: few) and
+    cut inside one: the complete chunks hold every topic up to one moment, and verify."""
+    monkeypatch.setattr(launch, "Recorder", partial(Recorder, chunk_size=32 * 1024))
+    whole, cut = tmp_path / "whole.mcap", tmp_path / "cut.mcap"
+    run = ["run", str(CELL), "--clock", "sim", "--workpieces", "1", "--record", str(whole), "--quiet"]
+    assert main(run) == 0
+    cut_inside_data(whole, cut)
+    capsys.readouterr()
     assert main(["replay", str(cut), "--verify"]) == 1
     captured = capsys.readouterr()
     assert "match the recording" in captured.out

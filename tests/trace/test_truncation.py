@@ -182,7 +182,7 @@ def test_damage_in_a_cut_file_is_still_damage(tmp_path: Path, cut_chunks: int) -
         cut = tmp_path / f"cut_{end}.mcap"
         cut.write_bytes(bytes(data[:end]))
         reader = TraceReader(cut)
-        with pytest.raises(CorruptRecording, match="crc"):
+        with pytest.raises(CorruptRecording, match=r"crc|decompression error"):  # where zeros fell
             for _ in reader.records():
                 pass
         assert reader.truncation is None

@@ -151,3 +151,15 @@ def chunk_layout(path: Path) -> list[ChunkInfo]:
                 )
             )
     return layout
+
+
+def cut_inside_data(source: Path, target: Path) -> int:
+    """Write `target`: `source` cut inside its middle chunk, as a writer killed there leaves it
+    (half of the file would cut only the summary of a recording whose batches compress well).
+    Returns the size of the cut file."""
+    layout = chunk_layout(source)
+    assert len(layout) >= 2, f"{source}: {len(layout)} chunk(s), too few to cut between"
+    middle = layout[len(layout) // 2]
+    size = (middle.start + middle.end) // 2
+    target.write_bytes(source.read_bytes()[:size])
+    return size

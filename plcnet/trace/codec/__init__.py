@@ -1,10 +1,11 @@
 """How each topic of a recording is encoded: protobuf batches for the busy topics, JSON for the rest.
 
-A recorder writes `/can/frames`, `/can/decoded`, `/net/gates` and `/control/inputs` as protobuf
-batches (`plcnet.trace.codec.batches`: many records per MCAP message, in columns; schema encoding
-"protobuf", a `FileDescriptorSet` Foxglove reads) and every other topic as one JSON message per
-record, as recordings always were. `Recorder(..., encoding="json")` writes every topic in JSON,
-the format of older recordings, which the reader reads as before.
+A recorder writes (by default) `/can/frames`, `/can/decoded`, `/net/gates` and
+`/control/inputs` as protobuf batches (`plcnet.trace.codec.batches`: many records per MCAP
+message, in columns; schema encoding "protobuf", a `FileDescriptorSet` Foxglove reads) and every
+other topic as one JSON message per record, as recordings always were. `Recorder(...,
+encoding="json")` writes every topic in JSON, the format of older recordings, which the reader
+reads as before.
 
 No code outside `plcnet.trace` sees this: the reader hands out the same records (and the same JSON
 from `messages()`) whichever encoding a channel has.

@@ -18,6 +18,7 @@ from google.protobuf.message import DecodeError
 
 from plcnet.trace.codec.columns import (
     FLAG_TABLE,
+    MESSAGE_FLAGS,
     TX,
     Frames,
     Names,
@@ -225,21 +226,22 @@ def _frames(data: bytes) -> list[Entry]:
 
 
 def _frame_messages(data: bytes) -> list[Entry]:
-    """The frames as python-can messages (what `TraceReader.frames()` yields), no record between."""
+    """The frames as the positional arguments of python-can messages (`can.Message(*value)`,
+    what `TraceReader.frames()` yields), no record between, the data as a `bytearray` the message
+    keeps. Tuples of plain values, which the garbage collector stops tracking: a reader holding a
+    chunk's frames makes no collection slower (the reader's hot path, python-can's own BLF reader
+    its measure)."""
     batch, times, seqs = _parse(FrameBatch.MESSAGE, data)
     n = len(times)
     check_length("node", batch.node, n)
-    ids, flags, dlcs, payloads, channels = frame_columns(batch, n)
+    ids, flags, dlcs, payloads, channels = frame_columns(batch, n, mutable=True)
+    table = MESSAGE_FLAGS
+    ns = NS_PER_S
     entries = []
     add = entries.append
-    message = can.Message
     for t, s, i, f, d, p, c in zip(times, seqs, ids, flags, dlcs, payloads, channels, strict=True):
-        add((t, s, message(
-            timestamp=t // NS_PER_S + (t % NS_PER_S) / NS_PER_S, arbitration_id=i,
-            is_extended_id=f & 1 == 1, is_remote_frame=f & 2 == 2, is_error_frame=f & 4 == 4,
-            is_fd=f & 8 == 8, bitrate_switch=f & 16 == 16, error_state_indicator=f & 32 == 32,
-            dlc=d, data=p, channel=c, is_rx=f & TX == 0, check=False,
-        )))
+        ext, rem, err, fd, rx, brs, esi = table[f]
+        add((t, s, (t // ns + (t % ns) / ns, i, ext, rem, err, c, d, p, fd, rx, brs, esi)))
     return entries
 
 
@@ -330,7 +332,7 @@ class BatchCodec:
     batch: Callable[[], Batch]
     message: str
     records: Callable[[bytes], list[Entry]]
-    messages: Callable[[bytes], list[Entry]] | None = None  # frames as python-can messages
+    messages: Callable[[bytes], list[Entry]] | None = None  # frames: python-can messages' arguments
 
     @property
     def schema_name(self) -> str:

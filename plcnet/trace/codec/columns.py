@@ -22,6 +22,13 @@ FLAG_TABLE: tuple[tuple[bool, bool, bool, bool, bool, bool, str], ...] = tuple(
      "tx" if f & TX else "rx")
     for f in range(128)
 )
+# flags -> python-can's (is_extended_id, is_remote_frame, is_error_frame, is_fd, is_rx, bitrate_switch,
+# error_state_indicator)
+MESSAGE_FLAGS: tuple[tuple[bool, bool, bool, bool, bool, bool, bool], ...] = tuple(
+    (bool(f & EXTENDED), bool(f & REMOTE), bool(f & ERROR), bool(f & FD), not f & TX, bool(f & BRS),
+     bool(f & ESI))
+    for f in range(128)
+)
 
 
 def deltas(values: Sequence[int]) -> list[int]:
@@ -203,13 +210,16 @@ def channels_of(batch: Any) -> list[str | int | None]:
     return table
 
 
-def frame_columns(batch: Any, count: int) -> tuple[list[int], list[int], list[int], list[bytes], list[Any]]:
-    """ids, flags, dlcs, data and channels of `count` frames, each column checked."""
+def frame_columns(
+    batch: Any, count: int, mutable: bool = False
+) -> tuple[list[int], list[int], list[int], list[Any], list[Any]]:
+    """ids, flags, dlcs, data and channels of `count` frames, each column checked; the data as
+    `bytearray`s with `mutable` (what a python-can message holds: it takes them as they are)."""
     ids, flags, dlcs, sizes = list(batch.id), list(batch.flags), list(batch.dlc), list(batch.size)
     columns = (("id", ids), ("flags", flags), ("dlc", dlcs), ("size", sizes), ("channel", batch.channel))
     for name, column in columns:
         check_length(name, column, count)
-    blob = batch.data
+    blob = bytearray(batch.data) if mutable else batch.data
     ends = sums(sizes)
     total = ends[-1] if ends else 0
     if total != len(blob):
