@@ -15,7 +15,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from plcnet.runtime.cellrun import CellRun
-from plcnet.runtime.launch import build_run, open_recording
+from plcnet.runtime.launch import Recording, build_run, open_recording
 from plcnet.runtime.rotation import parse_rotation
 
 REPO = Path(__file__).resolve().parents[2]
@@ -36,16 +36,16 @@ def fast_cell(folder: Path) -> Path:
 
 def record_rotated(
     cell: Path, path: Path, clock: str, rotate: str, until: float,
-    faults: Callable[[CellRun], None],
+    faults: Callable[[CellRun, Recording], None],
 ) -> list[Path]:
     """Run `cell` until `until` s of run time recorded to rotated parts of `path`, with `faults`
-    scheduling what goes wrong (given the started run); the parts written."""
+    scheduling what goes wrong (given the started run and its recording); the parts written."""
     bus = f"virtual:rot-{path.parent.name}" if clock == "real" else None
     run, _ = build_run(str(cell), bus=bus, clock=clock)
     with run, open_recording(run, path, bus, clock, parse_rotation(rotate)) as recording:
         assert recording is not None
         run.start()
-        faults(run)
+        faults(run, recording)
         run.run(until=until)
         run.hold_and_stop()
         recording.finish(run)

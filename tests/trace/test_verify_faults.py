@@ -11,14 +11,17 @@ from __future__ import annotations
 
 import json
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 from rotated_runs import CELL, fast_cell, record_rotated, stall
 
 from plcnet.cli import main
+from plcnet.clock import Task
 from plcnet.control.node import ControllerNode
 from plcnet.runtime.cellrun import CellRun
+from plcnet.runtime.launch import Recording
 from plcnet.runtime.replay import verify_recording
 from plcnet.testing.tamper import tamper
 from plcnet.trace.reader import TraceReader
@@ -42,7 +45,7 @@ def tripped(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     folder = tmp_path_factory.mktemp("watchdog")
     cell = fast_cell(folder)
 
-    def faults(run: CellRun) -> None:
+    def faults(run: CellRun, _recording: Recording) -> None:
         _watchdog(run)
         now = run.scheduler.now()
         stall(run, now + 1.2, STALL_S)
@@ -135,7 +138,7 @@ def test_a_lateness_where_none_mattered_is_caught(
     part = tripped[0]
     target = tmp_path / "tampered.mcap"
     done = tamper(part, target, "/control/inputs", lambda m: {**m, "lateness": 1e-9},
-                  where=lambda m: m["node"] == "MC" and "lateness" not in m and m["frames"], nth=30)
+                  where=lambda m: m["node"] == "MC" and "lateness" not in m and m["frames"], nth=10)
     found = _one_divergence(target, capsys)
     assert found["node"] == "MC" and found["topic"] == "/control/inputs"
     assert found["t"] == f"{done.time_ns / 1e9:.6f}"
@@ -144,13 +147,25 @@ def test_a_lateness_where_none_mattered_is_caught(
 # -- a controller that crashes and resumes ----------------------------------------------------
 
 
-def _crash_and_resume(machine: str, crash: float, resume: float) -> object:
-    def faults(run: CellRun) -> None:
+def _crash_and_resume(machine: str, crash_after: float, down_after_rotation: float
+                      ) -> Callable[[CellRun, Recording], None]:
+    """`machine`'s controller falls silent `crash_after` s after the start, and runs again
+    `down_after_rotation` s after the next part began (so a part begins while it is silent); the
+    operator resets the cell a little later."""
+
+    def faults(run: CellRun, recording: Recording) -> None:
         node: ControllerNode = run.machine(machine)
-        now = run.scheduler.now()
-        run.scheduler.at(now + crash, node.crash, "test.crash")
-        run.scheduler.at(now + resume, node.resume, "test.resume")
-        run.scheduler.at(now + resume + 0.1 * (resume - crash), run.reset, "test.reset")  # the operator
+        run.scheduler.after(crash_after, node.crash, "test.crash")
+        parts = len(recording.paths)
+        poll: list[Task] = []
+
+        def resume_after_a_rotation() -> None:
+            if node.suspended and len(recording.paths) > parts:
+                poll[0].cancel()
+                run.scheduler.after(down_after_rotation, node.resume, "test.resume")
+                run.scheduler.after(down_after_rotation * 1.1, run.reset, "test.reset")
+
+        poll.append(run.scheduler.every(crash_after / 20, resume_after_a_rotation, "test.poll"))
 
     return faults
 
@@ -164,15 +179,17 @@ def test_a_crash_and_resume_across_a_rotation_verifies(
     scale = 1.0 if clock == "sim" else 0.2
     cell = CELL if clock == "sim" else fast_cell(tmp_path)
     parts = record_rotated(cell, tmp_path / "run.mcap", clock, f"{3 * scale:g}s", 10 * scale,
-                           _crash_and_resume("R", 2.5 * scale, 4.5 * scale))
+                           _crash_and_resume("R", 2.5 * scale, 1.5 * scale))
     events = [e for part in parts for e in TraceReader(part).records(CellEvent)]
-    kinds = [(e.kind.value, e.node) for e in events if e.kind.value in ("crash", "recover", "hold", "back")]
-    assert kinds[:2] == [("crash", "R"), ("hold", "system")]
-    assert ("recover", "R") in kinds and ("back", "system") in kinds
-    crash_ns = next(e.time_ns for e in events if e.kind.value == "crash")
-    recover_ns = next(e.time_ns for e in events if e.kind.value == "recover")
+    crash = [e.time_ns for e in events if (e.kind.value, e.node) == ("crash", "R")]
+    recover = [e.time_ns for e in events if (e.kind.value, e.node) == ("recover", "R")]
+    assert len(crash) == 1 and len(recover) == 1
+    silent = [e for e in events if e.kind.value == "hold" and e.text.startswith("R silent")]
+    assert silent and crash[0] < silent[0].time_ns < recover[0]  # the cell held for it
+    after = [e.kind.value for e in events if e.time_ns >= recover[0] and e.node == "system"]
+    assert "back" in after and "resume" in after[after.index("back"):]  # R back, the reset taken
     snapshots = [s for part in parts for s in TraceReader(part).records(Snapshot)]
-    down = [s for s in snapshots if crash_ns < s.time_ns < recover_ns]
+    down = [s for s in snapshots if crash[0] < s.time_ns < recover[0]]
     assert down and all(s.live["R"]["suspended"] for s in down)  # a part began while R was silent
     stale = 0
     for part in parts:
