@@ -28,7 +28,9 @@ Interfaces for the code that builds on the replay:
   before it: a controller's first drain may begin with frames not on record (counted as carried).
 - `VerifyReport.end_states`: each controller's retained state where the replay ended (the same
   serialization, as JSON reads it back), and `end_live` its live state, so a chain of parts can
-  check that each begins where the one before ended (`plcnet.runtime.replay_chain`).
+  check that each begins where the one before ended (`plcnet.runtime.replay_chain`); `end_devices`
+  the re-executed devices' saved state, at `verify_recording(devices_until=)` (the time of the
+  next part's snapshot) if given.
 - A part of a rotated recording after the first (metadata `part` > 1) begins from its `/snapshot`:
   each controller restored from the retained state in it and continued with its live state
   (`plcnet.control.continuation`), from the start time the snapshot gives; such a part without
@@ -225,10 +227,12 @@ def _plugged(context: ReplayContext) -> list[Replayer]:
 
 
 def verify_recording(
-    path: str | Path, *, start_states: Mapping[str, Mapping[str, Any]] | None = None
+    path: str | Path, *, start_states: Mapping[str, Mapping[str, Any]] | None = None,
+    devices_until: float | None = None,
 ) -> VerifyReport:
     """Re-execute every recorded controller of a `plcnet run` recording and cross-check its views;
-    the first divergence (see the module docstring)."""
+    the first divergence (see the module docstring). `devices_until`: the run time the next part's
+    snapshot was taken at, where `end_devices` is taken (else where the replay ended)."""
     run = RecordedRun(path)
     if not run.nodes:
         raise InputError("the recording names no controllers (metadata 'nodes'): nothing to verify", run.path)
@@ -302,7 +306,7 @@ def verify_recording(
         end_states = {name: replay.end_state() for name, replay in controllers.items()}
         end_live = {name: json.loads(json.dumps(live_state(replay.stepped.node)))
                     for name, replay in controllers.items()}
-        ends = [replayer.end_state() for replayer in plugged if hasattr(replayer, "end_state")]
+        ends = [replayer.end_state(devices_until) for replayer in plugged if hasattr(replayer, "end_state")]
         said = tuple(replayer.summary() for replayer in plugged if hasattr(replayer, "summary"))
     finally:
         for replayer in replayers:

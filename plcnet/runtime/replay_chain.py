@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from plcnet.errors import InputError
+from plcnet.fieldbus import device_node
 from plcnet.runtime.replay import VerifyReport, part_snapshot, verify_recording
 from plcnet.runtime.replay_base import Divergence
 from plcnet.trace.records import Snapshot, seconds_of
@@ -171,7 +172,32 @@ def _joint(before: Link, part: int, snapshot: Snapshot) -> Divergence | None:
                     f"{what}.{key} = {want!r} (where part {before.part}'s replay ended)",
                     f"{have!r} in part {part}'s snapshot",
                 )
+    if report.end_devices is not None and snapshot.devices:
+        difference = first_difference(report.end_devices, snapshot.devices)
+        if difference is not None:
+            key, want, have = difference
+            return Divergence(time, _device_of(key), TOPIC,
+                              f"devices.{key} = {_short(want)} (where part {before.part}'s replay ended)",
+                              f"{_short(have)} in part {part}'s snapshot")
     return None
+
+
+def _device_of(key: str) -> str:
+    """The node a key of the devices' saved state is about: a device, or the plant or emulator."""
+    head, _, rest = key.partition(".")
+    return device_node(rest.partition(".")[0]) if head == "devices" else head
+
+
+def _short(value: Any, limit: int = 120) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _snapshot_of(part: int, path: Path) -> Snapshot:
+    snapshot = part_snapshot(RecordedRun(path))
+    if snapshot is None:
+        raise InputError(f"part {part} has no /snapshot to begin from", str(path))
+    return snapshot
 
 
 def verify_chain(paths: Sequence[str | os.PathLike[str]]) -> ChainReport:
@@ -181,17 +207,18 @@ def verify_chain(paths: Sequence[str | os.PathLike[str]]) -> ChainReport:
         return ChainReport((), gap=gap)
     links: list[Link] = []
     joints = 0
+    snapshots = {part: _snapshot_of(part, path) for part, path in ordered[1:]}
     for part, path in ordered:
         if links:
-            run = RecordedRun(path)
-            snapshot = part_snapshot(run)
-            if snapshot is None:
-                raise InputError(f"part {part} has no /snapshot to begin from", str(path))
-            joint = _joint(links[-1], part, snapshot)
+            joint = _joint(links[-1], part, snapshots[part])
             joints += 1
             if joint is not None:
                 return ChainReport(tuple(links), joint, str(path), joints=joints)
-        link = Link(part, str(path), verify_recording(path))
+        # The devices' end is taken where the next part's snapshot took their state.
+        following = snapshots.get(part + 1)
+        taken = following.devices.get("emulator", {}).get("time") if following is not None else None
+        until = None if taken is None else float(taken)
+        link = Link(part, str(path), verify_recording(path, devices_until=until))
         links.append(link)
         if not link.report.ok:
             break

@@ -243,8 +243,14 @@ class DeviceReplay:
                 f"(time and bytes), {plural(c['states'], 'device state')} and "
                 f"{plural(c['workpieces'], 'workpiece move')}, each as on record")
 
-    def end_state(self) -> dict[str, Any]:
-        """The devices' saved state where the replay ended (`Emulator.saved`, as JSON reads it)."""
+    def end_state(self, at: float | None = None) -> dict[str, Any]:
+        """The devices' saved state (`Emulator.saved`, as JSON reads it) where the replay ended,
+        or at run time `at` (the next part's snapshot): taken there as a rotation takes it, after
+        the timers due then and before the devices' cyclic tasks of that instant."""
+        if at is not None and at >= self.clock.now():
+            taken: list[bool] = []
+            self.scheduler.at(at, lambda: taken.append(True), "snapshot")
+            self.scheduler.run(until=at, stop=lambda: bool(taken))
         return json.loads(json.dumps(self.emulator.saved()))
 
     def close(self) -> None:

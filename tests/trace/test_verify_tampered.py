@@ -174,14 +174,26 @@ def test_the_untouched_rotated_parts_verify_as_a_chain(rotated: list[Path]) -> N
     assert main(["replay", "--verify", str(rotated[0].parent)]) == 0
 
 
+def _one_more_status(message: dict[str, Any]) -> dict[str, Any]:
+    """The machining center's emulated device in the snapshot, one Status further than it was."""
+    devices = dict(message["devices"])
+    machines = dict(devices["devices"])
+    machines["MC"] = {**machines["MC"], "published": machines["MC"]["published"] + 1}
+    devices["devices"] = machines
+    return {**message, "devices": devices}
+
+
+@pytest.mark.parametrize(("change", "node"), [(_one_more_firing, "MC"), (_one_more_status, "MC_DEV")],
+                         ids=["a controller's state", "a device's state"])
 def test_a_changed_snapshot_is_caught_at_its_time(
-    rotated: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    change: Callable[[Any], Any], node: str, rotated: list[Path], tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
     """The second part alone re-executes from whatever its snapshot says; the chain finds that it
-    is not where the first part ended."""
+    is not where the first part's re-execution (controllers and devices) ended."""
     shutil.copy(rotated[0], tmp_path / rotated[0].name)
-    done = tamper(rotated[1], tmp_path / rotated[1].name, "/snapshot", _one_more_firing)
+    done = tamper(rotated[1], tmp_path / rotated[1].name, "/snapshot", change)
     capsys.readouterr()
     assert main(["replay", "--verify", str(tmp_path)]) == 1
     found = _line(capsys)
-    assert (found["t"], found["node"], found["topic"]) == (f"{done.time_ns / 1e9:.6f}", "MC", "/snapshot")
+    assert (found["t"], found["node"], found["topic"]) == (f"{done.time_ns / 1e9:.6f}", node, "/snapshot")
