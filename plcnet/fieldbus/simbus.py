@@ -48,11 +48,14 @@ STANDARD_MASK, EXTENDED_MASK = 0x7FF, 0x1FFFFFFF
 
 
 class WireFrame(can.Message):
-    """A frame as the wire delivered it: shared by every receiver, with its timing on the wire."""
+    """A frame as the wire delivered it: shared by every receiver, with its timing on the wire:
+    when its node queued it, when it won the idle wire (its last attempt), its `timestamp` when its
+    last bit passed; `busy_s` the wire time it took (error frames and resends included), `losses`
+    the arbitrations it lost while it waited, `errors` the attempts an error destroyed."""
 
-    __slots__ = ("origin", "queued_at", "sender", "started_at")
+    __slots__ = ("busy_s", "errors", "losses", "origin", "queued_at", "sender", "started_at")
 
-    def __init__(self, msg: can.Message, queued_at: float, sender: str, channel: Any) -> None:
+    def __init__(self, msg: can.Message, queued_at: float, sender: str | None, channel: Any) -> None:
         super().__init__(
             timestamp=queued_at, arbitration_id=msg.arbitration_id, is_extended_id=msg.is_extended_id,
             is_remote_frame=msg.is_remote_frame, is_error_frame=msg.is_error_frame, channel=channel,
@@ -63,6 +66,9 @@ class WireFrame(can.Message):
         self.started_at = queued_at
         self.sender = sender
         self.origin = msg  # the message its node sent (held until the frame arrives)
+        self.busy_s = 0.0
+        self.losses = 0
+        self.errors = 0
 
 
 @dataclass(frozen=True)
@@ -198,7 +204,7 @@ class SimWire:
     def send(self, bus: SimBus, msg: can.Message) -> None:
         with self._lock:
             self.catch_up()
-            frame = WireFrame(msg, self.now(), bus.channel_info, self.name)
+            frame = WireFrame(msg, self.now(), bus.node, self.name)
             if self.bitrate == 0:
                 self._deliver(frame, bus)
                 return
@@ -229,12 +235,17 @@ class SimWire:
                      for frame, node in heads if frame.queued_at <= start]
             _, _, frame, sender = min(ready, key=lambda item: item[:2])
             self._losses += len(ready) - 1
+            for _, _, waiting, _ in ready:
+                if waiting is not frame:
+                    waiting.losses += 1
             frame.started_at = start
             duration = self._duration(frame)
             destroyed = self._destroyed(frame)
             if destroyed:
                 duration += ERROR_FRAME_BITS / self.bitrate
                 self._error_frames += 1
+                frame.errors += 1
+            frame.busy_s += duration
             self._busy_s += duration
             self._idle_at = start + duration
             self._on_wire = _Transmission(frame, sender, self._idle_at, destroyed)
@@ -311,6 +322,7 @@ class SimBus(can.BusABC):
         **kwargs: Any,
     ) -> None:
         self.wire = wire if wire is not None else SimWire.named(str(channel), int(bitrate), data_bitrate)
+        self.node = node  # who sends through it, if said: a frame's sender on the wire
         self.channel_info = node or f"plcnet-sim node on {self.wire.name}"
         self.receive_own_messages = receive_own_messages
         self.acceptance = _Acceptance(None)

@@ -31,7 +31,7 @@ from plcnet.control.system import SystemController
 from plcnet.devices.emulator import Emulator
 from plcnet.devices.firmware import Firmware
 from plcnet.errors import InputError
-from plcnet.fieldbus import cell_database, device_node, open_bus
+from plcnet.fieldbus import bus_node, cell_database, device_node, open_bus
 from plcnet.fieldbus.simbus import SimWire
 from plcnet.fieldbus.wire import Wire
 from plcnet.runtime.runlog import RunLog
@@ -118,14 +118,15 @@ class CellRun:
         self.started = False
         self.failure: str | None = None  # what failed in the run outside every node, if anything
 
-    def open_bus(self) -> can.BusABC:
-        """A new node's bus: on the run's simulated wire, or as the spec says."""
+    def open_bus(self, node: str | None = None) -> can.BusABC:
+        """A new node's bus: on the run's simulated wire (as `node`, its frames' sender there), or as
+        the spec says."""
         if self.sim_wire is not None:
-            return open_bus(self.bus_spec, wire=self.sim_wire)
+            return open_bus(self.bus_spec, wire=self.sim_wire, node=node)
         return open_bus(self.bus_spec)
 
     def _controller(self, name: str, retry_s: float) -> ControllerNode:
-        port = controller_port(self.database, name, self.open_bus())
+        port = controller_port(self.database, name, self.open_bus(bus_node(name)))
         return build_controller(self.plan, name, port, self.scheduler, self.observer, retry_s=retry_s)
 
     def _device_tap(self, machine: str, direction: str, msg: Any, time: float) -> None:

@@ -144,6 +144,10 @@ class Recording:
         self._plant = run.emulator.plant if run.emulator is not None else None
         if self._plant is not None:
             self._plant.listeners.append(self.observer.workpiece)
+        # Each frame's queueing, arbitration and end, where a timed simulated wire knows them.
+        self._wire = run.sim_wire if run.sim_wire is not None and run.sim_wire.bitrate > 0 else None
+        if self._wire is not None:
+            self._wire.on_arrival.append(self.observer.wire)
         # Scan statistics go on record now and then, so a long daemon run shows them as it goes.
         self._stats = run.scheduler.every(STATS_PERIOD_S, self._periodic_stats, "recording.stats",
                                           run.scheduler.now() + STATS_PERIOD_S)
@@ -160,6 +164,8 @@ class Recording:
             self.monitor = None
         if self._plant is not None and self.observer.workpiece in self._plant.listeners:
             self._plant.listeners.remove(self.observer.workpiece)
+        if self._wire is not None and self.observer.wire in self._wire.on_arrival:
+            self._wire.on_arrival.remove(self.observer.wire)
 
     def finish(self, run: CellRun) -> None:
         """Each node's scan statistics on record now (at the end of a run: here and now)."""

@@ -20,9 +20,10 @@ from cantools.database.can import Database
 from plcnet.control.stats import ON_TIME, ScanSummary, ScanTiming
 from plcnet.fieldbus import Function, messages_by_id, open_monitor, parse_message_name
 from plcnet.fieldbus.e2e import E2E_SIGNALS
+from plcnet.fieldbus.simbus import WireFrame
 from plcnet.net.engine import Firing
 from plcnet.trace.recorder import Recorder
-from plcnet.trace.records import WorkpieceStep
+from plcnet.trace.records import WireTiming, WorkpieceStep, time_ns_of
 
 
 class RecordingObserver:
@@ -50,6 +51,14 @@ class RecordingObserver:
         """An event of one of the recorder's kinds (`plcnet.trace.records.EventKind`, which lists
         every kind the controllers log); any other kind is a ValueError, not hidden as "info"."""
         self.recorder.record_event(kind, node, text, log_time=time, **fields)
+
+    def wire(self, frame: WireFrame) -> None:
+        """A frame's timing on a timed simulated wire (`SimWire.on_arrival`), at its end."""
+        self.recorder.write(WireTiming(
+            time_ns_of(frame.timestamp), frame.arbitration_id, frame.is_extended_id, frame.sender,
+            time_ns_of(frame.queued_at), time_ns_of(frame.started_at), frame.busy_s, frame.losses,
+            frame.errors,
+        ))
 
     def frame(self, time: float, node: str | None, direction: str, msg: can.Message) -> None:
         self.recorder.record_frame(msg, node=node, direction=direction, log_time=time)

@@ -37,6 +37,7 @@ from plcnet.trace.records import (
     ScanStats,
     Snapshot,
     TraceRecord,
+    WireTiming,
     Workpiece,
     WorkpieceStep,
 )
@@ -98,6 +99,12 @@ RECORDS: dict[type[TraceRecord], st.SearchStrategy[Any]] = {
                         st.dictionaries(names, json_objects, max_size=2),
                         st.dictionaries(names, json_objects, max_size=2)),
 }
+RECORDS[WireTiming] = st.builds(
+    lambda t, frame_id, extended, node, busy, losses, errors: WireTiming(
+        t[2], frame_id, extended, node, t[0], t[1], busy, losses, errors),
+    st.lists(times, min_size=3, max_size=3).map(sorted), st.integers(min_value=0, max_value=0x1FFFFFFF),
+    st.booleans(), optional_names, st.floats(min_value=0, max_value=1), counts, counts,
+)
 any_record = st.one_of(*RECORDS.values())
 
 
@@ -231,7 +238,8 @@ def test_an_old_recording_reads_into_records_that_write_the_same_json() -> None:
                 assert record.fields == {k: v for k, v in data["fields"].items() if k != "what"}
                 continue
             assert record.json_bytes() == message.data
-    assert seen == set(RECORD_TYPES) - {Snapshot}  # a part of a rotated recording begins with one
+    # a part of a rotated recording begins with a snapshot; wire timing is newer than the sample
+    assert seen == set(RECORD_TYPES) - {Snapshot, WireTiming}
     assert [(event.kind, event.fields) for event in legacy] == [
         (EventKind.GLOBAL, {"gid": "G1"}), (EventKind.REFIRE, {}),
     ]

@@ -18,6 +18,7 @@ JSON schema). The topics, in the order a recording registers its channels:
 | `/cell/events` | `CellEvent` (its `EventKind`) |
 | `/control/inputs` | `ControlInputs` (the `RawFrame`s one scan read) |
 | `/snapshot` | `Snapshot` (the cell's state where a part of a rotated recording begins) |
+| `/can/wire` | `WireTiming` (a frame's queueing, arbitration and end on a timed simulated wire) |
 
 Each module's docstring describes its topics' fields.
 """
@@ -37,6 +38,7 @@ from plcnet.trace.records.cell import (
 )
 from plcnet.trace.records.net import Command, NetFiring, NetGate, ScanStats
 from plcnet.trace.records.snapshot import Snapshot
+from plcnet.trace.records.wire import WireTiming
 from plcnet.trace.schemas import Topic
 
 RECORD_TYPES: tuple[type[TraceRecord], ...] = (
@@ -51,6 +53,7 @@ RECORD_TYPES: tuple[type[TraceRecord], ...] = (
     CellEvent,
     ControlInputs,
     Snapshot,
+    WireTiming,
 )
 TOPICS: tuple[Topic, ...] = tuple(kind.TOPIC for kind in RECORD_TYPES)
 RECORD_BY_TOPIC: dict[str, type[TraceRecord]] = {kind.TOPIC.topic: kind for kind in RECORD_TYPES}
@@ -76,6 +79,7 @@ __all__ = [
     "ScanStats",
     "Snapshot",
     "TraceRecord",
+    "WireTiming",
     "Workpiece",
     "WorkpieceStep",
     "event_kind",
