@@ -45,12 +45,13 @@ class WireReport:
     worst_window_s: float  # where the worst window begins, seconds since the first frame's start
     losses: int
     errors: int
+    busy_s: float  # the wire time of every frame: its bits at the bitrate
 
     def to_json(self) -> dict[str, object]:
         return {
             "frames": self.frames, "window_s": self.window_s, "load_mean": self.load_mean,
             "load_worst": self.load_worst, "worst_window_s": self.worst_window_s,
-            "arbitration_losses": self.losses, "error_frames": self.errors,
+            "arbitration_losses": self.losses, "error_frames": self.errors, "busy_s": self.busy_s,
             "latency": {
                 (f"0x{frame_id:08X}" if extended else f"0x{frame_id:03X}"): {
                     "frames": t.frames, "p50_s": t.p50_s, "p99_s": t.p99_s, "max_s": t.max_s,
@@ -76,6 +77,7 @@ def wire_report(records: Iterable[WireTiming], window_s: float = WINDOW_S) -> Wi
     busy_by_window: defaultdict[int, int] = defaultdict(int)  # ns of wire time in each window
     first = last = None
     frames = losses = errors = 0
+    busy = 0.0
     for record in records:
         frames += 1
         key = (record.extended, record.frame_id)
@@ -83,6 +85,7 @@ def wire_report(records: Iterable[WireTiming], window_s: float = WINDOW_S) -> Wi
         losses_by_id[key] += record.losses
         losses += record.losses
         errors += record.errors
+        busy += record.busy_s
         end = record.time_ns
         begin = end - round(record.busy_s * NS_PER_S)
         first = begin if first is None else min(first, begin)
@@ -104,5 +107,5 @@ def wire_report(records: Iterable[WireTiming], window_s: float = WINDOW_S) -> Wi
         by_id[key] = IdTiming(len(values), p50, p99, values[-1] / NS_PER_S, losses_by_id[key])
     return WireReport(
         frames, by_id, window_s, sum(loads) / len(loads), loads[worst],
-        (windows[worst] * window_ns - first) / NS_PER_S, losses, errors,
+        (windows[worst] * window_ns - first) / NS_PER_S, losses, errors, busy,
     )
