@@ -25,6 +25,8 @@ from plcnet.net.engine import Firing
 from plcnet.trace.recorder import Recorder
 from plcnet.trace.records import WireTiming, WorkpieceStep, time_ns_of
 
+DECODED_KEPT = 16_384  # payloads whose decode is remembered (then forgotten, all at once)
+
 
 class RecordingObserver:
     """An `Observer` (plcnet.control.observer) that writes to a `Recorder`."""
@@ -36,6 +38,8 @@ class RecordingObserver:
         self._names = messages_by_id(database)
         self._status_of = _status_owners(database)  # a device's Status frame id -> its machine
         self._device_states: dict[str, dict[str, Any]] = {}
+        # cantools' decode of each payload seen, per identifier: a cell sends few distinct ones
+        self._decoded: dict[tuple[int, bytes], dict[str, Any]] = {}
 
     def firing(self, time: float, node: str, firing: Firing, gid: str | None) -> None:
         order = self.places.get(node, ())
@@ -64,11 +68,17 @@ class RecordingObserver:
         self.recorder.record_frame(msg, node=node, direction=direction, log_time=time)
         message = self._names.get(msg.arbitration_id)
         if message is not None and not msg.is_extended_id:
-            try:
-                signals = message.decode(msg.data, decode_choices=True, scaling=True)
-            except Exception:  # a frame we sent always decodes; a recorder never stops a run
-                return
-            plain = {k: _plain(v) for k, v in signals.items()}
+            key = (msg.arbitration_id, bytes(msg.data))
+            plain = self._decoded.get(key)
+            if plain is None:
+                try:
+                    signals = message.decode(msg.data, decode_choices=True, scaling=True)
+                except Exception:  # a frame we sent always decodes; a recorder never stops a run
+                    return
+                plain = {k: _plain(v) for k, v in signals.items()}
+                if len(self._decoded) >= DECODED_KEPT:
+                    self._decoded.clear()
+                self._decoded[key] = plain
             self.recorder.record_decoded(
                 message.name, plain, frame_id=msg.arbitration_id, node=node, log_time=time,
             )
