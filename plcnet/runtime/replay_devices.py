@@ -147,7 +147,8 @@ class DeviceReplay:
             self.close()
             raise InputError(f"the /snapshot's device state does not fit the emulation: {exc!r}",
                              run.path) from None
-        # Frames from the recording go on the wire after every device task of their instant.
+        # The recording's frames are sent as by tasks created after the devices' (as the run's
+        # controllers were): at one float, after the devices' cyclic tasks.
         self.rank = self.scheduler.new_rank()
         self.counts = {"frames": 0, "states": 0, "workpieces": 0}
 
@@ -263,19 +264,19 @@ class DeviceReplay:
 
     def _overdue(self, time_ns: int) -> Divergence | None:
         """The earliest thing the devices did before this recorded time that the record lacks."""
-        heads: list[tuple[int, str, str, str]] = []
+        heads: list[tuple[int, int, str, str, str]] = []  # at one time a frame before what it shows
         for node, frames in self.sink.frames.items():
             if frames and frames[0][0] < time_ns:
-                heads.append((frames[0][0], node, FRAMES, self.describe.frame(frames[0][1])))
+                heads.append((frames[0][0], 0, node, FRAMES, self.describe.frame(frames[0][1])))
         for machine, states in self.sink.states.items():
             if states and states[0].time_ns < time_ns:
-                heads.append((states[0].time_ns, machine, STATES, _state(states[0])))
+                heads.append((states[0].time_ns, 1, machine, STATES, _state(states[0])))
         pieces = self.sink.workpieces
         if pieces and pieces[0].time_ns < time_ns:
-            heads.append((pieces[0].time_ns, "plant", WORKPIECES, _workpiece(pieces[0])))
+            heads.append((pieces[0].time_ns, 2, "plant", WORKPIECES, _workpiece(pieces[0])))
         if not heads:
             return None
-        when, node, topic, expected = min(heads)
+        when, _, node, topic, expected = min(heads)
         return Divergence(seconds(when), node, topic, expected, "nothing")
 
     def _match(self, record: TraceRecord) -> Divergence | None:
