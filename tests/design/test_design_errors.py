@@ -97,3 +97,29 @@ def test_command_line_exits_2_with_one_line(command, cell_dir, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
     assert "cell.yaml:" in err and "unknown subtask 'weld'" in err
+
+
+@pytest.mark.parametrize(
+    ("bus", "expected"),
+    [("bus: {bitrate: 2000000}", "bitrate 2000000 outside 0..1000000"),
+     ("bus: {bitrate: -1}", "bitrate -1 outside"),
+     ("bus: {bitrate: fast}", "expected an integer"),
+     ("bus: {speed: 500000}", "speed")],
+)
+def test_a_bad_bus_names_the_file_and_line(cell_dir, capsys, bus: str, expected: str) -> None:
+    text = PAPER.replace("\nmachines:", f"\n{bus}\nmachines:", 1)
+    path = write_cell(cell_dir, text)
+    with pytest.raises(InputError) as caught:
+        load_cell(path)
+    message = str(caught.value)
+    assert expected in message and "cell.yaml" in message and "\n" not in message
+    assert f":{line_of(text, bus)}" in message
+    assert main(["check", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert expected in err and "\n" not in err and "Traceback" not in err
+
+
+def test_the_bus_bitrate_is_read_and_zero_is_an_ideal_wire(cell_dir) -> None:
+    assert load_cell(write_cell(cell_dir, PAPER)).bus.bitrate == 500_000
+    text = PAPER.replace("\nmachines:", "\nbus: {bitrate: 0}\nmachines:", 1)
+    assert load_cell(write_cell(cell_dir, text)).bus.bitrate == 0
