@@ -50,6 +50,15 @@ def _pack_bits(vectors: np.ndarray, width: int) -> np.ndarray:
     return words
 
 
+def transition_dtype(n_transitions: int) -> np.dtype:
+    """The narrowest signed integer holding every transition index and -1 (no transition): the
+    edge labels are one per edge, a large part of a big graph's memory."""
+    for dtype in (np.int8, np.int16):
+        if n_transitions <= np.iinfo(dtype).max:
+            return np.dtype(dtype)
+    return np.dtype(np.int32)
+
+
 def _pairs(enabled: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(row, column) of every True of a C-ordered 2-D bool array, in row-major order: like
     np.nonzero, from the flat positions, which numpy finds about twice as fast."""
@@ -74,7 +83,7 @@ class BitEncoding:
         post = (compiled.post > 0).astype(np.int64)
         pure_post = post * (1 - pre)
         keep = compiled.fireable
-        self.transitions = np.flatnonzero(keep).astype(np.int32)
+        self.transitions = np.flatnonzero(keep).astype(transition_dtype(compiled.n_transitions))
         self.pre = _pack_bits(pre[keep], self.width)
         self.post = _pack_bits(post[keep], self.width)
         self.pure_post = _pack_bits(pure_post[keep], self.width)
@@ -163,7 +172,7 @@ class CountEncoding:
         self.width = max(1, (self.n_places * item + 7) // 8)
         self.padded = self.width * 8 // item
         keep = compiled.fireable
-        self.transitions = np.flatnonzero(keep).astype(np.int32)
+        self.transitions = np.flatnonzero(keep).astype(transition_dtype(compiled.n_transitions))
         self.pre = compiled.pre[keep]
         self.delta = (compiled.post - compiled.pre)[keep]
         self.inputs = [np.flatnonzero(row) for row in self.pre]

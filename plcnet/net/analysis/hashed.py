@@ -94,9 +94,8 @@ class HashedVisited:
         self._size = need
 
     def _grow(self, need: int) -> None:
-        used = self._table[:, 0] != _EMPTY
-        old = self._table[used]
-        del used
+        old = self._table[self._table[:, 0] != _EMPTY]
+        del self._table, self._flat  # freed before the larger table is made
         self._allocate(max(self._bits + 1, (2 * need - 1).bit_length()))
         self._build(old[:, 0], old[:, 1])
 

@@ -20,6 +20,8 @@ from plcnet.net.analysis.visited import BlockArray, GrowableArray, VisitedSet, g
 from plcnet.net.model import Net
 
 DEFAULT_STATE_LIMIT = 5_000_000
+ROW_RESERVE_BYTES = 1 << 28  # address space reserved for the markings (touched only as written)
+COMPACT_ROWS = 1 << 16  # up to here the markings are copied out of their reserve at the end
 
 
 class HashCollision(Exception):
@@ -51,9 +53,9 @@ class ReachabilityGraph:
     rows: np.ndarray  # (states, width) uint64
     indptr: np.ndarray  # (expanded + 1,) int64: edges of state i are indptr[i]:indptr[i+1]
     dst: np.ndarray  # (edges,) int32, -1 for a target cut off by the state limit
-    transition: np.ndarray  # (edges,) int32
+    transition: np.ndarray  # (edges,) the narrowest int type for the net (`transition_dtype`)
     parent: np.ndarray  # (states,) int32, -1 for the initial state
-    parent_transition: np.ndarray  # (states,) int32
+    parent_transition: np.ndarray  # (states,) as `transition`, -1 for the initial state
     complete: bool
     overflow: Overflow | None
     contacts: tuple[GuardContact, ...] = ()  # per guard place that blocked some transition
@@ -153,16 +155,20 @@ def _search(
     guard: np.ndarray,
 ) -> ReachabilityGraph:
     start = encoding.encode(compiled.initial)
-    rows = GrowableArray(np.uint64, encoding.width)
+    # Past its first 1024 rows, room for every state up to the limit (or ROW_RESERVE_BYTES): only
+    # the rows written are backed by memory, and the store does not move again while it grows.
+    reserve = min(state_limit, ROW_RESERVE_BYTES // (8 * encoding.width))
+    rows = GrowableArray(np.uint64, encoding.width, reserve=reserve)
     rows.append(start)
     # Written once and read only at the end: kept in blocks (no regrowth copies).
     parent = BlockArray(np.int32)
     parent.append(np.array([-1], dtype=np.int32))
-    parent_t = BlockArray(np.int32)
-    parent_t.append(np.array([-1], dtype=np.int32))
-    degree = BlockArray(np.int64)
+    label = encoding.transitions.dtype
+    parent_t = BlockArray(label)
+    parent_t.append(np.array([-1], dtype=label))
+    degree = BlockArray(np.int32)
     dst = BlockArray(np.int32)
-    via = BlockArray(np.int32)
+    via = BlockArray(label)
     start_key, _ = row_keys(start, exact)
     # 64-bit keys (one-word markings, or hashes of wider ones) go in a hash table; exact keys of
     # wider markings are byte strings, kept in sorted runs.
@@ -192,16 +198,16 @@ def _search(
             parent_t.append(new_parent_t)
             if overflow is None and isinstance(encoding, CountEncoding):
                 overflow = _counted_overflow(encoding, new_rows, new_parent, new_parent_t)
-        degree.append(np.bincount(expansion.source, minlength=hi - lo))
+        degree.append(np.bincount(expansion.source, minlength=hi - lo).astype(np.int32))
         dst.append(targets)
         via.append(expansion.transition)
         lo = hi
     indptr = np.zeros(len(degree) + 1, dtype=np.int64)
-    np.cumsum(degree.finish(), out=indptr[1:])
+    np.cumsum(degree.finish(), dtype=np.int64, out=indptr[1:])
     return ReachabilityGraph(
         compiled=compiled,
         encoding=encoding,
-        rows=rows.finish(),
+        rows=rows.finish(compact=len(rows) <= COMPACT_ROWS),
         indptr=indptr,
         dst=dst.finish(),
         transition=via.finish(),

@@ -12,10 +12,14 @@ import numpy as np
 class GrowableArray:
     """A numpy array that grows by doubling, so appending n rows costs O(n) amortised."""
 
-    def __init__(self, dtype: np.dtype | type, width: int | None = None, capacity: int = 1024):
+    def __init__(
+        self, dtype: np.dtype | type, width: int | None = None, capacity: int = 1024, reserve: int = 0
+    ) -> None:
+        """`reserve`: the capacity of the first growth (room the array is expected to need)."""
         shape = (capacity,) if width is None else (capacity, width)
         self._data = np.empty(shape, dtype=dtype)
         self._size = 0
+        self._reserve = reserve
 
     def __len__(self) -> int:
         return self._size
@@ -23,7 +27,7 @@ class GrowableArray:
     def append(self, values: np.ndarray) -> None:
         need = self._size + len(values)
         if need > len(self._data):
-            capacity = max(need, 2 * len(self._data))
+            capacity = max(need, 2 * len(self._data), self._reserve)
             grown = np.empty((capacity, *self._data.shape[1:]), dtype=self._data.dtype)
             grown[: self._size] = self._data[: self._size]
             self._data = grown
@@ -35,9 +39,10 @@ class GrowableArray:
         """The filled part (a view: valid until the next append)."""
         return self._data[: self._size]
 
-    def finish(self) -> np.ndarray:
-        """The filled part as a compact array of its own."""
-        return self._data[: self._size].copy()
+    def finish(self, compact: bool = True) -> np.ndarray:
+        """The filled part as a compact array of its own, or (`compact=False`) as a view of the
+        buffer: an allocation this large is mapped, and its unwritten tail never touched."""
+        return self._data[: self._size].copy() if compact else self._data[: self._size]
 
 
 BLOCK_BYTES = 1 << 27  # a block of a BlockArray after its first: mapped on its own, touched as written
