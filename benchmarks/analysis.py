@@ -13,7 +13,9 @@ graph (states and edges). Each run is a fresh subprocess that unpickles the net,
 another's heap. Then the whole `analyse(invariants=False)` (graph, safeness, deadlocks, liveness and
 reversibility) in seconds, and the whole command, `plcnet check NET.yaml` on the net written to a
 file (start-up, parsing, the analysis and invariants, the report), in seconds and its process's
-peak RSS, with `whole`: the plain search's time over the command's (target: >= 10x in every run).
+peak RSS, with `whole`: the plain search's time over the command's (target: >= 10x in every run);
+and the command's CPU time (user + system, start-up included) with the plain search's CPU time over
+it, a figure that other load on the machine disturbs less than the wall-clock one.
 
 Nets: the largest of the PNML corpus in tests/data/pnml (mcc/), Philosophers-10 (59k states) and a
 cell-shaped safe net (11 machine cycles sharing robots, 147k states: the 125k-state class of
@@ -86,6 +88,11 @@ def _rss_now() -> int:
         return int(statm.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
+def _cpu_now() -> float:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
 def worker(mode: str, pickled: str) -> None:
     """One measured run in this fresh process; prints one JSON line."""
     import gc
@@ -97,6 +104,7 @@ def worker(mode: str, pickled: str) -> None:
         net = pickle.load(f)
     gc.collect()
     before = _rss_now()
+    cpu = _cpu_now()
     start = time.perf_counter()
     if mode == "plain":
         graph = plain_reachability(net)
@@ -108,8 +116,9 @@ def worker(mode: str, pickled: str) -> None:
         report = analyse(net, invariants=False)
         states, edges = report.states, report.edges
     seconds = time.perf_counter() - start
+    cpu = _cpu_now() - cpu
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-    print(json.dumps({"states": states, "edges": edges, "seconds": seconds,
+    print(json.dumps({"states": states, "edges": edges, "seconds": seconds, "cpu": cpu,
                       "memory": max(0, peak - before)}))  # fmt: skip
 
 
@@ -124,7 +133,7 @@ def measure_check(path: str) -> dict:
     if child.returncode not in (0, 1):  # 1: a property failed, still a complete analysis
         raise RuntimeError(f"plcnet check {path}: exit {child.returncode}: {child.stderr.read().decode()}")
     child.stderr.close()
-    return {"seconds": seconds, "memory": usage.ru_maxrss * 1024}
+    return {"seconds": seconds, "cpu": usage.ru_utime + usage.ru_stime, "memory": usage.ru_maxrss * 1024}
 
 
 def measure(mode: str, pickled: str) -> dict:
@@ -151,7 +160,7 @@ def main() -> None:
     mb = 1 << 20
     print(f"{'net':28} {'states':>9} {'edges':>9} | {'plain st/s':>10} {'MB':>6} | "
           f"{'vector st/s':>11} {'MB':>6} | {'speed':>6} {'memory':>6} | {'analyse s':>9} | "
-          f"{'check s':>7} {'MB':>6} {'whole':>6}")  # fmt: skip
+          f"{'check s':>7} {'MB':>6} {'whole':>6} | {'cpu s':>6} {'cpu x':>6}")  # fmt: skip
     for net in nets(args.nets):
         with tempfile.TemporaryDirectory() as folder:
             pickled, written = Path(folder, "net.pickle"), Path(folder, f"{net.name}.yaml")
@@ -186,6 +195,8 @@ def run_once(net: Net, pickled: str, written: str, skip_plain_above: int, mb: in
         line += f"{fast_rate / plain_rate:5.1f}x {memory_ratio:5.2f}x | "
     line += f"{whole['seconds']:9.2f} | {check['seconds']:7.2f} {check['memory'] / mb:6.0f} "
     line += f"{'-':>6}" if plain is None else f"{plain['seconds'] / check['seconds']:5.1f}x"
+    line += f" | {check['cpu']:6.2f} "
+    line += f"{'-':>6}" if plain is None else f"{plain['cpu'] / check['cpu']:5.1f}x"
     return line
 
 
