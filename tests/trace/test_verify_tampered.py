@@ -1,16 +1,17 @@
 """One bit or value changed in one message of a recording is found by `replay --verify` at its time.
 
 The recording is the paper's cell on the simulated clock (two workpieces, emulated devices, so the
-replay re-executes the devices too). Each case changes one message of one kind, somewhere in the
-middle of the run, with `plcnet.testing.tamper`, and expects exit 1 with one line naming that
-message's time and node, and the topic the change shows on. The snapshot a rotated recording's
-second part begins with is changed in a copy of the parts, verified as a chain. The untouched
-copies verify.
+replay re-executes the devices too), in protobuf batches and in JSON. Each case changes one
+message of one kind, somewhere in the middle of the run, with `plcnet.testing.tamper`, and expects
+exit 1 with one line naming that message's time and node, and the topic the change shows on. The
+snapshot a rotated recording's second part begins with is changed in a copy of the parts, verified
+as a chain. The untouched copies verify.
 """
 
 from __future__ import annotations
 
 import base64
+import functools
 import re
 import shutil
 from collections.abc import Callable
@@ -21,18 +22,30 @@ from typing import Any
 import pytest
 
 from plcnet.cli import main
+from plcnet.runtime import launch
 from plcnet.testing.tamper import flip_base64_bit, tamper
+from plcnet.trace.reader import TraceReader
+from plcnet.trace.recorder import TRACE_FORMAT as JSON_FORMAT
+from plcnet.trace.recorder import Recorder
 
 CELL = Path(__file__).resolve().parents[2] / "cells" / "robot_cell.yaml"
 CONTROLLERS = ("system", "CV1", "R", "MC", "CV2")
 LINE = re.compile(r"divergence at t=(?P<t>[0-9.]+) s (?P<node>\S+) (?P<topic>\S+): expected .+, found .+")
 
 
-@pytest.fixture(scope="module")
-def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+@pytest.fixture(scope="module", params=["batched", "json"])
+def recording(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Two workpieces, recorded as `plcnet run` records (busy topics in protobuf batches), or with
+    every topic in JSON as older recordings are."""
     path = tmp_path_factory.mktemp("tampered") / "paper.mcap"
-    code = main(["run", str(CELL), "--clock", "sim", "--workpieces", "2", "--record", str(path), "--quiet"])
+    with pytest.MonkeyPatch.context() as patch:
+        if request.param == "json":
+            patch.setattr(launch, "Recorder", functools.partial(Recorder, encoding="json"))
+        code = main(["run", str(CELL), "--clock", "sim", "--workpieces", "2", "--record", str(path),
+                     "--quiet"])
     assert code == 0
+    formats = {info.get("trace_format") for info in TraceReader(path).metadata().values()}
+    assert (JSON_FORMAT in formats) == (request.param == "json"), formats
     return path
 
 
