@@ -11,11 +11,13 @@ import textwrap
 import time
 from pathlib import Path
 
+import can
 import pytest
 from trace_samples import START, chunk_layout
 
 from plcnet.cli import main
 from plcnet.trace import CorruptRecording, Recorder, TraceReader
+from plcnet.trace.records import CanFrame, NetFiring, NetGate
 
 # Records gate values 0, 1, 2, ... forever; after every 500 it flushes and prints how many.
 WRITER = textwrap.dedent(
@@ -200,3 +202,41 @@ def test_flush_writes_a_readable_prefix_while_recording(tmp_path: Path, fsync: b
         recorder.record_gate("c", "s", 100, log_time=START + 100)
     values, reader = _values(path)
     assert values == list(range(101)) and reader.truncation is None
+
+
+def test_a_cut_file_holds_every_topic_up_to_one_moment(tmp_path: Path) -> None:
+    """Frames, gates and inputs wait in batches while firings go out one message each: whichever
+    chunk a cut goes through, the complete ones hold the first records written and nothing after,
+    every topic alike (a batch in progress is written before its chunk closes)."""
+    full = tmp_path / "mixed.mcap"
+    written: list[tuple[str, int]] = []  # (topic, number within it), in write order
+    with Recorder(full, chunk_size=2048) as recorder:
+        for i in range(1500):
+            stamp = START + i * 1e-3
+            recorder.record_frame(
+                can.Message(timestamp=stamp, arbitration_id=0x100 + i % 7, is_extended_id=False,
+                            data=i.to_bytes(4, "big")), node="R")
+            written.append(("/can/frames", i))
+            if i % 3 == 0:
+                recorder.record_gate("system", "R.done", i, log_time=stamp)
+                written.append(("/net/gates", i))
+            if i % 5 == 0:
+                recorder.record_firing("R", f"t{i}", ["p"], log_time=stamp)
+                written.append(("/net/firings", i))
+    layout = chunk_layout(full)
+    assert len(layout) > 10
+    data = full.read_bytes()
+    for k in range(1, len(layout)):
+        cut = tmp_path / f"cut_{k}.mcap"
+        cut.write_bytes(data[: (layout[k].start + layout[k].end) // 2])
+        reader = TraceReader(cut)
+        found = []
+        for record in reader.records(CanFrame, NetGate, NetFiring):
+            if isinstance(record, CanFrame):
+                found.append(("/can/frames", int.from_bytes(record.frame.data, "big")))
+            elif isinstance(record, NetGate):
+                found.append(("/net/gates", record.value))
+            else:
+                found.append(("/net/firings", int(record.transition[1:])))
+        assert reader.truncation is not None and found, k
+        assert sorted(found, key=written.index) == written[: len(found)], k  # a prefix, none missing
