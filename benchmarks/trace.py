@@ -18,7 +18,8 @@ timestamps 100 µs apart), figures per 100k frames:
   `plcnet trace` runs; the benchmark's own heap would slow the collector): `summarise()` (what
   `plcnet trace FILE` prints) in records/s, best of R (target: 200,000 records/s), the whole
   `plcnet trace --json` command, start-up included, and its peak RSS (flat: the longer
-  recording's peak about the shorter one's).
+  recording's peak about the shorter one's); the shorter recording in JSON, as recordings were
+  before, is the baseline.
 """
 
 from __future__ import annotations
@@ -123,13 +124,13 @@ def write_topic(path: Path, topic: str, frames: list[can.Message], **options: ob
                 recorder.record_inputs(NODES[i % 3], frames[i:i + 1 + i % 3], log_time=stamp)
 
 
-def write_run_like(path: Path, frames: list[can.Message]) -> int:
+def write_run_like(path: Path, frames: list[can.Message], **options: object) -> int:
     """A recording with a run's mix (as the paper's cell records it, per frame): the frame and its
     decoded signals, an input image every other frame, a gate change every fourth, a firing every
     twentieth, a device state every twentieth, now and then a workpiece, an event and scan
     statistics. Returns how many records it holds."""
     count = 0
-    with Recorder(path) as recorder:
+    with Recorder(path, **options) as recorder:  # type: ignore[arg-type]
         for i, frame in enumerate(frames):
             node = NODES[i % 3]
             stamp = frame.timestamp
@@ -247,6 +248,9 @@ def main() -> None:
             size = path.stat().st_size
             summaries.append((length, records, size, float(seconds), float(whole_s), int(rss_kb)))
         assert summarise(TraceReader(at(f"run{lengths[0]}.mcap"))).messages == summaries[0][1]
+        json_path = at("run-json.mcap")  # the baseline: the same recording all in JSON, as before
+        json_records = write_run_like(json_path, make_frames(lengths[0]), encoding="json")
+        json_seconds = float(_child(_COMMAND, str(json_path), str(args.repeat))[3])
 
     print(f"{n:,} frames, best of {args.repeat}; sizes per {PER:,} frames (or records)")
     print("size (KiB)                        plcnet    vs BLF   vs JSON")
@@ -289,6 +293,9 @@ def main() -> None:
         print(f"  {length:>9,} frames {records:>10,} records {size / 2**20:6.1f} MiB: summarise "
               f"{records / seconds:9,.0f}/s ({records / seconds / SUMMARY_TARGET:.2f}x target), "
               f"plcnet trace {records / whole_s:9,.0f}/s, peak RSS {rss_kb:,} kB")
+    json_rate = json_records / json_seconds
+    print(f"  {lengths[0]:>9,} frames, all JSON: summarise {json_rate:9,.0f}/s; "
+          f"binary {summaries[0][1] / summaries[0][3] / json_rate:.2f}x that")
     short, long = summaries[0], summaries[-1]
     short_rss, long_rss = short[-1], long[-1]
     print(f"  peak RSS at {long[0] / short[0]:.0f}x the length: {long_rss / short_rss:.2f}x "
