@@ -45,7 +45,7 @@ from plcnet.trace.records import ControlInputs, Snapshot
 
 ROOT = Path(__file__).resolve().parents[1]
 CELL = ROOT / "cells" / "robot_cell.yaml"
-MARK_S = 0.01  # how often (run time) the benchmark looks whether a new part began
+MARK_S = 0.01  # how often (run time) the baseline looks whether a window ended
 RESET_CHECK_S = 2.0  # how often the benchmark looks for a hold to reset
 ROTATION_SPAN_S = 0.5  # the scans right after a part began: where a rotation's own work would show
 
@@ -120,14 +120,9 @@ def measure(cell: str, folder: Path, seconds: float, period: float,
         assert recording is not None
         run.start()
         marks.append(scan_counts(run))
-        seen = [1]
 
         def mark() -> None:
-            if rotation is not None:
-                if len(recording.paths) != seen[0]:
-                    seen[0] = len(recording.paths)
-                    marks.append(scan_counts(run))
-            elif run.scheduler.now() >= len(marks) * period:
+            if run.scheduler.now() >= len(marks) * period:
                 marks.append(scan_counts(run))
 
         def reset_a_hold() -> None:
@@ -135,18 +130,22 @@ def measure(cell: str, folder: Path, seconds: float, period: float,
                 holds[0] += 1
                 run.reset()
 
-        if rotation is not None:
+        if rotation is None:
+            run.scheduler.every(MARK_S, mark, "benchmark.mark")
+        else:
             rotate = recording.rotate_if_due
 
             def timed(run: CellRun) -> bool:
+                """A rotation, timed; a part's scans begin where it happened (between scans, so the
+                scans it delayed are the new part's)."""
                 began = time.perf_counter()
                 done = rotate(run)
                 if done:
                     costs.append(time.perf_counter() - began)
+                    marks.append(scan_counts(run))
                 return done
 
             recording.rotate_if_due = timed  # type: ignore[method-assign]  # the check task calls it
-        run.scheduler.every(MARK_S, mark, "benchmark.mark")
         run.scheduler.every(RESET_CHECK_S, reset_a_hold, "benchmark.reset", RESET_CHECK_S)
         started = time.monotonic()
         run.run(until=seconds)

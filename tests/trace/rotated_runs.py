@@ -38,15 +38,16 @@ def record_rotated(
     cell: Path, path: Path, clock: str, rotate: str, until: float,
     faults: Callable[[CellRun, Recording], None],
 ) -> list[Path]:
-    """Run `cell` until `until` s of run time recorded to rotated parts of `path`, with `faults`
-    scheduling what goes wrong (given the started run and its recording); the parts written."""
+    """Run `cell` for `until` s of run time after its start (which takes a while on a loaded
+    host) recorded to rotated parts of `path`, with `faults` scheduling what goes wrong (given the
+    started run and its recording); the parts written."""
     bus = f"virtual:rot-{path.parent.name}" if clock == "real" else None
     run, _ = build_run(str(cell), bus=bus, clock=clock)
     with run, open_recording(run, path, bus, clock, parse_rotation(rotate)) as recording:
         assert recording is not None
         run.start()
         faults(run, recording)
-        run.run(until=until)
+        run.run(until=run.scheduler.now() + until)
         run.hold_and_stop()
         recording.finish(run)
         return list(recording.paths)

@@ -178,7 +178,8 @@ def test_a_crash_and_resume_across_a_rotation_verifies(
     operator resets: each part and the chain verify, the silence is in the snapshot."""
     scale = 1.0 if clock == "sim" else 0.2
     cell = CELL if clock == "sim" else fast_cell(tmp_path)
-    parts = record_rotated(cell, tmp_path / "run.mcap", clock, f"{3 * scale:g}s", 10 * scale,
+    # The system controller takes a reset 4 heartbeats after the operator gave it: time enough.
+    parts = record_rotated(cell, tmp_path / "run.mcap", clock, f"{3 * scale:g}s", 10 * scale + 1.0,
                            _crash_and_resume("R", 2.5 * scale, 1.5 * scale))
     events = [e for part in parts for e in TraceReader(part).records(CellEvent)]
     crash = [e.time_ns for e in events if (e.kind.value, e.node) == ("crash", "R")]
