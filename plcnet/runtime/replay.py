@@ -40,7 +40,10 @@ Interfaces for the code that builds on the replay:
   `close()` is called at the end if it has one. A device re-execution plugs in as the module
   `plcnet.runtime.replay_devices` defining `replayers(context: ReplayContext) -> list[Replayer]`:
   when that module exists, its replayers are stepped after the controllers. `ReplayContext` holds
-  what they need (the run, the plan, the attached DBC, the describer).
+  what they need (the run, the plan, the attached DBC, the describer, each controller's start, a
+  part's saved device state). A plugged replayer may also have `kinds` (record kinds it reads
+  besides the controllers'), `summary()` (its line in the report) and `end_state(at)` (its state
+  for the chain, `VerifyReport.end_devices`).
 
 What a replay cannot reproduce, and reports as a divergence if it mattered: a frame whose send
 failed on the original bus after it went on record (the record has no trace of the failure).
