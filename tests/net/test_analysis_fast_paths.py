@@ -112,8 +112,8 @@ def test_reverse_csr_lists_the_edges_into_every_state(graph: tuple[int, list[tup
 
 
 @settings(max_examples=300, deadline=None)
-@given(graphs)
-def test_reaches_back_equals_a_plain_search(graph: tuple[int, list[tuple[int, int]]]) -> None:
+@given(graphs, st.sampled_from([1, 2, 1 << 14]))
+def test_reaches_back_equals_a_plain_search(graph: tuple[int, list[tuple[int, int]]], block: int) -> None:
     n, edges = graph
     indptr, dst = csr(n, edges)
     back: dict[int, set[int]] = {v: set() for v in range(n)}
@@ -124,7 +124,8 @@ def test_reaches_back_equals_a_plain_search(graph: tuple[int, list[tuple[int, in
         for s in back[stack.pop()] - seen:
             seen.add(s)
             stack.append(s)
-    assert reaches_back(n, indptr, dst) == (len(seen) == n)
+    with mock.patch.multiple("plcnet.net.analysis.backward", _BLOCK=block):  # frontier slices
+        assert reaches_back(n, indptr, dst) == (len(seen) == n)
 
 
 keys64 = st.integers(0, 2**64 - 1)

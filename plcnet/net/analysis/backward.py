@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 _LOW = 0 if np.little_endian else 1  # the int32 half of an int64 that holds its low bits
-_BLOCK = 1 << 18  # states whose edge sources are written at once
+_BLOCK = 1 << 14  # states whose edge sources are written at once
 
 
 def reverse_csr(n: int, indptr: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -47,19 +47,27 @@ def reaches_back(n: int, indptr: np.ndarray, dst: np.ndarray) -> bool:
     frontier = np.zeros(1, dtype=np.int64)
     reached = 1
     while len(frontier):
-        starts = offsets[frontier].astype(np.int64)
-        lengths = offsets[frontier + 1] - starts
-        total = int(lengths.sum())
-        if not total:
-            break
-        # The edges into the frontier, their ranges concatenated without a Python loop.
-        shift = np.repeat(starts - (np.cumsum(lengths) - lengths), lengths)
-        found = sources[np.arange(total, dtype=np.int64) + shift]
-        found = found[~seen[found]]
-        seen[found] = True
-        # One copy of each newly seen state: the position written last for it wins the stamp.
-        order = np.arange(len(found), dtype=np.int32)
-        stamp[found] = order
-        frontier = found[stamp[found] == order].astype(np.int64)
+        # A slice of the frontier at a time, so that no temporary is large.
+        found = [_predecessors(frontier[lo : lo + _BLOCK], offsets, sources, seen, stamp)
+                 for lo in range(0, len(frontier), _BLOCK)]  # fmt: skip
+        frontier = np.concatenate(found) if len(found) > 1 else found[0]
         reached += len(frontier)
     return reached == n
+
+
+def _predecessors(
+    frontier: np.ndarray, offsets: np.ndarray, sources: np.ndarray, seen: np.ndarray, stamp: np.ndarray
+) -> np.ndarray:
+    """The states not yet seen with an edge into `frontier`, once each; they are marked seen."""
+    starts = offsets[frontier]
+    lengths = offsets[frontier + 1] - starts
+    total = int(lengths.sum())
+    # The edges into the frontier, their ranges concatenated without a Python loop.
+    shift = np.repeat(starts - (np.cumsum(lengths) - lengths), lengths)
+    found = sources[np.arange(total, dtype=np.int64) + shift]
+    found = found[~seen[found]]
+    seen[found] = True
+    # One copy of each newly seen state: the position written last for it wins the stamp.
+    order = np.arange(len(found), dtype=np.int32)
+    stamp[found] = order
+    return found[stamp[found] == order].astype(np.int64)

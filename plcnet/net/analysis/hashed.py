@@ -18,7 +18,7 @@ _EMPTY = np.uint64(0)
 _M1 = np.uint64(0xFF51AFD7ED558CCD)
 _M2 = np.uint64(0xC4CEB9FE1A85EC53)
 MIN_BITS = 10
-_BLOCK = 1 << 18  # keys a growing table moves at once
+_BLOCK = 1 << 16  # keys a growing table moves at once (temporaries well within the allocator's heap)
 
 
 class HashedVisited:
