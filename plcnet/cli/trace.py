@@ -36,11 +36,13 @@ import json
 import sys
 
 import cantools
+from cantools.database.can import Database
 
 from plcnet.cell.participants import SYSTEM
 from plcnet.errors import InputError
 from plcnet.fieldbus import SYSTEM_NODE, Function, messages_by_id, parse_message_name
 from plcnet.trace.busload import BITRATES
+from plcnet.trace.coordination import Announcer
 from plcnet.trace.export import export_frames
 from plcnet.trace.holds import (
     COMMAND,
@@ -68,6 +70,7 @@ from plcnet.trace.summary import (
     firing_table,
     summarise,
 )
+from plcnet.trace.wire import WireReport
 
 SYSTEM_CONTROLLER = SYSTEM
 ROUTE_LINES = 20  # workpieces whose route the text summary shows; --json has every one
@@ -104,11 +107,13 @@ def run(args: argparse.Namespace) -> int:
         _print_firings(reader, args.controller, args.json)
     else:
         info = reader.metadata().get(METADATA_NAME, {})
-        summary = summarise(reader, frame_kinds(reader, info.get("cell")))
+        database = cell_database(reader, info.get("cell"))
+        summary = summarise(reader, frame_kinds(database), announcer(database))
         if args.json:
             print(json.dumps(summary.to_json(), indent=2))
         else:
-            _print_summary(summary, info)
+            names = {} if database is None else {i: m.name for i, m in messages_by_id(database[1]).items()}
+            _print_summary(summary, info, names)
     if reader.truncation is not None:
         print(f"plcnet trace: warning: {reader.truncation.line()}", file=sys.stderr)
         return 1
@@ -158,9 +163,9 @@ def _print_firings(reader: TraceReader, controller: str | None, as_json: bool) -
             print(f"{row.step:>5}  {row.time_s:>12.6f}  {label:<{width}}  {places}")
 
 
-def frame_kinds(reader: TraceReader, cell: str | None) -> FrameKinds | None:
-    """Each 11-bit identifier's kind, by its message's name in the cell DBC the recording has
-    attached (`dbc/CELL.generated.dbc`, else its only generated DBC); None without one."""
+def cell_database(reader: TraceReader, cell: str | None) -> tuple[str, Database] | None:
+    """The cell DBC the recording has attached (`dbc/CELL.generated.dbc`, else its only generated
+    DBC) and its name; None without one."""
     generated = [item for item in reader.attachments() if item.name.endswith(".generated.dbc")]
     named = [item for item in generated if item.name == f"dbc/{cell}.generated.dbc"]
     chosen = named or (generated if len(generated) == 1 else [])
@@ -172,11 +177,45 @@ def frame_kinds(reader: TraceReader, cell: str | None) -> FrameKinds | None:
     except Exception as exc:  # cantools raises many kinds of errors for a bad file
         reason = " ".join(str(exc).split()) or type(exc).__name__
         raise InputError(f"attachment {dbc.name}: cannot load DBC: {reason}", reader.path) from None
+    return dbc.name, database
+
+
+def frame_kinds(attached: tuple[str, Database] | None) -> FrameKinds | None:
+    """Each 11-bit identifier's kind, by its message's name in the attached cell DBC."""
+    if attached is None:
+        return None
+    name, database = attached
     kinds: dict[int, str] = {}
     for frame_id, message in messages_by_id(database).items():
         if not message.is_extended_frame:
             kinds[frame_id] = _kind_of(message.name)
-    return FrameKinds(dbc.name, kinds)
+    return FrameKinds(name, kinds)
+
+
+def announcer(attached: tuple[str, Database] | None) -> Announcer | None:
+    """The Reports and Syncs of the attached cell DBC, and the global number in each (decoded by
+    cantools, once per payload)."""
+    if attached is None:
+        return None
+    signal_of = {Function.REPORT: "GlobalId", Function.SYNC: "SyncId"}
+    messages = {}
+    for frame_id, message in messages_by_id(attached[1]).items():
+        parsed = parse_message_name(message.name)
+        if parsed is not None and parsed.function in signal_of and not message.is_extended_frame:
+            messages[frame_id] = (message, signal_of[parsed.function])
+    seen: dict[tuple[int, bytes], int | None] = {}
+
+    def number(frame_id: int, data: bytes) -> int | None:
+        key = (frame_id, data)
+        if key not in seen:
+            message, signal = messages[frame_id]
+            try:
+                seen[key] = int(message.decode(data, decode_choices=False)[signal])
+            except Exception:  # a damaged frame announces nothing
+                seen[key] = None
+        return seen[key]
+
+    return Announcer(frozenset(messages), number)
 
 
 def _kind_of(name: str) -> str:
@@ -188,7 +227,19 @@ def _kind_of(name: str) -> str:
     return KIND_OF_FUNCTION.get(parsed.function, OTHER)
 
 
-def _print_summary(s: TraceSummary, info: dict[str, str]) -> None:
+def _print_wire(wire: WireReport, names: dict[int, str]) -> None:
+    print(f"the simulated wire ({wire.frames} frames timed): load per {wire.window_s * 1e3:g} ms "
+          f"{100 * wire.load_mean:.1f} % mean, {100 * wire.load_worst:.1f} % worst "
+          f"(at {wire.worst_window_s:.3f} s); {wire.losses} arbitrations lost, {wire.errors} error frames")
+    print("  latency, queued to last bit (ms): p50, p99, max; arbitrations lost")
+    for (extended, frame_id), timing in sorted(wire.by_id.items()):
+        key = f"0x{frame_id:08X}" if extended else f"0x{frame_id:03X}"
+        name = "" if extended else names.get(frame_id, "")
+        print(f"    {key:<10} {name:<16} {1e3 * timing.p50_s:8.3f} {1e3 * timing.p99_s:8.3f} "
+              f"{1e3 * timing.max_s:8.3f}  {timing.losses}")
+
+
+def _print_summary(s: TraceSummary, info: dict[str, str], names: dict[int, str]) -> None:
     print(f"{s.path}: {s.duration_s:.3f} s, {s.messages} messages")
     print(f"frames: {s.frames}" + (f" ({s.error_frames} error frames)" if s.error_frames else ""))
     if s.frames_by_id:
@@ -223,6 +274,14 @@ def _print_summary(s: TraceSummary, info: dict[str, str]) -> None:
     _print_events("holds", s.holds)
     if s.hold_report is not None:
         _print_bus_in_holds(s.hold_report, info)
+    if s.wire is not None:
+        _print_wire(s.wire, names)
+    if s.rounds:
+        print("global transitions, last Report/Sync to each participant's firing (ms): p50, max, worst node")
+        for gid, rounds in s.rounds.items():
+            node = max(rounds.by_node_max_s, key=rounds.by_node_max_s.__getitem__)
+            print(f"  {gid:<5} {rounds.firings:>6} firings  {1e3 * rounds.p50_s:8.3f} "
+                  f"{1e3 * rounds.max_s:8.3f}  {node}")
     if s.scan:
         print("scan lateness (ms): p50, p99, max; overruns of scans")
         for node, stats in s.scan.items():

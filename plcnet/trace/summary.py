@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from plcnet.trace.busload import BITRATES, bus_load, frame_bits
+from plcnet.trace.coordination import Announcer, RoundLatency, RoundTimer
 from plcnet.trace.holds import HOLD_EDGES, FrameKey, FrameKinds, HoldReport, HoldSplitter
 from plcnet.trace.reader import TraceReader
 from plcnet.trace.records import (
@@ -30,9 +31,11 @@ from plcnet.trace.records import (
     EventKind,
     NetFiring,
     ScanStats,
+    WireTiming,
     Workpiece,
     WorkpieceStep,
 )
+from plcnet.trace.wire import WireMeter, WireReport
 
 UNKNOWN_NODE = "(unknown)"
 LOAD_WINDOW_S = 1.0
@@ -123,6 +126,8 @@ class TraceSummary:
     global_via: dict[str, str] = field(default_factory=dict)  # gid -> coordinator | direct
     routes: tuple[WorkpieceRoute, ...] = ()  # in order of appearance
     hold_report: HoldReport | None = None  # hold intervals and frames per second in and out of them
+    wire: WireReport | None = None  # a timed simulated wire's figures (`/can/wire`), if recorded
+    rounds: dict[str, RoundLatency] = field(default_factory=dict)  # last Report/Sync -> firings
 
     def global_rounds(self, via: str | None = None) -> int:
         """Firings of global transitions, each once (a round); of those synchronized `via` only."""
@@ -160,6 +165,8 @@ class TraceSummary:
             "holds": events(self.holds),
             "bus_in_holds": None if self.hold_report is None else self.hold_report.to_json(),
             "scan": self.scan,
+            "wire": None if self.wire is None else self.wire.to_json(),
+            "round_latency": {gid: rounds.to_json() for gid, rounds in self.rounds.items()},
             "truncated": self.truncated,
         }
 
@@ -167,10 +174,13 @@ class TraceSummary:
 NOTICED = frozenset({EventKind.FAULT, EventKind.HOLD})
 
 
-def summarise(reader: TraceReader, kinds: FrameKinds | None = None) -> TraceSummary:
+def summarise(
+    reader: TraceReader, kinds: FrameKinds | None = None, announcer: Announcer | None = None
+) -> TraceSummary:
     """Read the whole recording once and count what it holds (a damaged one raises
     `CorruptRecording`; a cut one is summarised as far as it goes). `kinds` tells the frames
-    apart by kind in and out of holds (without it they are all "other")."""
+    apart by kind in and out of holds (without it they are all "other"); `announcer` tells the
+    Reports and Syncs of global transitions, to time their rounds (without it, not timed)."""
     by_id: Counter[FrameKey] = Counter()  # of the stretch of time being read (see `holds`)
     holds = HoldSplitter()
     tail: list[FrameKey] = []  # the frames counted at `tail_ns`, the latest frame's time
@@ -187,7 +197,11 @@ def summarise(reader: TraceReader, kinds: FrameKinds | None = None) -> TraceSumm
     first_ns = reader.first_log_time_ns()  # of any topic: times count from the first message
     frames = error_frames = bus_bits = 0
     window_ns = int(LOAD_WINDOW_S * NS_PER_S)
-    for record in reader.records(CanFrame, CanRejected, NetFiring, Workpiece, CellEvent, ScanStats):
+    wire = WireMeter()
+    rounds = RoundTimer()
+    announcing = announcer.ids if announcer is not None else frozenset()
+    kinds_read = (CanFrame, CanRejected, NetFiring, Workpiece, CellEvent, ScanStats, WireTiming)
+    for record in reader.records(*kinds_read):
         stamp = record.time_ns
         if first_ns is None:  # no chunk index: messages outside chunks
             first_ns = stamp
@@ -207,12 +221,19 @@ def summarise(reader: TraceReader, kinds: FrameKinds | None = None) -> TraceSumm
             bits = frame_bits(0 if frame.remote else len(frame.data), frame.extended)
             bus_bits += bits
             bits_by_window[(stamp - first_ns) // window_ns] += bits
+            if frame.frame_id in announcing and not frame.extended and announcer is not None:
+                number = announcer.number(frame.frame_id, frame.data)
+                if number is not None:
+                    rounds.announced(stamp, number)
+        elif isinstance(record, WireTiming):
+            wire.add(record)
         elif isinstance(record, CanRejected):
             rejected[record.reason] += 1
         elif isinstance(record, NetFiring):
             firings[record.controller][record.transition] += 1
             if record.global_id is not None:
                 global_parts[record.global_id][record.controller] += 1
+                rounds.fired(stamp, record.controller, record.global_id)
         elif isinstance(record, Workpiece):
             key = str(record.workpiece)
             workpieces[key] = record.position
@@ -263,6 +284,8 @@ def summarise(reader: TraceReader, kinds: FrameKinds | None = None) -> TraceSumm
         truncated=reader.truncation.line() if reader.truncation else None,
         topics=dict(sorted(reader.topic_counts.items())),
         hold_report=hold_report,
+        wire=wire.report(),
+        rounds=rounds.results(),
     )
 
 

@@ -15,7 +15,7 @@ bus there is nothing to read, and `plcnet trace` estimates the load from the fra
 
 from __future__ import annotations
 
-from collections import defaultdict
+from collections import Counter, defaultdict
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -62,50 +62,104 @@ class WireReport:
         }
 
 
-def _nearest(ordered: list[int], fraction: float) -> int:
-    """The nearest-rank percentile of sorted values (as numpy's method="nearest" on these)."""
-    return ordered[min(len(ordered) - 1, max(0, round(fraction * (len(ordered) - 1))))]
+US = 1_000  # ns per microsecond: the latency histograms' resolution
+REACH_WINDOWS = 10  # a frame's busy time reaches back at most this many windows before its end
+
+
+class WireMeter:
+    """The figures of `/can/wire` taken a record at a time, in log-time order (each frame at its
+    end), in memory that does not grow with the recording: latency histograms per identifier
+    (microseconds, min and max exact) and the busy time of the last few windows."""
+
+    def __init__(self, window_s: float = WINDOW_S) -> None:
+        if window_s <= 0:
+            raise ValueError(f"window_s {window_s}: must be positive")
+        self.window_s = window_s
+        self._window_ns = round(window_s * NS_PER_S)
+        self._latency: defaultdict[tuple[bool, int], Counter[int]] = defaultdict(Counter)
+        self._extremes: dict[tuple[bool, int], list[int]] = {}  # min, max ns
+        self._losses: Counter[tuple[bool, int]] = Counter()
+        self._open: dict[int, int] = {}  # window -> busy ns, windows a later frame may still reach
+        self._done_max = 0  # the busiest window closed so far (ns)
+        self._done_at: int | None = None
+        self._first: int | None = None
+        self._last: int | None = None
+        self.frames = self.losses = self.errors = 0
+        self.busy_ns = 0
+
+    def add(self, record: WireTiming) -> None:
+        self.frames += 1
+        key = (record.extended, record.frame_id)
+        latency = record.latency_ns
+        self._latency[key][latency // US] += 1
+        extremes = self._extremes.get(key)
+        if extremes is None:
+            self._extremes[key] = [latency, latency]
+        elif latency < extremes[0]:
+            extremes[0] = latency
+        elif latency > extremes[1]:
+            extremes[1] = latency
+        self._losses[key] += record.losses
+        self.losses += record.losses
+        self.errors += record.errors
+        end = record.time_ns
+        busy = round(record.busy_s * NS_PER_S)
+        self.busy_ns += busy
+        begin = end - busy
+        self._first = begin if self._first is None else min(self._first, begin)
+        self._last = end if self._last is None else max(self._last, end)
+        size = self._window_ns
+        while begin < end:  # the busy time, split at window edges
+            window = begin // size
+            edge = min(end, (window + 1) * size)
+            self._open[window] = self._open.get(window, 0) + edge - begin
+            begin = edge
+        closing = end // size - REACH_WINDOWS
+        for window in [w for w in self._open if w < closing]:
+            self._close(window, self._open.pop(window))
+
+    def _close(self, window: int, busy: int) -> None:
+        if busy > self._done_max or self._done_at is None:
+            self._done_max, self._done_at = busy, window
+
+    def report(self) -> WireReport | None:
+        """The figures so far, or None before the first record."""
+        if self._first is None or self._last is None:
+            return None
+        size = self._window_ns
+        worst, worst_at = self._done_max, self._done_at
+        for window, busy in self._open.items():
+            if worst_at is None or busy > worst:
+                worst, worst_at = busy, window
+        first_window, last_window = self._first // size, (self._last - 1) // size
+        windows = last_window - first_window + 1
+        by_id = {}
+        for key, histogram in self._latency.items():
+            low, high = self._extremes[key]
+            p50, p99 = (min(high, max(low, _percentile(histogram, f) * US)) / NS_PER_S for f in (0.5, 0.99))
+            by_id[key] = IdTiming(sum(histogram.values()), p50, p99, high / NS_PER_S, self._losses[key])
+        return WireReport(
+            self.frames, by_id, self.window_s, self.busy_ns / (windows * size), worst / size,
+            ((worst_at or 0) * size - self._first) / NS_PER_S, self.losses, self.errors,
+            self.busy_ns / NS_PER_S,
+        )
+
+
+def _percentile(histogram: Counter[int], fraction: float) -> int:
+    """The nearest-rank percentile of the values a histogram counts."""
+    total = sum(histogram.values())
+    rank = min(total - 1, max(0, round(fraction * (total - 1))))
+    seen = 0
+    for value in sorted(histogram):
+        seen += histogram[value]
+        if seen > rank:
+            return value
+    return max(histogram)
 
 
 def wire_report(records: Iterable[WireTiming], window_s: float = WINDOW_S) -> WireReport | None:
     """The wire's figures, or None for a recording without wire timing."""
-    if window_s <= 0:
-        raise ValueError(f"window_s {window_s}: must be positive")
-    window_ns = round(window_s * NS_PER_S)
-    latencies: defaultdict[tuple[bool, int], list[int]] = defaultdict(list)
-    losses_by_id: defaultdict[tuple[bool, int], int] = defaultdict(int)
-    busy_by_window: defaultdict[int, int] = defaultdict(int)  # ns of wire time in each window
-    first = last = None
-    frames = losses = errors = 0
-    busy = 0.0
+    meter = WireMeter(window_s)
     for record in records:
-        frames += 1
-        key = (record.extended, record.frame_id)
-        latencies[key].append(record.latency_ns)
-        losses_by_id[key] += record.losses
-        losses += record.losses
-        errors += record.errors
-        busy += record.busy_s
-        end = record.time_ns
-        begin = end - round(record.busy_s * NS_PER_S)
-        first = begin if first is None else min(first, begin)
-        last = end if last is None else max(last, end)
-        while begin < end:  # the busy time, split at window edges
-            window = begin // window_ns
-            edge = min(end, (window + 1) * window_ns)
-            busy_by_window[window] += edge - begin
-            begin = edge
-    if first is None or last is None:
-        return None
-    windows = range(first // window_ns, (last - 1) // window_ns + 1)
-    loads = [busy_by_window.get(w, 0) / window_ns for w in windows]
-    worst = max(range(len(loads)), key=loads.__getitem__)
-    by_id = {}
-    for key, values in latencies.items():
-        values.sort()
-        p50, p99 = _nearest(values, 0.5) / NS_PER_S, _nearest(values, 0.99) / NS_PER_S
-        by_id[key] = IdTiming(len(values), p50, p99, values[-1] / NS_PER_S, losses_by_id[key])
-    return WireReport(
-        frames, by_id, window_s, sum(loads) / len(loads), loads[worst],
-        (windows[worst] * window_ns - first) / NS_PER_S, losses, errors, busy,
-    )
+        meter.add(record)
+    return meter.report()

@@ -12,7 +12,7 @@ MS = 1_000_000
 def test_each_participant_is_timed_from_the_last_announcement_before_its_firing() -> None:
     announcements = [(0, 2), (3 * MS, 2), (4 * MS, 7), (20 * MS, 2)]  # G2: two Reports, then a later round
     firings = [(5 * MS, "R", "G2"), (6 * MS, "MC", "G2"), (9 * MS, "CV1", "G7"), (21 * MS, "R", "G2")]
-    result = round_latencies(announcements, firings, {2: "G2", 7: "G7"})
+    result = round_latencies(announcements, firings)
     assert set(result) == {"G2", "G7"}
     g2 = result["G2"]
     assert g2.firings == 3
@@ -23,6 +23,6 @@ def test_each_participant_is_timed_from_the_last_announcement_before_its_firing(
 
 
 def test_a_firing_without_an_announcement_before_it_is_left_out() -> None:
-    result = round_latencies([(10 * MS, 1)], [(5 * MS, "R", "G1"), (12 * MS, "R", "G1")], {1: "G1"})
+    result = round_latencies([(10 * MS, 1)], [(5 * MS, "R", "G1"), (12 * MS, "R", "G1")])
     assert result["G1"].firings == 1 and result["G1"].max_s == pytest.approx(0.002)
-    assert round_latencies([], [(5 * MS, "R", "G1")], {1: "G1"}) == {}
+    assert round_latencies([], [(5 * MS, "R", "G1")]) == {}

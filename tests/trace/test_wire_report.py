@@ -7,6 +7,7 @@ agree with the wire's totals and with a plain computation over the same frames.
 
 from __future__ import annotations
 
+import json
 import random
 from pathlib import Path
 
@@ -86,3 +87,30 @@ def test_a_sim_recording_has_each_frames_wire_timing(
     # at 500 kbit/s no frame is faster than its bits: 47 bits for an empty one
     assert min(t.p50_s for t in report.by_id.values()) >= 47 / 500_000
     assert report.losses > 0  # nodes that send together: the lower identifier goes first
+
+
+def test_plcnet_trace_prints_the_wire_and_the_rounds(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "run.mcap"
+    code = main(["run", str(CELL), "--clock", "sim", "--workpieces", "2", "--quiet", "--record", str(path)])
+    assert code == 0
+    capsys.readouterr()
+    assert main(["trace", str(path), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    wire = summary["wire"]
+    expected = wire_report(TraceReader(path).records(WireTiming))
+    assert expected is not None
+    assert wire["frames"] == expected.frames and wire["load_worst"] == expected.load_worst
+    assert set(wire["latency"]) <= set(summary["frames_by_id"])
+    fire = wire["latency"]["0x081"]  # SYS_Fire, the highest priority after the network's own
+    heartbeat = wire["latency"]["0x705"]  # CV2's heartbeat, the lowest
+    assert fire["max_s"] < heartbeat["max_s"] and heartbeat["losses"] > fire["losses"]
+    rounds = summary["round_latency"]
+    assert set(rounds) == set(summary["global_firings"])
+    for gid, figures in rounds.items():
+        assert 0 < figures["p50_s"] <= figures["max_s"], gid
+        assert figures["firings"] >= summary["global_firings"][gid]  # every participant's part
+    assert main(["trace", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert "the simulated wire" in text and "SYS_Fire" in text and "last Report/Sync" in text
