@@ -9,11 +9,16 @@ from __future__ import annotations
 
 import json
 import random
+from itertools import accumulate
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from mcap.reader import make_reader
 
 from plcnet.cli import main
+from plcnet.trace.codec import BINARY
 from plcnet.trace.reader import TraceReader
 from plcnet.trace.records import NS_PER_S, WireTiming
 from plcnet.trace.wire import wire_report
@@ -114,3 +119,37 @@ def test_plcnet_trace_prints_the_wire_and_the_rounds(
     assert main(["trace", str(path)]) == 0
     text = capsys.readouterr().out
     assert "the simulated wire" in text and "SYS_Fire" in text and "last Report/Sync" in text
+
+
+@settings(max_examples=100, deadline=None, derandomize=True)
+@given(st.lists(st.tuples(
+    st.lists(st.integers(0, 2**40), min_size=3, max_size=3).map(sorted), st.integers(0, 0x1FFFFFFF),
+    st.booleans(), st.none() | st.sampled_from(["R", "MC"]), st.floats(0, 1), st.integers(0, 500),
+    st.integers(0, 3),
+), min_size=1, max_size=50))
+def test_wire_timing_goes_through_its_binary_batch_unchanged(rows: list) -> None:
+    records = [WireTiming(t[2], frame_id, ext, node, t[0], t[1], busy, losses, errors)
+               for t, frame_id, ext, node, busy, losses, errors in rows]
+    codec = BINARY[WireTiming]
+    _log_time, data = codec.encode(records, list(range(len(records))))
+    assert [record for _t, _s, record in codec.records(data)] == records
+
+
+def test_a_standard_protobuf_decoder_reads_the_wire_timing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    decoder = pytest.importorskip("mcap_protobuf.decoder", reason="pip install -e .[test]")
+    path = tmp_path / "run.mcap"
+    code = main(["run", str(CELL), "--clock", "sim", "--workpieces", "1", "--quiet", "--record", str(path)])
+    assert code == 0
+    capsys.readouterr()
+    theirs = []
+    with open(path, "rb") as file:
+        reader = make_reader(file, decoder_factories=[decoder.DecoderFactory()])
+        for _schema, channel, _message, batch in reader.iter_decoded_messages(topics=["/can/wire"]):
+            assert channel.message_encoding == "protobuf"
+            times = list(accumulate(batch.time))
+            rows = zip(times, batch.id, batch.waited, strict=True)
+            theirs += [(t, frame_id, t - waited) for t, frame_id, waited in rows]
+    ours = [(r.time_ns, r.frame_id, r.queued_ns) for r in TraceReader(path).records(WireTiming)]
+    assert len(ours) > 500 and sorted(theirs) == sorted(ours)

@@ -42,6 +42,7 @@ from plcnet.trace.records import (
     RawFrame,
     RecordError,
     TraceRecord,
+    WireTiming,
 )
 
 Entry = tuple[int, int, Any]  # (time_ns, seq, value)
@@ -199,6 +200,37 @@ class InputsBatch(Batch):
 # -- reading ---------------------------------------------------------------------------------
 
 
+class WireBatch(Batch):
+    MESSAGE = "WireTimingBatch"
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.id: list[int] = []
+        self.extended: list[int] = []
+        self.node: list[int] = []
+        self.waited: list[int] = []
+        self.on_wire: list[int] = []
+        self.busy: list[float] = []
+        self.losses: list[int] = []
+        self.errors: list[int] = []
+
+    def add(self, record: WireTiming, seq: int) -> None:
+        self.times.append(record.time_ns)
+        self.seqs.append(seq)
+        self.id.append(record.frame_id)
+        self.extended.append(1 if record.extended else 0)
+        self.node.append(self.names.optional(record.node))
+        self.waited.append(record.time_ns - record.queued_ns)
+        self.on_wire.append(record.time_ns - record.started_ns)
+        self.busy.append(record.busy_s)
+        self.losses.append(record.losses)
+        self.errors.append(record.errors)
+
+    def _columns(self) -> dict[str, Any]:
+        return {"id": self.id, "extended": self.extended, "node": self.node, "waited": self.waited,
+                "on_wire": self.on_wire, "busy": self.busy, "losses": self.losses, "errors": self.errors}
+
+
 def _parse(message: str, data: bytes) -> tuple[Any, list[int], list[int]]:
     try:
         batch = CLASSES[message].FromString(data)
@@ -314,6 +346,25 @@ def _inputs(data: bytes) -> list[Entry]:
     return entries
 
 
+def _wire(data: bytes) -> list[Entry]:
+    batch, times, seqs = _parse(WireBatch.MESSAGE, data)
+    n = len(times)
+    columns = {name: list(getattr(batch, name)) for name in
+               ("id", "extended", "node", "waited", "on_wire", "busy", "losses", "errors")}
+    for name, column in columns.items():
+        check_length(name, column, n)
+    nodes = optional_names_of(batch.strings, columns["node"])
+    entries = []
+    rows = zip(times, seqs, columns["id"], columns["extended"], nodes, columns["waited"], columns["on_wire"],
+               columns["busy"], columns["losses"], columns["errors"], strict=True)
+    for t, s, frame_id, extended, node, waited, on_wire, busy, losses, errors in rows:
+        if extended > 1 or on_wire > waited or waited > t or not busy >= 0:
+            raise RecordError("a damaged batch: a frame's wire times out of order")
+        entries.append((t, s, WireTiming(t, frame_id, extended == 1, node, t - waited, t - on_wire, busy,
+                                         losses, errors)))
+    return entries
+
+
 def _count(message: str) -> Callable[[bytes], tuple[int, int, int]]:
     def count(data: bytes) -> tuple[int, int, int]:
         """How many records, the earliest and the latest time: what a reader counts of a topic it
@@ -354,4 +405,5 @@ CODECS: tuple[BatchCodec, ...] = (
     BatchCodec(CanDecoded, DecodedBatch, DecodedBatch.MESSAGE, _decoded),
     BatchCodec(NetGate, GateBatch, GateBatch.MESSAGE, _gates),
     BatchCodec(ControlInputs, InputsBatch, InputsBatch.MESSAGE, _inputs),
+    BatchCodec(WireTiming, WireBatch, WireBatch.MESSAGE, _wire),
 )

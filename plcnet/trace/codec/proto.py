@@ -70,6 +70,14 @@ MESSAGES: dict[str, tuple[tuple[str, str], ...]] = {
         ("skipped", "uint32"),  # deadlines each scan's task missed
         ("marks", "uint32"),  # 1: the scan before overran, 2: a resumed controller's stale drain
     ),
+    "WireTimingBatch": (
+        *HEAD, ("id", "uint32"), ("extended", "uint32"),  # 1: a 29-bit identifier
+        ("node", "uint32"),  # the sender, index into strings (0: not known)
+        ("waited", "uint64"),  # ns from queued to the end (the record's time)
+        ("on_wire", "uint64"),  # ns from winning the wire to the end
+        ("busy", "double"),  # seconds of wire, error frames and resends included
+        ("losses", "uint32"), ("errors", "uint32"),
+    ),
 }
 
 
