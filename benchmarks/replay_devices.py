@@ -60,7 +60,8 @@ def main_(argv: list[str] | None = None) -> None:
               f"{simulated / base:.0f}x real time")
         print(f"devices re-executed:          {full:.2f} s median of {args.rounds}, "
               f"{simulated / full:.0f}x real time")
-        print(f"ratio: {full / base:.2f}x the baseline's time")
+        print(f"ratio: {full / base:.2f}x the baseline's time; rounds (inputs, re-executed): "
+              + ", ".join(f"({a:.2f}, {b:.2f})" for a, b in zip(times[False], times[True], strict=True)))
         for line in reports[True].plugged:
             print(line)
 
