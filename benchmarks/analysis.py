@@ -19,7 +19,8 @@ it, a figure that other load on the machine disturbs less than the wall-clock on
 
 Nets: the largest of the PNML corpus in tests/data/pnml (mcc/), Philosophers-10 (59k states) and a
 cell-shaped safe net (11 machine cycles sharing robots, 147k states: the 125k-state class of
-DESIGN.md).
+DESIGN.md). `cell-N` names the cell-shaped net of N machines: `cell-14 --repeat 3` is the large
+case (2,949,120 states, 14.5M edges), whose plain search takes about a minute.
 """
 
 from __future__ import annotations
