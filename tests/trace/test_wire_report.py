@@ -27,6 +27,15 @@ ROOT = Path(__file__).resolve().parents[2]
 CELL = ROOT / "cells" / "robot_cell.yaml"
 
 
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A recorded simulated run of the paper's cell on plcnet-sim at its 500 kbit/s."""
+    path = tmp_path_factory.mktemp("wire") / "run.mcap"
+    code = main(["run", str(CELL), "--clock", "sim", "--workpieces", "2", "--quiet", "--record", str(path)])
+    assert code == 0
+    return path
+
+
 def _record(end_ns: int, busy_ns: int, queued_ns: int, frame_id: int = 0x100, losses: int = 0) -> WireTiming:
     started = end_ns - busy_ns
     return WireTiming(end_ns, frame_id, False, None, queued_ns, started, busy_ns / NS_PER_S, losses, 0)
@@ -75,13 +84,8 @@ def test_a_recording_without_wire_timing_has_no_report() -> None:
     assert wire_report([]) is None
 
 
-def test_a_sim_recording_has_each_frames_wire_timing(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    path = tmp_path / "run.mcap"
-    code = main(["run", str(CELL), "--clock", "sim", "--workpieces", "1", "--quiet", "--record", str(path)])
-    assert code == 0
-    capsys.readouterr()
+def test_a_sim_recording_has_each_frames_wire_timing(recording: Path) -> None:
+    path = recording
     reader = TraceReader(path)
     timings = list(reader.records(WireTiming))
     frames = list(reader.frames())
@@ -95,11 +99,9 @@ def test_a_sim_recording_has_each_frames_wire_timing(
 
 
 def test_plcnet_trace_prints_the_wire_and_the_rounds(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    recording: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    path = tmp_path / "run.mcap"
-    code = main(["run", str(CELL), "--clock", "sim", "--workpieces", "2", "--quiet", "--record", str(path)])
-    assert code == 0
+    path = recording
     capsys.readouterr()
     assert main(["trace", str(path), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
@@ -135,14 +137,9 @@ def test_wire_timing_goes_through_its_binary_batch_unchanged(rows: list) -> None
     assert [record for _t, _s, record in codec.records(data)] == records
 
 
-def test_a_standard_protobuf_decoder_reads_the_wire_timing(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_a_standard_protobuf_decoder_reads_the_wire_timing(recording: Path) -> None:
     decoder = pytest.importorskip("mcap_protobuf.decoder", reason="pip install -e .[test]")
-    path = tmp_path / "run.mcap"
-    code = main(["run", str(CELL), "--clock", "sim", "--workpieces", "1", "--quiet", "--record", str(path)])
-    assert code == 0
-    capsys.readouterr()
+    path = recording
     theirs = []
     with open(path, "rb") as file:
         reader = make_reader(file, decoder_factories=[decoder.DecoderFactory()])
