@@ -250,12 +250,10 @@ def test_garbage_and_bad_crc_frames_are_counted_and_ignored_and_the_run_goes_on(
         expected = [frame_id for frame_id in damaged if frame_id in read]
         assert sorted(r["id"] for r in records if r["reason"] == "bad_crc") == expected, node
     assert 0x384 in reads(cell_run.cell, "MC") and 0x203 in reads(cell_run.cell, "system")
-    # the whole bus, as `plcnet emulate` recorded it, has the three frames
-    bus = TraceReader(cell_run.recording("emulate")).frames()
-    frames = {(m.arbitration_id, bytes(m.data).hex().upper()) for m in bus}
+    # the three frames were on the bus: candump, which filters nothing, captured each
+    captured = cell_run.dump.read_text(encoding="utf-8")
     for frame in cell_run.injected:
-        frame_id, data = frame.split("#")
-        assert (int(frame_id, 16), data) in frames, frame
+        assert f" {frame}\n" in captured or captured.endswith(f" {frame}"), frame
     # unharmed: workpieces kept coming out, nobody faulted or held
     assert len(cell_run.fired) >= len(cell_run.fired_at_injection) + 2
     assert not system["faults"] and not system["holds"]
