@@ -185,12 +185,12 @@ class Endpoint:
             # cantools checks each signal's value on its own: once a value has passed its check
             # it is encoded without it (the check costs as much as the encoding).
             checked = spec.checked
-            strict = not all(pair in checked for pair in values.items())
+            strict = key is None or not all(pair in checked for pair in values.items())
             try:
                 payload = bytearray(spec.message.encode(values, strict=strict))
             except (CantoolsError, KeyError, ValueError, TypeError) as exc:
                 raise InputError(f"{name}: cannot encode: {exc}") from exc
-            if strict:
+            if strict and key is not None:
                 if len(checked) >= CODEC_KEPT:
                     checked.clear()
                 checked.update(values.items())

@@ -174,6 +174,12 @@ def test_encode_refuses_what_the_node_does_not_send_and_bad_values(robot_db: Dat
         endpoint.encode("R_Command", {"Seq": 256})
     with pytest.raises(InputError, match="cannot encode"):
         endpoint.encode("R_Command", {"Target": "S99"})
+    with pytest.raises(InputError, match="cannot encode"):  # a value that cannot even be a key
+        endpoint.encode("R_Command", {"Seq": [1]})
+    # a value refused once is refused again (the remembered encodes hold only what passed)
+    for _ in range(2):
+        with pytest.raises(InputError, match="cannot encode"):
+            endpoint.encode("R_Command", {"Seq": 256})
     # A failed encode does not advance the counter.
     frame = Endpoint(robot_db).decode(endpoint.encode("R_Command", {"Seq": 1}))
     assert frame.counter == 0
