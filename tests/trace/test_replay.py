@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
+from rotated_runs import fast_cell
 from trace_samples import cut_inside_data, write_sample
 
 from plcnet.cell.load import load_cell
@@ -266,17 +267,6 @@ def test_speed_without_bus_is_bad_input(copy: Path, capsys: pytest.CaptureFixtur
 
 
 # -- the real clock ----------------------------------------------------------------------------
-
-
-def fast_cell(tmp_path: Path) -> Path:
-    """A copy of the paper's cell with every timing short, so a real-clock run takes about a second."""
-    folder = tmp_path / "cells"
-    shutil.copytree(CELL.parent / "library", folder / "library")
-    text = CELL.read_text(encoding="utf-8")
-    text = re.sub(r"(\w+_s): ([0-9.]+)", lambda m: f"{m.group(1)}: {float(m.group(2)) / 10:g}", text)
-    path = folder / "fast_cell.yaml"
-    path.write_text(text, encoding="utf-8")
-    return path
 
 
 def test_a_real_clock_recording_verifies(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
