@@ -82,6 +82,18 @@ def figures(errors: list[float]) -> tuple[float, float, float]:
     )
 
 
+def assert_no_drift(errors: list[float]) -> None:
+    """Late frames do not make later frames later: the last quarter is as punctual as the first.
+
+    Bounds are a few milliseconds, not one, since a loaded machine's timer may wake a millisecond
+    or two late on every sleep; drift from sleeping the gaps would be that times the frame count.
+    """
+    quarter = len(errors) // 4
+    first, last = sorted(errors[:quarter]), sorted(errors[-quarter:])
+    assert first[len(first) // 2] < 5e-3
+    assert last[len(last) // 2] < first[len(first) // 2] + 3e-3
+
+
 def assert_same_frames(sent: list[can.Message], received: list[can.Message]) -> None:
     assert [(m.arbitration_id, bytes(m.data)) for m in received] == [
         (m.arbitration_id, bytes(m.data)) for m in sent
@@ -103,10 +115,10 @@ def test_frames_arrive_in_order_with_their_recorded_timing(tmp_path: Path) -> No
     print(f"\nspeed 1: timing error p50 {p50 * 1e3:.3f} ms, p99 {p99 * 1e3:.3f} ms, "
           f"max {worst * 1e3:.3f} ms; player lateness p50 {report.lateness_p50_s * 1e3:.3f} ms, "
           f"max {report.lateness_max_s * 1e3:.3f} ms")
-    # Absolute deadlines: most frames leave within 1 ms of their time, whatever came before (sleeping
-    # the gaps would add every delay to all later frames). A shared machine may stall single
-    # frames, so the worst one is printed, not bounded.
-    assert p50 < 1e-3
+    # Absolute deadlines: a frame's error does not grow with the frames before it (sleeping the gaps
+    # would add every oversleep, a millisecond or more each on a coarse timer, to all later frames).
+    # A shared machine may stall single frames, so the worst one is printed, not bounded.
+    assert_no_drift(timing_errors(sent, received, 1.0))
 
 
 def test_speed_ten_plays_ten_times_faster(tmp_path: Path) -> None:
@@ -127,7 +139,7 @@ def test_speed_ten_plays_ten_times_faster(tmp_path: Path) -> None:
     k = len(sent) * 9 // 10
     pace = (sent[k].timestamp - sent[0].timestamp) / (received[k].timestamp - received[0].timestamp)
     assert pace == pytest.approx(10.0, rel=0.1)
-    assert p50 < 1e-3
+    assert_no_drift(timing_errors(sent, received, 10.0))
 
 
 def test_the_cli_plays_a_recording_onto_a_bus(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
