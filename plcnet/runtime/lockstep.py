@@ -1,0 +1,69 @@
+"""The reference lockstep program: a cell's own Python controller behind the lockstep protocol.
+
+    python -m plcnet.runtime.lockstep CELL NODE --lockstep
+
+builds the cell's plan as `plcnet run` does (every rule of the rule book checked) and answers the
+protocol of `plcnet.control.lockstep` on stdin/stdout with controller NODE, stepped as a replay
+steps it (`plcnet.control.stepping`). What it writes is what that controller sends, fires, sets and
+rejects, so any other program that speaks the protocol for the same cell can be compared with it
+line by line, and `plcnet replay --verify --external NODE='python -m plcnet.runtime.lockstep CELL
+NODE'` checks the protocol itself on a recording. A bad CELL or NODE is one line on stderr and
+exit status 2 (a cell whose design fails a check too: it is no cell to run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+
+from plcnet.control.lockstep import serve
+from plcnet.control.observer import Observer
+from plcnet.control.stepping import SteppedController
+from plcnet.errors import DesignCheckFailed, InputError
+
+PROGRAM = "plcnet.runtime.lockstep"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog=f"python -m {PROGRAM}", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("cell", metavar="CELL", help="the cell file")
+    parser.add_argument("node", metavar="NODE", help="the controller to run: system or a machine's name")
+    parser.add_argument("--lockstep", action="store_true", required=True,
+                        help="speak the lockstep protocol on stdin/stdout")
+    args = parser.parse_args(argv)
+    try:
+        build = _builder(args.cell, args.node)
+    except (InputError, DesignCheckFailed) as exc:
+        print(f"{PROGRAM}: {exc}", file=sys.stderr)
+        return 2
+    places, stepped = build
+    return serve(args.node, places, stepped, sys.stdin, sys.stdout)
+
+
+Build = Callable[[float, Observer], SteppedController]
+
+
+def _builder(cell_path: str, node: str) -> tuple[tuple[str, ...], Build]:
+    """The controller's net places and what builds it at a start time (a bad cell or node is an
+    `InputError`)."""
+    from plcnet.rulebook import load
+    from plcnet.runtime.plan import plan_for_design
+
+    loaded = load(cell_path)
+    plan = plan_for_design(loaded.design)
+    if node not in plan.names:
+        raise InputError(f"no controller {node!r} in the cell (its controllers: {', '.join(plan.names)})",
+                         cell_path)
+    database = loaded.database
+    places = tuple(p.name for p in plan.controller(node).net.places)
+
+    def stepped(at: float, observer: Observer) -> SteppedController:
+        return SteppedController(plan, node, database, observer, origin=at)
+
+    return places, stepped
+
+
+if __name__ == "__main__":
+    sys.exit(main())
