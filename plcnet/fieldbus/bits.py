@@ -14,7 +14,6 @@ CRC-21); the stuff count ahead of the CRC field is counted on the bits, the fixe
 
 from __future__ import annotations
 
-import re
 from collections.abc import Iterable, Iterator
 
 import can
@@ -23,7 +22,6 @@ CRC15_POLY = 0x4599
 TRAILER_BITS = 1 + 1 + 1 + 7 + 3  # CRC delimiter, ACK slot, ACK delimiter, EOF, intermission
 ERROR_FRAME_BITS = 6 + 6 + 8 + 3  # error flag, echoed flags (worst case), delimiter, intermission
 FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
-_RUN = re.compile(r"0+|1+")
 
 
 def _crc15_table() -> tuple[int, ...]:
@@ -119,58 +117,85 @@ def frame_bits(msg: can.Message) -> int:
     """Bits on the wire of a classic frame (stuff bits, trailer and intermission included)."""
     if msg.is_fd:
         raise ValueError("a CAN FD frame has two bit rates: use frame_duration")
-    body = _classic_body(msg)
-    return len(body) + 15 + _stuff_count(body + format(_crc15(body), "015b")) + TRAILER_BITS
+    body, width = _classic_body(msg)
+    crc_width = width + 15
+    return crc_width + _stuff_count((body << 15) | _crc15(body, width), crc_width) + TRAILER_BITS
 
 
-def _crc15(bits: str) -> int:
-    """`crc(bits, CRC15_POLY, 15)` of a string of bits: the bits before the last whole bytes one
-    at a time, then a byte at a time by table."""
-    register = 0
-    lead = len(bits) % 8
-    for bit in bits[:lead]:
-        feedback = (bit == "1") ^ (register >> 14)
-        register = (register << 1) & 0x7FFF
-        if feedback:
-            register ^= CRC15_POLY
-    rest = bits[lead:]
-    if rest:
-        table = _CRC15_TABLE
-        for byte in int(rest, 2).to_bytes(len(rest) // 8, "big"):
-            register = ((register << 8) & 0x7FFF) ^ table[((register >> 7) ^ byte) & 0xFF]
-    return register
-
-
-def _classic_body(msg: can.Message) -> str:
-    """SOF through the data of a classic frame as a string of 0s and 1s (the same bits as
-    `_header` + `_payload`, built in one go: the simulated wire times every frame)."""
+def _classic_body(msg: can.Message) -> tuple[int, int]:
+    """SOF through the data of a classic frame as one number and its width in bits (the same bits
+    as `_header` + `_payload`, built in one go: the simulated wire times every frame)."""
     remote = 1 if msg.is_remote_frame else 0
     dlc = min(msg.dlc, 15)
     if msg.is_extended_id:
-        ident = msg.arbitration_id
-        head = f"0{ident >> 18:011b}11{ident & 0x3FFFF:018b}{remote}00{dlc:04b}"
+        ident = msg.arbitration_id & 0x1FFFFFFF
+        # SOF, 11 identifier bits, SRR and IDE recessive, 18 identifier bits, RTR, r1, r0, DLC
+        head = (ident >> 18) << 27 | 0b11 << 25 | (ident & 0x3FFFF) << 7 | remote << 6 | dlc
+        width = 39
     else:
-        head = f"0{msg.arbitration_id & 0x7FF:011b}{remote}00{dlc:04b}"
+        head = (msg.arbitration_id & 0x7FF) << 7 | remote << 6 | dlc  # SOF, id, RTR, IDE, r0, DLC
+        width = 19
     if remote or not msg.data:
-        return head
+        return head, width
     data = bytes(msg.data)
-    return head + format(int.from_bytes(data, "big"), f"0{8 * len(data)}b")
+    return (head << (8 * len(data))) | int.from_bytes(data, "big"), width + 8 * len(data)
 
 
-def _stuff_count(bits: str) -> int:
-    """`stuff_bits` over a string of bits, a run of equal bits at a time: a run of L bits that
-    starts with `carry` equal bits before it (a stuff bit of the same value) gets a stuff bit
-    after each five, and one that ends on a stuff bit hands the next run a carry of one."""
-    count = 0
-    carry = 0
-    for run in _RUN.finditer(bits):
-        length = run.end() - run.start() + carry
-        carry = 0
-        if length >= 5:
-            count += length // 5
-            if length % 5 == 0:
-                carry = 1  # the run ends on a stuff bit: the complement, which the next run continues
+def _crc15(bits: int, width: int) -> int:
+    """`crc(bits, CRC15_POLY, 15)` of the `width` bits of a number: the leading `width % 8` bits
+    at once (`_CRC15_LEAD`, from the zero register), then a byte at a time by table."""
+    lead = width % 8
+    rest = width - lead
+    register = _CRC15_LEAD[lead][bits >> rest]
+    table = _CRC15_TABLE
+    for byte in (bits & ((1 << rest) - 1)).to_bytes(rest // 8, "big"):
+        register = ((register << 8) & 0x7FFF) ^ table[((register >> 7) ^ byte) & 0xFF]
+    return register
+
+
+def _stuff_count(bits: int, width: int) -> int:
+    """`stuff_bits` over the `width` bits of a number: the leading `width % 8` bits at once
+    (`_STUFF_LEAD`), then a byte at a time through `_STUFF_TABLE` (the transmitter's state: last
+    bit and run length)."""
+    lead = width % 8
+    rest = width - lead
+    entry = _STUFF_LEAD[lead][bits >> rest]
+    state, count = entry >> 2, entry & 3
+    table = _STUFF_TABLE
+    for byte in (bits & ((1 << rest) - 1)).to_bytes(rest // 8, "big"):
+        entry = table[state << 8 | byte]
+        state = entry >> 2
+        count += entry & 3
     return count
+
+
+def _stuff_step(state: int, bit: int) -> tuple[int, int]:
+    """One bit through the stuffing transmitter. State: 0 before the first bit, else
+    1 + 5·last bit + (run length - 1). Returns the next state and whether a stuff bit followed."""
+    if state:
+        last, run = divmod(state - 1, 5)
+        if bit == last:
+            if run + 1 == 4:  # the fifth equal bit: its complement is stuffed, a run of one
+                return 1 + 5 * (1 - bit), 1
+            return state + 1, 0
+    return 1 + 5 * bit, 0
+
+
+def _stuff_through(state: int, value: int, width: int) -> int:
+    """The state after the `width` bits of `value` << 2 | the stuff bits among them."""
+    count = 0
+    for shift in range(width - 1, -1, -1):
+        state, stuffed = _stuff_step(state, (value >> shift) & 1)
+        count += stuffed
+    return state << 2 | count
+
+
+# Per state and byte (`state << 8 | byte`); and from the first bit, per count of leading bits.
+_STUFF_TABLE = tuple(_stuff_through(state, byte, 8) for state in range(11) for byte in range(256))
+_STUFF_LEAD = tuple(tuple(_stuff_through(0, value, lead) for value in range(1 << lead)) for lead in range(8))
+_CRC15_LEAD = tuple(
+    tuple(crc(_bits(value, lead), CRC15_POLY, 15) for value in range(1 << lead)) for lead in range(8)
+)
 
 
 def frame_duration(msg: can.Message, bitrate: int, data_bitrate: int | None = None) -> float:
