@@ -26,6 +26,10 @@ Interfaces for the code that builds on the replay:
   `retained/<name>.json` attachment: a part of a rotated recording that begins from a snapshot. A
   file that does not begin the run (such a part, or metadata `part` > 1) may carry frames in from
   before it: a controller's first drain may begin with frames not on record (counted as carried).
+- `verify_recording(path, external={NODE: PROGRAM})`: those controllers are run by the programs
+  named (`plcnet.runtime.replay_external`, over the lockstep protocol) instead of this project's
+  Python, and compared the same way; a whole recording only (not a part that begins from a
+  snapshot or a retained state), and `VerifyReport.external` names them.
 - `VerifyReport.end_states`: each controller's retained state where the replay ended (the same
   serialization, as JSON reads it back), and `end_live` its live state, so a chain of parts can
   check that each begins where the one before ended (`plcnet.runtime.replay_chain`); `end_devices`
@@ -55,7 +59,7 @@ import importlib
 import importlib.util
 import json
 import tempfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -70,6 +74,7 @@ from plcnet.control.plan import CellPlan
 from plcnet.control.retain import design_digest, opened, retained_attachment
 from plcnet.errors import InputError
 from plcnet.fieldbus import bus_node, cell_database, device_node
+from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
 from plcnet.runtime.cellrun import SIM_INTERFACE
 from plcnet.runtime.plan import plan_for_cell
 from plcnet.runtime.replay_base import Describer, Divergence, Replayer
@@ -115,6 +120,7 @@ class VerifyReport:
     # The re-executed devices' saved state where the replay ended (none: the devices were inputs).
     end_devices: dict[str, Any] | None = None
     plugged: tuple[str, ...] = ()  # what each plugged-in replayer compared, one line each
+    external: tuple[str, ...] = ()  # the controllers another program ran (lockstep protocol)
 
     @property
     def ok(self) -> bool:
@@ -125,8 +131,9 @@ class VerifyReport:
         counts = self.counts.values()
         scans, frames = sum(c.scans for c in counts), sum(c.frames for c in counts)
         beats, firings = sum(c.heartbeats for c in counts), sum(c.firings for c in counts)
+        by = f" ({', '.join(self.external)} by external programs)" if self.external else ""
         return (
-            f"{self.path}: {', '.join(self.nodes)} re-executed to t={self.end_time:.3f} s: "
+            f"{self.path}: {', '.join(self.nodes)} re-executed{by} to t={self.end_time:.3f} s: "
             f"{plural(scans, 'scan')} ({CYCLES_WITH_WORK}), {plural(frames, 'frame')} sent byte for byte, "
             f"{plural(beats, 'heartbeat state')}, {plural(firings, 'firing')}"
         )
@@ -231,14 +238,20 @@ def _plugged(context: ReplayContext) -> list[Replayer]:
 
 def verify_recording(
     path: str | Path, *, start_states: Mapping[str, Mapping[str, Any]] | None = None,
-    devices_until: float | None = None,
+    devices_until: float | None = None, external: Mapping[str, str] | None = None,
 ) -> VerifyReport:
     """Re-execute every recorded controller of a `plcnet run` recording and cross-check its views;
     the first divergence (see the module docstring). `devices_until`: the run time the next part's
-    snapshot was taken at, where `end_devices` is taken (else where the replay ended)."""
+    snapshot was taken at, where `end_devices` is taken (else where the replay ended); `external`:
+    the controllers other programs run, each program's command line."""
     run = RecordedRun(path)
     if not run.nodes:
         raise InputError("the recording names no controllers (metadata 'nodes'): nothing to verify", run.path)
+    external = dict(external or {})
+    for name in external:
+        if name not in run.nodes:
+            raise InputError(f"--external {name}: not a controller of the recording "
+                             f"(its controllers: {', '.join(run.nodes)})", run.path)
     cell, plan, database = _rebuild(run)
     describe = Describer(database)
     # A part after the first begins where its snapshot says (a run that went on, not a restart).
@@ -248,6 +261,8 @@ def verify_recording(
     if snapshot is not None and start_states is None:
         start_states = snapshot.controllers
     states = _start_states(run, plan, start_states)
+    if external:
+        _whole_run(run, snapshot, states, tuple(external))
     starts = run.start_times_ns()
     live = snapshot.live if snapshot is not None else {}
     origins = {name: float(live[name]["started_at"]) if name in live else seconds(starts.get(name, 0))
@@ -255,20 +270,23 @@ def verify_recording(
     retry_s = float(run.metadata.get("retry_s", DEFAULT_RETRY_S))
     # Recordings made before nodes stepped over lost frames say nothing: they ran strict (gap 1).
     counter_gap = int(run.metadata.get("counter_gap", "1"))
+    controllers: dict[str, ControllerReplay] = {}
     try:
-        controllers = {
-            name: ControllerReplay(
+        for name in run.nodes:
+            controllers[name] = ControllerReplay(
                 plan, name, database, describe,
                 origin=origins[name], on_grid=run.clock == "sim", retry_s=retry_s,
                 counter_gap=counter_gap, retained=states[name], retaining=run.retaining,
                 timing_recorded=run.metadata.get("scan_timing") == "recorded",
-                filtered=run.metadata.get("filters") == "reads",
+                filtered=run.metadata.get("filters") == "reads", program=external.get(name),
             )
-            for name in run.nodes
-        }
     except (KeyError, TypeError, ValueError) as exc:
+        _close(controllers.values())
         why = f"a retained state does not fit its controller: {exc!r}"
         raise InputError(why, run.path) from None
+    except BaseException:
+        _close(controllers.values())
+        raise
     try:
         for name, replay in controllers.items():
             if name in live:
@@ -306,9 +324,10 @@ def verify_recording(
         else:
             truncated = run.truncation is not None
             divergence = _first(replayer.finish(truncated) for replayer in replayers)
-        end_states = {name: replay.end_state() for name, replay in controllers.items()}
+        own = {name: replay for name, replay in controllers.items() if not replay.external}
+        end_states = {name: replay.end_state() for name, replay in own.items()}
         end_live = {name: json.loads(json.dumps(live_state(replay.stepped.node)))
-                    for name, replay in controllers.items()}
+                    for name, replay in own.items()}
         ends = [replayer.end_state(devices_until) for replayer in plugged if hasattr(replayer, "end_state")]
         said = tuple(replayer.summary() for replayer in plugged if hasattr(replayer, "summary"))
     finally:
@@ -320,8 +339,36 @@ def verify_recording(
     return VerifyReport(
         run.path, run.nodes, divergence, run.truncation if divergence is None else None,
         {name: r.counts for name, r in controllers.items()}, end, views, end_states, exact, end_live,
-        ends[0] if ends else None, said,
+        ends[0] if ends else None, said, tuple(external),
     )
+
+
+def _whole_run(
+    run: RecordedRun, snapshot: Snapshot | None, states: Mapping[str, Any], external: tuple[str, ...]
+) -> None:
+    """External controllers start where the run started, with this project's default settings:
+    an `InputError` for a recording they cannot verify."""
+    why = ""
+    if snapshot is not None or run.part > 1:
+        why = f"this is part {run.part} of a rotated recording, which begins from a snapshot"
+    elif any(states[name] is not None for name in external):
+        why = f"{', '.join(n for n in external if states[n] is not None)} began from a retained state"
+    elif run.retaining:
+        why = "its controllers retained their state (metadata retain=on)"
+    elif run.metadata.get("counter_gap", "1") != str(NODE_COUNTER_GAP):
+        why = f"it ran with alive-counter gap {run.metadata.get('counter_gap', '1')}, not {NODE_COUNTER_GAP}"
+    elif float(run.metadata.get("retry_s", DEFAULT_RETRY_S)) != DEFAULT_RETRY_S:
+        why = f"it ran with retry time {run.metadata['retry_s']} s, not {DEFAULT_RETRY_S:g} s"
+    elif run.metadata.get("filters") != "reads":
+        why = "its controllers ran without acceptance filters"
+    if why:
+        raise InputError(f"--external: external controllers verify whole recordings of runs with the "
+                         f"default settings (for now): {why}", run.path)
+
+
+def _close(replays: Iterable[ControllerReplay]) -> None:
+    for replay in replays:
+        replay.close()
 
 
 def _first(divergences: Sequence[Divergence | None] | Any) -> Divergence | None:

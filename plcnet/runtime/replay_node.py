@@ -20,6 +20,9 @@ signal but their scan timing, `Lateness` and `Overruns`, and the CRC over them),
 every firing (transition, global id, marking after), every gate change (`/net/gates`) and every
 frame its endpoint rejected (`/can/rejected`: reason, detail and the frame).
 
+The controller may be another program's (`plcnet.runtime.replay_external`): it is stepped the same
+way, over the lockstep protocol, and compared by the same code (a rejection on its reason and frame).
+
 On the simulated clock a scan's time is start + k·cycle, computed as the scheduler computes it, so
 the controller sees the very same float the run saw (a recording keeps nanoseconds); on the real
 clock the recorded times are used as they are.
@@ -44,6 +47,7 @@ from plcnet.fieldbus import Function, function_of
 from plcnet.fieldbus.e2e import CRC
 from plcnet.net.engine import Firing
 from plcnet.runtime.replay_base import Describer, Divergence, message_key
+from plcnet.runtime.replay_external import ExternalController
 from plcnet.trace.records import (
     CanFrame,
     CanRejected,
@@ -91,7 +95,7 @@ class Gate:
 class Rejection:
     time: float
     reason: str
-    detail: str
+    detail: str | None  # None: not told (a lockstep program tells the reason, not the wording)
     frame: can.Message
 
 
@@ -128,7 +132,7 @@ class _Capture(NullObserver):
     def gate(self, time: float, node: str, signal: str, value: bool) -> None:
         self.gates.append(Gate(time, signal, value))
 
-    def rejected(self, time: float, node: str, msg: can.Message, reason: str, detail: str) -> None:
+    def rejected(self, time: float, node: str, msg: can.Message, reason: str, detail: str | None) -> None:
         self.rejections.append(Rejection(time, reason, detail, msg))
 
 
@@ -151,16 +155,24 @@ class ControllerReplay:
         retaining: bool = False,
         timing_recorded: bool = True,
         filtered: bool = True,
+        program: str | None = None,
     ) -> None:
         """`timing_recorded`: the recording has each scan's timing where it matters, so heartbeats
-        are compared byte for byte (else on every signal but their timing)."""
+        are compared byte for byte (else on every signal but their timing); `program`: the
+        controller is that program's, stepped over the lockstep protocol (`ExternalController`)."""
         self.name = name
         self.timing_recorded = timing_recorded
         self.capture = _Capture(tuple(p.name for p in plan.controller(name).net.places))
         # The replay calls scans and heartbeats at the recorded times.
-        self.stepped = SteppedController(plan, name, database, self.capture, origin=origin, retry_s=retry_s,
-                                         counter_gap=counter_gap, retained=retained, retaining=retaining,
-                                         filtered=filtered)
+        self.stepped: SteppedController | ExternalController
+        if program is not None:
+            self.stepped = ExternalController(plan, name, database, self.capture, program=program,
+                                              origin=origin, filtered=filtered)
+        else:
+            self.stepped = SteppedController(plan, name, database, self.capture, origin=origin,
+                                             retry_s=retry_s, counter_gap=counter_gap, retained=retained,
+                                             retaining=retaining, filtered=filtered)
+        self.program = program
         self.origin = origin
         self.on_grid = on_grid
         self.describe = describe
@@ -171,8 +183,15 @@ class ControllerReplay:
         self.stepped.close()
 
     def end_state(self) -> dict[str, Any]:
-        """The controller's retained state now, as its state file would give it back."""
+        """The controller's retained state now, as its state file would give it back (not an
+        external program's: see `external`)."""
+        assert isinstance(self.stepped, SteppedController)
         return json.loads(json.dumps(self.stepped.node.retained()))
+
+    @property
+    def external(self) -> bool:
+        """Whether another program runs it (then what it retains is not known)."""
+        return self.program is not None
 
     # -- time --------------------------------------------------------------------------------
 
@@ -304,7 +323,7 @@ class ControllerReplay:
         got = self.capture.rejections.popleft() if self.capture.rejections else None
         time = seconds(record.time_ns)
         found = Rejection(time, record.reason, record.detail, record.frame.to_message())
-        same = got is not None and (got.reason, got.detail) == (found.reason, found.detail) and (
+        same = got is not None and got.reason == found.reason and got.detail in (None, found.detail) and (
             message_key(got.frame) == message_key(found.frame)) and abs(got.time - time) <= 1e-9
         if not same:
             return Divergence(time, self.name, REJECTED, self._rejection(got), self._rejection(found))
@@ -363,7 +382,8 @@ class ControllerReplay:
     def _rejection(self, item: Rejection | None) -> str:
         if item is None:
             return "nothing"
-        return f"{item.reason} ({item.detail}) of {self.describe.frame(item.frame)}"
+        detail = "" if item.detail is None else f" ({item.detail})"
+        return f"{item.reason}{detail} of {self.describe.frame(item.frame)}"
 
 
 def _gate(item: Gate | None) -> str:
