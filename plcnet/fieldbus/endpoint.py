@@ -3,10 +3,14 @@
 A frame that fails a check is counted by reason and returned as `Rejected`, never acted on. The
 per-identifier lookups are built once, so decoding a frame costs one dict lookup before cantools.
 
-cantools stays the codec: what it encoded for a message's signal values (counter included) and
-what it decoded from a payload is remembered per message, a bounded table each, because a cell
-sends the same few values again and again (a status, a heartbeat, their counters). The checks
-that depend on what came before (the alive counter) run on every frame.
+cantools stays the codec: what it encoded for a message's signal values and what it decoded from
+a payload is remembered per message, a bounded table each, because a cell sends the same few
+values again and again (a status, a heartbeat). The alive counter and the CRC are kept out of
+those tables: the counter's bits for each of its 16 values are what cantools encodes for it on
+its own (its field is disjoint from every other signal's), so a frame is the remembered payload
+with the counter's bits laid over it and its CRC computed, and a received payload is looked up
+with its counter and CRC bits masked. The checks that depend on what came before (the alive
+counter) run on every frame.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from cantools.database.errors import Error as CantoolsError
 
 from plcnet.errors import InputError
 from plcnet.fieldbus.crc import TABLE, XOR_OUT, data_id_state
-from plcnet.fieldbus.e2e import COUNTER, COUNTER_MODULO, CRC, check_e2e_layout
+from plcnet.fieldbus.e2e import COUNTER, COUNTER_BITS, COUNTER_MODULO, CRC, check_e2e_layout
 
 Value = int | float | str
 CODEC_KEPT = 4096  # payloads remembered per message (then forgotten, all at once)
@@ -75,8 +79,8 @@ class _Spec:
     """Everything decode and encode need about one message, looked up once by id or name."""
 
     __slots__ = (
-        "checked", "choices", "crc_byte", "decoded", "defaults", "encoded", "frame_id", "length", "message",
-        "name", "names", "sender", "start",
+        "checked", "choices", "counter_bits", "counter_mask", "counter_of", "crc_byte", "decoded", "defaults",
+        "encoded", "frame_id", "keep_mask", "length", "message", "name", "names", "sealed", "sender", "start",
     )
 
     def __init__(self, message: Message) -> None:
@@ -96,9 +100,29 @@ class _Spec:
             signal.name: _default(signal) for signal in message.signals if signal.name not in (COUNTER, CRC)
         }
         self.names = frozenset(self.defaults)
-        self.encoded: dict[tuple[Any, ...], bytes] = {}  # signal values (counter included) -> payload
-        self.decoded: dict[bytes, tuple[dict[str, Value], int, int, int]] = {}  # payload -> see decode
+        self.counter_bits: tuple[int, ...] = ()  # see lay_out, on first use
+        self.counter_of: dict[int, int] = {}
+        self.counter_mask = self.keep_mask = 0
+        self.encoded: dict[tuple[Any, ...], int] = {}  # signal values -> payload, counter and CRC 0
+        self.sealed: dict[int, bytes] = {}  # payload with its counter -> the frame's data, CRC filled in
+        self.decoded: dict[int, dict[str, Value]] = {}  # payload, counter and CRC masked -> signals
         self.checked: set[tuple[str, Any]] = set()  # (signal, value) pairs cantools found encodable
+
+    def lay_out(self) -> None:
+        """Where the counter's bits lie (each value's bits as a big-endian number, as cantools lays
+        them out: the value's bits alone, since the field is disjoint from the others) and the
+        mask of every other bit. On first use, so that endpoints start without encoding."""
+        zero = {**self.defaults, COUNTER: 0, CRC: 0}
+        base = int.from_bytes(self.message.encode(zero, strict=False), "big")
+        single = [int.from_bytes(self.message.encode({**zero, COUNTER: 1 << k}, strict=False), "big") ^ base
+                  for k in range(COUNTER_BITS)]
+        self.counter_bits = tuple(
+            sum(bits for k, bits in enumerate(single) if value >> k & 1) for value in range(COUNTER_MODULO)
+        )
+        self.counter_mask = self.counter_bits[COUNTER_MODULO - 1]
+        self.counter_of = {bits: value for value, bits in enumerate(self.counter_bits)}
+        crc_mask = 0xFF << (8 * (self.length - 1 - self.crc_byte))
+        self.keep_mask = ((1 << (8 * self.length)) - 1) & ~(self.counter_mask | crc_mask)
 
     def crc(self, data: bytes | bytearray) -> int:
         """CRC-8 over the data id and every data byte except the CRC byte."""
@@ -174,32 +198,41 @@ class Endpoint:
                 raise InputError(f"{name}: unknown signal(s) {unknown}")
             values.update(signals)
         counter = self._tx_counter.get(name, 0)
-        values[COUNTER] = counter
         try:
             key: tuple[Any, ...] | None = tuple(values.items())
-            data = spec.encoded.get(key)  # type: ignore[arg-type]
+            base = spec.encoded.get(key)  # type: ignore[arg-type]
         except TypeError:  # a value that cannot be a key (cantools will say whether it encodes)
-            key, data = None, None
-        if data is None:
+            key, base = None, None
+        if base is None:
+            values[COUNTER] = 0
             values[CRC] = 0
             # cantools checks each signal's value on its own: once a value has passed its check
             # it is encoded without it (the check costs as much as the encoding).
             checked = spec.checked
             strict = key is None or not all(pair in checked for pair in values.items())
             try:
-                payload = bytearray(spec.message.encode(values, strict=strict))
+                base = int.from_bytes(spec.message.encode(values, strict=strict), "big")
             except (CantoolsError, KeyError, ValueError, TypeError) as exc:
                 raise InputError(f"{name}: cannot encode: {exc}") from exc
             if strict and key is not None:
                 if len(checked) >= CODEC_KEPT:
                     checked.clear()
                 checked.update(values.items())
-            payload[spec.crc_byte] = spec.crc(payload)  # a plain, byte-aligned signal (the E2E layout)
-            data = bytes(payload)
             if key is not None:
                 if len(spec.encoded) >= CODEC_KEPT:
                     spec.encoded.clear()
-                spec.encoded[key] = data
+                spec.encoded[key] = base
+        if not spec.counter_bits:
+            spec.lay_out()
+        bits = base | spec.counter_bits[counter]
+        data = spec.sealed.get(bits)
+        if data is None:
+            payload = bytearray(bits.to_bytes(spec.length, "big"))
+            payload[spec.crc_byte] = spec.crc(payload)  # a plain, byte-aligned signal (the E2E layout)
+            data = bytes(payload)
+            if len(spec.sealed) >= CODEC_KEPT:
+                spec.sealed.clear()
+            spec.sealed[bits] = data
         self._tx_counter[name] = (counter + 1) % COUNTER_MODULO
         return can.Message(
             arbitration_id=spec.frame_id, data=data, is_extended_id=False, dlc=spec.length
@@ -229,20 +262,21 @@ class Endpoint:
             return self._reject(
                 msg, Reason.WRONG_LENGTH, f"{spec.name}: {len(data)} bytes, expected {spec.length}"
             )
-        payload = bytes(data)
-        known = spec.decoded.get(payload)
-        if known is None:
-            decoded = spec.message.decode(data, decode_choices=False, scaling=True)
-            crc = decoded.pop(CRC)
-            counter = decoded.pop(COUNTER)
+        if not spec.counter_bits:
+            spec.lay_out()
+        bits = int.from_bytes(data, "big")
+        signals = spec.decoded.get(bits & spec.keep_mask)
+        if signals is None:
+            signals = spec.message.decode(data, decode_choices=False, scaling=True)
+            del signals[CRC], signals[COUNTER]
             for signal, table in spec.choices:
-                value = decoded[signal]
-                decoded[signal] = table.get(value, value)
-            known = (decoded, crc, spec.crc(data), counter)
+                value = signals[signal]
+                signals[signal] = table.get(value, value)
             if len(spec.decoded) >= CODEC_KEPT:
                 spec.decoded.clear()
-            spec.decoded[payload] = known
-        signals, crc, expected_crc, counter = known
+            spec.decoded[bits & spec.keep_mask] = signals
+        crc, expected_crc = data[spec.crc_byte], spec.crc(data)
+        counter = spec.counter_of[bits & spec.counter_mask]
         if crc != expected_crc:
             return self._reject(
                 msg, Reason.BAD_CRC, f"{spec.name}: CRC 0x{crc:02X}, expected 0x{expected_crc:02X}"

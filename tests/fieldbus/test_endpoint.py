@@ -244,3 +244,53 @@ def test_fuzz_no_frame_escapes_and_every_frame_is_decoded_or_counted(robot_db, v
     assert accepted == endpoint.accepted
     assert accepted + sum(endpoint.rejected.values()) == len(frames)
     assert endpoint.rejected.get(Reason.UNDECODABLE, 0) == 0  # every failure has a precise reason
+
+
+PROBE_DBC = """VERSION ""
+BU_: Probe
+BO_ 256 Probe_Status: 8 Probe
+ SG_ CRC : 7|8@0+ (1,0) [0|255] "" Vector__XXX
+ SG_ Counter : 11|4@0+ (1,0) [0|15] "" Vector__XXX
+ SG_ Level : 15|4@0+ (1,0) [0|15] "" Vector__XXX
+ SG_ Speed : 23|12@0+ (1,0) [0|4095] "" Vector__XXX
+ SG_ Temp : 32|10@1- (0.5,-10) [-200|200] "" Vector__XXX
+ SG_ Mode : 48|3@1+ (1,0) [0|7] "" Vector__XXX
+ SG_ Flag : 55|1@1+ (1,0) [0|1] "" Vector__XXX
+BO_ 257 Probe_Beat: 2 Probe
+ SG_ Counter : 0|4@1+ (1,0) [0|15] "" Vector__XXX
+ SG_ State : 4|4@1+ (1,0) [0|15] "" Vector__XXX
+ SG_ CRC : 8|8@1+ (1,0) [0|255] "" Vector__XXX
+VAL_ 256 Mode 0 "Idle" 1 "Run" 2 "Fault" ;
+"""
+
+
+MODES = st.sampled_from(["Idle", "Run", "Fault"])
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(values=st.lists(st.tuples(st.integers(0, 4095), st.integers(-40, 40), MODES, st.integers(0, 1),
+                                 st.integers(0, 15)), min_size=1, max_size=40))
+def test_remembered_payloads_are_what_cantools_encodes_and_decodes(values) -> None:
+    """With the counter laid over remembered payloads (big- and little-endian fields, a counter
+    beside other signals in one byte), every frame is cantools' own encoding with counter and CRC,
+    and every decode is cantools' decode, however often values repeat under other counters."""
+    import cantools
+
+    database = cantools.database.load_string(PROBE_DBC, "dbc")
+    sender, receiver = Endpoint(database), Endpoint(database)
+    for number, (speed, temp, mode, flag, state) in enumerate(values * 3):  # repeats: remembered ones
+        status = {"Level": state, "Speed": speed, "Temp": temp / 2, "Mode": mode, "Flag": flag}
+        for name, signals in (("Probe_Status", status), ("Probe_Beat", {"State": state})):
+            msg = sender.encode(name, signals)
+            message = database.get_message_by_name(name)
+            spec_crc = receiver._by_name[name].crc(msg.data)
+            plain = {**signals, "Counter": number % 16}
+            if "Mode" in plain:
+                plain["Mode"] = {"Idle": 0, "Run": 1, "Fault": 2}[mode]
+            assert bytes(msg.data) == message.encode({**plain, "CRC": spec_crc})
+            frame = receiver.decode(msg)
+            assert isinstance(frame, Frame), frame
+            assert frame.counter == number % 16
+            decoded = message.decode(msg.data, decode_choices=True)
+            assert frame.signals == {k: (str(v) if k == "Mode" else v) for k, v in decoded.items()
+                                     if k not in (COUNTER, CRC)}
