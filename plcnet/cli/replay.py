@@ -10,6 +10,12 @@
   of the frames. The first line says what the cross-checks compared, the last what the
   re-execution compared: scans (cycles with work: the recorded scans that read frames or acted,
   not every cycle), frames sent byte for byte, heartbeat states and firings.
+- `--external NODE=PROGRAM` (repeatable, with `--verify` of one recording): controller NODE is
+  re-executed by `PROGRAM --lockstep` (the command split as a shell would) over the lockstep
+  protocol (`plcnet.control.lockstep`) instead of plcnet's own, and compared the same way; the
+  last line says which controllers ran external. A program that breaks the protocol (a wrong
+  handshake, a line that is no output, no answer, an early exit) is bad input, named with the line
+  it was answering. `python -m plcnet.runtime.lockstep CELL NODE` is the reference program.
 - `--bus INTERFACE:CHANNEL [--speed X]`: send the recorded CAN frames (`/can/frames`, the bus as
   it was seen) onto the bus with their original timing, X times faster (absolute deadlines, like
   can-utils' canplayer), and print how late the frames went out.
@@ -54,26 +60,49 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     mode.add_argument("--bus", metavar="INTERFACE:CHANNEL", help="play the recorded frames onto this bus")
     parser.add_argument("--speed", type=float, default=1.0, metavar="X",
                         help="with --bus: play X times faster than recorded (default 1)")
+    parser.add_argument("--external", action="append", default=[], metavar="NODE=PROGRAM",
+                        help="with --verify: controller NODE is run by 'PROGRAM --lockstep' over the "
+                             "lockstep protocol (repeatable)")
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     files: list[str] = args.files
+    external = _external(args.external, files[0])
+    if external and args.bus is not None:
+        raise InputError("--external needs --verify, not --bus", files[0])
     if args.bus is None:
         if args.speed != 1.0:
             raise InputError("--speed needs --bus", files[0])
         if len(files) > 1 or Path(files[0]).is_dir():
+            if external:
+                raise InputError("--external: external controllers verify one whole recording, "
+                                 "not the parts of a rotated one (for now)", files[0])
             return _verify_chain(files)
-        return _verify(files[0])
+        return _verify(files[0], external)
     if len(files) > 1:
         raise InputError("--bus plays one recording, not several", files[1])
     return _play(files[0], args.bus, args.speed)
 
 
-def _verify(path: str) -> int:
+def _external(specs: list[str], path: str) -> dict[str, str]:
+    """`NODE=PROGRAM` arguments as a mapping (each node once)."""
+    external: dict[str, str] = {}
+    for spec in specs:
+        node, equals, program = spec.partition("=")
+        node, program = node.strip(), program.strip()
+        if not equals or not node or not program:
+            raise InputError(f"--external {spec!r}: not NODE=PROGRAM", path)
+        if node in external:
+            raise InputError(f"--external {node}: given twice", path)
+        external[node] = program
+    return external
+
+
+def _verify(path: str, external: dict[str, str] | None = None) -> int:
     from plcnet.runtime.replay import verify_recording
 
-    report = verify_recording(path)
+    report = verify_recording(path, external=external)
     lines = report.lines()
     if report.divergence is not None:
         print(f"plcnet replay: {lines[0]}", file=sys.stderr)

@@ -233,7 +233,7 @@ class ExternalController:
             self._unanswered.pop(0)
 
     def _handshake(self) -> None:
-        step = "nothing yet (its first line)"
+        step = "in its first line"
         line = self._read_line(step, self._start_timeout_s)
         try:
             node = parse_handshake(line)
@@ -246,37 +246,38 @@ class ExternalController:
     def _answer(self, step: str) -> None:
         """Read the program's answer to input line `step` up to its `.`, handing each output on."""
         while True:
-            line = self._read_line(repr(step), self._line_timeout_s)
+            where = f"answering {step!r}"
+            line = self._read_line(where, self._line_timeout_s)
             if line == ".":
                 return
             try:
                 output = parse_output(line)
             except LockstepError as exc:
-                raise self._failure(repr(step), str(exc)) from None
-            self._hand_on(output, repr(step))
+                raise self._failure(where, str(exc)) from None
+            self._hand_on(output, where)
 
-    def _hand_on(self, output: object, step: str) -> None:
+    def _hand_on(self, output: object, where: str) -> None:
         name, observer = self.name, self.observer
         match output:
             case Sent(at, frame):
                 observer.frame(at, name, "tx", frame)
             case Fired(at, transition, gid, marking):
-                observer.firing(at, name, self._firing(transition, marking, step), gid)
+                observer.firing(at, name, self._firing(transition, marking, where), gid)
             case GateChanged(at, signal, value):
                 observer.gate(at, name, signal, value)
             case Rejected(at, reason, frame):
                 observer.rejected(at, name, frame, reason, None)  # type: ignore[arg-type]
             case Failed(text):
-                raise self._failure(step, f"error {text}")
+                raise self._failure(where, f"error {text}")
 
-    def _firing(self, transition: str, marking: tuple[str, ...], step: str) -> Firing:
+    def _firing(self, transition: str, marking: tuple[str, ...], where: str) -> Firing:
         unknown = [p for p in marking if p not in self._index]
         if unknown:
-            raise self._failure(step, f"firing {transition}: no place {unknown[0]!r} in {self.name}'s net")
+            raise self._failure(where, f"firing {transition}: no place {unknown[0]!r} in {self.name}'s net")
         bits = sum(1 << self._index[p] for p in marking)
         return Firing(transition, (), (), (), bits, self._places)
 
-    def _read_line(self, step: str, timeout_s: float) -> str:
+    def _read_line(self, where: str, timeout_s: float) -> str:
         """The program's next line, or an `InputError` for an exit, a timeout or no text."""
         assert self._process.stdout is not None
         fd = self._process.stdout.fileno()
@@ -285,23 +286,23 @@ class ExternalController:
             left = deadline - time.monotonic()
             ready = select.select([fd], [], [], max(left, 0.0))[0] if left > 0 else []
             if not ready:
-                raise self._failure(step, f"no answer within {timeout_s:g} s")
+                raise self._failure(where, f"no answer within {timeout_s:g} s")
             chunk = os.read(fd, 65536)
             if not chunk:
                 self._process.wait()
                 code = self._process.returncode
                 why = f"it exited (status {code})" if not self._buffer else "it exited inside a line"
-                raise self._failure(step, why)
+                raise self._failure(where, why)
             self._buffer += chunk
         raw, self._buffer = self._buffer.split(b"\n", 1)
         try:
             return raw.decode("utf-8").rstrip("\r")
         except UnicodeDecodeError:
-            raise self._failure(step, f"{raw[:40]!r} is not text") from None
+            raise self._failure(where, f"{raw[:40]!r} is not text") from None
 
-    def _failure(self, step: str, why: str) -> InputError:
+    def _failure(self, where: str, why: str) -> InputError:
         said = self._said()
-        return InputError(f"{self._who()} answering {step}: {why}" + (f" (it said: {said})" if said else ""))
+        return InputError(f"{self._who()} {where}: {why}" + (f" (it said: {said})" if said else ""))
 
     def _said(self) -> str:
         """The last line the program wrote on stderr, if any."""
