@@ -17,8 +17,13 @@ is bad input: an `InputError` naming the program and the line it was answering.
 What the replay reads of a controller besides its outputs is known from outside the program:
 its acceptance filters and watchdog limit from the plan (as the run's controller had them), whether
 it is silent from the crashes and resumes it was given, its worst scan lateness from the scans it
-was given (`OutsideView`). What it retains is not: an external controller verifies a whole
-recording, from the start of the run (no rotated part, no retained state to restore).
+was given (`OutsideView`). Time passing again to the instant it last passed to is not sent: the
+replay lets time pass to a microsecond after each recorded time before its records, and a scan or
+heartbeat at that recorded time in between could only have set a timer due within that
+microsecond, which no controller has (this halves the lines a replay sends).
+
+What it retains is not known: an external controller verifies a whole recording, from the start
+of the run, made with the default settings (no rotated part, no retained state to restore).
 """
 
 from __future__ import annotations
@@ -122,7 +127,7 @@ class ExternalController:
         self._line_timeout_s = line_timeout_s
         self._start_timeout_s = start_timeout_s
         self._now = origin
-        self._last: str | None = None  # the last line sent (a repeated advance is not sent again)
+        self._advanced_to: float | None = None  # where the last `advance` took it
         self._buffer = b""
         self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 (closed by close(), with the program)
         try:
@@ -215,10 +220,11 @@ class ExternalController:
         return f"external controller {self.name} ({self.program})"
 
     def _send(self, events: list[Event]) -> None:
+        if len(events) == 1 and isinstance(events[0], Advance):
+            if events[0].until == self._advanced_to:
+                return  # time passed to this instant already (see the module docstring)
+            self._advanced_to = events[0].until
         lines = [format_event(event) for event in events]
-        if len(lines) == 1 and lines[0] == self._last and lines[0].startswith("advance"):
-            return  # time passed to the same instant again: its timers have run
-        self._last = lines[-1] if lines else self._last
         assert self._process.stdin is not None
         with contextlib.suppress(OSError):  # it has exited: said when its answer is read
             self._process.stdin.write("".join(line + "\n" for line in lines).encode())
