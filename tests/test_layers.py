@@ -21,6 +21,8 @@ ALLOWED: dict[str, set[str]] = {
     "trace": BASE,
     "rulebook": BASE | {"net", "cell", "design", "fieldbus", "devices"},
     "runtime": BASE | {"net", "cell", "design", "control", "fieldbus", "devices", "trace", "rulebook"},
+    # Beside runtime: it reads plans and writes sources, it never runs them.
+    "codegen": BASE | {"net", "cell", "design", "control", "fieldbus", "devices"},
     "testing": BASE | {"net", "cell", "design", "control", "fieldbus", "devices", "trace", "runtime",
                        "rulebook"},
     "cli": None,  # the top: anything

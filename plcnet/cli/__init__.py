@@ -35,6 +35,7 @@ SUBCOMMANDS: dict[str, str] = {  # name -> the line `plcnet --help` shows for it
     "trace": "summarise a recording, print its firings or export its frames",
     "dbc": "generate the DBC file of a cell's bus",
     "home": "bring every machine of a cell to rest (with its controllers stopped)",
+    "codegen": "generate C or Structured Text controllers from a cell's nets",
 }
 
 

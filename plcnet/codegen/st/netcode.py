@@ -99,7 +99,7 @@ class NetCode:
         self.cmd_sent = namer.name("CmdSent")
         self.firings = namer.name("Firings")
         self.fault = namer.name("Fault")
-        self.step = namer.name("Step")
+        self.step = namer.name("Member")
         self.units = rank_units(net, namer)
         self.rotation_of: dict[str, tuple[Rotation, int]] = {
             name: (unit.rotation, k)

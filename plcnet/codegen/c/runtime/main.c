@@ -1,0 +1,26 @@
+/* A generated plcnet controller: `--lockstep` (stdin/stdout), else `--channel NAME` (SocketCAN). */
+#include <stdio.h>
+#include <string.h>
+
+#include "lockstep.h"
+
+static plc_node the_node; /* all the controller's memory: static, nothing allocated */
+
+int main(int argc, char **argv) {
+    const char *channel = "vcan0";
+    int lockstep = 0;
+    for (int i = 1; i < argc; i++) {
+        if (strcmp(argv[i], "--lockstep") == 0) {
+            lockstep = 1;
+        } else if (strcmp(argv[i], "--channel") == 0 && i + 1 < argc) {
+            channel = argv[++i];
+        } else {
+            fprintf(stderr, "usage: %s --lockstep | --channel NAME\n", argv[0]);
+            return 2;
+        }
+    }
+    if (lockstep) {
+        return plc_lockstep(&the_node, stdin);
+    }
+    return plc_socketcan(&the_node, channel);
+}
