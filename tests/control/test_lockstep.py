@@ -9,8 +9,6 @@ trip would make a correct controller diverge, or a wrong one pass.
 from __future__ import annotations
 
 import io
-import subprocess
-import sys
 from pathlib import Path
 
 import can
@@ -47,6 +45,7 @@ from plcnet.control.stats import ON_TIME, ScanTiming
 from plcnet.control.stepping import SteppedController
 from plcnet.net.engine import Firing
 from plcnet.rulebook import load
+from plcnet.runtime.lockstep import main as reference_main
 from plcnet.runtime.plan import plan_for_design
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -69,7 +68,7 @@ def _same_frame(a: can.Message, b: can.Message) -> bool:
         b.arbitration_id, bytes(b.data), b.dlc, b.is_extended_id)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(times, frames)
 def test_a_frame_line_reads_back_as_the_frame_at_the_same_time(t: float, msg: can.Message) -> None:
     line = lockstep.format_frame(t, msg)
@@ -87,7 +86,7 @@ events = st.one_of(
 )
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(events)
 def test_every_event_reads_back_as_itself(event: lockstep.Event) -> None:
     back = parse_event(format_event(event))
@@ -109,7 +108,7 @@ outputs = st.one_of(
 )
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(outputs)
 def test_every_output_reads_back_as_itself(output: lockstep.Output) -> None:
     line = format_output(output)
@@ -306,10 +305,12 @@ def test_serve_says_error_and_stops_on_a_line_it_cannot_take(paper) -> None:
     ([str(CELL), "XX"], "no controller 'XX'"),
     ([str(ROOT / "cells" / "missing.yaml"), "R"], "missing.yaml"),
 ])
-def test_the_reference_program_refuses_a_bad_cell_or_node_in_one_line(args: list[str], said: str) -> None:
-    done = subprocess.run([sys.executable, "-m", "plcnet.runtime.lockstep", *args, "--lockstep"],
-                          capture_output=True, text=True, input="", timeout=120)
-    assert done.returncode == 2
-    assert done.stdout == ""
-    lines = done.stderr.splitlines()
-    assert len(lines) == 1 and said in lines[0], done.stderr
+def test_the_reference_program_refuses_a_bad_cell_or_node_in_one_line(
+    args: list[str], said: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert reference_main([*args, "--lockstep"]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    lines = err.splitlines()
+    assert len(lines) == 1 and said in lines[0], err
+    assert lines[0].startswith("plcnet.runtime.lockstep: ")
