@@ -71,6 +71,7 @@ from plcnet.net.engine import Firing
 
 START_TIMEOUT_S = 60.0  # for the handshake: the program may build its cell first, on a loaded host
 LINE_TIMEOUT_S = 5.0  # for each answer after it
+MAX_LINE = 1 << 16  # no line of the protocol comes near this
 
 
 @dataclass
@@ -295,11 +296,15 @@ class ExternalController:
                 raise self._failure(where, f"no answer within {timeout_s:g} s")
             chunk = os.read(fd, 65536)
             if not chunk:
-                self._process.wait()
-                code = self._process.returncode
+                try:
+                    code = self._process.wait(timeout=timeout_s)
+                except subprocess.TimeoutExpired:
+                    raise self._failure(where, "it closed its output") from None
                 why = f"it exited (status {code})" if not self._buffer else "it exited inside a line"
                 raise self._failure(where, why)
             self._buffer += chunk
+            if len(self._buffer) > MAX_LINE and b"\n" not in self._buffer:
+                raise self._failure(where, f"a line longer than {MAX_LINE} bytes")
         raw, self._buffer = self._buffer.split(b"\n", 1)
         try:
             return raw.decode("utf-8").rstrip("\r")

@@ -19,11 +19,15 @@ import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from plcnet.cli import main
+from plcnet.control.lockstep import format_time
 from plcnet.control.observer import NullObserver
 from plcnet.errors import InputError
 from plcnet.rulebook import load
+from plcnet.runtime.lockstep import on_grid
 from plcnet.runtime.plan import plan_for_design
 from plcnet.runtime.replay_external import ExternalController
 from plcnet.testing.hilcell import start_cell
@@ -241,3 +245,17 @@ def test_a_part_of_a_rotated_recording_is_refused(tmp_path: Path, capsys: pytest
     assert main(["replay", "--verify", *map(str, parts), "--external", f"R={reference(PAPER, 'R')}"]) == 2
     errors = capsys.readouterr().err.splitlines()
     assert len(errors) == 1 and "not the parts of a rotated one" in errors[0], errors
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(min_value=0, max_value=10**11), st.sampled_from([0.002, 0.01, 0.02, 0.05, 0.1]),
+       st.integers(min_value=0, max_value=10**6))
+def test_a_deadline_written_with_nine_decimals_is_read_back_as_the_schedulers_float(
+    origin_ns: int, period: float, k: int
+) -> None:
+    origin = origin_ns / 1e9
+    deadline = origin + k * period  # as the scheduler computes it
+    written = float(format_time(deadline))
+    assert on_grid(written, origin, period) == deadline
+    off = deadline + 1e-6  # not a deadline: left as it is
+    assert on_grid(float(format_time(off)), origin, period) == float(format_time(off))
