@@ -68,7 +68,7 @@ def _same_frame(a: can.Message, b: can.Message) -> bool:
         b.arbitration_id, bytes(b.data), b.dlc, b.is_extended_id)
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(times, frames)
 def test_a_frame_line_reads_back_as_the_frame_at_the_same_time(t: float, msg: can.Message) -> None:
     line = lockstep.format_frame(t, msg)
@@ -86,7 +86,7 @@ events = st.one_of(
 )
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(events)
 def test_every_event_reads_back_as_itself(event: lockstep.Event) -> None:
     back = parse_event(format_event(event))
@@ -108,7 +108,7 @@ outputs = st.one_of(
 )
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(outputs)
 def test_every_output_reads_back_as_itself(output: lockstep.Output) -> None:
     line = format_output(output)

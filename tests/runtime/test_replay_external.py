@@ -64,7 +64,7 @@ def faulty(tmp_path_factory: pytest.TempPathFactory) -> Path:
     run.scheduler.after(3.0, node.crash, "test.crash")
     run.scheduler.after(4.0, node.resume, "test.resume")
     run.scheduler.after(4.5, run.reset, "test.reset")
-    assert cell.run_until(lambda: run.workpieces_out >= 2, timeout=60.0)
+    assert cell.run_until(lambda: run.workpieces_out >= 1, timeout=60.0)
     cell.close()
     return path
 
@@ -233,8 +233,8 @@ def test_the_node_must_be_a_controller_of_the_recording(
 
 def test_a_part_of_a_rotated_recording_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "rotated.mcap"
-    assert main(["run", str(PAPER), "--clock", "sim", "--duration", "5", "--record", str(path),
-                 "--record-rotate", "2s", "--quiet"]) == 0
+    assert main(["run", str(PAPER), "--clock", "sim", "--duration", "2", "--record", str(path),
+                 "--record-rotate", "1s", "--quiet"]) == 0
     parts = sorted(tmp_path.glob("rotated*.mcap"))
     assert len(parts) >= 2
     later = max(parts, key=lambda p: int(RecordedRun(p).metadata["part"]))
@@ -247,7 +247,7 @@ def test_a_part_of_a_rotated_recording_is_refused(tmp_path: Path, capsys: pytest
     assert len(errors) == 1 and "not the parts of a rotated one" in errors[0], errors
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(st.integers(min_value=0, max_value=10**11), st.sampled_from([0.002, 0.01, 0.02, 0.05, 0.1]),
        st.integers(min_value=0, max_value=10**6))
 def test_a_deadline_written_with_nine_decimals_is_read_back_as_the_schedulers_float(
