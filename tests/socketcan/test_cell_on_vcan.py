@@ -51,7 +51,7 @@ from plcnet.trace.summary import summarise
 WORKPIECES = 3
 GARBAGE = "05A#DEADBEEF"  # function 0 is no function of the protocol: an id no node reads
 CONTROLLERS = ("system", *MACHINES)
-STARTUP_S = 60.0  # a Python process takes ~5 s to start in the guest, and they share one CPU
+STARTUP_S = 120.0  # a Python process takes 5-40 s to start in the guest (one CPU, shared)
 RUN_S = 60.0
 QUIET_S = 1.0  # longer than any firmware action of the quick cell
 

@@ -36,7 +36,7 @@ from plcnet.runtime.replay import verify_recording
 from plcnet.trace.reader import TraceReader
 
 CONTROLLERS = ("system", *MACHINES)
-STARTUP_S = 60.0  # a Python process takes ~5 s to start in the guest, and they share one CPU
+STARTUP_S = 120.0  # a Python process takes 5-40 s to start in the guest (one CPU, shared)
 RUN_S = 60.0
 DEAD_S = 2.0  # how long a killed controller stays down before it is started again
 HOLD_ALLOWANCE = 1.25  # a held bus may carry this much over heartbeats and status (answers, and

@@ -7,8 +7,11 @@ The guest has one CPU and slow system calls: processes are started in the order 
 find its peers already talking (emulator, machine controllers, system), each starts at the lowest
 priority and is raised to the normal one once it talks (so a Python start-up, seconds of CPU, does
 not starve the running nodes' scans past their silence limits), and watched frames are filtered
-in the kernel. The heartbeat is 250 ms instead of 100 ms (device silence after 0.75 s), for the
-same reason.
+in the kernel. Every node scans every 50 ms instead of 10 ms (a watchdog of 2.5 s: the guest's
+system calls make a 10 ms scan in six processes cost it most of its CPU, and scans ran up to 0.9 s
+late), the emulated firmware cycles every 20 ms instead of 2 ms (500 wake-ups a second kept the
+guest's CPU busy, so a process starting at the lowest priority waited for minutes) and the
+heartbeat is 500 ms instead of 100 ms (silence after 1.5 s), for the same reason.
 """
 
 from __future__ import annotations
@@ -35,10 +38,14 @@ ROOT = Path(__file__).resolve().parents[2]
 ROBOT_CELL = ROOT / "cells" / "robot_cell.yaml"
 MACHINES = ("CV1", "R", "MC", "CV2")
 LAST_GLOBAL = 6  # G6, end of carrying out: one workpiece out
+SCAN_MS = 50  # every node's cycle in the guest (the cell's 10 ms is a test of the host)
+FIRMWARE_CYCLE_MS = 20  # the emulated firmware's cycle in the guest (2 ms by default)
 QUICK_TIMINGS = {
     "carry_s: 1.0": "carry_s: 0.3",
     "process_s: 2.0": "process_s: 0.5",
-    "heartbeat_ms: 100": "heartbeat_ms: 250",
+    "system: {node: 1, scan_ms: 10, heartbeat_ms: 100}":
+        f"system: {{node: 1, scan_ms: {SCAN_MS}, heartbeat_ms: 500}}",
+    **{f"    node: {node}\n": f"    node: {node}\n    scan_ms: {SCAN_MS}\n" for node in range(2, 6)},
 }
 STARTING_NICE = 19
 FIRE_ID = 0x081
@@ -132,7 +139,7 @@ def plcnet_run(cell: Path, folder: Path, node: str, *extra: str) -> Daemon:
 
 def plcnet_emulate(cell: Path, folder: Path, name: str = "emulate") -> Daemon:
     args = ["emulate", str(cell), "--bus", "socketcan:vcan0", "--clock", "real", "--quiet",
-            "--record", str(folder / f"{name}.mcap")]
+            "--cycle-ms", str(FIRMWARE_CYCLE_MS), "--record", str(folder / f"{name}.mcap")]
     return Daemon(name, args, folder)
 
 
