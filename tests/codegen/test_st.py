@@ -12,7 +12,6 @@ protocol's inputs and outputs per global transition by role, one transition body
 
 from __future__ import annotations
 
-import ast
 import re
 import subprocess
 import sys
@@ -24,9 +23,8 @@ from importlib import metadata, resources
 from pathlib import Path
 
 import pytest
-import tree_sitter_iec61131_3_st
 import xmlschema
-from tree_sitter import Language, Node, Parser
+from st_reading import PARSER, Decl, assigned_true, declarations, parse_block, quoted
 
 from plcnet.cli import main
 from plcnet.codegen.st import write_project
@@ -44,7 +42,6 @@ TC6 = "{http://www.plcopen.org/xml/tc6_0201}"
 XHTML = "{http://www.w3.org/1999/xhtml}"
 IEC_IDENTIFIER = re.compile(r"^(?!.*__)[A-Za-z_][A-Za-z0-9_]*(?<!_)$")
 SECTIONS = {"inputVars": "VAR_INPUT", "outputVars": "VAR_OUTPUT", "localVars": "VAR", "tempVars": "VAR_TEMP"}
-PARSER = Parser(Language(tree_sitter_iec61131_3_st.language()))
 
 
 @dataclass(frozen=True)
@@ -101,85 +98,6 @@ def tc6_schema(tmp_path_factory: pytest.TempPathFactory) -> xmlschema.XMLSchema:
         member = next(m for m in archive.getmembers() if m.name.endswith("/tc6_xml_v201.xsd"))
         text = archive.extractfile(member).read().decode("utf-8")
     return xmlschema.XMLSchema(text)
-
-
-# -- reading ST with tree-sitter -----------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Decl:
-    name: str
-    type: str
-    section: str
-    retain: bool
-    init: str | None
-    doc: str
-
-
-def text(node: Node) -> str:
-    return node.text.decode("utf-8")
-
-
-def parse_block(source: str) -> tuple[str, Node]:
-    """The one FUNCTION_BLOCK of `source`: its name and node; a syntax error fails the test."""
-    tree = PARSER.parse(source.encode("utf-8"))
-    assert not tree.root_node.has_error, f"syntax error near {first_error(tree.root_node)}"
-    blocks = [n for n in tree.root_node.children if n.type == "function_block_declaration"]
-    assert len(blocks) == 1
-    name = next(c for c in blocks[0].children if c.type == "identifier")
-    return text(name), blocks[0]
-
-
-def first_error(node: Node) -> str:
-    if node.type == "ERROR" or node.is_missing:
-        return f"line {node.start_point[0] + 1}: {text(node)[:40]!r}"
-    for child in node.children:
-        if child.has_error:
-            return first_error(child)
-    return "?"
-
-
-def declarations(block: Node) -> list[Decl]:
-    out = []
-    for section in block.children:
-        if not section.type.startswith("var"):
-            continue
-        keyword = text(section.children[0])
-        retain = any(c.type == "var_qualifier_list" and "RETAIN" in text(c).upper() for c in section.children)
-        children = section.children
-        for i, decl in enumerate(children):
-            if decl.type != "variable_declaration":
-                continue
-            after = children[i + 1] if i + 1 < len(children) else None
-            doc = ""
-            if after is not None and after.type == "comment" and after.start_point[0] == decl.end_point[0]:
-                doc = text(after)[2:-2].strip()
-            names = [text(c) for c in decl.children_by_field_name("names")]
-            kind = text(decl.child_by_field_name("type"))
-            init = decl.child_by_field_name("value") or decl.child_by_field_name("initial_value")
-            for name in names:
-                out.append(Decl(name, kind, keyword, retain, text(init) if init else None, doc))
-    return out
-
-
-def assigned_true(block: Node) -> Counter[str]:
-    """How often each variable is set TRUE anywhere in the body."""
-    found: Counter[str] = Counter()
-    stack = [block]
-    while stack:
-        node = stack.pop()
-        if node.type == "assignment_statement":
-            left, right = node.child_by_field_name("left"), node.child_by_field_name("right")
-            if left is not None and right is not None and text(right).upper() == "TRUE":
-                found[text(left)] += 1
-        stack.extend(node.children)
-    return found
-
-
-def quoted(doc: str, prefix: str) -> str | None:
-    """The net name quoted after `prefix` in a declaration's comment."""
-    match = re.match(re.escape(prefix) + r" ('(?:[^'\\]|\\.)*'|\"(?:[^\"\\]|\\.)*\")", doc)
-    return ast.literal_eval(match.group(1)) if match else None
 
 
 def role(plan: CellPlan, gid: str, name: str) -> str:
