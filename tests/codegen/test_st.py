@@ -298,3 +298,7 @@ def test_cli_writes_the_st_project(
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "NOPE" in err and "robot_cell.yaml" in err
     assert not (tmp_path / "x").exists()
+    (tmp_path / "taken").write_text("a file, not a folder")
+    assert main(["codegen", str(cell), "-o", str(tmp_path / "taken" / "out"), "--lang", "st"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "taken" in err and "Traceback" not in err
