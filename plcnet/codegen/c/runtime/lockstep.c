@@ -26,7 +26,7 @@ static void on_fire(void *ctx, double t, int k, const char *gid, const plc_bits 
     const plc_plan *p = &plc_the_plan;
     printf("fire %.9f %s %s ", t, p->transitions[k].name, gid ? gid : "-");
     int any = 0;
-    for (int i = 0; i < PLC_NPLACES; i++) {
+    for (int i = 0; i < p->nplaces; i++) {
         if (marking->w[i / 64] >> (i % 64) & 1u) {
             printf("%s%s", any ? "," : "", p->place_names[i]);
             any = 1;

@@ -27,7 +27,7 @@ static int peer_of_message(const plc_plan *p, int message) {
 }
 
 static int global_by_number(const plc_plan *p, int64_t number) {
-    for (int g = 0; g < PLC_NGLOBALS; g++) {
+    for (int g = 0; g < p->nglobals; g++) {
         if (p->globals[g].number == number) {
             return g;
         }
@@ -167,7 +167,7 @@ static void part_fired(plc_node *node, int g) {
     node->fired_seq[g] = plc_next_seq(node->fired_seq[g]);
     node->pending_seq[g] = 0;
     uint64_t conflicts = node->plan->globals[g].conflicts;
-    for (int o = 0; o < PLC_NGLOBALS; o++) {
+    for (int o = 0; o < node->plan->nglobals; o++) {
         if (conflicts >> o & 1u) {
             node->pending_seq[o] = 0;
         }
@@ -273,7 +273,7 @@ void plc_machine_heartbeat_counts(const plc_node *node, int64_t *reports, int64_
     *reports = (int64_t)(node->reports_sent % 256);
     *fires = (int64_t)(node->fires_done % 256);
     int any = 0;
-    for (int g = 0; g < PLC_NGLOBALS; g++) {
+    for (int g = 0; g < node->plan->nglobals; g++) {
         any |= node->fired_seq[g] != 0;
     }
     *fresh = node->reports_sent == 0 && node->fires_done == 0 && !any;
@@ -320,8 +320,8 @@ void plc_machine_scan(plc_node *node, const plc_frame *frames, int n) {
     }
 
     /* the input image's signals, in the order Python's dict has them */
-    int names[PLC_NSIGNALS + 1];
-    uint8_t values[PLC_NSIGNALS + 1];
+    int names[PLC_NSIGNALS_MAX + 1];
+    uint8_t values[PLC_NSIGNALS_MAX + 1];
     int count = 0;
     for (int o = 0; o < node->nstatus_order; o++) {
         int s = node->status_order[o];
@@ -381,7 +381,7 @@ void plc_machine_scan(plc_node *node, const plc_frame *frames, int n) {
         /* pending coordinated reports, in the order they were made */
         int order[PLC_NGLOBALS_MAX];
         int no = 0;
-        for (int g = 0; g < PLC_NGLOBALS; g++) {
+        for (int g = 0; g < p->nglobals; g++) {
             if (node->pending_seq[g] && p->globals[g].role == ROLE_PARTICIPANT) {
                 int at = no++;
                 while (at > 0 && node->pending_order[order[at - 1]] > node->pending_order[g]) {
@@ -432,11 +432,11 @@ void plc_machine_scan(plc_node *node, const plc_frame *frames, int n) {
     if (node->state != ST_RUN) {
         return;
     }
-    uint8_t skip[PLC_NTRANS];
+    uint8_t skip[PLC_NTRANS_MAX];
     memset(skip, 0, sizeof skip);
     plc_bits used;
     memset(&used, 0, sizeof used);
-    for (int g = 0; g < PLC_NGLOBALS; g++) {
+    for (int g = 0; g < p->nglobals; g++) {
         int part = p->globals[g].part;
         if (part >= 0) {
             skip[part] = 1;
@@ -447,8 +447,8 @@ void plc_machine_scan(plc_node *node, const plc_frame *frames, int n) {
             }
         }
     }
-    int fired[PLC_NTRANS];
-    plc_bits markings[PLC_NTRANS];
+    int fired[PLC_NTRANS_MAX];
+    plc_bits markings[PLC_NTRANS_MAX];
     int nfired = 0;
     plc_engine_scan(node, skip, &used, fired, markings, &nfired);
     for (int i = 0; i < nfired; i++) {
@@ -457,7 +457,7 @@ void plc_machine_scan(plc_node *node, const plc_frame *frames, int n) {
     /* responder_ready on the fireable set after the scan */
     int ready[PLC_NGLOBALS_MAX], ready_seq[PLC_NGLOBALS_MAX];
     int nready = 0;
-    for (int i = 0; i < PLC_NGLOBALS; i++) {
+    for (int i = 0; i < p->nglobals; i++) {
         int g = p->globals_by_gid[i];
         if (node->requests[g] && p->globals[g].part >= 0 && plc_fireable(node, p->globals[g].part) &&
             node->requests[g] == plc_next_seq(node->fired_seq[g])) {
@@ -478,7 +478,7 @@ void plc_machine_scan(plc_node *node, const plc_frame *frames, int n) {
     /* to_announce */
     int announce[PLC_NGLOBALS_MAX], announce_seq[PLC_NGLOBALS_MAX];
     int nannounce = 0;
-    for (int g = 0; g < PLC_NGLOBALS; g++) {
+    for (int g = 0; g < p->nglobals; g++) {
         const plc_global *spec = &p->globals[g];
         if (spec->part < 0 || spec->role == ROLE_RESPONDER) {
             continue;

@@ -133,13 +133,14 @@ static void flip(plc_node *node, int k) {
 
 void plc_engine_scan(plc_node *node, const uint8_t *skip, const plc_bits *used0, int *fired, plc_bits *markings,
                      int *nfired) {
-    uint8_t fireable[PLC_NTRANS];
-    for (int k = 0; k < PLC_NTRANS; k++) {
+    uint8_t fireable[PLC_NTRANS_MAX];
+    int ntrans = node->plan->ntrans;
+    for (int k = 0; k < ntrans; k++) {
         fireable[k] = (uint8_t)plc_fireable(node, k);
     }
     plc_bits used = *used0;
     int n = 0;
-    for (int r = 0; r < PLC_NTRANS; r++) {
+    for (int r = 0; r < ntrans; r++) {
         int k = node->by_rank[r];
         if (!fireable[k] || skip[k]) {
             continue;
@@ -291,7 +292,7 @@ void plc_init(plc_node *node, const plc_plan *plan, plc_out out) {
     node->out = out;
     node->state = ST_INIT;
     node->marking = plan->initial;
-    for (int k = 0; k < PLC_NTRANS; k++) {
+    for (int k = 0; k < plan->ntrans; k++) {
         node->rank[k] = k;
         node->by_rank[k] = k;
         node->block_of[k] = -1;
@@ -313,7 +314,7 @@ void plc_init(plc_node *node, const plc_plan *plan, plc_out out) {
     for (int i = 0; i < plan->nreads; i++) {
         node->reads[plan->reads[i]] = 1;
     }
-    for (int s = 0; s < PLC_NSIGNALS; s++) {
+    for (int s = 0; s < plan->nsignals; s++) {
         node->ctl_sig[s] = -1;
     }
 }

@@ -67,11 +67,11 @@ typedef struct {
     double lateness_max_s;
     /* engine */
     plc_bits marking;
-    uint8_t sig[PLC_NSIGNALS];
-    int rank[PLC_NTRANS];
-    int by_rank[PLC_NTRANS];
+    uint8_t sig[PLC_NSIGNALS_MAX];
+    int rank[PLC_NTRANS_MAX];
+    int by_rank[PLC_NTRANS_MAX];
     int last_winner[PLC_NROT_MAX];
-    int block_of[PLC_NTRANS];   /* rotation of each transition, -1: none */
+    int block_of[PLC_NTRANS_MAX];   /* rotation of each transition, -1: none */
     /* endpoint */
     uint8_t tx_counter[PLC_NMESSAGES];
     int16_t rx_counter[PLC_NMESSAGES]; /* -1: none yet */
@@ -81,7 +81,7 @@ typedef struct {
     int qhead, qlen;
     plc_frame image[PLC_QUEUE];      /* the input image of the scan that runs */
     /* machine controller */
-    int8_t ctl_sig[PLC_NSIGNALS];   /* the controller's last signal values, -1: never set */
+    int8_t ctl_sig[PLC_NSIGNALS_MAX];   /* the controller's last signal values, -1: never set */
     int have_status[PLC_NSTATUS_MAX];
     int64_t status_raw[PLC_NSTATUS_MAX][PLC_MAXSIG];
     int status_nsig[PLC_NSTATUS_MAX];

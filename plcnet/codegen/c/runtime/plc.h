@@ -114,6 +114,7 @@ typedef struct {
 typedef struct {
     const char *name;        /* the controller's name (R, CV1, system) */
     int is_system;
+    int nplaces, ntrans, nsignals, nglobals;
     int node_id;
     double cycle_s, heartbeat_s, watchdog_s, retry_s, command_timeout_s, device_silence_s;
     const char *const *place_names;

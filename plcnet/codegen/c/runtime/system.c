@@ -21,7 +21,7 @@ static int machine_of(const plc_plan *p, int message, const int *table) {
 }
 
 static int global_by_number(const plc_plan *p, int64_t number) {
-    for (int g = 0; g < PLC_NGLOBALS; g++) {
+    for (int g = 0; g < p->nglobals; g++) {
         if (p->globals[g].number == number) {
             return g;
         }
@@ -31,7 +31,7 @@ static int global_by_number(const plc_plan *p, int64_t number) {
 
 int plc_system_fresh(const plc_node *node) {
     int any = 0;
-    for (int g = 0; g < PLC_NGLOBALS; g++) {
+    for (int g = 0; g < node->plan->nglobals; g++) {
         any |= node->coord_fired[g] != 0;
     }
     return !any && !node->heard_from;
@@ -97,7 +97,7 @@ static void check_memory(plc_node *node, int m, const int64_t *raw, int msg) {
         return;
     }
     int any = 0;
-    for (int g = 0; g < PLC_NGLOBALS; g++) {
+    for (int g = 0; g < node->plan->nglobals; g++) {
         any |= node->coord_fired[g] != 0;
     }
     if (fresh && (node->heard_from >> m & 1u)) {
@@ -265,7 +265,7 @@ static void fire(plc_node *node, int g) {
         node->reports[g][m] = 0;
     }
     for (int m = 0; m < p->nmachines; m++) {
-        for (int o = 0; o < PLC_NGLOBALS; o++) {
+        for (int o = 0; o < p->nglobals; o++) {
             if (spec->drop[m] >> o & 1u) {
                 node->reports[o][m] = 0;
             }
@@ -314,7 +314,7 @@ void plc_system_scan(plc_node *node, const plc_frame *frames, int n) {
     uint64_t out = node->down | node->faulted;
     int with_part[PLC_NGLOBALS_MAX], without[PLC_NGLOBALS_MAX];
     int nwith = 0, nwithout = 0;
-    for (int g = 0; g < PLC_NGLOBALS; g++) {
+    for (int g = 0; g < p->nglobals; g++) {
         const plc_global *spec = &p->globals[g];
         if (!spec->coordinated || (out & spec->machines)) {
             continue;
