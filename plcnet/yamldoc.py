@@ -113,10 +113,15 @@ def _construct(node: yaml.Node) -> Any:
         loader.dispose()
 
 
+# libyaml's parser when PyYAML has it (its wheels do): the same nodes and marks, 15x faster, which
+# is most of the time a cell takes to load (the library's nets are YAML files too).
+COMPOSER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
 def parse(text: str, file: str) -> Node:
     """Parse one YAML document; a syntax error becomes an `InputError` at its line."""
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        node = yaml.compose(text, Loader=COMPOSER)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         where = f"{mark.line + 1}:{mark.column + 1}" if mark else None
