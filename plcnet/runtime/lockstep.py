@@ -15,6 +15,7 @@ exit status 2 (a cell whose design fails a check too: it is no cell to run).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
@@ -45,7 +46,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{PROGRAM}: {exc}", file=sys.stderr)
         return 2
     places, stepped = build
-    return serve(args.node, places, stepped, sys.stdin, sys.stdout)
+    try:
+        return serve(args.node, places, stepped, sys.stdin, sys.stdout)
+    except BrokenPipeError:  # the harness went away: nobody is left to answer
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nor to flush to at exit
+        return 1
 
 
 Build = Callable[[float, Observer], SteppedController]
