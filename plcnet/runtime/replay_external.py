@@ -130,13 +130,13 @@ class ExternalController:
         self._now = origin
         self._advanced_to: float | None = None  # where the last `advance` took it
         self._buffer = b""
-        self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 (closed by close(), with the program)
         try:
             argv = [*shlex.split(program), "--lockstep"]
         except ValueError as exc:
             raise InputError(f"--external {name}={program!r}: {exc}") from None
         if not argv[:-1]:
             raise InputError(f"--external {name}=: no program")
+        self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 (closed by close(), with the program)
         try:
             self._process = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                              stderr=self._stderr, bufsize=0)
@@ -225,7 +225,10 @@ class ExternalController:
             if events[0].until == self._advanced_to:
                 return  # time passed to this instant already (see the module docstring)
             self._advanced_to = events[0].until
-        lines = [format_event(event) for event in events]
+        try:
+            lines = [format_event(event) for event in events]
+        except LockstepError as exc:  # a frame on record the protocol has no words for
+            raise InputError(f"{self._who()}: cannot give it {exc}") from None
         assert self._process.stdin is not None
         with contextlib.suppress(OSError):  # it has exited: said when its answer is read
             self._process.stdin.write("".join(line + "\n" for line in lines).encode())
