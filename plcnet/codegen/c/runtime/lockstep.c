@@ -127,6 +127,7 @@ int plc_lockstep(plc_node *node, FILE *in) {
     printf("plcnet-lockstep 1 %s\n", plc_the_plan.name);
     fflush(stdout);
     static char line[4096];
+    int started = 0;
     while (fgets(line, sizeof line, in) != NULL) {
         size_t n = strlen(line);
         while (n && (line[n - 1] == '\n' || line[n - 1] == '\r')) line[--n] = '\0';
@@ -134,7 +135,14 @@ int plc_lockstep(plc_node *node, FILE *in) {
         double t;
         if (strcmp(line, "quit") == 0) {
             return 0;
-        } else if (line[0] == '(') {
+        }
+        if ((strncmp(line, "start ", 6) == 0) == started) {
+            printf("error %s: %s\n", started ? "a second start" : "an event before start", line);
+            fflush(stdout);
+            return 2;
+        }
+        started = 1;
+        if (line[0] == '(') {
             ok = parse_frame(node, line);
         } else if (strncmp(line, "scan ", 5) == 0) {
             ok = parse_scan(node, line + 5);
