@@ -24,6 +24,7 @@ from plcnet.codegen.c import runtime_files, write_project
 from plcnet.codegen.c.tables import controller_tables
 from plcnet.rulebook import load
 from plcnet.runtime.plan import plan_for_design
+from plcnet.testing.hilcell import start_cell
 
 ROOT = Path(__file__).resolve().parents[2]
 CELL = ROOT / "cells" / "robot_cell.yaml"
@@ -49,6 +50,26 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
+@pytest.fixture(scope="session")
+def held_recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A run in which R falls silent: the system holds the cell, R comes back, the operator's
+    reset clears the hold and the cell goes on."""
+    path = tmp_path_factory.mktemp("codegen_hold") / "held.mcap"
+    cell = start_cell(CELL, record=path)
+    try:
+        cell.run_for(3.0)
+        cell.crash("R")
+        cell.run_for(0.6)
+        cell.resume("R")
+        cell.run_for(0.5)
+        cell.reset()
+        cell.run_for(3.0)
+        assert [reason for _, reason in cell.holds()] == ["R silent for 0.310 s"]
+    finally:
+        cell.close()
+    return path
+
+
 def test_the_project_compiles_with_werror_and_each_program_speaks_lockstep(built: Path) -> None:
     makefile = (built / "Makefile").read_text()
     assert "-std=c11 -Wall -Wextra -Werror -O2" in makefile
@@ -71,6 +92,14 @@ def test_every_generated_controller_replays_a_recorded_run_exactly(
     last = capsys.readouterr().out.strip().splitlines()[-1]
     assert "(system, CV1, R, MC, CV2 by external programs)" in last
     assert "match the recording" in last
+
+
+def test_a_hold_a_crash_and_a_reset_replay_exactly(
+    built: Path, held_recording: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    externals = [arg for node in NODES for arg in ("--external", f"{node}={built / node}")]
+    assert main(["replay", str(held_recording), "--verify", *externals]) == 0
+    assert "match the recording" in capsys.readouterr().out.strip().splitlines()[-1]
 
 
 def _move_an_output_arc(rows: list[dict]) -> None:

@@ -1,5 +1,6 @@
 /* `PROGRAM --lockstep`: the controller driven scan by scan over stdin/stdout (lockstep protocol 1).
  * After each input line, what the controller did in response, then a line holding only ".". */
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -96,7 +97,17 @@ static int parse_frame(plc_node *node, char *line) {
     return 1;
 }
 
-static int parse_scan(plc_node *node, char *rest) {
+/* A scan's or a heartbeat's time at the very float the run's scheduler had for the deadline it
+ * stands for (origin + k*period), where nine decimals moved it off that float (the reference
+ * program's `on_grid`); any other time as it is. */
+#define GRID_SNAP_S 2e-9
+
+static double on_grid(double t, double origin, double period) {
+    double grid = origin + nearbyint((t - origin) / period) * period;
+    return fabs(grid - t) <= GRID_SNAP_S ? grid : t;
+}
+
+static int parse_scan(plc_node *node, char *rest, double origin) {
     double t, late = 0.0;
     unsigned long long skipped = 0;
     int reset = 0, overrun = 0;
@@ -117,7 +128,7 @@ static int parse_scan(plc_node *node, char *rest) {
             return 0;
         }
     }
-    plc_scan(node, t, reset, late, skipped, overrun);
+    plc_scan(node, on_grid(t, origin, node->plan->cycle_s), reset, late, skipped, overrun);
     return 1;
 }
 
@@ -128,6 +139,7 @@ int plc_lockstep(plc_node *node, FILE *in) {
     fflush(stdout);
     static char line[4096];
     int started = 0;
+    double origin = 0.0;
     while (fgets(line, sizeof line, in) != NULL) {
         size_t n = strlen(line);
         while (n && (line[n - 1] == '\n' || line[n - 1] == '\r')) line[--n] = '\0';
@@ -145,11 +157,12 @@ int plc_lockstep(plc_node *node, FILE *in) {
         if (line[0] == '(') {
             ok = parse_frame(node, line);
         } else if (strncmp(line, "scan ", 5) == 0) {
-            ok = parse_scan(node, line + 5);
+            ok = parse_scan(node, line + 5, origin);
         } else if (strncmp(line, "start ", 6) == 0 && (ok = parse_time(line + 6, &t))) {
+            origin = t;
             plc_start(node, t);
         } else if (strncmp(line, "heartbeat ", 10) == 0 && (ok = parse_time(line + 10, &t))) {
-            plc_heartbeat(node, t);
+            plc_heartbeat(node, on_grid(t, origin, node->plan->heartbeat_s));
         } else if (strncmp(line, "advance ", 8) == 0 && (ok = parse_time(line + 8, &t))) {
             plc_advance(node, t);
         } else if (strncmp(line, "crash ", 6) == 0 && (ok = parse_time(line + 6, &t))) {
