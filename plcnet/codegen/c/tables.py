@@ -1,9 +1,10 @@
 """One controller's tables for the C runtime (plan.c, plan_limits.h), read off the Python controller.
 
 The controller is built exactly as a run builds it (`plcnet.control.build`), and every number the
-tables hold is taken from it or from the objects it is made of (its engine's arbitration order,
-its protocol sides, its conformance invariants, its timings), so the generated program decides as
-the Python controller does: the tables are not a second derivation of the plan.
+tables hold is taken from it or from the objects it is made of (its net's arbitration, the same
+`Arbiter` its engine builds; its protocol sides, its conformance invariants, its timings), so the
+generated program decides as the Python controller does: the tables are not a second derivation
+of the plan.
 """
 
 from __future__ import annotations

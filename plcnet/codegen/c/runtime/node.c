@@ -69,14 +69,6 @@ int plc_next_seq(int seq) { return seq % 255 + 1; }
 
 /* ---- bits ------------------------------------------------------------------------------------- */
 
-static int bits_count(const plc_bits *b) {
-    int n = 0;
-    for (int i = 0; i < PLC_NW; i++) {
-        n += __builtin_popcountll(b->w[i]);
-    }
-    return n;
-}
-
 static int bit(const plc_bits *b, int i) { return (int)(b->w[i / 64] >> (i % 64) & 1u); }
 
 /* ---- engine ----------------------------------------------------------------------------------- */
@@ -475,6 +467,3 @@ void plc_resume(plc_node *node, double at) {
         plc_machine_resume(node);
     }
 }
-
-int plc_bits_count(const plc_bits *b);
-int plc_bits_count(const plc_bits *b) { return bits_count(b); }

@@ -53,7 +53,7 @@ typedef struct {
 typedef struct {
     int16_t signal;
     uint8_t internal;
-    uint8_t stopping; /* the value that stops it: 1 for a permissive gate's 0 ... see plan.c */
+    uint8_t stopping; /* the signal value that stops it: 0 for a permissive gate, 1 for an inhibitive one */
 } plc_gate;
 
 typedef struct {
