@@ -149,11 +149,14 @@ int plc_socketcan(plc_node *node, const char *channel) {
         }
         uint64_t next = (uint64_t)((started) / p->cycle_s) + 1; /* deadlines already missed are skipped */
         uint64_t skipped = next > k + 1 ? next - k - 1 : 0;
-        plc_advance(node, deadline);
-        plc_scan(node, deadline, 0, late, skipped, overran);
-        while ((double)beats * p->heartbeat_s <= deadline) {
-            plc_heartbeat(node, (double)beats * p->heartbeat_s);
-            beats++;
+        /* on the real clock a controller's time is the clock's (as the Python scheduler's now) */
+        plc_advance(node, started);
+        plc_scan(node, started, 0, late, skipped, overran);
+        if ((double)beats * p->heartbeat_s <= started) {
+            plc_heartbeat(node, started);
+            while ((double)beats * p->heartbeat_s <= started) {
+                beats++; /* a heartbeat period missed is not made up for */
+            }
         }
         fflush(stdout);
         clock_gettime(CLOCK_MONOTONIC, &now_ts);
