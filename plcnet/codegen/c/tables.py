@@ -128,7 +128,7 @@ def _choice_of(signal: Signal | None, name: str) -> int:
 
 def _status_entry(
     out: list[str], index: int, machine: str, message: Message, message_index: int,
-    positions: tuple[str, ...], names: _Names,
+    positions: tuple[str, ...], names: _Names, sizes: list[int],
 ) -> str:
     """A plc_status initializer for one machine's Status (and the arrays it points to)."""
     by_name = {s.name: s for s in message.signals}
@@ -139,6 +139,7 @@ def _status_entry(
     state_raw = [_choice_of(state, s) for s in STATES]
     state_name = [names(f"{machine}.{s}") for s in STATES]
     flags = []
+    flag_signals = 0
     for key in keys:
         if key in NOT_FLAGS:
             continue
@@ -149,6 +150,7 @@ def _status_entry(
         flag = names(f"{machine}.{snake(key)}")
         complement = names(f"{machine}.{COMPLEMENTS[key]}") if key in COMPLEMENTS else -1
         flags.append(f"{{{order.index(key)}, {raw0}, {raw1}, {flag}, {complement}}}")
+        flag_signals += 1 if complement < 0 else 2
     at, extra = [], []
     position = by_name.get("Position")
     if position is not None:
@@ -173,6 +175,7 @@ def _status_entry(
 
     if "State" not in order or "Seq" not in order:
         raise InputError(f"{message.name}: a Status needs State and Seq signals")
+    sizes.append(len(STATES) + flag_signals + len(at) + len(extra))
     return (f"{{{message_index}, {sig('State')}, {sig('Seq')}, {sig('Error')}, {sig('Position')}, "
             f"{sig('Moving')}, {{{', '.join(map(str, state_raw))}}}, {{{', '.join(map(str, state_name))}}}, "
             f"{len(flags)}, {flags_name}, {len(at)}, {at_name}, {len(extra)}, {extra_name}}}")
@@ -272,6 +275,7 @@ def _tables(plan: CellPlan, database: Database, name: str, node: ControllerNode,
     out.append(f"static const uint32_t reads[] = {{{', '.join(f'0x{i:03X}u' for i in reads)}}};")
 
     status_rows: list[str] = []
+    status_sizes: list[int] = []  # the most gate signals each Status can mean at once
     own_status = -1
     done_signal = -1
     machines: list[str] = []
@@ -286,7 +290,7 @@ def _tables(plan: CellPlan, database: Database, name: str, node: ControllerNode,
         for s, machine in enumerate(status_machines):
             status_name = message_name(machine, Function.STATUS)
             status_rows.append(_status_entry(out, s, machine, database.get_message_by_name(status_name),
-                                             msg_index[status_name], positions, names))
+                                             msg_index[status_name], positions, names, status_sizes))
             if machine == name:
                 own_status = s
         done_signal = names(f"{name}.done")
@@ -442,6 +446,7 @@ def _tables(plan: CellPlan, database: Database, name: str, node: ControllerNode,
         "PLC_NMESSAGES": len(messages),
         "PLC_MAXSIG": max(len(m.signals) for m in messages),
         "PLC_NSTATUS_MAX": max(1, len(status_rows)),
+        "PLC_STATUS_SIGNALS_MAX": max([1, *status_sizes]),
         "PLC_NMACHINES_MAX": nmachines_max,
         "PLC_NROT_MAX": max(1, len(rotations)),
         "PLC_NREADS_MAX": max(1, len(reads)),

@@ -11,7 +11,6 @@
 #define PLC_TIMERS 16        /* commands due again after a reset */
 #define PLC_FIRE_LOG 64      /* Fires remembered per node (system.py FIRE_LOG) */
 #define PLC_REFIRED 512      /* (global, seq) pairs sent again, per node */
-#define PLC_STATUS_SIGNALS 64
 
 enum { ST_INIT, ST_RUN, ST_HOLD, ST_FAULT, ST_STOP };
 
@@ -85,8 +84,8 @@ typedef struct {
     int have_status[PLC_NSTATUS_MAX];
     int64_t status_raw[PLC_NSTATUS_MAX][PLC_MAXSIG];
     int status_nsig[PLC_NSTATUS_MAX];
-    int status_name[PLC_NSTATUS_MAX][PLC_STATUS_SIGNALS];
-    uint8_t status_val[PLC_NSTATUS_MAX][PLC_STATUS_SIGNALS];
+    int status_name[PLC_NSTATUS_MAX][PLC_STATUS_SIGNALS_MAX];
+    uint8_t status_val[PLC_NSTATUS_MAX][PLC_STATUS_SIGNALS_MAX];
     int status_order[PLC_NSTATUS_MAX];
     int nstatus_order;
     int command_seq, completed_seq;
