@@ -135,24 +135,31 @@ def test_a_controller_with_one_arc_changed_does_not_pass(
     assert main(["replay", str(recording), "--verify", "--external", f"R={built / 'R'}"]) == 0
 
 
-# (controller, seed of the changes, a frame only a fault path sends: R's Fault, the Resync)
-FAULT_PATHS = [("R", 10, "183#"), ("system", 2, "401#")]
+# (controller, a frame only a fault path sends: R's Fault, the system's Resync)
+FAULT_PATHS = [("R", "183#"), ("system", "401#")]
 
 
-@pytest.mark.parametrize(("node", "seed", "fault_frame"), FAULT_PATHS)
+@pytest.mark.parametrize(("node", "fault_frame"), FAULT_PATHS)
 def test_fault_paths_answer_as_the_python_controller(
-    built: Path, recording: Path, tmp_path: Path, node: str, seed: int, fault_frame: str
+    built: Path, recording: Path, tmp_path: Path, node: str, fault_frame: str
 ) -> None:
     lines = capture(recording, node, built / node, tmp_path / f"{node}.in")
     assert lines[0].startswith("start ") and lines[-1] == "quit"
+    program = [str(built / node), "--lockstep"]
+    # The first of the changed streams on which the program takes the fault path (it is quick;
+    # the Python reference then answers that one stream).
+    for seed in range(1, 40):
+        stream = mutate(lines, seed=seed)
+        got = answers(program, stream)
+        if any(line.startswith("(") and fault_frame in line for line in got):
+            break
+    else:
+        raise AssertionError(f"no changed stream makes {node} send {fault_frame}")
     reference = [sys.executable, "-m", "plcnet.runtime.lockstep", str(CELL), node, "--lockstep"]
-    stream = mutate(lines, seed=seed)
     expected = answers(reference, stream)
-    got = answers([str(built / node), "--lockstep"], stream)
     assert got == expected
     assert expected[0] == f"plcnet-lockstep 1 {node}"
     assert any(line.startswith("reject ") for line in expected)
-    assert any(line.startswith("(") and fault_frame in line for line in expected)
     assert sum(line == "." for line in expected) == len(stream) - 1
 
 
