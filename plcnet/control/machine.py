@@ -428,5 +428,9 @@ class MachineController(ControllerNode):
         self.observer.event(now, "reset", self.name, f"{self.name} reset")
         if unfinished is not None:
             # The device lost the command it was executing: give it again once it is idle.
+            # It runs as a scan of this node would at that instant (its task's rank: after the
+            # devices' cycles there), so a replay that puts its frame on the bus where scans'
+            # frames go sees the device take it when the run's device took it.
             again = partial(self.guarded, "command after reset", partial(self._command, unfinished))
-            self.scheduler.after(self.heartbeat_s, again)
+            rank = self._scan_task.rank if self._scan_task is not None else 0
+            self.scheduler.at(now + self.heartbeat_s, again, "command after reset", rank=rank)

@@ -179,10 +179,10 @@ class DeviceReplay:
         grid = origin + round((t - origin) / period) * period
         return grid if abs(grid - t) <= GRID_SNAP_S else t
 
-    def _inject(self, record: CanFrame) -> float:
+    def _inject(self, record: CanFrame) -> list[bool]:
         """Put the recorded frame on the wire from its sender at the float its scheduler had (a
         task run late, woken by what a device did, sends at the device's time: then it is due
-        in the past here too, and runs next); when."""
+        in the past here too, and runs next); a list that holds True once it is sent."""
         msg = record.to_message()
         name = self.describe.name(msg)
         heartbeat = name is not None and function_of(name) is Function.HEARTBEAT
@@ -190,14 +190,16 @@ class DeviceReplay:
         if sender is None:
             sender = self.senders[str(record.node)] = SimBus(wire=self.wire, node=str(record.node))
 
+        sent: list[bool] = []
+
         def send() -> None:
             sender.send(msg)
             if not heartbeat:  # as the run's ports: heartbeats only refresh, they wake nobody
                 self.wakes.sent(msg)
+            sent.append(True)
 
-        when = self._exact(record, heartbeat)
-        self.scheduler.at(when, send, "replayed frame", rank=self.rank)
-        return when
+        self.scheduler.at(self._exact(record, heartbeat), send, "replayed frame", rank=self.rank)
+        return sent
 
     # -- one recorded time -------------------------------------------------------------------
 
@@ -213,7 +215,10 @@ class DeviceReplay:
             if divergence is not None:
                 return divergence
             if isinstance(record, CanFrame) and not (record.direction == "tx" and record.node in self.nodes):
-                self.scheduler.run(until=self._inject(record))
+                # Up to the send only: what comes later at that instant (the wire's arbitration,
+                # after every task of the instant) waits for the instant's other frames, as in the run.
+                sent = self._inject(record)
+                self.scheduler.run(stop=lambda sent=sent: bool(sent))
             elif isinstance(record, CanFrame | DeviceState | Workpiece):
                 produced = self._stream(record)
                 if not produced:

@@ -91,3 +91,30 @@ def test_the_cell_files_plans_instead_diverge_at_the_robots_frames(
     found = err.split("divergence at t=")[1].split(" s ")[0]
     assert LINE.format(float(found)) in err, err
     assert float(found) * 1e9 <= _first_duplicate_ns(record) + 1, err
+
+
+def test_frames_of_one_instant_arbitrate_together_in_the_replay_too(tmp_path: Path) -> None:
+    """Generated cell 312 (two robots, a timed wire): a command and two heartbeats are sent at one
+    instant, and the command wins the wire. The replay puts each on its wire only up to the send,
+    so the instant's frames meet at arbitration as in the run (the device then answers at the
+    time on record, not a cycle later)."""
+    from plcnet.testing.cells import generate_cell, write_cell
+
+    cell = write_cell(generate_cell(312), tmp_path)
+    record = tmp_path / "run.mcap"
+    assert main(["run", str(cell), "--clock", "sim", "--workpieces", "2", "--record", str(record),
+                 "--quiet"]) == 0
+    assert main(["replay", str(record), "--verify"]) == 0
+
+
+def test_a_stalled_command_and_the_reset_after_it_verify(tmp_path: Path) -> None:
+    """The robot's second grip stalls, the cell holds, the operator resets: the controller gives
+    the command again a heartbeat later, from a timer that runs where its scans run, and the
+    replayed robot takes it at the very cycle the run's did."""
+    record = tmp_path / "stall.mcap"
+    with start_cell(CELL, faults={"R": {"stall": {"grip": 2}}}, record=record) as cell:
+        cell.run_for(12)
+        assert cell.holds(), "the stall did not hold the cell"
+        cell.reset()
+        cell.run_for(4)
+    assert main(["replay", str(record), "--verify"]) == 0
