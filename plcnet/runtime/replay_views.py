@@ -34,7 +34,10 @@ How strictly the reads are matched depends on how the bus delivers:
   scan that read it (the monitor and the node hear the bus through separate connections, a few
   milliseconds apart; the window is kept well under the time an alive counter takes to come round,
   so a frame read before the monitor listened is not taken for the next one of the same content);
-  a frame not read by any drain of its reader that began more than `ARRIVAL_WINDOW_S` after it was
+  a frame of another process read before the monitor recorded any frame of another process
+  predates its listening (a node's connection may be up before the monitor's) and counts as sent
+  before the file; a frame not read by any drain of its reader that began more than
+  `ARRIVAL_WINDOW_S` after it was
   recorded vanished. A host that holds the monitor's thread or a
   frame longer than that cannot be recorded truthfully, and verification says so.
 """
@@ -102,6 +105,9 @@ class _Reader:
     queue: deque[_Sent] = field(default_factory=deque)  # not yet read, in file order
     by_key: dict[FrameKey, deque[_Sent]] = field(default_factory=dict)  # shared bus: unread by content
     pending: deque[_Read] = field(default_factory=deque)
+    # Monitored frames matched with a read that could also have gone unmatched (a first drain's,
+    # or one before the monitor listened): a later read of the same content may take one back.
+    lenient: dict[FrameKey, deque[_Sent]] = field(default_factory=dict)
     drains: int = 0
 
 
@@ -151,6 +157,7 @@ class InputViews:
         self.lag_ns = int(MONITOR_LAG_S * NS_PER_S) if monitored else 0
         self.window_ns = int(ARRIVAL_WINDOW_S * NS_PER_S)
         self.counts = ViewCounts()
+        self._heard_ns: int | None = None  # when the monitor recorded its first frame from elsewhere
         self._sender_of: dict[int, str | None] = {
             frame_id: (message.senders[0] if message.senders else None)
             for frame_id, message in describe.messages.items()
@@ -187,24 +194,51 @@ class InputViews:
         frame = record.frame
         key = frame_key(frame)
         monitored = record.direction == "rx"
+        if monitored and self._heard_ns is None and self._elsewhere(frame):
+            self._heard_ns = record.time_ns
         for reader in self.readers.values():
             if (record.direction == "tx" and record.node == reader.name) or not reader.accepts(frame):
                 continue
-            if not self.exact and monitored and self._read_earlier(reader, key, record.time_ns):
-                continue
             sent = _Sent(key, record.time_ns, record.node, monitored, frame)
+            if not self.exact and monitored and self._read_earlier(reader, sent):
+                continue
             reader.queue.append(sent)
             if not self.exact:
                 reader.by_key.setdefault(key, deque()).append(sent)
 
-    def _read_earlier(self, reader: _Reader, key: FrameKey, time_ns: int) -> bool:
-        """A frame of another process a scan here read before the monitor recorded it."""
-        for read in reader.pending:
-            if read.key == key and time_ns - read.time_ns <= self.lag_ns:
-                reader.pending.remove(read)
-                self.counts.reads += 1
-                return True
-        return False
+    def _read_earlier(self, reader: _Reader, sent: _Sent) -> bool:
+        """A frame of another process a scan here read before the monitor recorded it (the
+        earliest such read that must be matched, else the earliest that need not be)."""
+        reads = [r for r in reader.pending if r.key == sent.key and sent.time_ns - r.time_ns <= self.lag_ns]
+        if not reads:
+            return False
+        read = next((r for r in reads if not self._may_go_unmatched(r)), reads[0])
+        reader.pending.remove(read)
+        self.counts.reads += 1
+        if self._may_go_unmatched(read):
+            sent.matched = True
+            reader.lenient.setdefault(sent.key, deque()).append(sent)
+        return True
+
+    def _may_go_unmatched(self, read: _Read) -> bool:
+        """A read that no frame on record needs to match: a first drain's (frames sent before the
+        file, or before the monitor listened), or one before the monitor heard anything."""
+        elsewhere = self._elsewhere(read.frame)
+        deaf = elsewhere and (self._heard_ns is None or read.time_ns < self._heard_ns)
+        return deaf or (read.first_drain and (self.carried_in or elsewhere))
+
+    def _take_back(self, reader: _Reader, key: FrameKey, time_ns: int) -> bool:
+        """A read with no frame left to match takes a monitored frame of its content from a read
+        that may go unmatched (a frame that repeats its content, the counter come round, within
+        the monitor's lag of an old one left in a first drain)."""
+        taken = reader.lenient.get(key)
+        while taken and time_ns - taken[0].time_ns > self.lag_ns:
+            taken.popleft()
+        if not taken:
+            return False
+        taken.popleft()
+        self.counts.carried += 1  # the earlier read: sent before the file, after all
+        return True
 
     # -- a drain -----------------------------------------------------------------------------
 
@@ -258,6 +292,8 @@ class InputViews:
                 sent.matched = True
                 if not waiting:
                     del reader.by_key[key]
+            elif self._take_back(reader, key, record.time_ns):
+                pass
             elif self.lag_ns or (first and self.carried_in):
                 reader.pending.append(_Read(key, record.time_ns, raw, first))
                 pending += 1  # counted once it is matched
@@ -281,7 +317,7 @@ class InputViews:
         return None
 
     def _unmatched(self, reader: _Reader, read: _Read) -> Divergence | None:
-        if read.first_drain and (self.carried_in or self._elsewhere(read.frame)):
+        if self._may_go_unmatched(read):
             self.counts.carried += 1
             return None
         return Divergence(seconds(read.time_ns), reader.name, INPUTS,

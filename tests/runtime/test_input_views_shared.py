@@ -1,0 +1,82 @@
+"""How a shared bus's reads are matched with the monitor's record (`InputViews`, shared mode).
+
+A node in its own process hears the bus through its own connection, which may be up a while before
+the recording's monitor is: its first drain can hold frames the monitor never heard, more than a
+counter's worth, and an idle device's Status repeats its bytes each time the alive counter comes
+round. So a frame the monitor records may have the content of an old read that needs no match and
+of a new one that does: the new one gets it. A read nothing on record can explain is still a
+divergence.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from plcnet.cell import load_cell
+from plcnet.fieldbus import Endpoint, cell_database
+from plcnet.runtime.replay_base import Describer
+from plcnet.runtime.replay_views import InputViews
+from plcnet.trace.records import CanFrame, ControlInputs, RawFrame
+
+CELL = Path(__file__).resolve().parents[2] / "cells" / "robot_cell.yaml"
+DATABASE = cell_database(load_cell(CELL))
+MS = 1_000_000
+
+
+def statuses(count: int) -> list[RawFrame]:
+    """R's device Status at rest, `count` times: the bytes repeat every 16 (the alive counter)."""
+    endpoint = Endpoint(DATABASE, "R_DEV")
+    return [RawFrame.from_message(endpoint.encode("R_Status", {}), 0) for _ in range(count)]
+
+
+def at(frame: RawFrame, time_ns: int) -> RawFrame:
+    return RawFrame.from_message(frame.to_message(), time_ns)
+
+
+def views() -> InputViews:
+    status_id = DATABASE.get_message_by_name("R_Status").frame_id
+    return InputViews({"R": lambda frame: frame.frame_id == status_id},
+                      Describer(DATABASE), exact=False, carried_in=False, local_senders=["R"], monitored=True,
+                      stamps=True)
+
+
+def walk(records: list[CanFrame | ControlInputs]) -> str | None:
+    replay = views()
+    for record in records:
+        divergence = replay.step([record])
+        if divergence is not None:
+            return f"{divergence.time:.3f} {divergence.found}"
+    divergence = replay.finish(False)
+    return None if divergence is None else f"{divergence.time:.3f} {divergence.found}"
+
+
+def drain(time_ns: int, frames: list[RawFrame]) -> ControlInputs:
+    return ControlInputs(time_ns, "R", tuple(at(f, time_ns) for f in frames))
+
+
+def heard(time_ns: int, frame: RawFrame) -> CanFrame:
+    return CanFrame(at(frame, time_ns), "R_DEV", "rx")
+
+
+def test_a_repeat_of_an_old_first_drain_frame_goes_to_the_read_that_needs_it() -> None:
+    frames = statuses(20)
+    # The first drain read 18 frames (counters 0-15, 0, 1) before the monitor listened; the monitor
+    # hears the next one, whose bytes equal the 3rd's (counter 2), and the node reads it after.
+    records = [drain(1000 * MS, frames[:18]), heard(1020 * MS, frames[18]), drain(1025 * MS, [frames[18]])]
+    assert frames[18].data == frames[2].data
+    assert walk(records) is None
+
+
+def test_a_read_just_before_the_monitor_recorded_it_is_matched_before_an_old_one() -> None:
+    frames = statuses(20)
+    records = [drain(1000 * MS, frames[:18]), drain(1100 * MS, [frames[18]]), heard(1101 * MS, frames[18]),
+               drain(1500 * MS, [])]
+    assert walk(records) is None
+
+
+def test_a_read_of_a_frame_nobody_sent_is_still_a_divergence() -> None:
+    frames = statuses(40)
+    records = [drain(1000 * MS, frames[:3]), heard(1010 * MS, frames[3]), drain(1015 * MS, [frames[3]]),
+               drain(1050 * MS, [frames[30]]), drain(1600 * MS, [])]
+    found = walk(records)
+    assert found is not None and found.startswith("1.050 R_Status"), found
