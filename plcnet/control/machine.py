@@ -19,7 +19,6 @@ without a state, it begins from the initial marking only if the machine is at re
 from __future__ import annotations
 
 from collections import Counter
-from functools import partial
 from typing import Any
 
 from plcnet.control.commit import commit
@@ -80,6 +79,7 @@ class MachineController(ControllerNode):
         self._resync = False
         self.completed_seq = 0  # the last of our commands the device reported done
         self.last_command: Command | None = None
+        self._again: Command | None = None  # the command a reset interrupted: given again once reset
         self.last_status_at: float | None = None
         self.node_ids = {c.name: c.node_id for c in self.plan.controllers}
         self._sender = controller_node(self.name)
@@ -112,6 +112,8 @@ class MachineController(ControllerNode):
             "completed_seq": self.completed_seq,
             "last_command": None if last is None else {"code": last.code, "params": dict(last.params)},
             "command_frame": self._command_frame,
+            "again": None if self._again is None else {"code": self._again.code,
+                                                       "params": dict(self._again.params)},
             "actuated": dict(self.actuated),
             "reports_sent": self.reports_sent,
             "fires_done": self.fires_done,
@@ -127,6 +129,8 @@ class MachineController(ControllerNode):
         self.last_command = None if last is None else Command.of(self.name, str(last["code"]), last["params"])
         frame = state["command_frame"]
         self._command_frame = None if frame is None else dict(frame)
+        again = state.get("again")  # absent from states retained before it was kept
+        self._again = None if again is None else Command.of(self.name, str(again["code"]), again["params"])
         self.actuated = dict(state["actuated"])
         self.reports_sent = int(state["reports_sent"])
         self.fires_done = int(state["fires_done"])
@@ -246,6 +250,13 @@ class MachineController(ControllerNode):
         for machine_signals in self._status_signals.values():
             signals.update(machine_signals)
         own = self.status.get(self.name)
+        again = self._again
+        reset_done = own and own.get("State") == DeviceState.DONE and own.get("Seq") == self.command_seq
+        if again is not None and reset_done:
+            # The device finished the reset: now it takes the command the fault interrupted, and
+            # `done` stays false until that command is done (the reset's own done is not its).
+            self._again = None
+            self._command(again)
         done = bool(own and own.get("State") == DeviceState.DONE and own.get("Seq") == self.command_seq)
         if done and self.completed_seq != self.command_seq:
             self.completed_seq = self.command_seq
@@ -426,11 +437,6 @@ class MachineController(ControllerNode):
         self.state = NodeState.RUN
         self.last_status_at = now
         self.observer.event(now, "reset", self.name, f"{self.name} reset")
-        if unfinished is not None:
-            # The device lost the command it was executing: give it again once it is idle.
-            # It runs as a scan of this node would at that instant (its task's rank: after the
-            # devices' cycles there), so a replay that puts its frame on the bus where scans'
-            # frames go sees the device take it when the run's device took it.
-            again = partial(self.guarded, "command after reset", partial(self._command, unfinished))
-            rank = self._scan_task.rank if self._scan_task is not None else 0
-            self.scheduler.at(now + self.heartbeat_s, again, "command after reset", rank=rank)
+        # The device drops the command it was executing: it is given again once the device has
+        # done the reset (`_image_signals`), never while the device is busy with anything else.
+        self._again = unfinished

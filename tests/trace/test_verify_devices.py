@@ -108,13 +108,16 @@ def test_frames_of_one_instant_arbitrate_together_in_the_replay_too(tmp_path: Pa
 
 
 def test_a_stalled_command_and_the_reset_after_it_verify(tmp_path: Path) -> None:
-    """The robot's second grip stalls, the cell holds, the operator resets: the controller gives
-    the command again a heartbeat later, from a timer that runs where its scans run, and the
-    replayed robot takes it at the very cycle the run's did."""
+    """The robot's second grip stalls, the cell holds, the operator resets: once the robot has
+    done the reset the controller gives it the grip again (the reset's own done is not the grip's,
+    so the net does not move on without it), the cell runs on with no other fault, and the replay
+    re-executes it all."""
     record = tmp_path / "stall.mcap"
     with start_cell(CELL, faults={"R": {"stall": {"grip": 2}}}, record=record) as cell:
         cell.run_for(12)
         assert cell.holds(), "the stall did not hold the cell"
+        out = cell.run.workpieces_out
         cell.reset()
-        cell.run_for(4)
+        assert cell.run_workpieces(out + 2, timeout=60.0), "the cell did not run on after the reset"
+        assert len(cell.faults()) == 1, cell.faults()
     assert main(["replay", str(record), "--verify"]) == 0

@@ -115,7 +115,6 @@ static void command(plc_node *node, const int64_t *cmd) {
     plc_set_signal(node, p->done_signal, 0);
 }
 
-void plc_machine_timer(plc_node *node, const int64_t *cmd) { command(node, cmd); }
 
 static void report(plc_node *node, int g, int seq) {
     const plc_plan *p = node->plan;
@@ -248,17 +247,8 @@ static void reset(plc_node *node, double now) {
     node->state = ST_RUN;
     node->last_status_at = now;
     node->has_last_status = 1;
-    if (unfinished != NULL) {
-        for (int i = 0; i < PLC_TIMERS; i++) {
-            if (!node->timers[i].used) {
-                double delay = p->heartbeat_s > 0.0 ? p->heartbeat_s : 0.0;
-                node->timers[i] = (plc_timer){now + delay, node->timer_seq++, unfinished, 1};
-                return;
-            }
-        }
-        node->out.fail(node->out.ctx, "too many commands due after resets");
-        node->failed = 1;
-    }
+    /* the device drops what it was executing: given again once it has done the reset */
+    node->again = unfinished;
 }
 
 void plc_machine_resume(plc_node *node) {
@@ -336,6 +326,13 @@ void plc_machine_scan(plc_node *node, const plc_frame *frames, int n) {
         const plc_status *st = &p->status[p->own_status];
         done = st->state_raw[DONE] >= 0 && own[st->state_sig] == st->state_raw[DONE] &&
                own[st->seq_sig] == node->command_seq;
+        if (done && node->again != NULL) {
+            /* the reset is done: the interrupted command goes again, and `done` waits for it */
+            const int64_t *again = node->again;
+            node->again = NULL;
+            command(node, again);
+            done = 0;
+        }
     }
     if (done && node->completed_seq != node->command_seq) {
         node->completed_seq = node->command_seq;

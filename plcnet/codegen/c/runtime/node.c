@@ -422,26 +422,7 @@ void plc_heartbeat(plc_node *node, double at) {
 }
 
 void plc_advance(plc_node *node, double until) {
-    for (;;) {
-        int best = -1;
-        for (int i = 0; i < PLC_TIMERS; i++) {
-            plc_timer *t = &node->timers[i];
-            if (t->used && t->due <= until &&
-                (best < 0 || t->due < node->timers[best].due ||
-                 (t->due == node->timers[best].due && t->seq < node->timers[best].seq))) {
-                best = i;
-            }
-        }
-        if (best < 0) {
-            break;
-        }
-        plc_timer t = node->timers[best];
-        node->timers[best].used = 0;
-        if (t.due > node->now) {
-            node->now = t.due;
-        }
-        plc_machine_timer(node, t.command);
-    }
+    /* a controller keeps no timers of its own: time passes */
     if (until > node->now) {
         node->now = until;
     }

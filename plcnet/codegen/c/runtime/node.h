@@ -8,7 +8,6 @@
 #include "plc.h"
 
 #define PLC_QUEUE 4096       /* frames delivered and not yet scanned */
-#define PLC_TIMERS 16        /* commands due again after a reset */
 #define PLC_FIRE_LOG 64      /* Fires remembered per node (system.py FIRE_LOG) */
 #define PLC_REFIRED 512      /* (global, seq) pairs sent again, per node */
 
@@ -33,13 +32,6 @@ typedef struct {
     int message;
     int64_t raw[PLC_MAXSIG];
 } plc_frame;
-
-typedef struct {
-    double due;
-    uint64_t seq;
-    const int64_t *command;
-    int used;
-} plc_timer;
 
 typedef struct {
     int g;
@@ -104,8 +96,7 @@ typedef struct {
     uint64_t pending_order[PLC_NGLOBALS_MAX];
     uint64_t pending_counter;
     int requests[PLC_NGLOBALS_MAX];     /* 0: none */
-    plc_timer timers[PLC_TIMERS];
-    uint64_t timer_seq;
+    const int64_t *again;               /* the command a reset interrupted: given again once reset */
     /* system controller */
     int has_seen[PLC_NMACHINES_MAX];
     double last_seen[PLC_NMACHINES_MAX];
@@ -160,7 +151,6 @@ int64_t plc_choice(int message, int signal, const char *name);
 void plc_machine_scan(plc_node *node, const plc_frame *frames, int n);
 void plc_machine_resume(plc_node *node);
 void plc_machine_heartbeat_counts(const plc_node *node, int64_t *reports, int64_t *fires, int *fresh);
-void plc_machine_timer(plc_node *node, const int64_t *command);
 void plc_system_scan(plc_node *node, const plc_frame *frames, int n);
 void plc_system_after_fault(plc_node *node);
 int plc_system_fresh(const plc_node *node);
