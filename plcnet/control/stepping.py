@@ -4,8 +4,8 @@ A replay re-executes a recording scan by scan at the recorded times, and a test 
 frame by frame; both need its scan, its heartbeat and the operator's reset when they say, at the
 time they say, with the frames they choose as its input image. `SteppedController` is that: the
 controller built by `build_controller` on a `StepBus` (what it receives is what was delivered) and
-a `StepClock` (set to each step's time), started without tasks. Its own timers (the command it
-repeats after a reset) still run on its scheduler when `advance` lets time pass.
+a `StepClock` (set to each step's time), started without tasks. Timers on its scheduler, if a
+controller sets any (none does now), run when `advance` lets time pass.
 """
 
 from __future__ import annotations

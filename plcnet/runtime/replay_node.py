@@ -9,7 +9,7 @@ not matter records no inputs), the replay scans there without inputs. Each recor
 timing the run measured (`ControlInputs.lateness`, `skipped`, `overrun`), so the replayed
 controller's statistics, heartbeats and watchdog are the run's. The operator's reset reaches it at
 the scan where the record shows it took effect (a reset is a signal to the process, not a frame),
-and its own timers (the command repeated after a reset) run on the replay's clock. Where the record
+and timers on its scheduler, if it sets any, run on the replay's clock. Where the record
 shows it fell silent (a `crash` event) it falls silent, and where it runs again (`recover`) it
 resumes, dropping the frames its stale drain on record shows.
 
