@@ -26,15 +26,6 @@ static int peer_of_message(const plc_plan *p, int message) {
     return -1;
 }
 
-static int global_by_number(const plc_plan *p, int64_t number) {
-    for (int g = 0; g < p->nglobals; g++) {
-        if (p->globals[g].number == number) {
-            return g;
-        }
-    }
-    return -1;
-}
-
 /* status_signals(): the Status as gate signals, in the order Python's dict has them */
 static void status_signals(plc_node *node, int s) {
     const plc_status *st = &node->plan->status[s];
@@ -363,7 +354,7 @@ void plc_machine_scan(plc_node *node, const plc_frame *frames, int n) {
     /* decisions first: they concern tokens reserved in earlier scans */
     for (int i = 0; i < nfires; i++) {
         const plc_frame *f = &frames[fires[i]];
-        int g = global_by_number(p, f->raw[plc_signal_index(f->message, "GlobalId")]);
+        int g = plc_global_by_number(p, f->raw[plc_signal_index(f->message, "GlobalId")]);
         if (g >= 0 && p->globals[g].part >= 0) {
             if (on_fire(node, g, f->raw[plc_signal_index(f->message, "Sequence")])) {
                 node->fires_done++;
@@ -394,7 +385,7 @@ void plc_machine_scan(plc_node *node, const plc_frame *frames, int n) {
     }
     for (int i = 0; i < nreleases; i++) {
         const plc_frame *f = &frames[releases[i]];
-        int g = global_by_number(p, f->raw[plc_signal_index(f->message, "GlobalId")]);
+        int g = plc_global_by_number(p, f->raw[plc_signal_index(f->message, "GlobalId")]);
         int64_t seq = f->raw[plc_signal_index(f->message, "Sequence")];
         if (g >= 0 && p->globals[g].part >= 0 && node->pending_seq[g] && node->pending_seq[g] == seq) {
             node->pending_seq[g] = 0;
@@ -403,7 +394,7 @@ void plc_machine_scan(plc_node *node, const plc_frame *frames, int n) {
     for (int i = 0; i < nsyncs; i++) {
         const plc_frame *f = &frames[syncs[i]];
         int m = f->message;
-        int g = global_by_number(p, f->raw[plc_signal_index(m, "SyncId")]);
+        int g = plc_global_by_number(p, f->raw[plc_signal_index(m, "SyncId")]);
         if (g < 0 || p->globals[g].part < 0) {
             continue;
         }

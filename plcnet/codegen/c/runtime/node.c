@@ -67,6 +67,15 @@ int64_t plc_state_raw(const plc_node *node, int message, int state) {
 
 int plc_next_seq(int seq) { return seq % 255 + 1; }
 
+int plc_global_by_number(const plc_plan *p, int64_t number) {
+    for (int g = 0; g < p->nglobals; g++) {
+        if (p->globals[g].number == number) {
+            return g;
+        }
+    }
+    return -1;
+}
+
 /* ---- bits ------------------------------------------------------------------------------------- */
 
 static int bit(const plc_bits *b, int i) { return (int)(b->w[i / 64] >> (i % 64) & 1u); }

@@ -143,6 +143,7 @@ void plc_engine_scan(plc_node *node, const uint8_t *skip, const plc_bits *used0,
 int plc_fire_promised(plc_node *node, int k);
 int plc_choose(const plc_node *node, const int *candidates, int n);
 void plc_set_signal(plc_node *node, int signal, int value);
+int plc_global_by_number(const plc_plan *p, int64_t number); /* the global of a frame's number, -1: none */
 int64_t plc_state_raw(const plc_node *node, int message, int state);
 int plc_next_seq(int seq);
 int64_t plc_choice(int message, int signal, const char *name);

@@ -20,15 +20,6 @@ static int machine_of(const plc_plan *p, int message, const int *table) {
     return -1;
 }
 
-static int global_by_number(const plc_plan *p, int64_t number) {
-    for (int g = 0; g < p->nglobals; g++) {
-        if (p->globals[g].number == number) {
-            return g;
-        }
-    }
-    return -1;
-}
-
 int plc_system_fresh(const plc_node *node) {
     int any = 0;
     for (int g = 0; g < node->plan->nglobals; g++) {
@@ -190,7 +181,7 @@ static void read_frame(plc_node *node, const plc_frame *f) {
     } else if ((m = machine_of(p, msg, p->machine_report)) >= 0) {
         node->reports_received[m]++;
         node->heard_from |= (uint64_t)1 << m;
-        int g = global_by_number(p, f->raw[plc_signal_index(msg, "GlobalId")]);
+        int g = plc_global_by_number(p, f->raw[plc_signal_index(msg, "GlobalId")]);
         if (g < 0) {
             return;
         }
