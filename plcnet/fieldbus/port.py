@@ -48,18 +48,19 @@ class BusPort:
         The filters go to the bus (python-can's `can_filters`; kernel `CAN_RAW_FILTER`s on
         SocketCAN, the receiver's filter on plcnet-sim). Where python-can would filter in software
         instead (the virtual bus), the port filters as it drains: python-can's `recv(0)` gives up
-        at the first frame its filters refuse, which would leave the frames behind it unread.
+        at the first frame its filters refuse, which would leave the frames behind it unread. The
+        port checks the identifiers as it drains on a filtering bus too: a kernel filter applies
+        from when it is set, and frames the socket queued before that (a slow start) are not the
+        node's to read.
         """
         ids = frozenset(frame_ids)
         if not ids:
             raise ValueError("a node that reads no identifier would receive every frame")
         self.filters = tuple({"can_id": i, "can_mask": 0x7FF, "extended": False} for i in sorted(ids))
         self.bus.set_filters(list(self.filters))
-        if getattr(self.bus, "_is_filtered", False):  # python-can's flag: filtered before the queue
-            self._software_filter = None
-        else:
+        if not getattr(self.bus, "_is_filtered", False):  # python-can's flag: filtered before the queue
             self.bus.set_filters(None)
-            self._software_filter = ids
+        self._software_filter = ids
 
     @classmethod
     def open(

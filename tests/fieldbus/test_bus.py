@@ -126,3 +126,36 @@ def test_a_full_queue_counts_a_failed_send_instead_of_hanging(robot_db: Database
         assert port.failed_sends == {"SYS_Heartbeat": 1} and port.last_send_error
         assert isinstance(Endpoint(robot_db).decode(sink.recv(0)), Frame)
         assert port.send("SYS_Heartbeat", {"State": "run"}) is not None
+
+
+class _KernelFiltered(can.BusABC):
+    """A bus that filters before its queue (as SocketCAN's kernel does) from the moment the filter
+    is set: what it queued before stays queued."""
+
+    def __init__(self) -> None:
+        super().__init__(channel="kernel")
+        self.queue: list[can.Message] = []
+
+    def _apply_filters(self, filters: object) -> None:
+        self._is_filtered = True
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        return (self.queue.pop(0) if self.queue else None), True
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        pass
+
+
+def test_a_frame_queued_before_the_kernel_filter_is_not_read(robot_db: Database) -> None:
+    """A slow start: the socket queued frames before `accept_only` set its filter. The node reads
+    only its own identifiers even so, as its replay (which filters the recorded inputs) will."""
+    sender = Endpoint(robot_db)
+    wanted = sender.encode("R_Status", {})
+    other = sender.encode("MC_Status", {})
+    bus = _KernelFiltered()
+    bus.queue += [other, wanted, other]
+    port = BusPort(bus, Endpoint(robot_db, "R"))
+    port.accept_only([wanted.arbitration_id])
+    received = port.receive()
+    port.close()
+    assert [item.message.arbitration_id for item in received] == [wanted.arbitration_id]
