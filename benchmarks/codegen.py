@@ -8,6 +8,12 @@ and times both answering that stream: the Python controller behind the protocol 
 C program (a process of its own, start-up included). It prints input lines per second of each and
 the ratio; it also checks that both wrote the same answers, line for line (a benchmark of two
 programs that disagree would measure nothing).
+
+Then each scan on its own: median / p99 / max of a `scan` line's round trip in strict lockstep
+(write the line, read the answer up to its `.`), for the C program and for the Python reference
+program (`python -m plcnet.runtime.lockstep`), which pay the same pipe and text costs, and the
+Python controller's scan alone, stepped in this process (`SteppedController.scan`, no text).
+Real-time lateness at 1 ms cycles on vcan0 needs SocketCAN, which this host lacks: not measured.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ from __future__ import annotations
 import argparse
 import io
 import shlex
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -32,6 +39,65 @@ def _timed(argv: list[str], text: str) -> tuple[float, list[str]]:
     started = time.perf_counter()
     done = subprocess.run(argv, input=text, capture_output=True, text=True, check=True)
     return time.perf_counter() - started, done.stdout.splitlines()
+
+
+def _round_trips(argv: list[str], lines: list[str]) -> list[float]:
+    """Seconds from writing each `scan` line to reading its answer's `.`, in strict lockstep."""
+    child = subprocess.Popen([*argv, "--lockstep"], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                             bufsize=1)
+    assert child.stdin is not None and child.stdout is not None
+    child.stdout.readline()  # the handshake
+    spent: list[float] = []
+    for line in lines:
+        started = time.perf_counter()
+        child.stdin.write(line)
+        child.stdin.flush()
+        while child.stdout.readline() not in (".\n", ""):
+            pass
+        if line.startswith("scan "):
+            spent.append(time.perf_counter() - started)
+    child.stdin.close()
+    child.wait(timeout=30)
+    return spent
+
+
+def _scans_in_process(cell: str, node: str, lines: list[str]) -> list[float]:
+    """Seconds of each scan of the Python controller stepped here from the same lines (no text)."""
+    from plcnet.control.lockstep import Advance, Crash, Deliver, Heartbeat, Resume, Scan, Start, parse_event
+    from plcnet.control.observer import NullObserver
+
+    _places, build = _builder(cell, node)
+    stepped = None
+    spent: list[float] = []
+    for line in lines:
+        event = parse_event(line.rstrip("\n"))
+        if isinstance(event, Start):
+            stepped = build(event.at, NullObserver())
+        elif stepped is None:
+            continue
+        elif isinstance(event, Deliver):
+            stepped.deliver([event.frame])
+        elif isinstance(event, Scan):
+            started = time.perf_counter()
+            stepped.scan(event.at, reset=event.reset, timing=event.timing)
+            spent.append(time.perf_counter() - started)
+        elif isinstance(event, Heartbeat):
+            stepped.heartbeat(event.at)
+        elif isinstance(event, Advance):
+            stepped.advance(event.until)
+        elif isinstance(event, Crash):
+            stepped.crash(event.at)
+        elif isinstance(event, Resume):
+            stepped.resume(event.at)
+    if stepped is not None:
+        stepped.close()
+    return spent
+
+
+def _figures(samples: list[float]) -> str:
+    ordered = sorted(samples)
+    p99 = ordered[min(len(ordered) - 1, round(0.99 * (len(ordered) - 1)))]
+    return f"{statistics.median(ordered) * 1e6:8.1f} {p99 * 1e6:8.1f} {ordered[-1] * 1e6:9.1f}"
 
 
 def main() -> int:
@@ -73,6 +139,17 @@ def main() -> int:
             python_rate = lines / python_s
             c_rate = lines / c_s
             print(f"{node:<10} {lines:>7} {python_rate:>15.0f} {c_rate:>12.0f} {c_rate / python_rate:>7.1f}x")
+        print("\nper scan, us: median p99 max (round trip: the scan line and its answer over the pipes)")
+        reference = [sys.executable, "-m", "plcnet.runtime.lockstep", args.cell]
+        for node in nodes:
+            lines = (Path(folder) / f"{node}.in").read_text().splitlines(keepends=True)
+            c_trips = _round_trips([str(out / node)], lines)
+            python_trips = _round_trips([*reference, node], lines)
+            alone = _scans_in_process(args.cell, node, lines)
+            ratio = statistics.median(python_trips) / statistics.median(c_trips)
+            print(f"{node:<10} {len(c_trips):>6} scans  C round trip {_figures(c_trips)}  "
+                  f"Python round trip {_figures(python_trips)} ({ratio:.1f}x C's median)  "
+                  f"Python scan in process {_figures(alone)}")
     return 0
 
 
