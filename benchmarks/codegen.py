@@ -63,7 +63,7 @@ def _round_trips(argv: list[str], lines: list[str]) -> list[float]:
 
 def _scans_in_process(cell: str, node: str, lines: list[str]) -> list[float]:
     """Seconds of each scan of the Python controller stepped here from the same lines (no text)."""
-    from plcnet.control.lockstep import Advance, Crash, Deliver, Heartbeat, Resume, Scan, Start, parse_event
+    from plcnet.control.lockstep import Scan, Start, parse_event, step
     from plcnet.control.observer import NullObserver
 
     _places, build = _builder(cell, node)
@@ -73,22 +73,11 @@ def _scans_in_process(cell: str, node: str, lines: list[str]) -> list[float]:
         event = parse_event(line.rstrip("\n"))
         if isinstance(event, Start):
             stepped = build(event.at, NullObserver())
-        elif stepped is None:
-            continue
-        elif isinstance(event, Deliver):
-            stepped.deliver([event.frame])
-        elif isinstance(event, Scan):
+        elif stepped is not None:
             started = time.perf_counter()
-            stepped.scan(event.at, reset=event.reset, timing=event.timing)
-            spent.append(time.perf_counter() - started)
-        elif isinstance(event, Heartbeat):
-            stepped.heartbeat(event.at)
-        elif isinstance(event, Advance):
-            stepped.advance(event.until)
-        elif isinstance(event, Crash):
-            stepped.crash(event.at)
-        elif isinstance(event, Resume):
-            stepped.resume(event.at)
+            step(stepped, event)
+            if isinstance(event, Scan):
+                spent.append(time.perf_counter() - started)
     if stepped is not None:
         stepped.close()
     return spent

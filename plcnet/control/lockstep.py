@@ -416,7 +416,7 @@ def serve(
                 elif controller is None:
                     raise LockstepError(f"{line!r} before start")
                 else:
-                    _step(controller, event)
+                    step(controller, event)
             except LockstepError as exc:
                 return _fail(out, str(exc))
             except Exception as exc:  # the controller's own failure ends the program, said in one line
@@ -429,7 +429,9 @@ def serve(
             controller.close()
 
 
-def _step(controller: Stepped, event: Event) -> None:
+def step(controller: Stepped, event: Event) -> None:
+    """Give `controller` one event after its start, as a replay steps it (`Start` and `Quit` are
+    the caller's)."""
     match event:
         case Deliver(_, frame):
             controller.deliver((frame,))

@@ -212,10 +212,12 @@ class InputViews:
         reads = [r for r in reader.pending if r.key == sent.key and sent.time_ns - r.time_ns <= self.lag_ns]
         if not reads:
             return False
-        read = next((r for r in reads if not self._may_go_unmatched(r)), reads[0])
+        lenient = [self._may_go_unmatched(r) for r in reads]
+        index = lenient.index(False) if False in lenient else 0
+        read = reads[index]
         reader.pending.remove(read)
         self.counts.reads += 1
-        if self._may_go_unmatched(read):
+        if lenient[index]:
             sent.matched = True
             reader.lenient.setdefault(sent.key, deque()).append(sent)
         return True
