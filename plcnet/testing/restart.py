@@ -15,7 +15,7 @@ from typing import Any
 
 from plcnet.control.build import build_controller, controller_port
 from plcnet.control.node import ControllerNode
-from plcnet.fieldbus import open_bus
+from plcnet.fieldbus import bus_node
 from plcnet.runtime.cellrun import CellRun
 
 
@@ -59,7 +59,7 @@ def restart(run: CellRun, name: str, sink: MemoryRetain | None) -> ControllerNod
     empty sink: a cold start), retaining into the same sink."""
     old = run.controllers[name]
     old.port.close()
-    port = controller_port(run.database, name, open_bus(run.bus_spec))
+    port = controller_port(run.database, name, run.open_bus(bus_node(name)))  # on the run's wire
     node = build_controller(run.plan, name, port, run.scheduler, run.observer)
     if sink is not None and sink.state is not None:
         node.restore(copy.deepcopy(sink.state))
