@@ -16,6 +16,11 @@
   last line says which controllers ran external. A program that breaks the protocol (a wrong
   handshake, a line that is no output, no answer, an early exit) is bad input, named with the line
   it was answering. `python -m plcnet.runtime.lockstep CELL NODE` is the reference program.
+- `--transcript NODE=FILE` (repeatable, with `--verify` of a bus record, `plcnet emulate
+  --record`): controller NODE ran as another program on the bus and wrote its run down as a
+  lockstep transcript (a generated controller's `--transcript FILE`); every step is re-executed
+  by the cell's Python controller and compared line for line, and the frames it sent and read are
+  cross-checked with the bus record (`plcnet.runtime.replay_transcript`). One line per controller.
 - `--bus INTERFACE:CHANNEL [--speed X]`: send the recorded CAN frames (`/can/frames`, the bus as
   it was seen) onto the bus with their original timing, X times faster (absolute deadlines, like
   can-utils' canplayer), and print how late the frames went out.
@@ -63,12 +68,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--external", action="append", default=[], metavar="NODE=PROGRAM",
                         help="with --verify: controller NODE is run by 'PROGRAM --lockstep' over the "
                              "lockstep protocol (repeatable)")
+    parser.add_argument("--transcript", action="append", default=[], metavar="NODE=FILE",
+                        help="with --verify of a bus record: controller NODE's transcript, re-executed "
+                             "and cross-checked with the record (repeatable)")
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     files: list[str] = args.files
     external = _external(args.external, files[0])
+    if args.transcript:
+        if external or args.bus is not None or len(files) > 1:
+            raise InputError("--transcript needs --verify of one bus record, without --external", files[0])
+        return _verify_transcripts(files[0], _external(args.transcript, files[0], "--transcript", "FILE"))
     if external and args.bus is not None:
         raise InputError("--external needs --verify, not --bus", files[0])
     if args.bus is None:
@@ -85,16 +97,17 @@ def run(args: argparse.Namespace) -> int:
     return _play(files[0], args.bus, args.speed)
 
 
-def _external(specs: list[str], path: str) -> dict[str, str]:
-    """`NODE=PROGRAM` arguments as a mapping (each node once)."""
+def _external(specs: list[str], path: str, option: str = "--external",
+              what: str = "PROGRAM") -> dict[str, str]:
+    """`NODE=PROGRAM` (or `NODE=FILE`) arguments as a mapping (each node once)."""
     external: dict[str, str] = {}
     for spec in specs:
         node, equals, program = spec.partition("=")
         node, program = node.strip(), program.strip()
         if not equals or not node or not program:
-            raise InputError(f"--external {spec!r}: not NODE=PROGRAM", path)
+            raise InputError(f"{option} {spec!r}: not NODE={what}", path)
         if node in external:
-            raise InputError(f"--external {node}: given twice", path)
+            raise InputError(f"{option} {node}: given twice", path)
         external[node] = program
     return external
 
@@ -114,6 +127,20 @@ def _verify(path: str, external: dict[str, str] | None = None) -> int:
         print(f"plcnet replay: {lines[-1]}", file=sys.stderr)
         return 1
     return 0
+
+
+def _verify_transcripts(path: str, transcripts: dict[str, str]) -> int:
+    from plcnet.runtime.replay_transcript import verify_transcripts
+
+    report = verify_transcripts(path, transcripts)
+    lines = report.lines()
+    if report.divergence is not None:
+        print(f"plcnet replay: {path}: {lines[0]}", file=sys.stderr)
+        return 1
+    print("\n".join(report.checked))
+    for line in lines[len(report.checked):]:
+        print(f"plcnet replay: {line}", file=sys.stderr)
+    return 1 if report.cut else 0
 
 
 def _verify_chain(paths: list[str]) -> int:

@@ -7,7 +7,7 @@
 
 #include "lockstep.h"
 
-static int print_data(char *out, size_t size, uint32_t id, const uint8_t *data, int len) {
+int plc_frame_text(char *out, size_t size, uint32_t id, const uint8_t *data, int len) {
     int n = snprintf(out, size, "%03X#", (unsigned)id);
     for (int i = 0; i < len && n + 3 < (int)size; i++) {
         n += snprintf(out + n, size - (size_t)n, "%02X", data[i]);
@@ -15,37 +15,37 @@ static int print_data(char *out, size_t size, uint32_t id, const uint8_t *data, 
     return n;
 }
 
-static void on_frame(void *ctx, double t, uint32_t id, const uint8_t *data, int len) {
-    (void)ctx;
+void plc_line_frame(void *ctx, double t, uint32_t id, const uint8_t *data, int len) {
+    const plc_lines *lines = ctx;
     char text[64];
-    print_data(text, sizeof text, id, data, len);
-    printf("(%.9f) can0 %s\n", t, text);
+    plc_frame_text(text, sizeof text, id, data, len);
+    fprintf(lines->f, "%s(%.9f) can0 %s\n", lines->prefix, t, text);
 }
 
-static void on_fire(void *ctx, double t, int k, const char *gid, const plc_bits *marking) {
-    (void)ctx;
+void plc_line_fire(void *ctx, double t, int k, const char *gid, const plc_bits *marking) {
+    const plc_lines *lines = ctx;
     const plc_plan *p = &plc_the_plan;
-    printf("fire %.9f %s %s ", t, p->transitions[k].name, gid ? gid : "-");
+    fprintf(lines->f, "%sfire %.9f %s %s ", lines->prefix, t, p->transitions[k].name, gid ? gid : "-");
     int any = 0;
     for (int i = 0; i < p->nplaces; i++) {
         if (marking->w[i / 64] >> (i % 64) & 1u) {
-            printf("%s%s", any ? "," : "", p->place_names[i]);
+            fprintf(lines->f, "%s%s", any ? "," : "", p->place_names[i]);
             any = 1;
         }
     }
-    printf("%s\n", any ? "" : "-");
+    fprintf(lines->f, "%s\n", any ? "" : "-");
 }
 
-static void on_gate(void *ctx, double t, int signal, int value) {
-    (void)ctx;
-    printf("gate %.9f %s %d\n", t, plc_the_plan.signal_names[signal], value);
+void plc_line_gate(void *ctx, double t, int signal, int value) {
+    const plc_lines *lines = ctx;
+    fprintf(lines->f, "%sgate %.9f %s %d\n", lines->prefix, t, plc_the_plan.signal_names[signal], value);
 }
 
-static void on_reject(void *ctx, double t, const char *reason, uint32_t id, const uint8_t *data, int len) {
-    (void)ctx;
+void plc_line_reject(void *ctx, double t, const char *reason, uint32_t id, const uint8_t *data, int len) {
+    const plc_lines *lines = ctx;
     char text[64];
-    print_data(text, sizeof text, id, data, len);
-    printf("reject %.9f %s %s\n", t, reason, text);
+    plc_frame_text(text, sizeof text, id, data, len);
+    fprintf(lines->f, "%sreject %.9f %s %s\n", lines->prefix, t, reason, text);
 }
 
 static void on_fail(void *ctx, const char *text) {
@@ -133,7 +133,10 @@ static int parse_scan(plc_node *node, char *rest, double origin) {
 }
 
 int plc_lockstep(plc_node *node, FILE *in) {
-    plc_out out = {on_frame, on_fire, on_gate, on_reject, on_fail, NULL};
+    static plc_lines lines;
+    lines.f = stdout;
+    lines.prefix = "";
+    plc_out out = {plc_line_frame, plc_line_fire, plc_line_gate, plc_line_reject, on_fail, &lines};
     plc_init(node, &plc_the_plan, out);
     printf("plcnet-lockstep 1 %s\n", plc_the_plan.name);
     fflush(stdout);

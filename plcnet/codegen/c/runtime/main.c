@@ -1,4 +1,5 @@
-/* A generated plcnet controller: `--lockstep` (stdin/stdout), else `--channel NAME` (SocketCAN). */
+/* A generated plcnet controller: `--lockstep` (stdin/stdout), else `--channel NAME` (SocketCAN),
+ * `--transcript FILE` writing down every step it takes there. */
 #include <stdio.h>
 #include <string.h>
 
@@ -8,19 +9,22 @@ static plc_node the_node; /* all the controller's memory: static, nothing alloca
 
 int main(int argc, char **argv) {
     const char *channel = "vcan0";
+    const char *transcript = NULL;
     int lockstep = 0;
     for (int i = 1; i < argc; i++) {
         if (strcmp(argv[i], "--lockstep") == 0) {
             lockstep = 1;
         } else if (strcmp(argv[i], "--channel") == 0 && i + 1 < argc) {
             channel = argv[++i];
+        } else if (strcmp(argv[i], "--transcript") == 0 && i + 1 < argc) {
+            transcript = argv[++i];
         } else {
-            fprintf(stderr, "usage: %s --lockstep | --channel NAME\n", argv[0]);
+            fprintf(stderr, "usage: %s --lockstep | --channel NAME [--transcript FILE]\n", argv[0]);
             return 2;
         }
     }
     if (lockstep) {
         return plc_lockstep(&the_node, stdin);
     }
-    return plc_socketcan(&the_node, channel);
+    return plc_socketcan(&the_node, channel, transcript);
 }

@@ -1,8 +1,10 @@
-/* `PROGRAM --channel vcan0`: the controller on a SocketCAN bus. Scans at start + k*cycle on
- * clock_nanosleep(TIMER_ABSTIME), a kernel acceptance filter (CAN_RAW_FILTER) for exactly the
- * frames the node reads, heartbeats at their period, overruns counted, a clean exit on SIGTERM. */
+/* `PROGRAM --channel vcan0 [--transcript FILE]`: the controller on a SocketCAN bus. Scans at
+ * start + k*cycle on clock_nanosleep(TIMER_ABSTIME), a kernel acceptance filter (CAN_RAW_FILTER)
+ * for exactly the frames the node reads, heartbeats at their period, overruns counted, the
+ * operator's reset on SIGUSR1, a clean exit on SIGTERM; with a transcript, every step on record. */
 #define _GNU_SOURCE
 #include <errno.h>
+#include <math.h>
 #include <fcntl.h>
 #include <linux/can.h>
 #include <linux/can/raw.h>
@@ -18,19 +20,25 @@
 #include "lockstep.h"
 
 static volatile sig_atomic_t stopping = 0;
+static volatile sig_atomic_t reset_pending = 0;
 
 static void on_term(int signum) {
     (void)signum;
     stopping = 1;
 }
 
+static void on_reset(int signum) {
+    (void)signum;
+    reset_pending = 1;
+}
+
 typedef struct {
     int fd;
     unsigned long failed_sends;
+    plc_lines *transcript; /* NULL: none */
 } bus_ctx;
 
 static void bus_frame(void *ctx, double t, uint32_t id, const uint8_t *data, int len) {
-    (void)t;
     bus_ctx *bus = ctx;
     struct can_frame frame;
     memset(&frame, 0, sizeof frame);
@@ -40,24 +48,33 @@ static void bus_frame(void *ctx, double t, uint32_t id, const uint8_t *data, int
     if (write(bus->fd, &frame, sizeof frame) != (ssize_t)sizeof frame) {
         bus->failed_sends++; /* counted, as BusPort counts a send that did not go */
     }
+    if (bus->transcript) {
+        plc_line_frame(bus->transcript, t, id, data, len);
+    }
 }
 
 static void log_fire(void *ctx, double t, int k, const char *gid, const plc_bits *marking) {
-    (void)ctx;
-    (void)marking;
+    bus_ctx *bus = ctx;
     printf("fire %.9f %s %s\n", t, plc_the_plan.transitions[k].name, gid ? gid : "-");
+    if (bus->transcript) {
+        plc_line_fire(bus->transcript, t, k, gid, marking);
+    }
 }
 
 static void log_gate(void *ctx, double t, int signal, int value) {
-    (void)ctx;
+    bus_ctx *bus = ctx;
     printf("gate %.9f %s %d\n", t, plc_the_plan.signal_names[signal], value);
+    if (bus->transcript) {
+        plc_line_gate(bus->transcript, t, signal, value);
+    }
 }
 
 static void log_reject(void *ctx, double t, const char *reason, uint32_t id, const uint8_t *data, int len) {
-    (void)ctx;
-    (void)data;
-    (void)len;
+    bus_ctx *bus = ctx;
     printf("reject %.9f %s %03X\n", t, reason, (unsigned)id);
+    if (bus->transcript) {
+        plc_line_reject(bus->transcript, t, reason, id, data, len);
+    }
 }
 
 static void log_fail(void *ctx, const char *text) {
@@ -65,25 +82,56 @@ static void log_fail(void *ctx, const char *text) {
     fprintf(stderr, "%s: %s\n", plc_the_plan.name, text);
 }
 
-static double seconds(const struct timespec *ts) { return (double)ts->tv_sec + (double)ts->tv_nsec * 1e-9; }
+/* Times are whole nanoseconds since the start, so a time written with nine decimals and read back
+ * is the very double the controller used (a transcript re-executed decides as the run did). */
+#define NS 1000000000LL
 
-static struct timespec at_seconds(double s) {
+static int64_t ns_of(const struct timespec *ts) { return (int64_t)ts->tv_sec * NS + ts->tv_nsec; }
+
+static double secs(int64_t ns) { return (double)ns / 1e9; }
+
+static int64_t clock_ns(clockid_t id) {
     struct timespec ts;
-    ts.tv_sec = (time_t)s;
-    ts.tv_nsec = (long)((s - (double)ts.tv_sec) * 1e9);
-    if (ts.tv_nsec >= 1000000000L) {
-        ts.tv_sec++;
-        ts.tv_nsec -= 1000000000L;
-    }
+    clock_gettime(id, &ts);
+    return ns_of(&ts);
+}
+
+static struct timespec at_ns(int64_t ns) {
+    struct timespec ts;
+    ts.tv_sec = (time_t)(ns / NS);
+    ts.tv_nsec = (long)(ns % NS);
     return ts;
 }
 
-int plc_socketcan(plc_node *node, const char *channel) {
-    const plc_plan *p = &plc_the_plan;
+static void print_clock(FILE *f, const char *name, int64_t ns) {
+    fprintf(f, " %s=%lld.%09lld", name, (long long)(ns / NS), (long long)(ns % NS));
+}
+
+/* The transcript (`--transcript FILE`): the lockstep stream of the run, every input line the
+ * controller was given after "< " and every output it made after "> ", times in seconds since its
+ * start; the first line says on which clock that start was (CLOCK_MONOTONIC, with CLOCK_REALTIME
+ * read at the same instant). */
+static FILE *open_transcript(const char *path, int64_t origin_ns, plc_lines *lines) {
+    static char buffer[1 << 16];
+    FILE *f = fopen(path, "w");
+    if (f == NULL) {
+        return NULL;
+    }
+    setvbuf(f, buffer, _IOFBF, sizeof buffer);
+    fprintf(f, "plcnet-transcript 1 %s", plc_the_plan.name);
+    print_clock(f, "monotonic", origin_ns);
+    print_clock(f, "realtime", clock_ns(CLOCK_REALTIME) - (clock_ns(CLOCK_MONOTONIC) - origin_ns));
+    fprintf(f, "\n");
+    lines->f = f;
+    lines->prefix = "> ";
+    return f;
+}
+
+static int open_socket(const plc_plan *p, const char *channel) {
     int fd = socket(PF_CAN, SOCK_RAW, CAN_RAW);
     if (fd < 0) {
         fprintf(stderr, "%s: cannot open a CAN socket: %s\n", p->name, strerror(errno));
-        return 2;
+        return -1;
     }
     struct ifreq ifr;
     memset(&ifr, 0, sizeof ifr);
@@ -91,7 +139,7 @@ int plc_socketcan(plc_node *node, const char *channel) {
     if (ioctl(fd, SIOCGIFINDEX, &ifr) < 0) {
         fprintf(stderr, "%s: no CAN interface %s: %s\n", p->name, channel, strerror(errno));
         close(fd);
-        return 2;
+        return -1;
     }
     struct can_filter filters[PLC_NREADS_MAX];
     for (int i = 0; i < p->nreads; i++) {
@@ -101,7 +149,7 @@ int plc_socketcan(plc_node *node, const char *channel) {
     if (setsockopt(fd, SOL_CAN_RAW, CAN_RAW_FILTER, filters, (socklen_t)(sizeof filters[0] * (size_t)p->nreads)) < 0) {
         fprintf(stderr, "%s: cannot set the acceptance filter: %s\n", p->name, strerror(errno));
         close(fd);
-        return 2;
+        return -1;
     }
     struct sockaddr_can addr;
     memset(&addr, 0, sizeof addr);
@@ -110,63 +158,114 @@ int plc_socketcan(plc_node *node, const char *channel) {
     if (bind(fd, (struct sockaddr *)&addr, sizeof addr) < 0) {
         fprintf(stderr, "%s: cannot bind to %s: %s\n", p->name, channel, strerror(errno));
         close(fd);
-        return 2;
+        return -1;
     }
     fcntl(fd, F_SETFL, fcntl(fd, F_GETFL) | O_NONBLOCK);
+    return fd;
+}
+
+int plc_socketcan(plc_node *node, const char *channel, const char *transcript) {
+    const plc_plan *p = &plc_the_plan;
+    int fd = open_socket(p, channel);
+    if (fd < 0) {
+        return 2;
+    }
     struct sigaction action;
     memset(&action, 0, sizeof action);
     action.sa_handler = on_term;
     sigaction(SIGTERM, &action, NULL);
     sigaction(SIGINT, &action, NULL);
+    action.sa_handler = on_reset; /* the operator's reset, as the Python daemon takes it */
+    sigaction(SIGUSR1, &action, NULL);
 
-    bus_ctx bus = {fd, 0};
+    int64_t origin = clock_ns(CLOCK_MONOTONIC);
+    static plc_lines lines;
+    bus_ctx bus = {fd, 0, NULL};
+    FILE *log = NULL;
+    if (transcript != NULL) {
+        log = open_transcript(transcript, origin, &lines);
+        if (log == NULL) {
+            fprintf(stderr, "%s: cannot write the transcript %s: %s\n", p->name, transcript, strerror(errno));
+            close(fd);
+            return 2;
+        }
+        bus.transcript = &lines;
+    }
     plc_out out = {bus_frame, log_fire, log_gate, log_reject, log_fail, &bus};
     plc_init(node, p, out);
-    struct timespec now_ts;
-    clock_gettime(CLOCK_MONOTONIC, &now_ts);
-    double origin = seconds(&now_ts);
+    if (log) fprintf(log, "< start %.9f\n", 0.0);
     plc_start(node, 0.0);
-    uint64_t k = 0, beats = 0, overruns = 0;
+    const int64_t cycle = llround(p->cycle_s * 1e9), beat = llround(p->heartbeat_s * 1e9);
+    int64_t k = 0, beats = 0;
+    uint64_t overruns = 0;
     int overran = 0;
-    while (!stopping) {
-        double deadline = (double)k * p->cycle_s;
-        struct timespec wake = at_seconds(origin + deadline);
+    while (!stopping && !node->failed) {
+        int64_t deadline = k * cycle;
+        struct timespec wake = at_ns(origin + deadline);
         int rc = clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &wake, NULL);
         if (rc == EINTR) {
             continue;
         }
-        clock_gettime(CLOCK_MONOTONIC, &now_ts);
-        double started = seconds(&now_ts) - origin;
-        double late = started - deadline;
-        if (late < 0.0) {
-            late = 0.0;
-        }
+        int64_t started = clock_ns(CLOCK_MONOTONIC) - origin;
+        double at = secs(started);
+        int64_t late = started > deadline ? started - deadline : 0;
+        int reset = reset_pending;
+        reset_pending = 0;
+        int busy = 0;
         struct can_frame frame;
         while (read(fd, &frame, sizeof frame) == (ssize_t)sizeof frame) {
             if (!(frame.can_id & (CAN_EFF_FLAG | CAN_RTR_FLAG | CAN_ERR_FLAG))) {
-                plc_deliver(node, frame.can_id & CAN_SFF_MASK, frame.data, frame.can_dlc);
+                uint32_t id = frame.can_id & CAN_SFF_MASK;
+                if (log) {
+                    char text[64];
+                    plc_frame_text(text, sizeof text, id, frame.data, frame.can_dlc);
+                    fprintf(log, "< (%.9f) can0 %s\n", at, text);
+                }
+                plc_deliver(node, id, frame.data, frame.can_dlc);
+                busy = 1;
             }
         }
-        uint64_t next = (uint64_t)((started) / p->cycle_s) + 1; /* deadlines already missed are skipped */
-        uint64_t skipped = next > k + 1 ? next - k - 1 : 0;
+        int64_t next = started / cycle + 1; /* deadlines already missed are skipped */
+        int64_t skipped = next > k + 1 ? next - k - 1 : 0;
         /* on the real clock a controller's time is the clock's (as the Python scheduler's now) */
-        plc_advance(node, started);
-        plc_scan(node, started, 0, late, skipped, overran);
-        if ((double)beats * p->heartbeat_s <= started) {
-            plc_heartbeat(node, started);
-            while ((double)beats * p->heartbeat_s <= started) {
+        if (log) fprintf(log, "< advance %.9f\n", at);
+        plc_advance(node, at);
+        if (log) {
+            fprintf(log, "< scan %.9f", at);
+            if (reset) fprintf(log, " reset");
+            if (late) fprintf(log, " late=%.9f", secs(late));
+            if (skipped) fprintf(log, " skipped=%lld", (long long)skipped);
+            if (overran) fprintf(log, " overrun");
+            fprintf(log, "\n");
+        }
+        uint64_t firings = node->firings;
+        plc_scan(node, at, reset, secs(late), (uint64_t)skipped, overran);
+        busy |= node->firings != firings;
+        if (beats * beat <= started) {
+            if (log) fprintf(log, "< heartbeat %.9f\n", at);
+            plc_heartbeat(node, at);
+            busy = 1;
+            while (beats * beat <= started) {
                 beats++; /* a heartbeat period missed is not made up for */
             }
         }
         fflush(stdout);
-        clock_gettime(CLOCK_MONOTONIC, &now_ts);
-        double execution = seconds(&now_ts) - origin - started;
-        overran = execution > p->cycle_s;
+        if (log && (busy || reset)) {
+            fflush(log); /* what a scan read or did is on file before the next one (a kill loses less) */
+        }
+        int64_t execution = clock_ns(CLOCK_MONOTONIC) - origin - started;
+        overran = execution > cycle;
         overruns += (uint64_t)overran;
         k = next > k + 1 ? next : k + 1;
     }
+    int64_t ended = clock_ns(CLOCK_MONOTONIC) - origin;
     fprintf(stderr, "%s: stopped after %llu scans, %llu overruns, %lu sends failed\n", p->name,
             (unsigned long long)node->scans, (unsigned long long)overruns, bus.failed_sends);
+    if (log) {
+        fprintf(log, "# stopped %.9f: %llu scans, %llu overruns, %lu sends failed\n", secs(ended),
+                (unsigned long long)node->scans, (unsigned long long)overruns, bus.failed_sends);
+        fclose(log);
+    }
     close(fd);
-    return 0;
+    return node->failed ? 2 : 0;
 }
