@@ -10,9 +10,10 @@ import can
 from cantools.database.can import Database
 
 from plcnet.clock import Scheduler
+from plcnet.control.intrusion import IntrusionWatch
 from plcnet.control.machine import DEFAULT_RETRY_S, MachineController
 from plcnet.control.node import ControllerNode
-from plcnet.control.observer import Observer
+from plcnet.control.observer import FanOut, NullObserver, Observer
 from plcnet.control.plan import SYSTEM, CellPlan
 from plcnet.control.system import SystemController
 from plcnet.fieldbus import BusPort, Endpoint, bus_node
@@ -44,14 +45,21 @@ def build_controller(
     `retry_s` is a machine controller's repeat time for unanswered reports and requests (the
     system controller repeats nothing on a timer); `watchdog_s` overrides the scan watchdog;
     `filtered`: its port receives only what it reads (`ControllerNode.reads`; False: every frame,
-    as controllers did before acceptance filters, for replaying their recordings).
+    as controllers did before acceptance filters, for replaying their recordings). A secured port
+    (`Endpoint.secure`) gets an `IntrusionWatch` among the controller's observers.
     """
     me = plan.controller(name)
+    watch: IntrusionWatch | None = None
+    if port.endpoint.authenticator is not None:  # a secured cell: a burst of refused frames faults
+        watch = IntrusionWatch()
+        observer = FanOut(observer or NullObserver(), watch)
     node: ControllerNode
     if name == SYSTEM:
         node = SystemController(plan, me, port, scheduler, observer, watchdog_s)
     else:
         node = MachineController(plan, me, port, scheduler, observer, watchdog_s, retry_s=retry_s)
+    if watch is not None:
+        watch.node = node
     if filtered:
         database = port.endpoint.database
         port.accept_only(database.get_message_by_name(message).frame_id for message in node.reads())

@@ -27,6 +27,7 @@ from cantools.database.errors import Error as CantoolsError
 from plcnet.errors import InputError
 from plcnet.fieldbus.crc import TABLE, XOR_OUT, data_id_state
 from plcnet.fieldbus.e2e import COUNTER, COUNTER_BITS, COUNTER_MODULO, CRC, check_e2e_layout
+from plcnet.fieldbus.secoc import Authenticator, secured_length
 
 Value = int | float | str
 CODEC_KEPT = 4096  # payloads remembered per message (then forgotten, all at once)
@@ -45,6 +46,8 @@ class Reason(StrEnum):
     REPEATED_COUNTER = "repeated_counter"
     SKIPPED_COUNTER = "skipped_counter"
     UNDECODABLE = "undecodable"
+    BAD_MAC = "bad_mac"  # a secured cell's frame without a MAC only the key's holders can make
+    STALE = "stale"  # a secured frame whose freshness was seen before (a replay)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -80,7 +83,8 @@ class _Spec:
 
     __slots__ = (
         "checked", "choices", "counter_bits", "counter_mask", "counter_of", "crc_byte", "decoded", "defaults",
-        "encoded", "frame_id", "keep_mask", "length", "message", "name", "names", "sealed", "sender", "start",
+        "encoded", "frame_id", "keep_mask", "length", "message", "name", "names", "sealed", "secured",
+        "sender", "start",
     )
 
     def __init__(self, message: Message) -> None:
@@ -88,6 +92,7 @@ class _Spec:
         self.name = message.name
         self.frame_id = message.frame_id
         self.length = message.length
+        self.secured = secured_length(message.length)  # its FD length in a secured cell
         self.sender = message.senders[0] if message.senders else ""
         self.crc_byte = check_e2e_layout(message).crc_byte
         self.start = data_id_state(message.frame_id)
@@ -170,6 +175,13 @@ class Endpoint:
         self.rejected: Counter[str] = Counter()
         self.accepted = 0
         self.lost = 0  # frames missed inside an accepted counter gap
+        self.authenticator: Authenticator | None = None  # see `secure`
+
+    def secure(self, authenticator: Authenticator | None) -> None:
+        """Send and accept only secured frames (`plcnet.fieldbus.secoc`): every frame this endpoint
+        sends is signed, and a frame without a good MAC and a fresh freshness value is rejected
+        before it is decoded. None: unsecured, as a cell without keys runs."""
+        self.authenticator = authenticator
 
     @property
     def message_names(self) -> tuple[str, ...]:
@@ -234,6 +246,11 @@ class Endpoint:
                 spec.sealed.clear()
             spec.sealed[bits] = data
         self._tx_counter[name] = (counter + 1) % COUNTER_MODULO
+        if self.authenticator is not None:
+            sealed = self.authenticator.seal(spec.frame_id, data)
+            return can.Message(
+                arbitration_id=spec.frame_id, data=sealed, is_extended_id=False, dlc=len(sealed), is_fd=True
+            )
         return can.Message(
             arbitration_id=spec.frame_id, data=data, is_extended_id=False, dlc=spec.length
         )
@@ -252,13 +269,25 @@ class Endpoint:
             return self._reject(msg, Reason.EXTENDED_ID, f"extended id 0x{msg.arbitration_id:08X}")
         if msg.is_remote_frame:
             return self._reject(msg, Reason.REMOTE_FRAME, f"remote frame 0x{msg.arbitration_id:03X}")
-        if msg.is_fd:
+        authenticator = self.authenticator
+        if msg.is_fd and authenticator is None:
             return self._reject(msg, Reason.FD_FRAME, f"CAN FD frame 0x{msg.arbitration_id:03X}")
         spec = self._by_id.get(msg.arbitration_id)
         if spec is None:
             return self._reject(msg, Reason.UNKNOWN_ID, f"unknown id 0x{msg.arbitration_id:03X}")
         data = msg.data
-        if len(data) != spec.length or msg.dlc != spec.length:
+        if authenticator is not None:
+            if not msg.is_fd:
+                return self._reject(msg, Reason.BAD_MAC, f"{spec.name}: unsecured classic frame")
+            if len(data) != spec.secured:
+                return self._reject(
+                    msg, Reason.WRONG_LENGTH, f"{spec.name}: {len(data)} bytes, expected {spec.secured}"
+                )
+            opened, verdict = authenticator.open(spec.frame_id, data, spec.length)
+            if opened is None:
+                return self._reject(msg, Reason(verdict), f"{spec.name}: {verdict}")
+            data = opened  # the classic checks below see the payload the MAC covered
+        elif len(data) != spec.length or msg.dlc != spec.length:
             return self._reject(
                 msg, Reason.WRONG_LENGTH, f"{spec.name}: {len(data)} bytes, expected {spec.length}"
             )

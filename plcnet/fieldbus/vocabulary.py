@@ -92,6 +92,7 @@ class FaultCode(StrEnum):
     INTERNAL = "internal"  # the controller (or the firmware) failed inside
     NOT_AT_REST = "not_at_rest"  # a cold start (no retained state) found its machine mid-task
     MISMATCH = "mismatch"  # the machine contradicts the controller's retained state
+    INTRUSION = "intrusion"  # a burst of secured frames of one id failed their MAC or freshness
 
 
 # Which message's signal each vocabulary is the value table of (template name, signal).

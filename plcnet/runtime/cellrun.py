@@ -32,6 +32,7 @@ from plcnet.devices.emulator import Emulator
 from plcnet.devices.firmware import Firmware
 from plcnet.errors import InputError
 from plcnet.fieldbus import bus_node, cell_database, device_node, open_bus
+from plcnet.fieldbus.secoc import Authenticator
 from plcnet.fieldbus.simbus import SimWire
 from plcnet.fieldbus.wire import Wire
 from plcnet.runtime.runlog import RunLog
@@ -69,8 +70,10 @@ class CellRun:
         event_driven: bool = True,
         log_keep: int | None = LOG_KEEP,
         event_keep: int | None = EVENT_KEEP,
+        key: bytes | None = None,
     ) -> None:
         self.plan = plan
+        self.key = key  # the cell's SecOC key (`plcnet.fieldbus.secoc`): every node signs and checks
         self.cell: Cell = plan.cell
         if clock not in ("sim", "real"):
             raise InputError(f"--clock must be 'real' or 'sim', not {clock!r}")
@@ -110,6 +113,8 @@ class CellRun:
                 self.emulator = Emulator(self.cell, self.scheduler, bus=bus, only=machines,
                                          faults=faults, database=self.database, wire=self.wire,
                                          bus_factory=self.open_bus)
+                for device in self.emulator.nodes.values():
+                    device.port.endpoint.secure(self._authenticator())
                 self.emulator.add_tap(self._device_tap)
                 self.emulator.add_failure_listener(self._device_failure)
         except BaseException:
@@ -125,8 +130,12 @@ class CellRun:
             return open_bus(self.bus_spec, wire=self.sim_wire, node=node)
         return open_bus(self.bus_spec)
 
+    def _authenticator(self) -> Authenticator | None:
+        return Authenticator(self.key) if self.key is not None else None
+
     def _controller(self, name: str, retry_s: float) -> ControllerNode:
         port = controller_port(self.database, name, self.open_bus(bus_node(name)))
+        port.endpoint.secure(self._authenticator())
         return build_controller(self.plan, name, port, self.scheduler, self.observer, retry_s=retry_s)
 
     def _device_tap(self, machine: str, direction: str, msg: Any, time: float) -> None:
