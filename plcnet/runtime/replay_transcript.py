@@ -47,6 +47,7 @@ from cantools.database.can import Database
 
 from plcnet.cell.load import load_cell
 from plcnet.control.lockstep import (
+    Advance,
     Deliver,
     Event,
     LineObserver,
@@ -106,6 +107,10 @@ class Transcript:
         return [(s.line, s.event.at) for s in self.steps if s.text.startswith("scan ")]  # type: ignore[union-attr]
 
 
+def _at(event: Event) -> float:
+    return event.until if isinstance(event, Advance) else event.at  # type: ignore[union-attr]
+
+
 def _frame(text: str) -> tuple[float, can.Message]:
     output = parse_output(text)
     return output.at, output.frame  # type: ignore[union-attr]
@@ -127,7 +132,7 @@ def read_transcript(path: str, node: str) -> Transcript:
     if len(words) < 3 or words[0] != HEADER or words[1] != VERSION:
         raise InputError(f"line 1: {lines[0][:80]!r} is not '{HEADER} {VERSION} NODE ...'", path)
     if words[2] != node:
-        raise InputError(f"line 1: the transcript is controller {words[2]!r}'s, not {node!r}'s", path)
+        raise InputError(f"line 1: the transcript names controller {words[2]!r}, not {node!r}", path)
     clocks = dict(word.partition("=")[::2] for word in words[3:])
     steps: list[Step] = []
     event: tuple[int, Event, str] | None = None
@@ -194,6 +199,7 @@ def verify_transcripts(path: str, transcripts: Mapping[str, str]) -> TranscriptR
                              f"(its controllers: {', '.join(plan.names)})", path)
         transcript = read_transcript(file, node)
         try:
+            firings, outputs = _re_execute(transcript, plan, database)
             offset, wire = _cross_check(transcript, plan, database, bus)
             zero = _monotonic(transcript) - offset
             if zeros and abs(zero - statistics.median(zeros.values())) > TOLERANCE_S:
@@ -201,7 +207,6 @@ def verify_transcripts(path: str, transcripts: Mapping[str, str]) -> TranscriptR
                 raise Diverged(f"its frames put the bus record's start at CLOCK_MONOTONIC {zero:.6f} s, "
                                f"{other}'s at {zeros[other]:.6f} s: not one bus")
             zeros[node] = zero
-            firings, outputs = _re_execute(transcript, plan, database)
         except Diverged as exc:
             report.divergence = f"{node} {file}: {exc}"
             return report
@@ -279,7 +284,10 @@ def _cross_check(transcript: Transcript, plan: CellPlan, database: Database,
         raise Diverged("it sent nothing: no frame to put its clock beside the bus record's")
     on_bus = [(t, m) for t, m in bus if not m.is_extended_id and m.arbitration_id in sends]
     offset = _offset(sent, on_bus)
-    pairs = _match(sent, [(t - offset, m) for t, m in on_bus], f"frames of {sender}", start=None)
+    # A controller killed lost its last lines: what it sent after them is on the bus only.
+    end = None if transcript.complete else _at(transcript.steps[-1].event)
+    pairs = _match(sent, [(t - offset, m) for t, m in on_bus], f"frames of {sender}", start=None,
+                   until=end)
     for (at, frame, number), t in pairs:
         if t < at - TOLERANCE_S:
             raise Diverged(f"line {number}: it sent {_text(frame)} at {at:.6f} s, the bus had it before, "
