@@ -25,6 +25,9 @@ ALLOWED: dict[str, set[str]] = {
     "codegen": BASE | {"net", "cell", "design", "control", "fieldbus", "devices"},
     "testing": BASE | {"net", "cell", "design", "control", "fieldbus", "devices", "trace", "runtime",
                        "rulebook"},
+    # Beside testing and cli, at the top: it runs cells under faults with the testing tools.
+    "fuzz": BASE | {"net", "cell", "design", "control", "fieldbus", "devices", "trace", "runtime",
+                    "rulebook", "testing"},
     "cli": None,  # the top: anything
 }
 

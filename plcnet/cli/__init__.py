@@ -36,6 +36,7 @@ SUBCOMMANDS: dict[str, str] = {  # name -> the line `plcnet --help` shows for it
     "dbc": "generate the DBC file of a cell's bus",
     "home": "bring every machine of a cell to rest (with its controllers stopped)",
     "codegen": "generate C or Structured Text controllers from a cell's nets",
+    "fuzz": "run a cell under thousands of seeded fault schedules and check its invariants",
 }
 
 

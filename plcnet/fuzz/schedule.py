@@ -1,0 +1,174 @@
+"""A fault schedule: what goes wrong in one fuzz run, where and when, drawn from one seed.
+
+The same seed, cell and profile always give the same schedule (`draw_schedule`), so a failing run
+is reproduced from its seed alone; `Schedule.only` keeps some of its faults, which is what the
+shrinker searches over and what `plcnet fuzz --keep` runs again.
+
+Faults are in the words of the injectors they use (`plcnet.fuzz.inject`): frame faults on a
+controller's sends (a window with a rate: a burst, short and dense, or a steady rate over the
+whole fault phase), frame faults of a device (a steady rate from the start: the device's own
+fault plan), a device command that stalls or fails on its n-th run, a babbling device, a
+controller that falls silent and comes back, one killed and restarted from its retained state, a
+slow scan clock (scans late, overrunning) and a controller whose sends are all lost (bus-off).
+"""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
+
+from plcnet.cell.model import Cell, Machine, MachineKind
+from plcnet.cell.participants import SYSTEM
+
+# Controller-side (a window on the node's sends) and device-side (the device's fault plan).
+CONTROLLER_FRAMES = ("drop", "duplicate", "corrupt", "delay")
+DEVICE_FRAMES = ("device_drop", "device_duplicate", "device_corrupt", "device_delay")
+COMMANDS = ("stall", "fail")
+NODES = ("silent", "restart", "slow", "bus_off")
+KINDS = (*CONTROLLER_FRAMES, *DEVICE_FRAMES, *COMMANDS, "babble", *NODES)
+
+# What `replay --verify` re-executes: a controller's frames are on record as its scan made them,
+# so a fault between its scan and the wire, or a new process, is not in the recording.
+NOT_REPLAYED = frozenset({*CONTROLLER_FRAMES, "restart", "bus_off"})
+
+PROFILES: dict[str, tuple[str, ...]] = {
+    "mixed": KINDS,
+    "frames": (*CONTROLLER_FRAMES, *DEVICE_FRAMES),
+    "nodes": (*NODES, "babble"),
+    "devices": (*DEVICE_FRAMES, *COMMANDS, "babble"),
+    "protocol": ("drop", "duplicate", "delay", "silent", "restart"),  # the coordination rounds
+    "replayable": tuple(k for k in KINDS if k not in NOT_REPLAYED),
+}
+DEFAULT_PROFILE = "mixed"
+MAX_FAULTS = 4  # per run: enough to combine, few enough to shrink quickly
+
+_COMMAND_CODES: dict[MachineKind, tuple[str, ...]] = {
+    MachineKind.CONVEYOR: ("carry_in", "carry_out"),
+    MachineKind.ROBOT: ("move", "approach", "retreat", "grip", "release"),
+    MachineKind.MACHINING_CENTER: ("clamp", "unclamp", "process"),
+}
+
+
+@dataclass(frozen=True)
+class Fault:
+    """One fault: `kind` (one of KINDS) on `target` (a controller or a machine) from `at` for
+    `duration` seconds; `rate` a probability per frame, `amount` the kind's number (seconds of
+    delay or lateness, the babble period), `code` and `nth` a command's run."""
+
+    kind: str
+    target: str
+    at: float = 0.0
+    duration: float = 0.0
+    rate: float = 0.0
+    amount: float = 0.0
+    code: str = ""
+    nth: int = 0
+
+    @property
+    def end(self) -> float:
+        return self.at + self.duration
+
+    def describe(self) -> str:
+        window = f"{self.at:.3f}-{self.end:.3f} s"
+        if self.kind in CONTROLLER_FRAMES:
+            extra = f", {self.amount * 1e3:.0f} ms" if self.kind == "delay" else ""
+            return f"{self.target} frames {self.kind} p={self.rate:.3f}{extra} at {window}"
+        if self.kind in DEVICE_FRAMES:
+            extra = f", {self.amount * 1e3:.0f} ms" if self.kind == "device_delay" else ""
+            return f"{self.target} device frames {self.kind[7:]} p={self.rate:.3f}{extra} throughout"
+        if self.kind in COMMANDS:
+            return f"{self.target} device {self.kind}s its {_ordinal(self.nth)} {self.code}"
+        if self.kind == "babble":
+            return f"{self.target} device babbles every {self.amount * 1e3:.1f} ms at {window}"
+        if self.kind == "slow":
+            return f"{self.target} scans {self.amount * 1e3:.0f} ms late, overrunning, at {window}"
+        what = {"silent": "falls silent", "restart": "killed and restarted from its retained state",
+                "bus_off": "bus-off (every frame it sends lost)"}[self.kind]
+        return f"{self.target} {what} at {window}"
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """The faults drawn for one run, and which of them it injects (`kept`; None: all); every
+    window ends by `horizon_s`."""
+
+    seed: int
+    profile: str
+    horizon_s: float
+    drawn: tuple[Fault, ...]
+    kept: tuple[int, ...] | None = None
+
+    @property
+    def indices(self) -> tuple[int, ...]:
+        return self.kept if self.kept is not None else tuple(range(len(self.drawn)))
+
+    @property
+    def faults(self) -> tuple[Fault, ...]:
+        return tuple(self.drawn[i] for i in self.indices)
+
+    def only(self, keep: Iterable[int]) -> Schedule:
+        """The schedule injecting the drawn faults at `keep` only (indices into `drawn`)."""
+        chosen = tuple(sorted(set(keep)))
+        bad = [i for i in chosen if not 0 <= i < len(self.drawn)]
+        if bad:
+            raise ValueError(f"fault {bad[0]} is not in the schedule (it has {len(self.drawn)}: 0-"
+                             f"{len(self.drawn) - 1})")
+        return replace(self, kept=chosen)
+
+    @property
+    def replayable(self) -> bool:
+        """Whether `replay --verify` can re-execute this run's recording."""
+        return not any(f.kind in NOT_REPLAYED for f in self.faults)
+
+    def lines(self) -> list[str]:
+        return [f"[{i}] {f.describe()}" for i, f in zip(self.indices, self.faults, strict=True)]
+
+
+def draw_schedule(cell: Cell, seed: int, profile: str, horizon_s: float,
+                  controllers: Iterable[str]) -> Schedule:
+    """The schedule of `seed` for `cell` (its controllers as planned): 1..MAX_FAULTS faults of
+    the profile's kinds, every window inside (0, horizon_s]."""
+    kinds = PROFILES[profile]
+    rng = random.Random(f"plcnet-fuzz/{cell.name}/{profile}/{seed}")
+    names = tuple(controllers)
+    machines = cell.machines
+    faults = []
+    for _ in range(rng.randint(1, MAX_FAULTS)):
+        kind = rng.choice(kinds)
+        faults.append(_draw(rng, kind, names, machines, horizon_s))
+    return Schedule(seed, profile, horizon_s, tuple(faults))
+
+
+def _draw(rng: random.Random, kind: str, controllers: tuple[str, ...], machines: tuple[Machine, ...],
+          horizon: float) -> Fault:
+    machine = rng.choice(machines)
+    if kind in DEVICE_FRAMES:
+        rate = round(rng.uniform(0.003, 0.03), 4)
+        delay = round(rng.uniform(0.002, 0.05), 4) if kind == "device_delay" else 0.0
+        return Fault(kind, machine.name, rate=rate, amount=delay)
+    if kind in COMMANDS:
+        return Fault(kind, machine.name, code=rng.choice(_COMMAND_CODES[machine.kind]), nth=rng.randint(1, 3))
+    at = round(rng.uniform(0.1, horizon * 0.9), 3)
+    room = max(horizon - at, 0.01)
+    if kind in CONTROLLER_FRAMES:
+        target = rng.choice(controllers)
+        if rng.random() < 0.5:  # a burst
+            duration, rate = rng.uniform(0.01, min(0.5, room)), rng.uniform(0.3, 1.0)
+        else:  # a steady rate to the end of the fault phase
+            duration, rate = room, rng.uniform(0.005, 0.05)
+        delay = round(rng.uniform(0.001, 0.3), 4) if kind == "delay" else 0.0  # past heartbeats too
+        return Fault(kind, target, at, round(duration, 3), round(rate, 4), delay)
+    if kind == "babble":
+        return Fault(kind, machine.name, at, round(rng.uniform(0.05, min(2.0, room)), 3),
+                     amount=round(rng.uniform(0.001, 0.01), 4))
+    target = rng.choice(controllers if kind != "silent" or len(controllers) == 1
+                        else tuple(c for c in controllers if c != SYSTEM) or controllers)
+    if kind == "slow":
+        return Fault(kind, target, at, round(rng.uniform(0.05, min(1.5, room)), 3),
+                     amount=round(rng.choice((rng.uniform(0.001, 0.05), rng.uniform(0.2, 1.0))), 4))
+    return Fault(kind, target, at, round(rng.uniform(0.02, min(2.0, room)), 3))
+
+
+def _ordinal(n: int) -> str:
+    return {1: "1st", 2: "2nd", 3: "3rd"}.get(n, f"{n}th")
