@@ -37,6 +37,7 @@ SUBCOMMANDS: dict[str, str] = {  # name -> the line `plcnet --help` shows for it
     "home": "bring every machine of a cell to rest (with its controllers stopped)",
     "codegen": "generate C or Structured Text controllers from a cell's nets",
     "fuzz": "run a cell under thousands of seeded fault schedules and check its invariants",
+    "keys": "make a key file for a cell's authenticated frames",
 }
 
 

@@ -17,6 +17,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from types import FrameType
 
+from plcnet.cli.keys import cell_key
 from plcnet.clock import RealClock, Scheduler, SimClock
 from plcnet.devices import Emulator
 from plcnet.devices.node import DEFAULT_CYCLE_S, Tap
@@ -45,6 +46,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--record", metavar="FILE",
                         help="MCAP file (default logs/<cell>-emulate-<UTC time>.mcap)")
     parser.add_argument("--no-record", action="store_true", help="do not record")
+    parser.add_argument("--keys", metavar="FILE", help="the cell's key file (`plcnet keys`): sign and "
+                        "check every frame (default: unauthenticated)")
     parser.set_defaults(run=run)
 
 
@@ -67,7 +70,9 @@ def run(args: argparse.Namespace) -> int:
     cell = load(args.cell).cell  # through the rule book, as check and run read it
     only = args.only.split(",") if args.only is not None else None
     scheduler = Scheduler(RealClock() if args.clock == "real" else SimClock())
+    key = cell_key(args.keys, cell.name, "emulate")
     emulator = Emulator(cell, scheduler, bus=args.bus, only=only, cycle_s=args.cycle_ms / 1000)
+    emulator.secure(key)
     live = not args.quiet and sys.stderr.isatty()
     from plcnet.runtime.emulation import emulate_recording_path, open_emulator_recording
 

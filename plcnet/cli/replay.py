@@ -50,6 +50,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from plcnet.errors import InputError
+from plcnet.fieldbus.keyfile import read_key_file
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -71,12 +72,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--transcript", action="append", default=[], metavar="NODE=FILE",
                         help="with --verify of a bus record: controller NODE's transcript, re-executed "
                              "and cross-checked with the record (repeatable)")
+    parser.add_argument("--keys", metavar="FILE",
+                        help="with --verify: the cell's key file; a secured recording's MACs are checked "
+                             "(without it they are not, and the replay says so)")
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     files: list[str] = args.files
     external = _external(args.external, files[0])
+    if args.keys is not None and (args.bus is not None or args.transcript or len(files) > 1
+                                  or Path(files[0]).is_dir()):
+        raise InputError("--keys goes with --verify of one recording (frames played onto a bus "
+                         "keep their MACs)", files[0])
     if args.transcript:
         if external or args.bus is not None or len(files) > 1:
             raise InputError("--transcript needs --verify of one bus record, without --external", files[0])
@@ -91,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
                 raise InputError("--external: external controllers verify one whole recording, "
                                  "not the parts of a rotated one (for now)", files[0])
             return _verify_chain(files)
-        return _verify(files[0], external)
+        return _verify(files[0], external, args.keys)
     if len(files) > 1:
         raise InputError("--bus plays one recording, not several", files[1])
     return _play(files[0], args.bus, args.speed)
@@ -112,10 +120,11 @@ def _external(specs: list[str], path: str, option: str = "--external",
     return external
 
 
-def _verify(path: str, external: dict[str, str] | None = None) -> int:
+def _verify(path: str, external: dict[str, str] | None = None, keys: str | None = None) -> int:
     from plcnet.runtime.replay import verify_recording
 
-    report = verify_recording(path, external=external)
+    key = read_key_file(keys).key if keys is not None else None
+    report = verify_recording(path, external=external, key=key)
     lines = report.lines()
     if report.divergence is not None:
         print(f"plcnet replay: {lines[0]}", file=sys.stderr)

@@ -31,6 +31,7 @@ import signal
 import sys
 import time
 
+from plcnet.cli.keys import cell_key, check_key_cell
 from plcnet.errors import InputError
 from plcnet.runtime.cellrun import CellRun
 from plcnet.runtime.launch import Recording, build_run, open_recording, recording_path
@@ -69,6 +70,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "runs outside this process)")
     parser.add_argument("--no-retain", action="store_true", help="keep no retained state")
     parser.add_argument("--quiet", action="store_true", help="no live status line")
+    parser.add_argument("--keys", metavar="FILE", help="the cell's key file (`plcnet keys`): every "
+                        "frame signed and checked (default: unauthenticated, said at start)")
     parser.set_defaults(run=run)
 
 
@@ -88,7 +91,14 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--record-rotate needs a recording, not --no-record")
     if args.no_retain and args.state_dir:
         raise InputError("--state-dir and --no-retain contradict each other")
-    cell_run, plan = build_run(args.cell, bus=args.bus, clock=args.clock, nodes=args.node, emulate=emulate)
+    key = cell_key(args.keys, None, "run")
+    cell_run, plan = build_run(args.cell, bus=args.bus, clock=args.clock, nodes=args.node, emulate=emulate,
+                               key=key)
+    if args.keys:
+        with contextlib.ExitStack() as undo:
+            undo.callback(cell_run.close)
+            check_key_cell(args.keys, plan.cell.name)  # the key of this cell, not another's
+            undo.pop_all()
     with contextlib.ExitStack() as undo:
         undo.callback(cell_run.close)  # bad retained state is bad input: close the bus first
         if args.state_dir or (not args.no_retain and plant_elsewhere(cell_run)):

@@ -26,6 +26,7 @@ from plcnet.control.plan import CellPlan
 from plcnet.control.snapshot import ControllerSnapshot
 from plcnet.control.stats import ON_TIME, ScanTiming
 from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
+from plcnet.fieldbus.secoc import Authenticator
 
 
 class StepClock(SimClock):
@@ -98,6 +99,7 @@ class SteppedController:
         retained: Mapping[str, Any] | None = None,
         retaining: bool = False,
         filtered: bool = True,
+        authenticator: Authenticator | None = None,
     ) -> None:
         """`retained`: the state the controller continues from (a restarted run's); `retaining`:
         it retains its state as the run did (into nothing), so it begins by rejoining too;
@@ -107,6 +109,7 @@ class SteppedController:
         self.scheduler = Scheduler(self.clock)
         self.bus = StepBus()
         port = controller_port(database, name, self.bus, counter_gap)
+        port.endpoint.secure(authenticator)  # a secured run's (`plcnet.runtime.replay_secoc`)
         self.node: ControllerNode = build_controller(plan, name, port, self.scheduler, observer,
                                                      retry_s=retry_s, filtered=filtered)
         if retained is not None:

@@ -20,6 +20,7 @@ from plcnet.devices.plant import Plant
 from plcnet.devices.robot import Robot
 from plcnet.errors import InputError
 from plcnet.fieldbus import cell_database, open_bus
+from plcnet.fieldbus.secoc import Authenticator
 from plcnet.fieldbus.wire import Wire
 
 EMULATION = "emulation"  # run metadata: `Emulator.recipe()` as JSON, what a replay rebuilds it from
@@ -103,6 +104,12 @@ class Emulator:
         if isinstance(override, FaultPlan):
             return override
         return parse_faults(self.cell, machine, override)
+
+    def secure(self, key: bytes | None) -> None:
+        """Sign and check every frame with the cell's key, as the controllers do (before `start`);
+        None leaves the firmware unauthenticated."""
+        for node in self.nodes.values():
+            node.port.endpoint.secure(Authenticator(key) if key is not None else None)
 
     def start(self) -> Emulator:
         """One cycle task runs every node's firmware cycle, one task per status period publishes.

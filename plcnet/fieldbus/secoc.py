@@ -108,7 +108,7 @@ class Authenticator:
         split = len(data) - MAC_BYTES
         signed = bytes(data[:split])
         self.checked += 1
-        if not hmac.compare_digest(self.mac(frame_id, signed), bytes(data[split:])):
+        if not self.genuine(frame_id, signed, bytes(data[split:])):
             return None, Verdict.BAD_MAC
         fresh = int.from_bytes(signed[-FRESHNESS_BYTES:], "big")
         last = self._last.get(frame_id)
@@ -117,6 +117,10 @@ class Authenticator:
         self._last[frame_id] = fresh
         return signed[:length], None
 
+    def genuine(self, frame_id: int, signed: bytes, mac: bytes) -> bool:
+        """Whether `mac` is the frame's MAC under this key."""
+        return hmac.compare_digest(self.mac(frame_id, signed), mac)
+
     def last_accepted(self) -> dict[int, int]:
         """The last freshness accepted per identifier (a restarted receiver keeps refusing replays)."""
         return dict(self._last)
@@ -124,21 +128,3 @@ class Authenticator:
     def remember(self, last: dict[int, int]) -> None:
         for frame_id, fresh in last.items():
             self._last[int(frame_id)] = max(self._last.get(int(frame_id), 0), int(fresh))
-
-
-class Unverified(Authenticator):
-    """Reads secured frames without a key (a monitor, a replay without `--keys`): the payload,
-    MAC and freshness unchecked. It cannot send."""
-
-    verifies = False
-
-    def __init__(self) -> None:  # no key, no CMAC
-        self._next = 0
-        self._last = {}
-        self.checked = 0
-
-    def seal(self, frame_id: int, payload: bytes) -> bytes:
-        raise ValueError("no key: this endpoint cannot sign frames")
-
-    def open(self, frame_id: int, data: bytes, length: int) -> tuple[bytes, None] | tuple[None, str]:
-        return bytes(data[:length]), None

@@ -113,8 +113,7 @@ class CellRun:
                 self.emulator = Emulator(self.cell, self.scheduler, bus=bus, only=machines,
                                          faults=faults, database=self.database, wire=self.wire,
                                          bus_factory=self.open_bus)
-                for device in self.emulator.nodes.values():
-                    device.port.endpoint.secure(self._authenticator())
+                self.emulator.secure(key)
                 self.emulator.add_tap(self._device_tap)
                 self.emulator.add_failure_listener(self._device_failure)
         except BaseException:

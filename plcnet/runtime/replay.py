@@ -59,7 +59,7 @@ import importlib
 import importlib.util
 import json
 import tempfile
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -75,10 +75,12 @@ from plcnet.control.retain import design_digest, opened, retained_attachment
 from plcnet.errors import InputError
 from plcnet.fieldbus import bus_node, cell_database, device_node
 from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
+from plcnet.fieldbus.secoc import Authenticator
 from plcnet.runtime.cellrun import SIM_INTERFACE
 from plcnet.runtime.plan import plan_for_cell
 from plcnet.runtime.replay_base import Describer, Divergence, Replayer
 from plcnet.runtime.replay_node import ControllerReplay, NodeCounts
+from plcnet.runtime.replay_secoc import RecordedSecurity
 from plcnet.runtime.replay_views import DecodedView, InputViews, ViewCounts, port_filter
 from plcnet.runtime.wording import CYCLES_WITH_WORK, plural
 from plcnet.trace.reader import Truncation
@@ -102,6 +104,7 @@ class ReplayContext:
     describe: Describer
     origins: Mapping[str, float] = field(default_factory=dict)  # each controller's start: its grids
     device_states: Mapping[str, Any] | None = None  # a part's devices begin from its /snapshot
+    secure: Callable[[str], Authenticator | None] | None = None  # a DBC node's, in a secured run
 
 
 @dataclass(frozen=True)
@@ -239,11 +242,13 @@ def _plugged(context: ReplayContext) -> list[Replayer]:
 def verify_recording(
     path: str | Path, *, start_states: Mapping[str, Mapping[str, Any]] | None = None,
     devices_until: float | None = None, external: Mapping[str, str] | None = None,
+    key: bytes | None = None,
 ) -> VerifyReport:
     """Re-execute every recorded controller of a `plcnet run` recording and cross-check its views;
     the first divergence (see the module docstring). `devices_until`: the run time the next part's
     snapshot was taken at, where `end_devices` is taken (else where the replay ended); `external`:
-    the controllers other programs run, each program's command line."""
+    the controllers other programs run, each program's command line; `key`: the cell's key, with
+    which a secured recording's MACs are checked (`plcnet.runtime.replay_secoc`)."""
     run = RecordedRun(path)
     if not run.nodes:
         raise InputError("the recording names no controllers (metadata 'nodes'): nothing to verify", run.path)
@@ -270,6 +275,10 @@ def verify_recording(
     retry_s = float(run.metadata.get("retry_s", DEFAULT_RETRY_S))
     # Recordings made before nodes stepped over lost frames say nothing: they ran strict (gap 1).
     counter_gap = int(run.metadata.get("counter_gap", "1"))
+    local = [bus_node(n) for n in run.nodes] + [device_node(m) for m in run.emulated]
+    security = RecordedSecurity(run, database, key, local)
+    if key is not None and not security.secured:
+        raise InputError("--keys: the recording has no secured frames (its run had no keys)", run.path)
     controllers: dict[str, ControllerReplay] = {}
     try:
         for name in run.nodes:
@@ -279,6 +288,7 @@ def verify_recording(
                 counter_gap=counter_gap, retained=states[name], retaining=run.retaining,
                 timing_recorded=run.metadata.get("scan_timing") == "recorded",
                 filtered=run.metadata.get("filters") == "reads", program=external.get(name),
+                authenticator=security.authenticator(bus_node(name)),
             )
     except (KeyError, TypeError, ValueError) as exc:
         _close(controllers.values())
@@ -296,7 +306,6 @@ def verify_recording(
             replay.close()
         why = f"the /snapshot's live state does not fit its controller: {exc!r}"
         raise InputError(why, run.path) from None
-    local = [bus_node(n) for n in run.nodes] + [device_node(m) for m in run.emulated]
     monitored = any(m.senders and m.senders[0] not in local for m in database.messages)
     # Reads follow the order of sending on an instant in-process bus; on a timed wire the frames
     # arrive in the order arbitration gave them, so the reads are matched as on a shared bus.
@@ -310,7 +319,8 @@ def verify_recording(
         monitored=monitored, stamps=run.stamps_on_run_clock,
     )
     decoded = DecodedView(database, describe)
-    plugged = _plugged(_context(ReplayContext(run, cell, plan, database, describe, origins), snapshot))
+    plugged = _plugged(_context(ReplayContext(run, cell, plan, database, describe, origins,
+                                              secure=security.authenticator), snapshot))
     replayers: list[Replayer] = [inputs, *controllers.values(), *plugged, decoded]
     kinds = tuple(dict.fromkeys(k for replayer in plugged for k in getattr(replayer, "kinds", ())))
     divergence: Divergence | None = None
@@ -330,6 +340,7 @@ def verify_recording(
                     for name, replay in own.items()}
         ends = [replayer.end_state(devices_until) for replayer in plugged if hasattr(replayer, "end_state")]
         said = tuple(replayer.summary() for replayer in plugged if hasattr(replayer, "summary"))
+        said += tuple(line for line in (security.line(),) if line is not None)
     finally:
         for replayer in replayers:
             close = getattr(replayer, "close", None)

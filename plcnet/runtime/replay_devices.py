@@ -136,6 +136,9 @@ class DeviceReplay:
             database=context.database, wire=self.wakes, bus_factory=lambda: SimBus(wire=self.wire),
         )
         self.nodes = {device_node(name): name for name in self.emulator.nodes}
+        if context.secure is not None:  # a secured run's firmware signs and checks (replay_secoc)
+            for name, node in self.emulator.nodes.items():
+                node.port.endpoint.secure(context.secure(device_node(name)))
         self.senders: dict[str, SimBus] = {}
         try:
             self.emulator.add_tap(self._tap)

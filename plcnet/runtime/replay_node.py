@@ -45,6 +45,7 @@ from plcnet.control.stats import ON_TIME, ScanTiming
 from plcnet.control.stepping import SteppedController
 from plcnet.fieldbus import Function, function_of
 from plcnet.fieldbus.e2e import CRC
+from plcnet.fieldbus.secoc import Authenticator
 from plcnet.net.engine import Firing
 from plcnet.runtime.replay_base import Describer, Divergence, message_key
 from plcnet.runtime.replay_external import ExternalController
@@ -156,6 +157,7 @@ class ControllerReplay:
         timing_recorded: bool = True,
         filtered: bool = True,
         program: str | None = None,
+        authenticator: Authenticator | None = None,
     ) -> None:
         """`timing_recorded`: the recording has each scan's timing where it matters, so heartbeats
         are compared byte for byte (else on every signal but their timing); `program`: the
@@ -171,7 +173,8 @@ class ControllerReplay:
         else:
             self.stepped = SteppedController(plan, name, database, self.capture, origin=origin,
                                              retry_s=retry_s, counter_gap=counter_gap, retained=retained,
-                                             retaining=retaining, filtered=filtered)
+                                             retaining=retaining, filtered=filtered,
+                                             authenticator=authenticator)
         self.program = program
         self.origin = origin
         self.on_grid = on_grid
