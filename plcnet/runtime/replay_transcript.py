@@ -16,9 +16,11 @@ program's run is one the Python controller would have made on the same bus:
   line for line (frames byte for byte, counters and CRCs included);
 - the bus record (`plcnet emulate --record`, which records every frame on the bus): the frames the
   node says it sent are, in order and byte for byte, the bus record's frames of the messages it
-  sends, every one of them; the frames it says it read are, in order, the bus record's frames of
-  the identifiers it reads (its acceptance filter), every one of them from its start to its last
-  scan, and each was on the bus before the scan that read it.
+  sends, every one of them; the frames it says it read are, in order sender by sender, the bus
+  record's frames of the identifiers it reads (its acceptance filter), every one of them from the
+  first it heard to its last scan, and each was on the bus before the scan that read it. (Across
+  senders the record's order is not the wire's: the emulator stamps a device's frame with when it
+  was due, and sends it later when it runs late.)
 
 Clocks: a transcript's times are seconds since the controller started, on CLOCK_MONOTONIC, in
 whole nanoseconds (so a time read back is the very double the controller used); its first line
@@ -69,7 +71,10 @@ from plcnet.trace.replay import RecordedRun
 HEADER = "plcnet-transcript"
 VERSION = "1"
 IN, OUT, NOTE = "< ", "> ", "#"
-TOLERANCE_S = 0.02  # two stamps of one frame (the node's, the monitor's) on one clock: this close
+# Two stamps of one frame on one clock are this close: the node's (its scan's time) and the bus
+# record's, which for a device's frame is the emulator's scheduler time, off the wire by as much as
+# the emulator runs late (tens of milliseconds on a slow, shared CPU).
+TOLERANCE_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -286,8 +291,7 @@ def _cross_check(transcript: Transcript, plan: CellPlan, database: Database,
     offset = _offset(sent, on_bus)
     # A controller killed lost its last lines: what it sent after them is on the bus only.
     end = None if transcript.complete else _at(transcript.steps[-1].event)
-    pairs = _match(sent, [(t - offset, m) for t, m in on_bus], f"frames of {sender}", start=None,
-                   until=end)
+    pairs = _match(sent, [(t - offset, m) for t, m in on_bus], f"frames of {sender}", until=end)
     for (at, frame, number), t in pairs:
         if t < at - TOLERANCE_S:
             raise Diverged(f"line {number}: it sent {_text(frame)} at {at:.6f} s, the bus had it before, "
@@ -298,14 +302,22 @@ def _cross_check(transcript: Transcript, plan: CellPlan, database: Database,
     wanted = [(t - offset, m) for t, m in bus if not m.is_extended_id and m.arbitration_id in reads]
     scans = transcript.scan_times()
     last_scan = scans[-1][1] if scans else 0.0
-    got = _match(read, wanted, "frames it reads", start=0.0, until=last_scan)
+    # In order sender by sender: the emulator stamps a device's frame with when it was due, so
+    # the record's order across senders is not the wire's when the emulator ran late.
+    senders = {m.frame_id: (m.senders[0] if m.senders else "?") for m in database.messages}
+    got = []
+    for who in sorted({senders.get(m.arbitration_id, "?") for _t, m in wanted}):
+        mine = [r for r in read if senders.get(r[1].arbitration_id, "?") == who]
+        theirs = [w for w in wanted if senders.get(w[1].arbitration_id, "?") == who]
+        got += _match(mine, theirs, f"frames of {who} it reads", lead_in=True, until=last_scan)
     late_read = 0.0
     for (at, frame, number), t in got:
         if t > at + TOLERANCE_S:
             raise Diverged(f"line {number}: it read {_text(frame)} at {at:.6f} s, on the bus only at "
                            f"{t:.6f} s")
         late_read = max(late_read, at - t)
-    return offset, (f"{len(sent)} frames sent and {len(read)} read are the bus record's, in order (its clock "
+    return offset, (f"{len(sent)} frames sent and {len(read)} read are the bus record's, in order "
+                     f"sender by sender (its clock "
             f"{offset:+.6f} s from the record's; on the bus a median {_ms(delays[len(delays) // 2])} "
             f"and at most {_ms(delays[-1])} after the scan that sent them; read at most "
             f"{_ms(late_read)} after the bus had them)")
@@ -335,14 +347,16 @@ def _offset(sent: list[tuple[float, can.Message, int]], on_bus: list[tuple[float
 
 def _match(
     ours: list[tuple[float, can.Message, int]], record: list[tuple[float, can.Message]], what: str,
-    *, start: float | None, until: float | None = None,
+    *, lead_in: bool = False, until: float | None = None,
 ) -> list[tuple[tuple[float, can.Message, int], float]]:
     """Pair each of `ours` with the record's next frame of the same bytes, in order; the record's
     stamps (already on our clock) may swap frames less than `TOLERANCE_S` apart, nothing more.
-    `start`: the record's frames before it (give or take the tolerance) may be missing from
-    `ours` (they came before the node listened); `until`: those after it too (in flight at its stop).
+    `lead_in`: the record's frames before the first of `ours` may be missing from it (they came
+    before the node listened: its socket is bound before its clock starts, and the emulator stamps
+    a device's frame with when it was due, which a busy emulator sends later); `until`: those after
+    it too (in flight at its stop).
     Each pair with the record's time."""
-    pending = [(t, m) for t, m in record if start is None or t > start - TOLERANCE_S]
+    pending = list(record)
     pairs = []
     head = 0
     for item in ours:
@@ -361,12 +375,14 @@ def _match(
                     break
             if found is not None:
                 break
-            if start is not None and pending[head][0] < start + TOLERANCE_S:
-                head += 1  # before the node listened
+            if lead_in and not pairs:
+                head += 1  # before the node listened (a device's frame is stamped when it was due)
                 continue
             t, other = pending[head]
             raise Diverged(f"line {number}: {_text(frame)} at {at:.6f} s, where the bus record's next "
                            f"of the {what} is {_text(other)} at {t:.6f} s (on this clock)")
+        if lead_in and not pairs:
+            head = found  # what came before the first frame it heard, it did not hear
         pairs.append((item, pending[found][0]))
         pending[found] = (pending[found][0], None)  # type: ignore[assignment]
         while head < len(pending) and pending[head][1] is None:
