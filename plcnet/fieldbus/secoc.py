@@ -11,14 +11,18 @@ them: the sender's 48-bit freshness value (big-endian) and the first 48 bits of
 CMAC(key, id (2 bytes, big-endian) || every byte before the MAC). Classic CAN has no room: a
 device Status uses 7 of its 8 bytes, which would leave a MAC of 8 bits.
 
-The freshness value is one counter per sender (per endpoint), advanced with every frame it
-sends. It starts at the larger of the retained value and the wall clock in 10 µs ticks since
-2020 (48 bits last until 2109), so it never repeats across restarts, even of a cell started cold
-from an old recording's key: no sender sends 100,000 frames a second. The whole value is in
-every frame, so a receiver needs no synchronisation (devices hear no heartbeats, controllers
-not each other's). A receiver keeps the last freshness it accepted per identifier; a frame at
-or below it is stale (a replay; the identifier's own order survives arbitration, which may
-reorder a sender's different identifiers).
+The freshness value is the sender's (one per endpoint): the wall clock in 10 µs ticks since
+2020 when it sends (48 bits last until 2109), or one more than its last when that is later, so it
+never repeats, across restarts too (no sender sends 100,000 frames a second; the retained state
+keeps it against a clock set back). The whole value is in every frame, so a receiver needs no
+synchronisation by heartbeats (devices hear none, controllers not each other's), and it can tell
+a frame made before it started: a receiver accepts a frame only if its freshness is above the
+last it accepted of that identifier (a replay of a frame it saw; a sender's own order of one
+identifier survives arbitration, which may reorder its different identifiers) and not below its
+own start (`START_GRACE_S` earlier, for frames queued while it started): a recording played
+back later is stale even where the receiver had not yet heard that identifier. The nodes' clocks
+must agree (NTP) to better than the grace; a sender behind by more has its first frames after a
+receiver's start refused as stale.
 """
 
 from __future__ import annotations
@@ -38,7 +42,8 @@ TRAILER_BYTES = FRESHNESS_BYTES + MAC_BYTES
 FRESHNESS_MODULO = 1 << (8 * FRESHNESS_BYTES)
 FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
 EPOCH_NS = 1_577_836_800 * 10**9  # 2020-01-01T00:00:00Z
-TICK_NS = 10_000  # one freshness tick of the start floor: 10 µs
+START_GRACE_S = 1.0
+TICK_NS = 10_000  # one freshness tick: 10 µs
 
 
 class Verdict(StrEnum):
@@ -54,26 +59,29 @@ def secured_length(length: int) -> int:
     return next(size for size in FD_LENGTHS if size >= need)
 
 
-def clock_floor() -> int:
-    """The freshness a sender starts from at the earliest: the wall clock in 10 µs ticks."""
+def clock_ticks() -> int:
+    """The wall clock in freshness ticks (10 µs since 2020): the least freshness sent now."""
     return max(0, (time.time_ns() - EPOCH_NS) // TICK_NS) % FRESHNESS_MODULO
 
 
 class Authenticator:
     """One endpoint's SecOC: signs what it sends (one freshness counter), checks what it receives.
 
-    `floor` gives the freshness a sender starts from (tests pass a fixed one for determinism).
+    `clock` gives the time in freshness ticks (default `clock_ticks`, looked up at each call).
     """
 
-    verifies = True
-
-    def __init__(self, key: bytes, floor: Callable[[], int] = clock_floor) -> None:
+    def __init__(self, key: bytes, clock: Callable[[], int] | None = None) -> None:
         if len(key) != KEY_BYTES:
             raise ValueError(f"a key has {KEY_BYTES} bytes, not {len(key)}")
         self._cmac = CMAC(AES128(key))
-        self._next = floor()
+        self._clock = clock
+        self._next = 0
+        self.floor = max(0, self.ticks() - int(START_GRACE_S * 1e9) // TICK_NS)  # accepted from
         self._last: dict[int, int] = {}  # frame id -> last freshness accepted
         self.checked = 0
+
+    def ticks(self) -> int:
+        return self._clock() if self._clock is not None else clock_ticks()
 
     def mac(self, frame_id: int, signed: bytes) -> bytes:
         """The truncated MAC of a frame: CMAC over its id and the bytes before the MAC."""
@@ -84,18 +92,22 @@ class Authenticator:
 
     @property
     def freshness(self) -> int:
-        """The freshness the next frame sent will carry (what a restart must keep)."""
+        """The least freshness the next frame sent will carry (what a restart must keep)."""
         return self._next
 
     def continue_from(self, freshness: int) -> None:
-        """Send on from a retained freshness, never below what this endpoint would send anyway."""
+        """Send on from a retained freshness (never below it, even with the clock set back)."""
         self._next = max(self._next, int(freshness) % FRESHNESS_MODULO)
+
+    def next_freshness(self) -> int:
+        fresh = max(self._next, self.ticks())
+        self._next = (fresh + 1) % FRESHNESS_MODULO
+        return fresh
 
     def seal(self, frame_id: int, payload: bytes) -> bytes:
         """The secured frame's data: payload, padding, freshness, MAC."""
         length = secured_length(len(payload))
-        fresh = self._next
-        self._next = (fresh + 1) % FRESHNESS_MODULO
+        fresh = self.next_freshness()
         signed = payload.ljust(length - TRAILER_BYTES, b"\0") + fresh.to_bytes(FRESHNESS_BYTES, "big")
         return signed + self.mac(frame_id, signed)
 
@@ -103,7 +115,7 @@ class Authenticator:
         """The classic payload of a secured frame (`length` bytes), or why it was refused.
 
         Freshness is checked after the MAC, so that a frame no key holder made is `bad_mac`
-        whatever freshness it claims, and `stale` means a key holder's frame seen before.
+        whatever freshness it claims, and `stale` means a key holder's frame, made before.
         """
         split = len(data) - MAC_BYTES
         signed = bytes(data[:split])
@@ -111,20 +123,17 @@ class Authenticator:
         if not self.genuine(frame_id, signed, bytes(data[split:])):
             return None, Verdict.BAD_MAC
         fresh = int.from_bytes(signed[-FRESHNESS_BYTES:], "big")
-        last = self._last.get(frame_id)
-        if last is not None and fresh <= last:
+        if not self.fresh(frame_id, fresh, bytes(data)):
             return None, Verdict.STALE
         self._last[frame_id] = fresh
         return signed[:length], None
 
+    def fresh(self, frame_id: int, freshness: int, data: bytes) -> bool:
+        """Whether a genuine frame was made after this receiver started and after the last one
+        of its identifier it accepted."""
+        last = self._last.get(frame_id)
+        return freshness >= self.floor and (last is None or freshness > last)
+
     def genuine(self, frame_id: int, signed: bytes, mac: bytes) -> bool:
         """Whether `mac` is the frame's MAC under this key."""
         return hmac.compare_digest(self.mac(frame_id, signed), mac)
-
-    def last_accepted(self) -> dict[int, int]:
-        """The last freshness accepted per identifier (a restarted receiver keeps refusing replays)."""
-        return dict(self._last)
-
-    def remember(self, last: dict[int, int]) -> None:
-        for frame_id, fresh in last.items():
-            self._last[int(frame_id)] = max(self._last.get(int(frame_id), 0), int(fresh))

@@ -21,9 +21,9 @@ def database():
 
 def _pair(database, key: bytes = KEY, sender: str = "SYS"):
     tx = Endpoint(database, sender)
-    tx.secure(Authenticator(key, floor=lambda: 1000))
+    tx.secure(Authenticator(key, clock=lambda: 1000))
     rx = Endpoint(database)
-    rx.secure(Authenticator(KEY))
+    rx.secure(Authenticator(KEY, clock=lambda: 1000))
     return tx, rx
 
 
@@ -73,10 +73,26 @@ def test_a_secured_endpoint_refuses_classic_frames_and_an_unsecured_one_fd_frame
     assert isinstance(result, Rejected) and result.reason is Reason.FD_FRAME
 
 
-def test_freshness_goes_on_from_a_retained_value_and_never_back(database) -> None:
-    auth = Authenticator(KEY, floor=lambda: 50)
-    auth.continue_from(10)
-    assert auth.freshness == 50  # never below the clock's floor
-    auth.continue_from(70)
-    assert auth.freshness == 70
-    assert Authenticator(KEY).freshness > 10**13  # the wall clock in 10 µs ticks since 2020
+def test_freshness_follows_the_clock_never_repeats_and_goes_on_from_a_retained_value() -> None:
+    now = [50]
+    auth = Authenticator(KEY, clock=lambda: now[0])
+    assert [auth.next_freshness() for _ in range(3)] == [50, 51, 52]  # faster than the clock ticks
+    now[0] = 90
+    assert auth.next_freshness() == 90
+    auth.continue_from(200)  # retained from before a restart, with the clock set back
+    assert auth.next_freshness() == 200
+    assert Authenticator(KEY).next_freshness() > 10**13  # the wall clock in 10 µs ticks since 2020
+
+
+def test_a_frame_made_before_the_receiver_started_is_stale(database) -> None:
+    tick = 10**13
+    old, _ = _pair(database)
+    old.authenticator._clock = lambda: tick  # a recording of an hour before
+    recorded = old.encode("SYS_Fire", {"GlobalId": 1})
+    receiver = Endpoint(database)
+    receiver.secure(Authenticator(KEY, clock=lambda: tick + 360_000_000))
+    result = receiver.decode(recorded)  # the first frame of its id it hears, and genuine
+    assert isinstance(result, Rejected) and result.reason is Reason.STALE
+    late = Authenticator(KEY, clock=lambda: tick + 50_000)  # queued half a second before it started
+    receiver.secure(late)
+    assert isinstance(receiver.decode(recorded), Frame)
