@@ -28,6 +28,7 @@ import cantools
 from plcnet.control.plan import SYSTEM, CellPlan, GlobalSpec, Via
 from plcnet.control.protocol import next_seq
 from plcnet.fieldbus import Endpoint, Frame, Function, function_of, system_message
+from plcnet.fieldbus.secoc import Authenticator
 from plcnet.trace.reader import TraceReader
 
 FIRE = system_message(Function.FIRE)
@@ -253,15 +254,19 @@ def frame_problems(
 
 
 def coordination_problems(
-    path: str | Path, plan: CellPlan, retry_s: float = 1.0
+    path: str | Path, plan: CellPlan, retry_s: float = 1.0, key: bytes | None = None
 ) -> tuple[list[str], CoordinationCounts]:
     """Every way the recorded frames break the protocols (empty when none), and what they showed.
 
     `plan` supplies the coordinator table (participants, via, parts) and the node ids; every
     frame comes from the recording, decoded (E2E checks included) with the DBC attached to it.
+    `key`: the cell's key, for a secured run's frames (their MACs checked, each identifier's
+    freshness rising; a frame that fails is counted as rejected, not taken as the protocol's).
     """
     reader = TraceReader(path)
     endpoint = Endpoint(recording_database(reader, plan.cell.name))
+    if key is not None:
+        endpoint.secure(Authenticator(key, clock=lambda: 0))
     rejected: Counter[str] = Counter()
 
     def decoded() -> Iterator[tuple[float, Frame]]:
