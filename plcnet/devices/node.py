@@ -362,5 +362,5 @@ def random_restore(rng: random.Random, state: list[Any]) -> None:
 def _copy(msg: can.Message, data: bytes | bytearray) -> can.Message:
     return can.Message(
         arbitration_id=msg.arbitration_id, data=bytes(data), is_extended_id=False, dlc=len(data),
-        is_fd=msg.is_fd,  # a secured cell's frames (plcnet.fieldbus.secoc)
+        is_fd=msg.is_fd, bitrate_switch=msg.bitrate_switch,  # a secured cell's (plcnet.fieldbus.secoc)
     )

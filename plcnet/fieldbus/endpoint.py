@@ -176,12 +176,15 @@ class Endpoint:
         self.accepted = 0
         self.lost = 0  # frames missed inside an accepted counter gap
         self.authenticator: Authenticator | None = None  # see `secure`
+        self.bitrate_switch = False
 
-    def secure(self, authenticator: Authenticator | None) -> None:
+    def secure(self, authenticator: Authenticator | None, bitrate_switch: bool = False) -> None:
         """Send and accept only secured frames (`plcnet.fieldbus.secoc`): every frame this endpoint
         sends is signed, and a frame without a good MAC and a fresh freshness value is rejected
-        before it is decoded. None: unsecured, as a cell without keys runs."""
+        before it is decoded. None: unsecured, as a cell without keys runs. `bitrate_switch`: the
+        FD frames it sends switch to the bus's data bit rate after arbitration."""
         self.authenticator = authenticator
+        self.bitrate_switch = bitrate_switch
 
     @property
     def message_names(self) -> tuple[str, ...]:
@@ -249,7 +252,8 @@ class Endpoint:
         if self.authenticator is not None:
             sealed = self.authenticator.seal(spec.frame_id, data)
             return can.Message(
-                arbitration_id=spec.frame_id, data=sealed, is_extended_id=False, dlc=len(sealed), is_fd=True
+                arbitration_id=spec.frame_id, data=sealed, is_extended_id=False, dlc=len(sealed), is_fd=True,
+                bitrate_switch=self.bitrate_switch,
             )
         return can.Message(
             arbitration_id=spec.frame_id, data=data, is_extended_id=False, dlc=spec.length
