@@ -163,6 +163,33 @@ def test_fault_paths_answer_as_the_python_controller(
     assert sum(line == "." for line in expected) == len(stream) - 1
 
 
+def test_a_position_the_dbc_does_not_name_is_at_its_number_as_in_python(built: Path) -> None:
+    """R's Status with Position values the DBC's choices do not name (9, 200) among named ones,
+    moving and still: the C program sets `R.at_9`, `R.at_200` as the Python controller does (the
+    number cantools decodes them as), and they stay set when the robot moves on, as in Python."""
+    from plcnet.cell.load import load_cell
+    from plcnet.control.lockstep import format_frame, format_time
+    from plcnet.fieldbus import cell_database
+    from plcnet.fieldbus.endpoint import Endpoint
+
+    device = Endpoint(cell_database(load_cell(str(CELL))), node="R_DEV")
+    stream = ["start 0.000000000"]
+    steps = [(1, 0), (9, 0), (9, 1), (9, 0), (2, 0), (200, 0), (0, 0), (4, 0)]
+    for i, (position, moving) in enumerate(steps):
+        t = 0.01 * (i + 1)
+        status = {"State": "idle", "Position": position, "Moving": moving}
+        stream.append(format_frame(t - 0.001, device.encode("R_Status", status)))
+        stream.append(f"scan {format_time(t)}")
+    stream.append("quit")
+    got = answers([str(built / "R"), "--lockstep"], stream)
+    reference = [sys.executable, "-m", "plcnet.runtime.lockstep", str(CELL), "R", "--lockstep"]
+    expected = answers(reference, stream)
+    assert got == expected
+    gates = [line.split(" ", 2)[2] for line in expected if line.startswith("gate ") and ".at_" in line]
+    assert [g for g in gates if g.startswith(("R.at_9 ", "R.at_200 "))] == [
+        "R.at_9 1", "R.at_9 0", "R.at_9 1", "R.at_200 1"]
+
+
 def test_unknown_node_and_unwritable_folder_are_bad_input(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -159,6 +159,8 @@ def _status_entry(
         for value, choice in sorted((position.choices or {}).items()):
             if str(choice) not in positions and str(choice) != "none":
                 extra.append(f"{{{int(value)}, {names(f'{machine}.at_{choice}')}}}")
+        for value in _unnamed_values(position):  # decoded as the number: `at_<n>`, as Python names it
+            extra.append(f"{{{value}, {names(f'{machine}.at_{value}')}}}")
 
     def array(kind: str, rows: list[str], suffix: str) -> str:
         if not rows:
@@ -175,10 +177,26 @@ def _status_entry(
 
     if "State" not in order or "Seq" not in order:
         raise InputError(f"{message.name}: a Status needs State and Seq signals")
-    sizes.append(len(STATES) + flag_signals + len(at) + len(extra))
+    sizes.append(len(STATES) + flag_signals + len(at) + min(1, len(extra)))  # one `where` at a time
     return (f"{{{message_index}, {sig('State')}, {sig('Seq')}, {sig('Error')}, {sig('Position')}, "
             f"{sig('Moving')}, {{{', '.join(map(str, state_raw))}}}, {{{', '.join(map(str, state_name))}}}, "
             f"{len(flags)}, {flags_name}, {len(at)}, {at_name}, {len(extra)}, {extra_name}}}")
+
+
+UNNAMED_BITS_MAX = 8  # a wider Position gets no `at_<n>` signals for values its choices do not name
+
+
+def _unnamed_values(signal: Signal) -> list[int]:
+    """The raw values of an integer Position (unscaled, at most `UNNAMED_BITS_MAX` bits) that
+    none of its choices names: cantools decodes them as the number itself."""
+    conversion = signal.conversion
+    plain = not conversion.is_float and (conversion.scale, conversion.offset) == (1, 0)
+    if signal.length > UNNAMED_BITS_MAX or not plain:
+        return []
+    low = -(1 << (signal.length - 1)) if signal.is_signed else 0
+    high = (1 << (signal.length - 1)) - 1 if signal.is_signed else (1 << signal.length) - 1
+    named = {int(v) for v in (signal.choices or {})}
+    return [v for v in range(low, high + 1) if v not in named]
 
 
 def build_node(plan: CellPlan, database: Database, name: str) -> ControllerNode:

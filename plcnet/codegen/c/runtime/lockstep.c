@@ -1,9 +1,11 @@
 /* `PROGRAM --lockstep`: the controller driven scan by scan over stdin/stdout (lockstep protocol 1).
  * After each input line, what the controller did in response, then a line holding only ".". */
+#define _POSIX_C_SOURCE 200809L
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "lockstep.h"
 
@@ -107,7 +109,14 @@ static double on_grid(double t, double origin, double period) {
     return fabs(grid - t) <= GRID_SNAP_S ? grid : t;
 }
 
-static int parse_scan(plc_node *node, char *rest, double origin) {
+static int64_t now_ns(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (int64_t)ts.tv_sec * 1000000000LL + ts.tv_nsec;
+}
+
+/* `times`: where each scan's duration goes, in nanoseconds, one a line (NULL: nowhere) */
+static int parse_scan(plc_node *node, char *rest, double origin, FILE *times) {
     double t, late = 0.0;
     unsigned long long skipped = 0;
     int reset = 0, overrun = 0;
@@ -128,11 +137,15 @@ static int parse_scan(plc_node *node, char *rest, double origin) {
             return 0;
         }
     }
+    int64_t begun = times ? now_ns() : 0;
     plc_scan(node, on_grid(t, origin, node->plan->cycle_s), reset, late, skipped, overrun);
+    if (times) {
+        fprintf(times, "%lld\n", (long long)(now_ns() - begun));
+    }
     return 1;
 }
 
-int plc_lockstep(plc_node *node, FILE *in) {
+int plc_lockstep(plc_node *node, FILE *in, FILE *times) {
     static plc_lines lines;
     lines.f = stdout;
     lines.prefix = "";
@@ -160,7 +173,7 @@ int plc_lockstep(plc_node *node, FILE *in) {
         if (line[0] == '(') {
             ok = parse_frame(node, line);
         } else if (strncmp(line, "scan ", 5) == 0) {
-            ok = parse_scan(node, line + 5, origin);
+            ok = parse_scan(node, line + 5, origin, times);
         } else if (strncmp(line, "start ", 6) == 0 && (ok = parse_time(line + 6, &t))) {
             origin = t;
             plc_start(node, t);

@@ -18,7 +18,7 @@ void plc_line_fire(void *ctx, double t, int k, const char *gid, const plc_bits *
 void plc_line_gate(void *ctx, double t, int signal, int value);
 void plc_line_reject(void *ctx, double t, const char *reason, uint32_t id, const uint8_t *data, int len);
 
-int plc_lockstep(plc_node *node, FILE *in);
+int plc_lockstep(plc_node *node, FILE *in, FILE *times);
 int plc_socketcan(plc_node *node, const char *channel, const char *transcript);
 
 #endif

@@ -1,5 +1,6 @@
 /* A generated plcnet controller: `--lockstep` (stdin/stdout), else `--channel NAME` (SocketCAN),
- * `--transcript FILE` writing down every step it takes there. */
+ * `--transcript FILE` writing down every step it takes there; `--scan-times FILE` in lockstep: each
+ * scan's duration (ns), for benchmarks. */
 #include <stdio.h>
 #include <string.h>
 
@@ -10,6 +11,7 @@ static plc_node the_node; /* all the controller's memory: static, nothing alloca
 int main(int argc, char **argv) {
     const char *channel = "vcan0";
     const char *transcript = NULL;
+    const char *scan_times = NULL;
     int lockstep = 0;
     for (int i = 1; i < argc; i++) {
         if (strcmp(argv[i], "--lockstep") == 0) {
@@ -18,13 +20,24 @@ int main(int argc, char **argv) {
             channel = argv[++i];
         } else if (strcmp(argv[i], "--transcript") == 0 && i + 1 < argc) {
             transcript = argv[++i];
+        } else if (strcmp(argv[i], "--scan-times") == 0 && i + 1 < argc) {
+            scan_times = argv[++i];
         } else {
-            fprintf(stderr, "usage: %s --lockstep | --channel NAME [--transcript FILE]\n", argv[0]);
+            fprintf(stderr, "usage: %s --lockstep [--scan-times FILE] | --channel NAME [--transcript FILE]\n", argv[0]);
             return 2;
         }
     }
     if (lockstep) {
-        return plc_lockstep(&the_node, stdin);
+        FILE *times = NULL;
+        if (scan_times != NULL && (times = fopen(scan_times, "w")) == NULL) {
+            fprintf(stderr, "%s: cannot write %s\n", argv[0], scan_times);
+            return 2;
+        }
+        int code = plc_lockstep(&the_node, stdin, times);
+        if (times != NULL) {
+            fclose(times);
+        }
+        return code;
     }
     return plc_socketcan(&the_node, channel, transcript);
 }
