@@ -26,10 +26,14 @@ import argparse
 import itertools
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from plcnet.errors import InputError
 from plcnet.fuzz.schedule import DEFAULT_PROFILE, PROFILES
 from plcnet.runtime.wording import plural
+
+if TYPE_CHECKING:
+    from plcnet.fuzz.campaign import Campaign
 
 DEFAULT_SEEDS = 100
 
@@ -108,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
     return 1 if totals.failed else 0
 
 
-def _one(campaign, seed: int, keep: list[int] | None) -> int:  # type: ignore[no-untyped-def]
+def _one(campaign: Campaign, seed: int, keep: list[int] | None) -> int:
     target = campaign.target(seed)
     if target is None:
         raise InputError(f"--generated --seed {seed}: the design refuses that generated cell")
@@ -132,7 +136,7 @@ def _one(campaign, seed: int, keep: list[int] | None) -> int:  # type: ignore[no
     return 1 if outcome.failed else 0
 
 
-def _exhaustive(campaign, only: str | None) -> int:  # type: ignore[no-untyped-def]
+def _exhaustive(campaign: Campaign, only: str | None) -> int:
     from plcnet.fuzz.exhaustive import describe, patterns, round_frames, run_pattern
 
     if not campaign.cells:

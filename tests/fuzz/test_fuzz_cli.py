@@ -74,3 +74,9 @@ def test_a_missing_cell_or_none_at_all_is_bad_input(capsys, tmp_path: Path) -> N
     assert code == 2 and "nowhere.yaml" in err and len(err.splitlines()) == 1
     code, _, err = fuzz(capsys)
     assert code == 2 and "name a cell file, or --generated" in err
+
+
+def test_minutes_stops_once_the_time_is_up(capsys, tmp_path: Path) -> None:
+    code, out, _ = fuzz(capsys, str(PAPER_CELL), "--minutes", "0.001", "--no-verify", "-o", str(tmp_path))
+    assert code == 0
+    assert out.startswith("1 run(s), 0 failed")  # the first seed starts within the minute's share
