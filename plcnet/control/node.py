@@ -135,7 +135,7 @@ class ControllerNode:
 
     def retained(self) -> dict[str, Any]:
         """What this controller must remember across a restart, as plain JSON data."""
-        return {
+        state = {
             "state": self.state.value,
             "faults": list(self.faults),
             "marking": sorted(self.engine.marking),
@@ -147,6 +147,10 @@ class ControllerNode:
             "counters": {name: counter for name, counter in self.port.endpoint.tx_counters().items()
                          if name != self._heartbeat_name},
         }
+        authenticator = self.port.endpoint.authenticator
+        if authenticator is not None:  # a secured cell's: its freshness never goes back (secoc)
+            state["freshness"] = authenticator.retained_floor()
+        return state
 
     def restore(self, state: Mapping[str, Any]) -> None:
         """Continue from a retained state (before `start`); a malformed one raises KeyError,
@@ -156,6 +160,9 @@ class ControllerNode:
         self.firings = int(state["firings"])
         self.starts = int(state["starts"]) + 1
         self.port.endpoint.continue_counters(dict(state["counters"]))
+        authenticator = self.port.endpoint.authenticator
+        if authenticator is not None and "freshness" in state:
+            authenticator.continue_from(int(state["freshness"]))
         self.restored = True
         self.restored_from = dict(state)  # what a recording attaches
         self._restored_state = NodeState(state["state"])

@@ -43,6 +43,7 @@ FRESHNESS_MODULO = 1 << (8 * FRESHNESS_BYTES)
 FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
 EPOCH_NS = 1_577_836_800 * 10**9  # 2020-01-01T00:00:00Z
 START_GRACE_S = 1.0
+RETAIN_BITS = 20  # the retained freshness moves in steps of 2**20 ticks (10.5 s)
 TICK_NS = 10_000  # one freshness tick: 10 µs
 
 
@@ -98,6 +99,11 @@ class Authenticator:
     def continue_from(self, freshness: int) -> None:
         """Send on from a retained freshness (never below it, even with the clock set back)."""
         self._next = max(self._next, int(freshness) % FRESHNESS_MODULO)
+
+    def retained_floor(self) -> int:
+        """What a restart must keep: a freshness above every one sent so far, rounded up to the
+        next 2**20 ticks (about 10 s), so the retained state changes that seldom."""
+        return ((self._next >> RETAIN_BITS) + 1) << RETAIN_BITS
 
     def next_freshness(self) -> int:
         fresh = max(self._next, self.ticks())

@@ -279,6 +279,9 @@ def verify_recording(
     security = RecordedSecurity(run, database, key, local)
     if key is not None and not security.secured:
         raise InputError("--keys: the recording has no secured frames (its run had no keys)", run.path)
+    if external and security.secured:
+        raise InputError("--external: generated controllers speak unauthenticated frames; this "
+                         "recording's are secured (a run with --keys)", run.path)
     controllers: dict[str, ControllerReplay] = {}
     try:
         for name in run.nodes:

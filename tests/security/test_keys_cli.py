@@ -79,3 +79,10 @@ def test_replay_checks_the_macs_with_the_key_and_says_when_it_cannot(keyed, caps
     capsys.readouterr()
     assert main(["replay", record, "--keys", str(wrong)]) == 1  # its MACs are not the ones recorded
     assert "divergence" in capsys.readouterr().err
+
+
+def test_generated_controllers_cannot_replay_a_secured_recording(keyed, capsys) -> None:
+    capsys.readouterr()
+    assert main(["replay", str(keyed["record"]), "--external", "R=/bin/true"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "generated controllers speak unauthenticated frames" in err
