@@ -34,6 +34,7 @@ from plcnet.trace.records import CanFrame, CanRejected
 from plcnet.trace.replay import RecordedRun
 
 GRACE_TICKS = int(START_GRACE_S * 1e9) // TICK_NS
+UNSECURED_AFTER = 64  # records read without a secured frame: the recording is not secured
 
 
 class RecordedSecurity:
@@ -53,10 +54,12 @@ class RecordedSecurity:
         self.checked = 0  # frames sent in the run whose MAC was checked with the key
         self.bad: list[str] = []  # frames sent in the run whose MAC is not the key's (first few)
         checker = Authenticator(key) if key is not None else None
-        for record in run.records(CanFrame, CanRejected):
+        for index, record in enumerate(run.records(CanFrame, CanRejected)):
             frame = record.frame
             known = self._sender.get(frame.frame_id)
             if not frame.fd or known is None or len(frame.data) != secured_length(known[1]):
+                if index >= UNSECURED_AFTER and not self.secured:
+                    break  # a run without keys: its first frames would have been secured
                 continue
             self.secured = True
             data = bytes(frame.data)
