@@ -67,6 +67,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "cells" / "robot_cell.yaml"
 LARGEST_SEED = 11  # the most transitions of generate_cell(0..59): 129 in 11 controllers
 MACHINES = ("CV1", "R", "MC", "CV2")
+STARTUP_S = 900.0  # Python daemons scanning at 1 ms leave a Python start-up little of the guest's CPU
 
 
 # -- lockstep streams ----------------------------------------------------------------------------
@@ -299,37 +300,37 @@ def _heard(ids: set[int], timeout: float) -> None:
         bus.shutdown()
 
 
-def _promote(pid: int) -> None:
-    for task in Path(f"/proc/{pid}/task").glob("*"):
-        with contextlib.suppress(OSError):
-            os.setpriority(os.PRIO_PROCESS, int(task.name), 0)
-
-
 def _python(args: list[str], folder: Path, name: str) -> subprocess.Popen[bytes]:
     return subprocess.Popen([sys.executable, "-m", "plcnet", *args, "--bus", "socketcan:vcan0",
                              "--clock", "real", "--quiet", "--record", str(folder / f"{name}.mcap")],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=folder,
-                            preexec_fn=lambda: os.nice(19))
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=folder)
 
 
-def _stop(procs: dict[str, subprocess.Popen[bytes]], order: list[list[str]]) -> dict[str, int]:
+def _stop(procs: dict[str, subprocess.Popen[bytes]], order: list[list[str]]) -> dict[str, int | None]:
     for group in order:
         for name in group:
-            procs[name].send_signal(signal.SIGTERM)
+            if name in procs:
+                procs[name].send_signal(signal.SIGTERM)
         for name in group:
-            procs[name].wait(timeout=60)
+            if name in procs:
+                try:
+                    procs[name].wait(timeout=120)
+                except subprocess.TimeoutExpired:
+                    procs[name].kill()
+                    procs[name].wait()
     return {name: p.returncode for name, p in procs.items()}
 
 
 def vcan_run(cell: Path, folder: Path, seconds: float, c_programs: Path | None, cycle_ms: float,
-             ids: dict[str, int]) -> dict[str, list[float] | dict]:
-    """One run: the emulator, then the controllers (C processes, or the Python daemons), for
-    `seconds`; each controller's lateness samples (C) or recorded scan summary (Python)."""
+             ids: dict[str, int]) -> dict[str, tuple[int, float, float, float]]:
+    """One run: the emulator, then the controllers (C processes, or the Python daemons, all started
+    at once and waited for), for `seconds` once every controller is heard; each controller's scans
+    and lateness p50, p99, max (C: every scan's, from its transcript; Python: its recording's)."""
     procs = {"emulate": _python(["emulate", str(cell), "--cycle-ms", str(cycle_ms)], folder, "emulate")}
     nodes = (*MACHINES, "system")
+    started = time.monotonic()
     try:
-        _heard({ids[f"{m}_Status"] for m in MACHINES}, 180)
-        _promote(procs["emulate"].pid)
+        _heard({ids[f"{m}_Status"] for m in MACHINES}, STARTUP_S)
         for node in nodes:
             if c_programs is not None:
                 transcript = str(folder / f"{node}.transcript")
@@ -338,26 +339,31 @@ def vcan_run(cell: Path, folder: Path, seconds: float, c_programs: Path | None, 
                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             else:
                 procs[node] = _python(["run", str(cell), "--node", node, "--workpieces", "0"], folder, node)
-                beat = "SYS_Heartbeat" if node == "system" else f"{node}_Heartbeat"
-                _heard({ids[beat]}, 180)
-                _promote(procs[node].pid)
+        beats = {ids["SYS_Heartbeat" if node == "system" else f"{node}_Heartbeat"] for node in nodes}
+        _heard(beats, STARTUP_S)
+        print(f"  {'C programs' if c_programs else 'Python daemons'}: every controller heard after "
+              f"{time.monotonic() - started:.1f} s; running {seconds:g} s", flush=True)
         time.sleep(seconds)
     finally:
         codes = _stop(procs, [["system"], list(MACHINES), ["emulate"]])
     if any(codes.values()):
         print(f"  exit codes {codes}", file=sys.stderr)
-    figures: dict[str, list[float] | dict] = {}
+    figures: dict[str, tuple[int, float, float, float]] = {}
+    late = re.compile(r" late=([0-9.]+)")
     for node in nodes:
         if c_programs is not None:
-            late = re.compile(r" late=([0-9.]+)")
-            figures[node] = [float(m.group(1)) if (m := late.search(line)) else 0.0
-                             for line in (folder / f"{node}.transcript").read_text().splitlines()
-                             if line.startswith("< scan ")]
+            samples = [float(m.group(1)) if (m := late.search(line)) else 0.0
+                       for line in (folder / f"{node}.transcript").read_text().splitlines()
+                       if line.startswith("< scan ")]
+            figures[node] = (len(samples), _p(samples, 0.5), _p(samples, 0.99), max(samples))
         else:
             from plcnet.trace.reader import TraceReader
             from plcnet.trace.summary import summarise
 
-            figures[node] = summarise(TraceReader(folder / f"{node}.mcap")).scan[node]
+            s = summarise(TraceReader(folder / f"{node}.mcap")).scan[node]
+            figures[node] = (s["scans"], s["lateness_p50_s"], s["lateness_p99_s"], s["lateness_max_s"])
+        scans, p50, p99, most = figures[node]
+        print(f"    {node:<7} {scans:>6} scans  {_ms3(p50, p99, most)}", flush=True)
     return figures
 
 
@@ -373,22 +379,16 @@ def bench_vcan(seconds: float, cycle_ms: float) -> int:
         assert plcnet_main(["codegen", str(cell), "-o", str(programs)]) == 0
         subprocess.run(["make", "-s", "-C", str(programs)], check=True)
         print(f"scan lateness on vcan0, 1 ms scans, real clock, one process per controller, {seconds:g} s "
-              f"each (emulated firmware at {cycle_ms:g} ms): ms p50 / p99 / max")
+              f"each (emulated firmware at {cycle_ms:g} ms): ms p50 / p99 / max", flush=True)
         (folder / "c").mkdir()
         (folder / "py").mkdir()
         c = vcan_run(cell, folder / "c", seconds, programs, cycle_ms, ids)
         python = vcan_run(cell, folder / "py", seconds, None, cycle_ms, ids)
+        print("  Python daemons against C programs, lateness p50 / p99 / max:")
         for node in (*MACHINES, "system"):
-            samples = c[node]
-            assert isinstance(samples, list)
-            summary = python[node]
-            assert isinstance(summary, dict)
-            c50, c99, cmax = _p(samples, 0.5), _p(samples, 0.99), max(samples)
-            p50, p99, pmax = summary["lateness_p50_s"], summary["lateness_p99_s"], summary["lateness_max_s"]
-            pairs = ((p50, c50), (p99, c99), (pmax, cmax))
-            ratios = " ".join(f"x{py / max(cc, 1e-9):.1f}" for py, cc in pairs)
-            print(f"  {node:<7} C ({len(samples):>6} scans) {_ms3(c50, c99, cmax)}   "
-                  f"Python ({summary['scans']:>6} scans) {_ms3(p50, p99, pmax)}   Python/C {ratios}")
+            ratios = " ".join(f"x{py / max(cc, 1e-9):.1f}" for py, cc in zip(python[node][1:], c[node][1:],
+                                                                           strict=True))
+            print(f"    {node:<7} {ratios}")
     return 0
 
 
@@ -411,7 +411,8 @@ def main() -> int:
     if args.vcan:
         if not in_guest():
             command = [sys.executable, str(Path(__file__).resolve()), *sys.argv[1:]]
-            return subprocess.call([str(ROOT / "scripts" / "vcan-run"), *command])
+            env = {**os.environ, "PLCNET_UML_TIMEOUT": os.environ.get("PLCNET_UML_TIMEOUT", "2400")}
+            return subprocess.call([str(ROOT / "scripts" / "vcan-run"), *command], env=env)
         return bench_vcan(args.real_s, args.cycle_ms)
     with tempfile.TemporaryDirectory() as tmp:
         cells = args.cells

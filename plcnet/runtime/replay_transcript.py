@@ -9,7 +9,10 @@ of a generated controller writes its run as a lockstep stream (`PROGRAM --channe
 passing, the scan with its timing, the heartbeat), every output after `> ` (frames sent, firings
 with the marking after, gate changes, rejections), in the order they happened. `plcnet replay
 BUS.mcap --verify --transcript NODE=FILE` then checks two things, which together say that the
-program's run is one the Python controller would have made on the same bus:
+program's run is one the Python controller would have made on the same bus (turning a transcript
+into an MCAP recording of the node instead would have the Python side write down what the program
+did and then replay that: the same comparison, with one more translation to trust; here the bus
+record vouches for the inputs and the Python controller for the outputs):
 
 - re-execution: every input line goes to the cell's Python controller, stepped as the reference
   lockstep program steps it, and what it answers must be the transcript's outputs after that line,
@@ -89,6 +92,8 @@ class Step:
 
 @dataclass(frozen=True)
 class Transcript:
+    """One controller's run as its SocketCAN main wrote it down: its steps, in order."""
+
     node: str
     path: str
     clocks: Mapping[str, str]

@@ -111,20 +111,23 @@ static void print_clock(FILE *f, const char *name, int64_t ns) {
  * controller was given after "< " and every output it made after "> ", times in seconds since its
  * start; the first line says on which clock that start was (CLOCK_MONOTONIC, with CLOCK_REALTIME
  * read at the same instant). */
-static FILE *open_transcript(const char *path, int64_t origin_ns, plc_lines *lines) {
+static FILE *open_transcript(const char *path, plc_lines *lines) {
     static char buffer[1 << 16];
     FILE *f = fopen(path, "w");
     if (f == NULL) {
         return NULL;
     }
     setvbuf(f, buffer, _IOFBF, sizeof buffer);
+    lines->f = f;
+    lines->prefix = "> ";
+    return f;
+}
+
+static void transcript_header(FILE *f, int64_t origin_ns) {
     fprintf(f, "plcnet-transcript 1 %s", plc_the_plan.name);
     print_clock(f, "monotonic", origin_ns);
     print_clock(f, "realtime", clock_ns(CLOCK_REALTIME) - (clock_ns(CLOCK_MONOTONIC) - origin_ns));
     fprintf(f, "\n");
-    lines->f = f;
-    lines->prefix = "> ";
-    return f;
 }
 
 static int open_socket(const plc_plan *p, const char *channel) {
@@ -178,12 +181,11 @@ int plc_socketcan(plc_node *node, const char *channel, const char *transcript) {
     action.sa_handler = on_reset; /* the operator's reset, as the Python daemon takes it */
     sigaction(SIGUSR1, &action, NULL);
 
-    int64_t origin = clock_ns(CLOCK_MONOTONIC);
     static plc_lines lines;
     bus_ctx bus = {fd, 0, NULL};
     FILE *log = NULL;
     if (transcript != NULL) {
-        log = open_transcript(transcript, origin, &lines);
+        log = open_transcript(transcript, &lines);
         if (log == NULL) {
             fprintf(stderr, "%s: cannot write the transcript %s: %s\n", p->name, transcript, strerror(errno));
             close(fd);
@@ -193,7 +195,12 @@ int plc_socketcan(plc_node *node, const char *channel, const char *transcript) {
     }
     plc_out out = {bus_frame, log_fire, log_gate, log_reject, log_fail, &bus};
     plc_init(node, p, out);
-    if (log) fprintf(log, "< start %.9f\n", 0.0);
+    /* the clock starts once the node's memory is touched: a first scan not late by its page faults */
+    int64_t origin = clock_ns(CLOCK_MONOTONIC);
+    if (log) {
+        transcript_header(log, origin);
+        fprintf(log, "< start %.9f\n", 0.0);
+    }
     plc_start(node, 0.0);
     const int64_t cycle = llround(p->cycle_s * 1e9), beat = llround(p->heartbeat_s * 1e9);
     int64_t k = 0, beats = 0;
