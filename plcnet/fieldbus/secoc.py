@@ -32,9 +32,6 @@ import time
 from collections.abc import Callable
 from enum import StrEnum
 
-from cryptography.hazmat.primitives.ciphers.algorithms import AES128
-from cryptography.hazmat.primitives.cmac import CMAC
-
 KEY_BYTES = 16
 FRESHNESS_BYTES = 6
 MAC_BYTES = 6
@@ -74,6 +71,10 @@ class Authenticator:
     def __init__(self, key: bytes, clock: Callable[[], int] | None = None) -> None:
         if len(key) != KEY_BYTES:
             raise ValueError(f"a key has {KEY_BYTES} bytes, not {len(key)}")
+        # Imported here: a cell without keys never loads the crypto library (start-up time).
+        from cryptography.hazmat.primitives.ciphers.algorithms import AES128
+        from cryptography.hazmat.primitives.cmac import CMAC
+
         self._cmac = CMAC(AES128(key))
         self._clock = clock
         self._next = 0
