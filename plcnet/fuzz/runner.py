@@ -13,7 +13,7 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from plcnet.cell.model import Cell
@@ -75,7 +75,6 @@ class Outcome:
     resets: int
     verified: bool | None  # replay --verify passed (None: not verified)
     recording: Path | None = None
-    extra: dict[str, object] = field(default_factory=dict, compare=False)
 
     @property
     def failed(self) -> bool:
@@ -138,10 +137,15 @@ def run_schedule(target: Target, schedule: Schedule, record: Path | None = None,
         out = run.workpieces_out
     verified = None
     if record is not None and schedule.replayable:
-        report = verify_recording(record)
-        verified = report.ok
-        if not report.ok:
-            problems.append("replay --verify: " + report.lines()[0])
+        try:
+            report = verify_recording(record)
+        except Exception as exc:  # a recording the replay cannot read is a finding too
+            verified = False
+            problems.append(f"replay --verify failed: {type(exc).__name__}: {exc}")
+        else:
+            verified = report.ok
+            if not report.ok:
+                problems.append("replay --verify: " + report.lines()[0])
     return Outcome(target, schedule, tuple(problems), simulated, time.perf_counter() - started,
                    tuple(sorted(injected.items())), out, resets, verified, record)
 
