@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -51,6 +52,36 @@ class RealClock:
 
 
 Clock = SimClock | RealClock
+
+
+class WallStamps:
+    """Wall-clock timestamps (`time.time()`, a kernel's receive time) moved onto a run's clock.
+
+    The offset between the two clocks is measured with the clock reads bracketed by wall-clock
+    reads (the tightest of a few, so a thread switch in between does not skew it) and measured
+    again every `RECALIBRATE_S`, so the wall clock's slewing (NTP) does not build up.
+    """
+
+    RECALIBRATE_S = 1.0
+
+    def __init__(self, clock: Callable[[], float]) -> None:
+        self.clock = clock
+        self._offset = 0.0
+        self._measured_at = -math.inf
+
+    def to_run(self, wall: float) -> float:
+        if self.clock() - self._measured_at > self.RECALIBRATE_S:
+            self._measure()
+        return wall + self._offset
+
+    def _measure(self) -> None:
+        best = math.inf
+        for _ in range(3):
+            before = time.time()
+            run = self.clock()
+            after = time.time()
+            if after - before < best:
+                best, self._offset, self._measured_at = after - before, run - (before + after) / 2, run
 
 
 class _Entry(NamedTuple):
@@ -221,7 +252,10 @@ class CyclicTask:
         self.origin = scheduler.now() if start is None else start
         self.rank = scheduler.new_rank()
         self._last_index = -1
-        self._armed: Task | None = None
+        self._wanted: int | None = None  # the grid point it runs at next (None: idle)
+        # Grid points with a run in the scheduler's queue: one that finds a later one wanted
+        # passes it on, so a deadline moved later each scan costs no new entry each time.
+        self._entries: dict[int, Task] = {}
         self._periodic: Task | None = None
         if on_demand:
             self._arm(max(index, _ceil_index(scheduler.now() - self.origin, period)))
@@ -237,6 +271,11 @@ class CyclicTask:
     def skipped(self) -> int:
         return self._periodic.skipped if self._periodic else 0
 
+    @property
+    def armed_index(self) -> int | None:
+        """The grid point it runs at next on demand (None: idle until a wake-up)."""
+        return self._wanted
+
     def wake(self) -> None:
         """Make sure the task runs at the next grid point where a fixed-cycle run would scan next.
 
@@ -244,36 +283,66 @@ class CyclicTask:
         is running now; otherwise it already had its scan of this instant, and the next cycle's
         scan is the one that sees what just happened.
         """
-        if not self.on_demand or self._armed is not None:
+        if not self.on_demand:
             return
-        now = self.scheduler.now()
-        index = _ceil_index(now - self.origin, self.period)
-        if self.scheduler.running_rank >= self.rank and _on_grid(now, self.origin, index, self.period):
+        self._arm(self._first_index(self.scheduler.now()))
+
+    def wake_at(self, when: float) -> None:
+        """Make sure the task runs at the first grid point at or after `when` (a deadline: a
+        check that may find something then with nothing new on the bus); now, if it is past."""
+        if not self.on_demand:
+            return
+        self._arm(self._first_index(max(when, self.scheduler.now())))
+
+    def _first_index(self, when: float) -> int:
+        """The first grid point at or after `when` that a fixed-cycle run has still to reach.
+
+        A grid point before the present (within float rounding of `when`) has had its run; at the
+        present itself, so has this task if it comes first in the task order (see `Scheduler`).
+        """
+        index = max(self._last_index + 1, _ceil_index(when - self.origin, self.period))
+        due, now = self.origin + index * self.period, self.scheduler.now()
+        if due < now or (due == now and self.scheduler.running_rank >= self.rank):
             index += 1
-        self._arm(max(self._last_index + 1, index))
+        return index
 
     def _arm(self, index: int) -> None:
+        """Run at grid point `index`, unless a run at or before it is armed already."""
+        wanted = self._wanted
+        if wanted is not None and wanted <= index:
+            return
+        self._wanted = index
+        if not any(entry <= index for entry in self._entries):
+            self._enqueue(index)
+
+    def _enqueue(self, index: int) -> None:
         when = self.origin + index * self.period
-        self._armed = self.scheduler.at(when, self._run_armed, self.name, rank=self.rank)
+        run = self.scheduler.at(when, lambda: self._run_armed(index), self.name, rank=self.rank)
+        self._entries[index] = run
 
     def cancel(self) -> None:
-        for task in (self._armed, self._periodic):
+        for task in (*self._entries.values(), self._periodic):
             if task is not None:
                 task.cancel()
-        self._armed = None
+        self._entries.clear()
+        self._wanted = None
 
     def _run_periodic(self) -> None:
         self.callback()
 
-    def _run_armed(self) -> None:
-        self._armed = None
-        self._last_index = _ceil_index(self.scheduler.now() - self.origin, self.period)
+    def _run_armed(self, index: int) -> None:
+        del self._entries[index]
+        wanted = self._wanted
+        if wanted is None:
+            return
+        if wanted > index:  # wanted later since this entry was queued: pass it on
+            if not any(entry <= wanted for entry in self._entries):
+                self._enqueue(wanted)
+            return
+        self._wanted = None
+        self._last_index = index
         if self.callback():
             self.wake()
-
-
-def _on_grid(now: float, origin: float, index: int, period: float) -> bool:
-    return abs(origin + index * period - now) <= period * 1e-9
 
 
 def _ceil_index(offset: float, period: float) -> int:

@@ -18,6 +18,7 @@ without a state, it begins from the initial marking only if the machine is at re
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from typing import Any
 
@@ -96,6 +97,8 @@ class MachineController(ControllerNode):
         self._actuated_names = ACTUATED.get(machine.kind, ())
         self.actuated: dict[str, Any] = {}
         self.rejoining: str | None = None  # "retained" or "cold" until the machine's first Status
+        # After a scan that did nothing: when its next check is due, and what it left (`scan`).
+        self._quiet: tuple[Any, ...] | None = None
         self._held_inputs: tuple[list, list, list] = ([], [], [])
 
     # -- retained state ----------------------------------------------------------------------
@@ -219,6 +222,11 @@ class MachineController(ControllerNode):
             | {message_name(controller_node(p), Function.SYNC) for p in peers}
         )
 
+    def read_on_arrival(self) -> set[str]:
+        """Its device's Status: it scans each time one arrives, as a fixed-cycle scan reads it at
+        the next cycle, so the device's silence is measured from the same scan."""
+        return {message_name(self.name, Function.STATUS)}
+
     # -- input image -------------------------------------------------------------------------
 
     def _read(self, now: float, frames: list[Frame]) -> tuple[list, list, list]:
@@ -269,6 +277,41 @@ class MachineController(ControllerNode):
     # -- the scan ----------------------------------------------------------------------------
 
     def scan(self, now: float, frames: list[Frame]) -> None:
+        """One scan; a scan that only reads Status frames saying what it knows, after a scan that
+        did nothing and before any check of its own clock is due, would do nothing again: it
+        only takes note of when it heard its device."""
+        quiet = self._quiet
+        unchanged = quiet is not None and now < quiet[0] and quiet[1:] == self._state_key()
+        if unchanged and self._heard(now, frames):
+            return
+        activity = self._activity
+        self._quiet = None
+        self._evaluate(now, frames)
+        if self._activity == activity:
+            due = self.next_check()
+            self._quiet = (math.inf if due is None else due, *self._state_key())
+
+    def _state_key(self) -> tuple[Any, ...]:
+        """What a scan that did nothing leaves as it was, unless something outside a scan moved it
+        (between scans it sends only its heartbeat, which changes nothing here)."""
+        return (self.firings, self.state, self.rejoining, self.reset_requested, self.command_seq,
+                self.suspended)
+
+    def _heard(self, now: float, frames: list[Frame]) -> bool:
+        """Whether every frame is a Status equal to the one known (then: its device heard now)."""
+        own = False
+        for frame in frames:
+            parsed = parse_message_name(frame.name)
+            if parsed is None or parsed.function is not Function.STATUS:
+                return False
+            if self.status.get(parsed.owner) != frame.signals:
+                return False
+            own = own or parsed.owner == self.name
+        if own:
+            self.last_status_at = now
+        return True
+
+    def _evaluate(self, now: float, frames: list[Frame]) -> None:
         fires, releases, syncs = self._read(now, frames)
         if self.rejoining is not None:
             held = self._held_inputs  # decisions that came before the machine's first Status
@@ -384,6 +427,28 @@ class MachineController(ControllerNode):
         self.send(self._command_name, signals)
 
     # -- health ------------------------------------------------------------------------------
+
+    scans_each_heartbeat = False  # its checks on its own clock say when they are due
+
+    def next_check(self) -> float | None:
+        """The earliest of the device's silence, the command's stall or its next repeat (while the
+        device has not taken it), and the next repeat of a direct request (`_check_device`,
+        `ParticipantSide.to_announce`); checked only while it runs."""
+        quiet = self._quiet
+        if quiet is not None and quiet[1:] == self._state_key():
+            return None if quiet[0] == math.inf else quiet[0]  # no later than the true one: early is safe
+        if self.state is not NodeState.RUN or self.suspended or self.rejoining is not None:
+            return None
+        due = self.participant.retries_due()
+        if self.last_status_at is not None:
+            due.append(self.last_status_at + self.device_silence_s)
+        if self.command_sent_at is not None and self.completed_seq != self.command_seq:
+            due.append(self.command_sent_at + self.command_timeout_s)
+            own = self.status.get(self.name)
+            taken = own is not None and own.get("Seq") == self.command_seq
+            if not taken and self._command_frame is not None:
+                due.append(self._command_resent_at + self.retry_s)
+        return min(due, default=None)
 
     def resume(self) -> None:
         """Back after falling silent: the device's silence and the command's time while this

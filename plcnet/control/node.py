@@ -221,16 +221,44 @@ class ControllerNode:
         what wakes it (`interest`) and what it reads at its next scan anyway."""
         return self.interest()
 
+    def read_on_arrival(self) -> set[str]:
+        """The messages whose every frame wakes this node's scan, news or not (see `Wire`)."""
+        return set()
+
     def attach(self, wire: Wire) -> None:
         """Take part in in-process wake-ups (event-driven scans on the simulated clock)."""
         self.port.wire = wire
         database = self.port.endpoint.database
-        ids = {database.get_message_by_name(name).frame_id for name in self.interest()}
-        wire.listen(ids, self.wake)
+
+        def ids(names: set[str]) -> set[int]:
+            return {database.get_message_by_name(name).frame_id for name in names}
+
+        wire.listen(ids(self.interest()), self.wake)
+        if every := self.read_on_arrival():
+            wire.listen(ids(every), self.wake, every_frame=True)
 
     def wake(self) -> None:
         if self._scan_task is not None:
             self._scan_task.wake()
+
+    # Whether the scan runs at every heartbeat on the simulated clock: a node whose scans read
+    # what does not wake it (the system: the machines' heartbeats) or whose checks on its own clock
+    # have no `next_check`.
+    scans_each_heartbeat = True
+
+    def next_check(self) -> float | None:
+        """When a check on this controller's own clock (a device's silence, a command's timeout
+        or retry, a protocol retry) may act next with nothing new on the bus; None: none is due.
+        On the simulated clock the scan runs then (a node that does not scan each heartbeat)."""
+        return None
+
+    def _arm_next_check(self) -> None:
+        task = self._scan_task
+        if task is None or self.scans_each_heartbeat or not task.on_demand:
+            return
+        when = self.next_check()
+        if when is not None:
+            task.wake_at(when)
 
     # -- life cycle --------------------------------------------------------------------------
 
@@ -283,10 +311,12 @@ class ControllerNode:
             self.observer.inputs(now, self.name, [item.message for item in stale], stale=True)
         self.port.endpoint.forget()
         self.observer.event(now, "recover", self.name, f"{self.name} runs again after falling silent")
+        self.wake()  # its scans go on from the next cycle, as they would scanning every cycle
 
     def request_reset(self) -> None:
         """The operator's reset (a signal to the process, not a frame): handled at the next scan."""
         self.reset_requested = True
+        self.wake()
 
     def snapshot(self) -> ControllerSnapshot:
         """What this controller is now, read from outside."""
@@ -308,7 +338,8 @@ class ControllerNode:
     def run_scan(self, timing: ScanTiming | None = None) -> bool:
         """One scan now: read what the port received, evaluate, write the outputs.
 
-        True when it did something (so the next cycle must look again). The scan task calls it
+        True when it sent or fired something (so the next cycle must look again: what it did may
+        enable more); a scan that only read evaluated all it read. The scan task calls it
         every cycle (or on demand); a node started with `scheduled=False` is scanned by its caller,
         which gives the scan its `timing` (a replay: the recorded one; default: on time).
 
@@ -322,9 +353,10 @@ class ControllerNode:
         started = time.perf_counter()
         if timing is None:
             timing = self._measured_timing()
+        # The scan's time is when its input image was read: every frame in it arrived before.
+        received = self.port.receive()
         now = self._scan_now = self.scheduler.now()
         frames: list[Frame] = []
-        received = self.port.receive()
         on_record = self._timing_on_record(timing)
         if received or on_record is not ON_TIME:
             self.observer.inputs(now, self.name, [item.message for item in received], timing=on_record)
@@ -353,7 +385,8 @@ class ControllerNode:
         self._scan_now = None
         execution = time.perf_counter() - started if self.scheduler.clock.realtime else 0.0
         self._overran = self.stats.executed(execution)
-        return bool(received) or self._activity != activity
+        self._arm_next_check()
+        return self._activity != activity
 
     def _measured_timing(self) -> ScanTiming:
         """This scan's timing from its task: lateness, deadlines skipped since the last scan,
@@ -481,6 +514,7 @@ class ControllerNode:
                        "Overruns": min(self.stats.overruns, 255), **self.heartbeat_counts(),
                        "Starts": self.starts % STARTS_MODULO, "Fresh": int(self.fresh)}
             self.send(self._heartbeat_name, signals, wake=False)
-            self.wake()  # time-based checks (silence, retries) run at least once a heartbeat
+            if self.scans_each_heartbeat:
+                self.wake()  # its checks (silence, retries) run at least once a heartbeat
         except Exception as exc:
             self.internal(f"heartbeat failed: {exception_text(exc)}", exc)

@@ -129,6 +129,10 @@ class ParticipantSide:
                 out.append((gid, pending.seq))
         return out
 
+    def retries_due(self) -> list[float]:
+        """When each direct request still without its reply is sent again (`to_announce`)."""
+        return [p.since + self.retry_s for gid, p in self.pending.items() if self.role(gid) == "initiator"]
+
     def pending_reports(self) -> list[tuple[str, int]]:
         """(gid, seq) of every coordinated report still waiting for its Fire (for a Resync)."""
         return [(gid, p.seq) for gid, p in self.pending.items() if self.role(gid) == "participant"]

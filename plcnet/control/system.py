@@ -66,6 +66,8 @@ class SystemController(ControllerNode):
         self.node_ids = {c.name: c.node_id for c in self.plan.controllers if c.name != SYSTEM}
         # Loss detection without retry traffic: what each node's heartbeat should count.
         self.reports_received: Counter[str] = Counter()
+        self.reports_taken = 0  # Report frames read since it started (what makes a gid ready)
+        self._nothing_ready: tuple[Any, ...] | None = None  # see `scan`
         self.fires_sent: Counter[str] = Counter()
         self.fires_at_beat: Counter[str] = Counter()  # fires_sent when the node's last heartbeat came
         self.fire_log: dict[str, deque[tuple[float, str, int]]] = {
@@ -137,7 +139,24 @@ class SystemController(ControllerNode):
 
     def reads(self) -> set[str]:
         """What wakes it, and every machine controller's heartbeat (silence, counts, restarts)."""
-        return self.interest() | {message_name(controller_node(m), Function.HEARTBEAT) for m in self.machines}
+        return self.interest() | self.read_on_arrival()
+
+    def read_on_arrival(self) -> set[str]:
+        """Every machine controller's heartbeat: each is read at the next cycle, as scanning every
+        cycle reads it (a node's silence is measured from it, its counts compared at once)."""
+        return {message_name(controller_node(m), Function.HEARTBEAT) for m in self.machines}
+
+    scans_each_heartbeat = False  # it reads each heartbeat as it comes; its silence checks say when
+
+    def next_check(self) -> float | None:
+        """When a machine that was up falls silent, or one never heard from is waited for
+        (`_watch`); nothing else it checks runs on its own clock."""
+        limit = SILENT_HEARTBEATS * self.heartbeat_s
+        due = [seen + limit for machine, seen in self.last_seen.items()
+               if machine not in self.down and machine in self.machines]
+        if any(m not in self.last_seen and m not in self.waiting for m in self.machines):
+            due.append(self.started_at + limit)
+        return min(due, default=None)
 
     def snapshot(self) -> ControllerSnapshot:
         mine = super().snapshot()
@@ -163,9 +182,16 @@ class SystemController(ControllerNode):
             self._reset(now)
         if self.state is not NodeState.RUN:
             return
-        ready = self.coordinator.ready(set(self.engine.fireable), self.down | self.faulted)
+        # Nothing is ready until a report, a firing or a node's health changes (heartbeats only
+        # say it is alive, most of the time): the last look that found nothing still holds.
+        excluded = self.down | self.faulted
+        key = (self._activity, self.reports_taken, frozenset(excluded))
+        if key == self._nothing_ready:
+            return
+        ready = self.coordinator.ready(set(self.engine.fireable), excluded)
         for gid in self._arbitrate(ready):
             self._fire(gid)
+        self._nothing_ready = key if not ready else None
 
     def _read(self, now: float, frame: Frame) -> None:
         parsed = parse_message_name(frame.name)
@@ -185,6 +211,7 @@ class SystemController(ControllerNode):
             self._faulted(now, node, f"fault {signals.get('Code')}")
         elif function is Function.REPORT:
             self.reports_received[node] += 1
+            self.reports_taken += 1
             self.heard_from.add(node)
             spec = self.gids.get(int(signals["GlobalId"]))
             if spec is None:

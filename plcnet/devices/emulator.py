@@ -203,9 +203,7 @@ class Emulator:
         cycle = self._cycle
         if cycle is None or not cycle.on_demand:
             return {}
-        armed = cycle._armed  # the task has no public view of it
-        index = None if armed is None else round((armed.origin - cycle.origin) / cycle.period)
-        return {"armed": index, "last": cycle._last_index}
+        return {"armed": cycle.armed_index, "last": cycle._last_index}
 
     def restore(self, state: Mapping[str, Mapping[str, Any]]) -> None:
         """Continue from `saved()` of the same cell's emulator: call it on a new emulator before

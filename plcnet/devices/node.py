@@ -83,6 +83,7 @@ class DeviceNode:
         self.published = 0
         self.frame_faults: Counter[str] = Counter()  # dropped, corrupted, duplicated, delayed, babbled
         self._last_status: dict[str, Any] | None = None
+        self._heard_status: dict[str, Any] | None = None  # the last Status that went out intact
         self.last_status_sent: can.Message | None = None  # the last Status that went on the wire
         self._seen_version = -1
         self._tasks: list[Task] = []
@@ -200,10 +201,13 @@ class DeviceNode:
         firmware.changed()  # the world changed: every machine's sensors look again
 
     def publish_cyclic(self) -> None:
-        """The periodic Status: it only refreshes what receivers know, so it wakes nobody."""
-        self.publish(wake=False)
+        """The periodic Status: it only refreshes what receivers know, so it wakes nobody, unless
+        the last Status that said something new did not reach them intact (lost, damaged, held
+        back): then this one brings the news."""
+        self.publish(wake=None)
 
-    def publish(self, wake: bool = True) -> None:
+    def publish(self, wake: bool | None = True) -> None:
+        """Send the Status now; `wake` None: wake receivers only if it says what they have not had."""
         if self.crashed or self.closed:
             return
         try:
@@ -211,34 +215,41 @@ class DeviceNode:
             msg = self.port.endpoint.encode(self.status_name, status)
             self._last_status = status
             self.published += 1
-            self._transmit(msg, wake)
+            if wake is None:
+                wake = status != self._heard_status
+            if self._transmit(msg, wake):
+                self._heard_status = status
         except Exception as exc:
             # Latched once (the fault's own Status is published from here); a Status that cannot
             # be built even then leaves the device silent, which its controller sees as well.
             self.firmware.internal("status", exc)
 
     # --- the wire, with injected faults ---------------------------------------------------------
-    def _transmit(self, msg: can.Message, wake: bool = True) -> None:
+    def _transmit(self, msg: can.Message, wake: bool = True) -> bool:
+        """Send with the plan's frame faults; whether it reached the bus intact now."""
         plan = self.faults
+        intact = True
         if plan.touches_frames:
             rng = self.rng
             if plan.drop and rng.random() < plan.drop:
                 self.frame_faults["dropped"] += 1
-                return
+                return False
             if plan.corrupt and rng.random() < plan.corrupt:
                 data = bytearray(msg.data)
                 data[rng.randrange(len(data))] ^= 1 << rng.randrange(8)  # CRC-8 catches every 1-bit error
                 msg = _copy(msg, bytes(data))
                 self.frame_faults["corrupted"] += 1
+                intact, wake = False, True  # receivers reject it at once, as scanning every cycle
             if plan.delay and rng.random() < plan.delay:
                 self.frame_faults["delayed"] += 1
                 now = self.scheduler.now()
                 self._delay((now + max(0.0, plan.delay_s), now, msg, wake))
-                return
+                return False
             if plan.duplicate and rng.random() < plan.duplicate:
                 self.frame_faults["duplicated"] += 1
                 self._send(msg, wake)
         self._send(msg, wake)
+        return intact
 
     def _delay(self, entry: tuple[float, float, can.Message, bool]) -> None:
         """Send a held-back frame at its due time."""
@@ -246,6 +257,7 @@ class DeviceNode:
         def send() -> None:
             self._delayed.remove(entry)
             self._send(entry[2], entry[3])
+            self._heard_status = None  # receivers may hold what it says now, older than the last
 
         self._delayed.append(entry)
         self.scheduler.at(entry[0], send, f"{self.name}.delayed")
@@ -276,6 +288,7 @@ class DeviceNode:
             "published": self.published,
             "frame_faults": dict(self.frame_faults),
             "last_status": self._last_status,
+            "heard_status": self._heard_status,
             "last_status_sent": None if self.last_status_sent is None else _frame_json(self.last_status_sent),
             "seen_version": self._seen_version,
             "random": random_json(self.rng),
@@ -298,6 +311,7 @@ class DeviceNode:
         self.taken_out, self.published = int(state["taken_out"]), int(state["published"])
         self.frame_faults = Counter({str(k): int(v) for k, v in state["frame_faults"].items()})
         self._last_status = state["last_status"]
+        self._heard_status = state.get("heard_status", self._last_status)  # absent in older states
         sent = state["last_status_sent"]
         self.last_status_sent = None if sent is None else _frame_of(sent)
         self._seen_version = int(state["seen_version"])

@@ -94,8 +94,8 @@ class BusPort:
             self.last_send_error = error
             return False
         self.sent += 1
-        if wake and self.wire is not None:
-            self.wire.sent(msg)
+        if self.wire is not None:
+            self.wire.sent(msg, wake)
         return True
 
     def receive(self, limit: int | None = None) -> list[Frame | Rejected]:

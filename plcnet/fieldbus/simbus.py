@@ -151,6 +151,9 @@ class SimWire:
         self._clock = scheduler.clock if scheduler is not None else RealClock()
         self._lock = threading.RLock()
         self._nodes: list[SimBus] = []
+        # Who receives a frame of (identifier, extended, sender), found once: the nodes and their
+        # filters change only when a node joins, leaves or sets its filters.
+        self._routes: dict[tuple[int, bool, SimBus], list[SimBus]] = {}
         self._idle_at = 0.0  # when the wire is free for the next frame
         self._on_wire: _Transmission | None = None
         self._start_armed = False
@@ -175,11 +178,18 @@ class SimWire:
     def join(self, bus: SimBus) -> None:
         with self._lock:
             self._nodes.append(bus)
+            self._routes.clear()
+
+    def routes_changed(self) -> None:
+        """A node set its acceptance filters."""
+        with self._lock:
+            self._routes.clear()
 
     def leave(self, bus: SimBus) -> None:
         with self._lock:
             if bus in self._nodes:
                 self._nodes.remove(bus)
+            self._routes.clear()
             bus.tx.clear()
             empty = not self._nodes
         if empty:
@@ -286,9 +296,15 @@ class SimWire:
 
     def _deliver(self, frame: WireFrame, sender: SimBus) -> None:
         self._frames += 1
-        for node in self._nodes:
-            if (node is not sender or node.receive_own_messages) and node.acceptance.accepts(frame):
-                node.rx.append(frame)
+        route = (frame.arbitration_id, frame.is_extended_id, sender)
+        receivers = self._routes.get(route)
+        if receivers is None:
+            receivers = self._routes[route] = [
+                node for node in self._nodes
+                if (node is not sender or node.receive_own_messages) and node.acceptance.accepts(frame)
+            ]
+        for node in receivers:
+            node.rx.append(frame)
         for hook in self.on_arrival:
             hook(frame)
         frame.origin = frame
@@ -334,6 +350,7 @@ class SimBus(can.BusABC):
 
     def _apply_filters(self, filters: can.typechecking.CanFilters | None) -> None:
         self.acceptance = _Acceptance(filters)
+        self.wire.routes_changed()
         self._is_filtered = True  # python-can's flag: filtered before the queue, as in a kernel
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:

@@ -56,3 +56,34 @@ def test_a_woken_task_after_the_running_one_runs_at_this_instant():
     waker.wake()
     scheduler.run(until=0.015)
     assert runs == [0.01]  # woken by `waker` at 0.01, and `late` comes after it in task order
+
+
+def test_a_deadline_runs_the_task_at_the_first_grid_point_at_or_after_it():
+    scheduler = Scheduler(SimClock())
+    runs: list[float] = []
+    task = scheduler.cyclic(0.01, lambda: runs.append(round(scheduler.now(), 6)) or False, "checks")
+    scheduler.run(until=0.001)
+    task.wake_at(0.055)
+    task.wake_at(0.08)  # a later deadline does not move the earlier one
+    scheduler.run(until=0.2)
+    assert runs == [0.0, 0.06]
+
+
+def test_a_wake_up_before_a_deadline_runs_first_and_a_deadline_moved_later_is_kept():
+    """A node asks for its next check after every scan; when news wakes it before the check is
+    due, it scans then, and the check moved later (its device heard again) still comes."""
+    scheduler = Scheduler(SimClock())
+    runs: list[float] = []
+    task = None
+
+    def scan() -> bool:
+        now = round(scheduler.now(), 6)
+        runs.append(now)
+        task.wake_at(now + 0.05)  # the device's silence, from this scan
+        return False
+
+    task = scheduler.cyclic(0.01, scan, "machine")
+    for at in (0.02, 0.04):  # news at 0.02 and 0.04
+        scheduler.at(at + 0.001, task.wake)
+    scheduler.run(until=0.2)
+    assert runs == [0.0, 0.03, 0.05, 0.1, 0.15, 0.2]
