@@ -73,7 +73,8 @@ def open_emulator_recording(
         emulator.add_failure_listener(failed)
         emulator.plant.listeners.append(observer.workpiece)
         local = [device_node(name) for name in emulator.nodes]
-        monitor = BusMonitor(bus, observer, scheduler.now, emulator.database, local)
+        monitor = BusMonitor(bus, observer, scheduler.now, emulator.database, local,
+                         realtime=scheduler.clock.realtime)
         try:
             yield recorder
         finally:

@@ -154,7 +154,8 @@ class Recording:
         senders = local_senders(run)
         self.monitor: BusMonitor | None = None
         if BusMonitor.needed(run.database, senders):
-            self.monitor = BusMonitor(run.bus_spec, self.observer, run.scheduler.now, run.database, senders)
+            self.monitor = BusMonitor(run.bus_spec, self.observer, run.scheduler.now, run.database, senders,
+                                      realtime=run.scheduler.clock.realtime)
 
     def detach(self) -> None:
         """Stop recording what comes from outside the observer (call before the file closes)."""

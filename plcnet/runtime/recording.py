@@ -17,6 +17,7 @@ from typing import Any
 import can
 from cantools.database.can import Database
 
+from plcnet.clock import WallStamps
 from plcnet.control.stats import ON_TIME, ScanSummary, ScanTiming
 from plcnet.fieldbus import Function, messages_by_id, open_monitor, parse_message_name
 from plcnet.fieldbus.e2e import E2E_SIGNALS
@@ -140,12 +141,16 @@ class BusMonitor(can.Listener):
     """Records the frames that senders in other processes put on the bus, from a listening bus.
 
     Frames of the local nodes are recorded by their senders already, so their identifiers are
-    skipped; the rest are recorded with the DBC sender as node and direction "rx", stamped with
-    `clock()` when they arrive (python-can's `Notifier` blocks on the bus in its thread, so the
-    stamps follow the wire).
+    skipped; the rest are recorded with the DBC sender as node and direction "rx". On a real clock
+    each is stamped with when the bus received it (the message's timestamp: the kernel's receive
+    time on SocketCAN, the send time on `virtual`), moved onto the run's clock, so a monitor thread
+    kept from the interpreter for a while by the scans does not stamp what it catches up on late.
+    On the simulated clock, or where a timestamp is missing or implausible, with `clock()` when the
+    notifier's thread gets the frame.
     """
 
     ERROR_PAUSE_S = 0.1  # after a receive error, before the notifier tries the bus again
+    LONGEST_WAIT_S = 30.0  # a received timestamp older than this (or in the future): a clock that stepped
 
     def __init__(
         self,
@@ -154,6 +159,8 @@ class BusMonitor(can.Listener):
         clock: Callable[[], float],
         database: Database,
         local_senders: Iterable[str],
+        *,
+        realtime: bool = True,
     ) -> None:
         local = frozenset(local_senders)
         messages = messages_by_id(database)
@@ -161,6 +168,8 @@ class BusMonitor(can.Listener):
         self.skip = frozenset(i for i, sender in self.sender_of.items() if sender in local)
         self.observer = observer
         self.clock = clock
+        self.realtime = realtime
+        self._wall = WallStamps(clock)
         self.frames = 0
         self.errors = 0  # receive errors (a bus that went away); the recording goes on without it
         self.bus = open_monitor(spec)
@@ -176,8 +185,16 @@ class BusMonitor(can.Listener):
         if not msg.is_extended_id and msg.arbitration_id in self.skip:
             return
         node = None if msg.is_extended_id else self.sender_of.get(msg.arbitration_id)
-        self.observer.frame(self.clock(), node, "rx", msg)
+        self.observer.frame(self.arrival(msg), node, "rx", msg)
         self.frames += 1
+
+    def arrival(self, msg: can.Message) -> float:
+        """When `msg` reached the bus interface, on the run's clock (never later than now)."""
+        now = self.clock()
+        if not self.realtime or not msg.timestamp:
+            return now
+        stamp = self._wall.to_run(msg.timestamp)
+        return stamp if now - self.LONGEST_WAIT_S <= stamp <= now else now
 
     def on_error(self, exc: Exception) -> None:
         """A bus that fails to receive is counted, not fatal: the run it records goes on."""
@@ -185,7 +202,14 @@ class BusMonitor(can.Listener):
         time.sleep(self.ERROR_PAUSE_S)
 
     def close(self) -> None:
+        """Stop listening; the frames the bus received before now are recorded first (a node's
+        last scans may have read them before the notifier's thread got to them)."""
         self._notifier.stop()
+        try:
+            while (msg := self.bus.recv(0)) is not None:
+                self.on_message_received(msg)
+        except (can.CanError, OSError, ValueError):
+            self.errors += 1
         self.bus.shutdown()
 
 

@@ -28,7 +28,7 @@ How strictly the reads are matched depends on how the bus delivers:
   other nodes recorded since its last drain: no more, no fewer, none reordered.
 - shared (any other bus, or senders in other processes): a frame goes through a kernel or a
   server and arrives a little later, and the bus monitor stamps a frame of another process when
-  its thread gets it, which may be after a scan here read it. Each frame read is matched with the
+  its own connection received it, which may be after a scan here read it. Each frame read is matched with the
   earliest unread frame of the same content; frames of this process must be on record at or
   before the scan; a frame of another process may be on record up to `MONITOR_LAG_S` after the
   scan that read it (the monitor and the node hear the bus through separate connections, a few

@@ -99,12 +99,13 @@ def test_the_cell_as_separate_processes_over_a_remote_bus(remote_bus: str, fast_
     summary = logs["system"].read_text()
     assert "stopped by SIGTERM" in summary and "HOLD" not in summary
     assert "plcnet emulate: stopped" in logs["emulate"].read_text()
-    # Every coordinated Fire once per firing: sequence numbers go 1, 2, 3... per global (a Fire
-    # sent again for a participant that missed it repeats its number, and changes nothing).
+    # Every coordinated Fire once per firing: sequence numbers go 1, 2, 3... per global, each new
+    # one the next (a Fire sent again for a participant that missed it, or whose heartbeat left
+    # before it read it on a busy host, repeats a number already sent, and changes nothing).
     for number in {f.signals["GlobalId"] for f in monitor.fires()}:
         seqs = [f.signals["Sequence"] for f in monitor.fires(number)]
-        distinct = [s for k, s in enumerate(seqs) if k == 0 or seqs[k - 1] != s]
-        assert distinct == list(range(1, len(distinct) + 1)), (number, seqs)
+        firsts = list(dict.fromkeys(seqs))
+        assert firsts == list(range(1, len(firsts) + 1)), (number, seqs)
     assert sum(monitor.rejected.values()) == 0
     # Every part of every global transition fired once per firing, in whichever process; the last
     # may have been half way when SIGTERM came.
