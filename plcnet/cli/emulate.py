@@ -17,7 +17,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from types import FrameType
 
-from plcnet.cli.keys import cell_key
+from plcnet.cli.keys import UNAUTHENTICATED, cell_key
 from plcnet.clock import RealClock, Scheduler, SimClock
 from plcnet.devices import Emulator
 from plcnet.devices.node import DEFAULT_CYCLE_S, Tap
@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     cell = load(args.cell).cell  # through the rule book, as check and run read it
     only = args.only.split(",") if args.only is not None else None
     scheduler = Scheduler(RealClock() if args.clock == "real" else SimClock())
-    key = cell_key(args.keys, cell.name, "emulate")
+    key = cell_key(args.keys, cell.name)
     emulator = Emulator(cell, scheduler, bus=args.bus, only=only, cycle_s=args.cycle_ms / 1000)
     emulator.secure(key)
     live = not args.quiet and sys.stderr.isatty()
@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
             scheduler.every(STATUS_LINE_S, lambda: _show(emulator.status_line()), "status line")
         names = ", ".join(emulator.nodes) or "no machine"
         print(f"plcnet emulate: running {names} on {args.bus or 'the configured bus'} "
-              f"({args.clock} clock)", file=sys.stderr, flush=True)
+              f"({args.clock} clock{'' if key else '; ' + UNAUTHENTICATED})", file=sys.stderr, flush=True)
         until = None if args.duration is None else scheduler.now() + args.duration
         scheduler.run(until=until, stop=stopped)
     if live:

@@ -32,14 +32,14 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def cell_key(path: str | None, cell: str | None, command: str) -> bytes | None:
-    """The key `--keys` names, checked (an owner-only file; of `cell`, when given); without one,
-    None and a line on stderr saying the cell runs unauthenticated."""
-    if path is None:
-        print(f"plcnet {command}: unauthenticated: frames carry no MAC, any node on the bus can "
-              "send them (give --keys FILE, made by `plcnet keys`)", file=sys.stderr)
-        return None
-    return read_key_file(path, cell).key
+UNAUTHENTICATED = ("unauthenticated: frames carry no MAC, any node on the bus can send them "
+                   "(give --keys FILE, made by `plcnet keys`)")
+
+
+def cell_key(path: str | None, cell: str | None) -> bytes | None:
+    """The key `--keys` names, checked (an owner-only file; of `cell`, when given); None without
+    one (the command then says `UNAUTHENTICATED` when it starts)."""
+    return read_key_file(path, cell).key if path is not None else None
 
 
 def check_key_cell(path: str, cell: str) -> None:

@@ -31,7 +31,7 @@ import signal
 import sys
 import time
 
-from plcnet.cli.keys import cell_key, check_key_cell
+from plcnet.cli.keys import UNAUTHENTICATED, cell_key, check_key_cell
 from plcnet.errors import InputError
 from plcnet.runtime.cellrun import CellRun
 from plcnet.runtime.launch import Recording, build_run, open_recording, recording_path
@@ -91,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--record-rotate needs a recording, not --no-record")
     if args.no_retain and args.state_dir:
         raise InputError("--state-dir and --no-retain contradict each other")
-    key = cell_key(args.keys, None, "run")
+    key = cell_key(args.keys, None)
     cell_run, plan = build_run(args.cell, bus=args.bus, clock=args.clock, nodes=args.node, emulate=emulate,
                                key=key)
     if args.keys:
@@ -122,6 +122,8 @@ def run(args: argparse.Namespace) -> int:
     live = not args.quiet and sys.stderr.isatty() and args.clock == "real"
     try:
         with cell_run, open_recording(cell_run, path, args.bus, args.clock, rotation) as recording:
+            if key is None:
+                print(f"plcnet run: {UNAUTHENTICATED}", file=sys.stderr, flush=True)
             cell_run.start()
             next_status = 0.0
 

@@ -17,6 +17,7 @@ from runtime_cells import ROBOT_CELL
 
 from plcnet.cell.model import MachineKind
 from plcnet.cli import main
+from plcnet.cli.keys import UNAUTHENTICATED
 from plcnet.control.node import NodeState
 from plcnet.devices.emulator import FIRMWARE
 from plcnet.devices.firmware import Action
@@ -289,7 +290,7 @@ def test_plcnet_run_exits_1_with_the_summary_and_a_clean_recording(
                  "--record", str(record)])
     out, err = capsys.readouterr()
     assert code == 1, out + err
-    assert "Traceback" not in out + err and err == ""
+    assert "Traceback" not in out + err and err == f"plcnet run: {UNAUTHENTICATED}\n"  # nothing else
     assert "cell robot_cell: 0 workpieces out" in out
     assert "HOLD: MC fault internal" in out
     assert f"fault: {ENCODE_FAULT}" in out
