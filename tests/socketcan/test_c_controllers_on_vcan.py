@@ -4,7 +4,8 @@ Why: a generated controller is only interchangeable with the designed one if, on
 stack, it makes the run the Python controller would have made. One run here (module fixture):
 `plcnet codegen` and `make` for the quick copy of the cell, `plcnet emulate` recording the bus,
 then every controller (CV1, R, MC, CV2, system) as its own C process on vcan0 writing its
-transcript, until WORKPIECES workpieces are out; SIGTERM stops the controllers, then the emulator.
+transcript, until WORKPIECES workpieces are out (after the first, the operator's reset: SIGUSR1 to
+the system controller); SIGTERM stops the controllers, then the emulator.
 `plcnet replay BUS --verify --transcript NODE=FILE ...` must pass: every step of every transcript
 re-executed by the Python controller gives the same outputs, and every frame sent and read is the
 bus record's (plcnet.runtime.replay_transcript). Three workpieces, not ten: the guest is one slow
@@ -78,6 +79,8 @@ def c_run(tmp_path_factory: pytest.TempPathFactory) -> CRun:
                 nodes[node] = subprocess.Popen(
                     [str(programs / node), "--channel", "vcan0", "--transcript", str(transcripts[node])],
                     stdout=subprocess.DEVNULL, stderr=err, stdin=subprocess.DEVNULL)
+        wait_for(lambda: len(watch.fired(LAST_GLOBAL)) >= 1, RUN_S, "the first workpiece out", [emulate])
+        nodes["system"].send_signal(signal.SIGUSR1)  # the operator's reset, with nothing held
         wait_for(lambda: len(watch.fired(LAST_GLOBAL)) >= WORKPIECES, RUN_S, f"{WORKPIECES} workpieces out",
                  [emulate])
         for group in (["system"], list(MACHINES)):
@@ -109,6 +112,8 @@ def test_every_c_controller_ran_its_part_and_stopped_cleanly_on_sigterm(c_run: C
         lines = c_run.transcripts[node].read_text().splitlines()
         assert lines[0].startswith(f"plcnet-transcript 1 {node} monotonic=") and "realtime=" in lines[0]
         assert lines[-1].startswith("# stopped"), lines[-1]
+        resets = [line for line in lines if line.startswith("< scan ") and " reset" in line]
+        assert len(resets) == (1 if node == "system" else 0), resets
 
 
 def test_the_run_verifies_with_the_python_controllers(
