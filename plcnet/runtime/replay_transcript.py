@@ -304,6 +304,10 @@ def _cross_check(transcript: Transcript, plan: CellPlan, database: Database,
                            "it sent)")
     delays = sorted(t - at for (at, _f, _n), t in pairs)
     read = transcript.frames(outputs=False)
+    for at, frame, number in read:
+        if frame.arbitration_id not in reads:
+            raise Diverged(f"line {number}: it read {_text(frame)} at {at:.6f} s, which its acceptance "
+                           "filter does not pass")
     wanted = [(t - offset, m) for t, m in bus if not m.is_extended_id and m.arbitration_id in reads]
     scans = transcript.scan_times()
     last_scan = scans[-1][1] if scans else 0.0

@@ -96,6 +96,20 @@ def test_a_frame_on_the_bus_the_controller_never_read_is_caught(
     assert "divergence: CV2" in err and "bus record" in err, (gone, err)
 
 
+def test_a_frame_read_past_the_acceptance_filter_is_caught(
+    run: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """CV1 does not read R's Status: one in its transcript, as a frame it read, is caught (the
+    Python controller's filtered port would drop it, so its answers alone would not tell)."""
+    lines = lines_of(run["CV1"])
+    index = next(i for i, line in enumerate(lines) if line.startswith("< (") and " can0 382#" in line)
+    lines.insert(index, lines[index].replace(" can0 382#", " can0 383#"))
+    run["CV1"].write_text("".join(lines))
+    assert verify({"CV1": run["CV1"]}) == 1
+    err = capsys.readouterr().err
+    assert f"line {index + 1}: it read 383#" in err and "acceptance filter does not pass" in err, err
+
+
 def test_a_transcript_on_another_clock_is_not_of_the_same_bus(
     run: dict[str, Path], capsys: pytest.CaptureFixture[str]
 ) -> None:
