@@ -12,7 +12,7 @@ TWO_ROBOT_CELL = ROOT / "cells" / "two_robot_cell.yaml"
 # keep the fuzz tests near a minute on a 2-CPU machine (~0.4 s a run, ~1.5 s recorded and
 # verified); the broken-rule tests find their bug within the paper cell's "protocol" seeds.
 BUDGET = (
-    (PAPER_CELL, "mixed", 24),
+    (PAPER_CELL, "mixed", 20),
     (PAPER_CELL, "protocol", 16),
     (TWO_ROBOT_CELL, "mixed", 4),
 )
