@@ -450,11 +450,9 @@ class MachineController(ControllerNode):
                 due.append(self._command_resent_at + self.retry_s)
         return min(due, default=None)
 
-    def resume(self) -> None:
+    def _resumed(self, now: float) -> None:
         """Back after falling silent: the device's silence and the command's time while this
         controller was down are not the device's fault, so their clocks start again."""
-        super().resume()
-        now = self.now()
         self.last_status_at = now
         if self.command_sent_at is not None:
             self.command_sent_at = self._command_resent_at = now

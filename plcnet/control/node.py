@@ -311,7 +311,12 @@ class ControllerNode:
             self.observer.inputs(now, self.name, [item.message for item in stale], stale=True)
         self.port.endpoint.forget()
         self.observer.event(now, "recover", self.name, f"{self.name} runs again after falling silent")
+        self._resumed(now)
         self.wake()  # its scans go on from the next cycle, as they would scanning every cycle
+
+    def _resumed(self, now: float) -> None:
+        """What its own clocks do as it runs again at `now`: the time on record, which a replay
+        gives it too (the clock, read again, would be later on a real one)."""
 
     def request_reset(self) -> None:
         """The operator's reset (a signal to the process, not a frame): handled at the next scan."""
