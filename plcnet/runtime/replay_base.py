@@ -69,8 +69,13 @@ def plain(value: Any) -> Any:
 class Describer:
     """Frames and firings as one readable phrase, with the DBC's names."""
 
+    DECODED_KEPT = 16_384  # payloads whose decode is remembered (then forgotten, all at once)
+
     def __init__(self, database: Database) -> None:
         self.messages = messages_by_id(database)
+        # A cell sends few distinct payloads (a status, a heartbeat and its counter values), so
+        # each is decoded once: cantools' decode is the slowest part of reading a frame.
+        self._decoded: dict[tuple[int, bytes], dict[str, Any]] = {}
 
     def name(self, msg: can.Message) -> str | None:
         message = self.messages.get(msg.arbitration_id)
@@ -79,14 +84,27 @@ class Describer:
     def signals(self, msg: can.Message) -> dict[str, Any]:
         """The frame's signals (choices as names), as the recorder decodes them; {} when it does not
         decode (unknown id, extended, too short)."""
-        message = self.messages.get(msg.arbitration_id)
-        if message is None or msg.is_extended_id:
+        if msg.is_extended_id:
             return {}
-        try:
-            return {k: plain(v) for k, v in message.decode(bytes(msg.data), decode_choices=True,
-                                                           scaling=True).items()}
-        except Exception:  # a frame that does not decode is described by its bytes alone
-            return {}
+        return self.signals_of(msg.arbitration_id, bytes(msg.data))
+
+    def signals_of(self, frame_id: int, data: bytes) -> dict[str, Any]:
+        """`signals` of a base frame's identifier and payload (a fresh dict each time)."""
+        key = (frame_id, data)
+        known = self._decoded.get(key)
+        if known is None:
+            message = self.messages.get(frame_id)
+            if message is None:
+                return {}
+            try:
+                decoded = message.decode(data, decode_choices=True, scaling=True)
+                known = {k: plain(v) for k, v in decoded.items()}
+            except Exception:  # a frame that does not decode is described by its bytes alone
+                known = {}
+            if len(self._decoded) >= self.DECODED_KEPT:
+                self._decoded.clear()
+            self._decoded[key] = known
+        return dict(known)
 
     def frame(self, msg: can.Message) -> str:
         values = " ".join(f"{k}={v}" for k, v in self.signals(msg).items() if k != CRC)

@@ -386,7 +386,7 @@ class DecodedView:
         message = self.describe.messages.get(frame.frame_id)
         if message is None or frame.extended:
             return None
-        signals = self.describe.signals(frame.to_message())
+        signals = self.describe.signals_of(frame.frame_id, frame.data)
         if not signals:
             return None
         return CanDecoded(record.time_ns, frame.frame_id, message.name, record.node, signals)
