@@ -124,6 +124,9 @@ class DecodedBatch(Batch):
         self.signals: list[int] = []
         self.signal: list[int] = []
         self.values = Scalars(self.names)
+        # The columns each set of signals adds, by its items: a cell sends few distinct payloads,
+        # so most records repeat one added before (the names table is this batch's own).
+        self._added: dict[tuple[tuple[str, Any], ...], tuple[list[int], ...]] = {}
 
     def add(self, record: CanDecoded, seq: int) -> None:
         self.times.append(record.time_ns)
@@ -132,10 +135,33 @@ class DecodedBatch(Batch):
         self.name.append(self.names.of(record.name))
         self.node.append(self.names.optional(record.node))
         self.signals.append(len(record.signals))
-        of, add = self.names.of, self.values.add
-        for name, value in record.signals.items():
+        items = tuple(record.signals.items())
+        try:
+            added = self._added.get(items)
+        except TypeError:  # a value that is not hashable: added as it is, not remembered
+            self._add_signals(items)
+            return
+        if added is None:
+            added = self._added[items] = self._add_signals(items)
+            return
+        signal, kinds, ints, floats, texts = added
+        values = self.values
+        self.signal.extend(signal)
+        values.kinds.extend(kinds)
+        values.ints.extend(ints)
+        values.floats.extend(floats)  # type: ignore[arg-type]
+        values.texts.extend(texts)
+
+    def _add_signals(self, items: tuple[tuple[str, Any], ...]) -> tuple[list[int], ...]:
+        """Add the signals' columns; what each column got."""
+        values = self.values
+        marks = (len(self.signal), len(values.kinds), len(values.ints), len(values.floats), len(values.texts))
+        of, add = self.names.of, values.add
+        for name, value in items:
             self.signal.append(of(name))
             add(value)
+        columns = (self.signal, values.kinds, values.ints, values.floats, values.texts)
+        return tuple(list(column[mark:]) for column, mark in zip(columns, marks, strict=True))  # type: ignore[arg-type]
 
     def _columns(self) -> dict[str, Any]:
         return {
