@@ -99,6 +99,7 @@ class Transcript:
     clocks: Mapping[str, str]
     steps: tuple[Step, ...]
     complete: bool  # it ends with the line a stopped controller writes last
+    dropped: tuple[tuple[int, int], ...] = ()  # (line, frames): the kernel dropped, queue full
 
     def frames(self, outputs: bool) -> list[tuple[float, can.Message, int]]:
         """The frames it sent (`outputs`) or read, each with its time and line, in order."""
@@ -148,6 +149,7 @@ def read_transcript(path: str, node: str) -> Transcript:
     event: tuple[int, Event, str] | None = None
     outputs: list[tuple[int, str]] = []
     complete = False
+    dropped: list[tuple[int, int]] = []
     for number, line in enumerate(lines[1:], start=2):
         try:
             if line.startswith(IN):
@@ -165,6 +167,9 @@ def read_transcript(path: str, node: str) -> Transcript:
                 outputs.append((number, line[len(OUT):]))
             elif line.startswith(NOTE):
                 complete = line.startswith("# stopped")
+                words = line.split(" ")
+                if words[:2] == ["#", "dropped"] and len(words) == 3 and words[2].isdigit():
+                    dropped.append((number, int(words[2])))
             else:
                 raise LockstepError(f"{line[:80]!r} is neither '< INPUT', '> OUTPUT' nor '# NOTE'")
         except LockstepError as exc:
@@ -172,7 +177,7 @@ def read_transcript(path: str, node: str) -> Transcript:
     if event is None:
         raise InputError("no start line", path)
     steps.append(Step(*event, tuple(outputs)))
-    return Transcript(node, path, clocks, tuple(steps), complete and not cut)
+    return Transcript(node, path, clocks, tuple(steps), complete and not cut, tuple(dropped))
 
 
 @dataclass
@@ -318,7 +323,15 @@ def _cross_check(transcript: Transcript, plan: CellPlan, database: Database,
     for who in sorted({senders.get(m.arbitration_id, "?") for _t, m in wanted}):
         mine = [r for r in read if senders.get(r[1].arbitration_id, "?") == who]
         theirs = [w for w in wanted if senders.get(w[1].arbitration_id, "?") == who]
-        got += _match(mine, theirs, f"frames of {who} it reads", lead_in=True, until=last_scan)
+        try:
+            got += _match(mine, theirs, f"frames of {who} it reads", lead_in=True, until=last_scan)
+        except Diverged as exc:
+            lost = sum(n for _line, n in transcript.dropped)
+            if not lost:
+                raise
+            where = ", ".join(f"line {line}" for line, _n in transcript.dropped[:3])
+            raise Diverged(f"{exc} (the kernel dropped {lost} frames it would have read, its receive "
+                           f"queue full: {where})") from None
     late_read = 0.0
     for (at, frame, number), t in got:
         if t > at + TOLERANCE_S:

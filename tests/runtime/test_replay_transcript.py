@@ -110,6 +110,22 @@ def test_a_frame_read_past_the_acceptance_filter_is_caught(
     assert f"line {index + 1}: it read 383#" in err and "acceptance filter does not pass" in err, err
 
 
+def test_frames_the_kernel_dropped_are_named_where_the_reads_miss_them(
+    run: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A Status frame R read taken out and noted as dropped by the kernel (what the SocketCAN main
+    writes when SO_RXQ_OVFL counts a drop): still a divergence, said with the drop."""
+    lines = lines_of(run["R"])
+    middle = len(lines) // 2
+    index = next(i for i in range(middle, len(lines)) if lines[i].startswith("< (")
+                 and " can0 385#" in lines[i] and lines[i + 1].startswith("< "))
+    lines[index] = "# dropped 1\n"
+    run["R"].write_text("".join(lines))
+    assert verify({"R": run["R"]}) == 1
+    err = capsys.readouterr().err
+    assert "the kernel dropped 1 frames it would have read" in err and f"line {index + 1})" in err, err
+
+
 def test_a_transcript_on_another_clock_is_not_of_the_same_bus(
     run: dict[str, Path], capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -14,6 +14,7 @@
 #include <string.h>
 #include <sys/ioctl.h>
 #include <sys/socket.h>
+#include <sys/uio.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -163,8 +164,35 @@ static int open_socket(const plc_plan *p, const char *channel) {
         close(fd);
         return -1;
     }
+    /* a receive queue deep enough for a scan or two the scheduler withheld, and the kernel's count
+     * of what it dropped all the same (SO_RXQ_OVFL: with every frame received) */
+    int queue = 1 << 20, one = 1;
+    setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &queue, sizeof queue);
+    setsockopt(fd, SOL_SOCKET, SO_RXQ_OVFL, &one, sizeof one);
     fcntl(fd, F_SETFL, fcntl(fd, F_GETFL) | O_NONBLOCK);
     return fd;
+}
+
+/* One frame from the socket (1), or none waiting (0); `dropped`: the kernel's count so far of
+ * frames it dropped for this socket, its receive queue full. */
+static int receive(int fd, struct can_frame *frame, uint32_t *dropped) {
+    char control[CMSG_SPACE(sizeof(uint32_t))];
+    struct iovec iov = {frame, sizeof *frame};
+    struct msghdr msg;
+    memset(&msg, 0, sizeof msg);
+    msg.msg_iov = &iov;
+    msg.msg_iovlen = 1;
+    msg.msg_control = control;
+    msg.msg_controllen = sizeof control;
+    if (recvmsg(fd, &msg, 0) != (ssize_t)sizeof *frame) {
+        return 0;
+    }
+    for (struct cmsghdr *c = CMSG_FIRSTHDR(&msg); c != NULL; c = CMSG_NXTHDR(&msg, c)) {
+        if (c->cmsg_level == SOL_SOCKET && c->cmsg_type == SO_RXQ_OVFL) {
+            memcpy(dropped, CMSG_DATA(c), sizeof *dropped);
+        }
+    }
+    return 1;
 }
 
 int plc_socketcan(plc_node *node, const char *channel, const char *transcript) {
@@ -205,6 +233,7 @@ int plc_socketcan(plc_node *node, const char *channel, const char *transcript) {
     const int64_t cycle = llround(p->cycle_s * 1e9), beat = llround(p->heartbeat_s * 1e9);
     int64_t k = 0, beats = 0;
     uint64_t overruns = 0;
+    uint32_t dropped = 0, noted = 0; /* frames the kernel dropped, and how many are on record */
     int overran = 0;
     while (!stopping && !node->failed) {
         int64_t deadline = k * cycle;
@@ -220,7 +249,11 @@ int plc_socketcan(plc_node *node, const char *channel, const char *transcript) {
         reset_pending = 0;
         int busy = 0;
         struct can_frame frame;
-        while (read(fd, &frame, sizeof frame) == (ssize_t)sizeof frame) {
+        while (receive(fd, &frame, &dropped)) {
+            if (dropped != noted) {
+                if (log) fprintf(log, "# dropped %lu\n", (unsigned long)(dropped - noted));
+                noted = dropped;
+            }
             if (!(frame.can_id & (CAN_EFF_FLAG | CAN_RTR_FLAG | CAN_ERR_FLAG))) {
                 uint32_t id = frame.can_id & CAN_SFF_MASK;
                 if (log) {
@@ -266,11 +299,13 @@ int plc_socketcan(plc_node *node, const char *channel, const char *transcript) {
         k = next > k + 1 ? next : k + 1;
     }
     int64_t ended = clock_ns(CLOCK_MONOTONIC) - origin;
-    fprintf(stderr, "%s: stopped after %llu scans, %llu overruns, %lu sends failed\n", p->name,
-            (unsigned long long)node->scans, (unsigned long long)overruns, bus.failed_sends);
+    fprintf(stderr, "%s: stopped after %llu scans, %llu overruns, %lu sends failed, %lu frames dropped\n",
+            p->name, (unsigned long long)node->scans, (unsigned long long)overruns, bus.failed_sends,
+            (unsigned long)dropped);
     if (log) {
-        fprintf(log, "# stopped %.9f: %llu scans, %llu overruns, %lu sends failed\n", secs(ended),
-                (unsigned long long)node->scans, (unsigned long long)overruns, bus.failed_sends);
+        fprintf(log, "# stopped %.9f: %llu scans, %llu overruns, %lu sends failed, %lu frames dropped\n",
+                secs(ended), (unsigned long long)node->scans, (unsigned long long)overruns, bus.failed_sends,
+                (unsigned long)dropped);
         fclose(log);
     }
     close(fd);
