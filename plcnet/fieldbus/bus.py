@@ -85,6 +85,10 @@ def open_bus(spec: str | None = None, **kwargs: Any) -> can.BusABC:
     if channel is None and parsed.interface == DEFAULT_INTERFACE:
         channel = DEFAULT_CHANNEL
     options = {**config, **kwargs}
+    if parsed.interface == "socketcan":
+        # FD sockets: a secured cell's frames are CAN FD (plcnet.fieldbus.secoc); classic frames
+        # pass through them as before.
+        options.setdefault("fd", True)
     label = spec if spec is not None else str(BusSpec(parsed.interface, channel))
     try:
         return can.Bus(interface=parsed.interface, channel=channel, **options)
