@@ -383,6 +383,12 @@ def _match(
     head = 0
     for item in ours:
         at, frame, number = item
+        if lead_in and not pairs:
+            # The first frame heard is the record's last of the same bytes before it was read (an
+            # idle Status repeats its bytes every 16 frames: the first would put it a round early).
+            latest = [j for j, (t, m) in enumerate(pending) if t <= at + TOLERANCE_S and _same(m, frame)]
+            if latest:
+                head = latest[-1]
         while True:
             if head >= len(pending):
                 raise Diverged(f"line {number}: {_text(frame)} at {at:.6f} s is not on the bus record "
