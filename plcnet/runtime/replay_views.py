@@ -223,11 +223,14 @@ class InputViews:
         return True
 
     def _may_go_unmatched(self, read: _Read) -> bool:
+        return self._needs_no_match(read.frame, read.time_ns, read.first_drain)
+
+    def _needs_no_match(self, frame: RawFrame, time_ns: int, first_drain: bool) -> bool:
         """A read that no frame on record needs to match: a first drain's (frames sent before the
         file, or before the monitor listened), or one before the monitor heard anything."""
-        elsewhere = self._elsewhere(read.frame)
-        deaf = elsewhere and (self._heard_ns is None or read.time_ns < self._heard_ns)
-        return deaf or (read.first_drain and (self.carried_in or elsewhere))
+        elsewhere = self._elsewhere(frame)
+        deaf = elsewhere and (self._heard_ns is None or time_ns < self._heard_ns)
+        return deaf or (first_drain and (self.carried_in or elsewhere))
 
     def _take_back(self, reader: _Reader, key: FrameKey, time_ns: int) -> bool:
         """A read with no frame left to match takes a monitored frame of its content from a read
@@ -294,7 +297,14 @@ class InputViews:
                 sent.matched = True
                 if not waiting:
                     del reader.by_key[key]
-            elif self._take_back(reader, key, record.time_ns):
+                if sent.monitored and self._needs_no_match(raw, record.time_ns, first):
+                    # A first drain's read may be of a frame the monitor never heard, and the
+                    # monitor's frame of its content the one a later read got: that read may take
+                    # it back (a bus's receive time can be before a drain that did not have it yet).
+                    reader.lenient.setdefault(key, deque()).append(sent)
+            elif not self._needs_no_match(raw, record.time_ns, first) and self._take_back(
+                reader, key, record.time_ns
+            ):
                 pass
             elif self.lag_ns or (first and self.carried_in):
                 reader.pending.append(_Read(key, record.time_ns, raw, first))

@@ -80,3 +80,14 @@ def test_a_read_of_a_frame_nobody_sent_is_still_a_divergence() -> None:
                drain(1050 * MS, [frames[30]]), drain(1600 * MS, [])]
     found = walk(records)
     assert found is not None and found.startswith("1.050 R_Status"), found
+
+
+def test_a_frame_the_bus_received_before_a_first_drain_that_did_not_have_it_yet() -> None:
+    """The monitor stamps a frame with when the bus received it; the node's connection may hand it
+    over later than the monitor's (over a server): a first drain whose frames repeat that content
+    from before the monitor listened must leave it to the drain that read it."""
+    frames = statuses(35)
+    assert frames[34].data == frames[18].data == frames[2].data  # counter 2, three times round
+    records = [heard(990 * MS, frames[34]), drain(1000 * MS, frames[:34]), drain(1030 * MS, [frames[34]]),
+               drain(1500 * MS, [])]
+    assert walk(records) is None
