@@ -6,6 +6,7 @@ comes from `--bus` on the command line.
 
 from __future__ import annotations
 
+import socket
 from dataclasses import dataclass
 from typing import Any
 
@@ -13,6 +14,9 @@ import can
 from can.util import load_environment_config, load_file_config
 
 from plcnet.errors import InputError
+
+MONITOR_QUEUE_BYTES = 4 << 20  # a SocketCAN monitor's receive queue: about a second of a saturated bus
+SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
 
 DEFAULT_INTERFACE = "virtual"
 DEFAULT_CHANNEL = "plcnet"
@@ -102,8 +106,21 @@ def open_monitor(spec: str | None = None, **kwargs: Any) -> can.BusABC:
     On `virtual` every bus object of a channel gets each frame another one sends; on `remote` every
     client of the server does; on SocketCAN every socket does (loopback is on by default). The
     caller must not send on it, so a recorder never adds traffic.
+
+    A SocketCAN monitor's receive queue is made room for `MONITOR_QUEUE_BYTES`: the kernel drops
+    what a full queue cannot take, and a recorder whose thread waits on a busy host must not lose
+    frames the nodes read (the default holds a few hundred).
     """
-    return open_bus(spec, **kwargs)
+    bus = open_bus(spec, **kwargs)
+    sock = getattr(bus, "socket", None)
+    if isinstance(sock, socket.socket):
+        for option in (SO_RCVBUFFORCE, socket.SO_RCVBUF):  # FORCE: past rmem_max, with CAP_NET_ADMIN
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, option, MONITOR_QUEUE_BYTES)
+                break
+            except OSError:
+                continue
+    return bus
 
 
 def send_with_timeout(bus: can.BusABC, msg: can.Message, timeout: float) -> str | None:

@@ -158,6 +158,7 @@ class InputViews:
         self.window_ns = int(ARRIVAL_WINDOW_S * NS_PER_S)
         self.counts = ViewCounts()
         self._heard_ns: int | None = None  # when the monitor recorded its first frame from elsewhere
+        self._end_ns = 0  # the latest record walked
         self._sender_of: dict[int, str | None] = {
             frame_id: (message.senders[0] if message.senders else None)
             for frame_id, message in describe.messages.items()
@@ -166,6 +167,8 @@ class InputViews:
     # -- the walk ----------------------------------------------------------------------------
 
     def step(self, records: Sequence[TraceRecord]) -> Divergence | None:
+        if records:
+            self._end_ns = max(self._end_ns, records[-1].time_ns)
         for record in records:
             divergence = None
             if isinstance(record, CanFrame):
@@ -179,9 +182,15 @@ class InputViews:
         return None
 
     def finish(self, truncated: bool) -> Divergence | None:
+        """The end of the walk. In a file cut short (a killed process), a frame read within the
+        monitor's lag of the cut may have had its record in what was lost: in flight, not gone."""
         for reader in self.readers.values():
             while reader.pending:
-                divergence = self._unmatched(reader, reader.pending.popleft())
+                read = reader.pending.popleft()
+                if truncated and self._end_ns - read.time_ns <= self.lag_ns:
+                    self.counts.in_flight += 1
+                    continue
+                divergence = self._unmatched(reader, read)
                 if divergence is not None:
                     return divergence
             self.counts.in_flight += sum(1 for sent in reader.queue if not sent.matched)

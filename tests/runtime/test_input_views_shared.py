@@ -91,3 +91,18 @@ def test_a_frame_the_bus_received_before_a_first_drain_that_did_not_have_it_yet(
     records = [heard(990 * MS, frames[34]), drain(1000 * MS, frames[:34]), drain(1030 * MS, [frames[34]]),
                drain(1500 * MS, [])]
     assert walk(records) is None
+
+
+def test_a_read_at_the_cut_of_a_killed_process_file_is_in_flight_not_gone() -> None:
+    """A process killed just after a scan read a frame: the monitor's record of it, a little
+    behind, was in what the file lost. Only in a cut file, and only within the monitor's lag."""
+    frames = statuses(6)
+    for truncated, read_at, verdict in ((True, 1090, None), (False, 1090, "R_Status"),
+                                         (True, 800, "R_Status")):
+        replay = views()
+        records = [heard(500 * MS, frames[0]), drain(510 * MS, [frames[0]]), drain(read_at * MS, [frames[5]]),
+                   heard(1100 * MS, frames[1]), drain(1100 * MS, [frames[1]])]
+        divergence = next((d for d in map(replay.step, ([r] for r in records)) if d is not None), None)
+        divergence = divergence or replay.finish(truncated)
+        found = None if divergence is None else divergence.found.split()[0]
+        assert found == verdict, (truncated, read_at, divergence)

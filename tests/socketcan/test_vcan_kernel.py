@@ -124,3 +124,17 @@ def test_canplayer_replays_a_log_python_can_wrote(socketcan_bus, can_utils, tmp_
     received = [receiver.recv(timeout=2.0) for _ in frames]
     assert all(same_frame(got, sent) for got, sent in zip(received, frames, strict=True)), received
     assert receiver.recv(timeout=0.1) is None
+
+
+def test_a_monitor_socket_has_room_for_a_busy_bus(vcan_channel: str) -> None:
+    """The kernel drops what a full receive queue cannot take: a recorder's monitor, whose thread
+    may wait on a busy host, gets a queue far past the default (Linux reports twice what was set)."""
+    import socket
+
+    from plcnet.fieldbus.bus import MONITOR_QUEUE_BYTES, open_monitor
+
+    monitor = open_monitor(f"socketcan:{vcan_channel}")
+    try:
+        assert monitor.socket.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF) >= MONITOR_QUEUE_BYTES
+    finally:
+        monitor.shutdown()
