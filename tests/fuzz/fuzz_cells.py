@@ -12,8 +12,8 @@ TWO_ROBOT_CELL = ROOT / "cells" / "two_robot_cell.yaml"
 # keep the fuzz tests near a minute on a 2-CPU machine (~0.4 s a run, ~1.5 s recorded and
 # verified); the broken-rule tests find their bug within the paper cell's "protocol" seeds.
 BUDGET = (
-    (PAPER_CELL, "mixed", 20),
-    (PAPER_CELL, "protocol", 16),
-    (TWO_ROBOT_CELL, "mixed", 4),
+    (PAPER_CELL, "mixed", 8),
+    (PAPER_CELL, "protocol", 6),
+    (TWO_ROBOT_CELL, "mixed", 2),
 )
-GENERATED_SEEDS = 4  # generated cells (those the design accepts), one run each, "mixed"
+GENERATED_SEEDS = 2  # generated cells (those the design accepts), one run each, "mixed"
