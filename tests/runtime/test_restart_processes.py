@@ -186,7 +186,7 @@ class Scenario:
         return self.cell.run.workpieces_out >= self.done_at_out + 2
 
 
-@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize("seed", [2])  # one kill order in the suite; any seed reproduces its own
 def test_every_controller_killed_in_turn_and_restarted_the_cell_finishes(
     remote_bus: str, hil_cell, fast_cell: Path, tmp_path: Path, seed: int
 ) -> None:

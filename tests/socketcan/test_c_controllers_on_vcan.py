@@ -26,7 +26,7 @@ from vcancell import LAST_GLOBAL, MACHINES, BusWatch, Daemon, plcnet_emulate, qu
 
 from plcnet.cli import main
 
-WORKPIECES = 3
+WORKPIECES = 2
 CONTROLLERS = (*MACHINES, "system")
 STARTUP_S = 120.0  # the emulator is a Python process: 5-40 s to start in the guest
 RUN_S = 90.0

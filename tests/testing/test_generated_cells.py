@@ -21,7 +21,7 @@ from plcnet.cli import main as plcnet
 from plcnet.testing.cellcheck import FAILED, RAN, REFUSED, Outcome, try_cell
 from plcnet.testing.cells import Limits, generate_cell, write_cell
 
-EXAMPLES = 15  # longer sweeps: benchmarks/cells.py
+EXAMPLES = 12  # longer sweeps: benchmarks/cells.py
 LIMITS = Limits.small()
 
 
