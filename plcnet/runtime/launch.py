@@ -27,7 +27,7 @@ from plcnet.runtime.recording import BusMonitor, RecordingObserver
 from plcnet.runtime.rotation import Part, Rotation, Worker, part_path
 from plcnet.trace.recorder import DEFAULT_CHUNK_SIZE, Recorder
 from plcnet.trace.records import Snapshot, time_ns_of
-from plcnet.trace.replay import WALL_START
+from plcnet.trace.replay import MONITOR_STAMPS, RECEIVED, WALL_START
 
 ROTATION_CHECK_S = 0.1  # how often (run time) a rotating recording looks at its size and age
 
@@ -312,6 +312,7 @@ def _metadata(run: CellRun, bus: str | None, clock: str) -> dict[str, str]:
     metadata["counter_gap"] = str(NODE_COUNTER_GAP)  # the alive-counter step the nodes accepted
     metadata["scan_timing"] = "recorded"  # each scan's timing where it matters (`ControlInputs`)
     metadata["filters"] = "reads"  # each node's port receives only what it reads (acceptance filters)
+    metadata[MONITOR_STAMPS] = RECEIVED  # the bus monitor stamps a frame with when the bus received it
     if run.emulator is not None:  # so a replay re-executes the devices too
         metadata[EMULATION] = json.dumps(run.emulator.recipe())
     metadata["retain"] = "on" if any(n.retain is not None for n in run.controllers.values()) else "off"

@@ -319,7 +319,7 @@ def verify_recording(
         {name: port_filter(replay.stepped.node.port.filters) for name, replay in controllers.items()},
         describe,
         exact=exact, carried_in=run.part > 1 or start_states is not None, local_senders=local,
-        monitored=monitored, stamps=run.stamps_on_run_clock,
+        monitored=monitored, stamps=run.stamps_on_run_clock, received_stamps=run.monitor_stamps_received,
     )
     decoded = DecodedView(database, describe)
     plugged = _plugged(_context(ReplayContext(run, cell, plan, database, describe, origins,

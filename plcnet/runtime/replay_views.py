@@ -57,6 +57,9 @@ from plcnet.trace.replay import seconds
 
 ARRIVAL_WINDOW_S = 1.0  # on a shared bus: the longest a frame may take from its record to a read
 MONITOR_LAG_S = 0.2  # on a shared bus: the longest the monitor may record a frame after a scan read it
+# With the bus's receive time as the monitor's stamp, a frame is on record at or before the scan that
+# read it, but for the mapping of the bus's clock onto the run's (`plcnet.clock.WallStamps`).
+STAMP_TOLERANCE_S = 0.005
 INPUTS, DECODED = ControlInputs.TOPIC.topic, CanDecoded.TOPIC.topic
 
 Accepts = Callable[[RawFrame], bool]
@@ -142,11 +145,14 @@ class InputViews:
         local_senders: Iterable[str],
         monitored: bool,
         stamps: bool,
+        received_stamps: bool = False,
     ) -> None:
         """`readers`: each replayed controller and what its port accepts; `carried_in`: the file
         does not begin the run; `local_senders`: the DBC nodes of this process (a frame in a first
         drain from any other may predate the monitor, when `monitored`); `stamps`: frames inside
-        input images carry their drain's time."""
+        input images carry their drain's time; `received_stamps`: the monitor stamped each frame
+        with when the bus received it, so a read that may go unmatched (a frame of a first drain,
+        perhaps never heard by the monitor) is not given a frame the bus received after it."""
         self.readers = {name: _Reader(name, accepts) for name, accepts in readers.items()}
         self.describe = describe
         self.exact = exact
@@ -155,6 +161,7 @@ class InputViews:
         self.monitored = monitored
         self.stamps = stamps
         self.lag_ns = int(MONITOR_LAG_S * NS_PER_S) if monitored else 0
+        self.lenient_lag_ns = min(self.lag_ns, int(STAMP_TOLERANCE_S * NS_PER_S)) if received_stamps else self.lag_ns
         self.window_ns = int(ARRIVAL_WINDOW_S * NS_PER_S)
         self.counts = ViewCounts()
         self._heard_ns: int | None = None  # when the monitor recorded its first frame from elsewhere
@@ -218,10 +225,17 @@ class InputViews:
     def _read_earlier(self, reader: _Reader, sent: _Sent) -> bool:
         """A frame of another process a scan here read before the monitor recorded it (the
         earliest such read that must be matched, else the earliest that need not be)."""
-        reads = [r for r in reader.pending if r.key == sent.key and sent.time_ns - r.time_ns <= self.lag_ns]
+        reads, lenient = [], []
+        for read in reader.pending:
+            if read.key != sent.key or sent.time_ns - read.time_ns > self.lag_ns:
+                continue
+            may_go = self._may_go_unmatched(read)
+            if may_go and sent.time_ns - read.time_ns > self.lenient_lag_ns:
+                continue  # the bus received it after that read: a later read's frame
+            reads.append(read)
+            lenient.append(may_go)
         if not reads:
             return False
-        lenient = [self._may_go_unmatched(r) for r in reads]
         index = lenient.index(False) if False in lenient else 0
         read = reads[index]
         reader.pending.remove(read)

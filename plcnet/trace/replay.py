@@ -47,6 +47,7 @@ REPLAYED: tuple[type[TraceRecord], ...] = (
 OPERATOR_EVENTS = frozenset({EventKind.RESET, EventKind.RESUME})
 LIFE_EVENTS = frozenset({EventKind.START, EventKind.STOP})  # logged outside scans
 WALL_START = "wall_start"  # metadata: the run's start on the wall clock (every time else is the run's)
+MONITOR_STAMPS, RECEIVED = "monitor_stamps", "received"  # metadata: the monitor's stamp is the bus's receive time
 
 
 def seconds(time_ns: int) -> float:
@@ -89,6 +90,12 @@ class RecordedRun:
         """Whether the frames inside input images carry the run's clock (recordings that keep the
         wall-clock start in their metadata); older ones carry python-can's wall-clock stamps."""
         return WALL_START in self.metadata
+
+    @property
+    def monitor_stamps_received(self) -> bool:
+        """Whether the bus monitor stamped each frame with when the bus received it (never after a
+        scan that read it); older recordings carry when the monitor's thread got the frame."""
+        return self.metadata.get(MONITOR_STAMPS) == RECEIVED
 
     @property
     def part(self) -> int:

@@ -33,15 +33,15 @@ def at(frame: RawFrame, time_ns: int) -> RawFrame:
     return RawFrame.from_message(frame.to_message(), time_ns)
 
 
-def views() -> InputViews:
+def views(received: bool = False) -> InputViews:
     status_id = DATABASE.get_message_by_name("R_Status").frame_id
     return InputViews({"R": lambda frame: frame.frame_id == status_id},
                       Describer(DATABASE), exact=False, carried_in=False, local_senders=["R"], monitored=True,
-                      stamps=True)
+                      stamps=True, received_stamps=received)
 
 
-def walk(records: list[CanFrame | ControlInputs]) -> str | None:
-    replay = views()
+def walk(records: list[CanFrame | ControlInputs], received: bool = False) -> str | None:
+    replay = views(received)
     for record in records:
         divergence = replay.step([record])
         if divergence is not None:
@@ -106,3 +106,20 @@ def test_a_read_at_the_cut_of_a_killed_process_file_is_in_flight_not_gone() -> N
         divergence = divergence or replay.finish(truncated)
         found = None if divergence is None else divergence.found.split()[0]
         assert found == verdict, (truncated, read_at, divergence)
+
+
+def test_a_node_that_stalls_after_its_first_drain_reads_what_the_bus_received_after_it() -> None:
+    """A process that starts slowly: its first drain holds a backlog from before the monitor
+    listened, then it does not scan for 0.6 s. The monitor, stamping each frame with when the bus
+    received it, has the frames after the first drain; their bytes repeat the backlog's (the alive
+    counter came round), and they are the second drain's, not the first's. With the monitor's
+    thread's stamps (older recordings) a frame may be on record after the scan that read it, so
+    there the first drain keeps its claim on what it may have read."""
+    frames = statuses(25)
+    assert frames[18].data == frames[2].data
+    records: list[CanFrame | ControlInputs] = [drain(1000 * MS, frames[:18])]
+    records += [heard((1020 + 50 * k) * MS, frames[18 + k]) for k in range(7)]
+    records += [drain(1600 * MS, frames[18:25]), drain(2700 * MS, [])]
+    assert walk(records, received=True) is None
+    found = walk(records, received=False)
+    assert found is not None and found.startswith("1.600 R_Status"), found
