@@ -161,7 +161,8 @@ class InputViews:
         self.monitored = monitored
         self.stamps = stamps
         self.lag_ns = int(MONITOR_LAG_S * NS_PER_S) if monitored else 0
-        self.lenient_lag_ns = min(self.lag_ns, int(STAMP_TOLERANCE_S * NS_PER_S)) if received_stamps else self.lag_ns
+        tolerance = int(STAMP_TOLERANCE_S * NS_PER_S)
+        self.lenient_lag_ns = min(self.lag_ns, tolerance) if received_stamps else self.lag_ns
         self.window_ns = int(ARRIVAL_WINDOW_S * NS_PER_S)
         self.counts = ViewCounts()
         self._heard_ns: int | None = None  # when the monitor recorded its first frame from elsewhere

@@ -47,7 +47,8 @@ REPLAYED: tuple[type[TraceRecord], ...] = (
 OPERATOR_EVENTS = frozenset({EventKind.RESET, EventKind.RESUME})
 LIFE_EVENTS = frozenset({EventKind.START, EventKind.STOP})  # logged outside scans
 WALL_START = "wall_start"  # metadata: the run's start on the wall clock (every time else is the run's)
-MONITOR_STAMPS, RECEIVED = "monitor_stamps", "received"  # metadata: the monitor's stamp is the bus's receive time
+# metadata: the bus monitor's stamp of a frame is when the bus received it
+MONITOR_STAMPS, RECEIVED = "monitor_stamps", "received"
 
 
 def seconds(time_ns: int) -> float:
