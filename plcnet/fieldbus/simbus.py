@@ -289,7 +289,8 @@ class SimWire:
             if done is None:
                 return
             if not done.destroyed:  # a destroyed frame stays first in its sender's queue: resent
-                done.sender.tx.popleft()
+                if done.sender.tx and done.sender.tx[0] is done.frame:  # (a sender that left: gone)
+                    done.sender.tx.popleft()
                 done.frame.timestamp = done.end
                 self._deliver(done.frame, done.sender)
             self._start()

@@ -3,7 +3,8 @@
 Every frame is recorded once, by the node that sent it (its tap), with the simulated or real time
 of the scheduler, so a recording made on the simulated clock replays exactly. Frames decoded and
 rejected are recorded by the node that received them. A device's Status that differs from its
-last one (counter and CRC aside) is also recorded as its state (`/device/state`), and every
+last one (counter and CRC aside) is also recorded as its state (`/device/state`), where the
+device sent it (not a node that sends its identifier without being it), and every
 workpiece move and route step the plant reports as `/cell/workpieces`. Frames of senders in other processes
 (controllers or firmware elsewhere on the bus) reach the recording through a `BusMonitor`.
 """
@@ -19,7 +20,7 @@ from cantools.database.can import Database
 
 from plcnet.clock import WallStamps
 from plcnet.control.stats import ON_TIME, ScanSummary, ScanTiming
-from plcnet.fieldbus import Function, messages_by_id, open_monitor, parse_message_name
+from plcnet.fieldbus import Function, device_node, messages_by_id, open_monitor, parse_message_name
 from plcnet.fieldbus.e2e import E2E_SIGNALS
 from plcnet.fieldbus.simbus import WireFrame
 from plcnet.net.engine import Firing
@@ -84,7 +85,7 @@ class RecordingObserver:
                 message.name, plain, frame_id=msg.arbitration_id, node=node, log_time=time,
             )
             machine = self._status_of.get(msg.arbitration_id)
-            if machine is not None:
+            if machine is not None and node == device_node(machine):  # not a forgery of its Status
                 self._device_status(time, machine, plain)
 
     def _device_status(self, time: float, machine: str, signals: dict[str, Any]) -> None:

@@ -197,7 +197,9 @@ class DeviceReplay:
 
         def send() -> None:
             sender.send(msg)
-            if not heartbeat:  # as the run's ports: heartbeats only refresh, they wake nobody
+            # As the run's ports: heartbeats only refresh, they wake nobody; nor does a frame of a
+            # node with no port here (recorded "rx", a rogue's): it passed no in-process wire.
+            if not heartbeat and record.direction == "tx":
                 self.wakes.sent(msg)
             sent.append(True)
 

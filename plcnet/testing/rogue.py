@@ -8,6 +8,10 @@ transition enabled, a Fire (and a Release) of that round with every counter valu
 then every machine's Command and every device's Status with every counter value. In `sparse` mode
 it sends one such frame at a time, spread over the identifiers, too few to be an intrusion. It
 also plays a recording's frames onto the bus at their recorded times (`play`).
+
+Given the run's observer, every frame it puts on the bus is on record (`/can/frames`, direction
+"rx", node `ROGUE`), as a bus monitor records a node outside the run: a recording must hold every
+frame the nodes read, or `replay --verify` cannot prove the run.
 """
 
 from __future__ import annotations
@@ -21,25 +25,30 @@ import can
 from cantools.database.can import Database
 
 from plcnet.clock import Scheduler
+from plcnet.control.observer import Observer
 from plcnet.fieldbus import Endpoint, Function, function_of
 from plcnet.fieldbus.secoc import FRESHNESS_BYTES, MAC_BYTES, Authenticator, clock_ticks, secured_length
 
 POLL_S = 0.01
 FORMS = ("classic", "forged_mac", "wrong_key")
 ROGUE_SEQ = 0x77  # the command sequence number of every rogue Command
+ROGUE = "ROGUE"  # the node its frames are recorded as sent by
 
 
 class RogueNode:
-    """A rogue node on `bus` (its own; it sends on it and reads every frame from it)."""
+    """A rogue node on `bus` (its own; it sends on it and reads every frame from it); `observer`:
+    where each frame it sent goes on record."""
 
     def __init__(self, database: Database, bus: can.BusABC, scheduler: Scheduler, *, mode: str = "burst",
-                 period_s: float = 0.6, seed: int = 17, wrong_key: bytes = b"\x5a" * 16) -> None:
+                 period_s: float = 0.6, seed: int = 17, wrong_key: bytes = b"\x5a" * 16,
+                 observer: Observer | None = None) -> None:
         if mode not in ("burst", "sparse"):
             raise ValueError(f"mode {mode!r}")
         self.database = database
         self.bus = bus
         self.scheduler = scheduler
         self.mode = mode
+        self.observer = observer
         self.endpoint = Endpoint(database)  # every message, unsecured: its payloads are well formed
         self.signer = Authenticator(wrong_key)
         self.rng = random.Random(seed)
@@ -85,11 +94,8 @@ class RogueNode:
                            dlc=len(data))
 
     def _send(self, msg: can.Message) -> None:
-        try:
-            self.bus.send(msg, timeout=0.05)
-        except can.CanError:
-            return
-        self.sent.append(msg)
+        if _send(self.bus, msg, self.scheduler, self.observer):
+            self.sent.append(msg)
 
     def _poll(self) -> None:
         while (msg := self.bus.recv(0)) is not None:
@@ -126,18 +132,26 @@ class RogueNode:
         return {"GlobalId": self.rng.randrange(1, 7), "Sequence": self.rng.randrange(1, 4)}
 
 
+def _send(bus: can.BusABC, msg: can.Message, scheduler: Scheduler, observer: Observer | None) -> bool:
+    """Send `msg` (never blocking for long) and put it on record; whether it went."""
+    try:
+        bus.send(msg, timeout=0.05)
+    except can.CanError:
+        return False
+    if observer is not None:
+        observer.frame(scheduler.now(), ROGUE, "rx", msg)
+    return True
+
+
 def play(frames: Iterable[tuple[float, can.Message]], bus: can.BusABC, scheduler: Scheduler,
-         offset: float = 0.0) -> list[can.Message]:
-    """Put recorded frames onto `bus` at their recorded times (+ `offset`), as `replay --bus` does;
-    the list fills with the frames sent."""
+         offset: float = 0.0, observer: Observer | None = None) -> list[can.Message]:
+    """Put recorded frames onto `bus` at their recorded times (+ `offset`), as `replay --bus` does,
+    each on record with `observer`; the list fills with the frames sent."""
     sent: list[can.Message] = []
 
     def send(msg: can.Message) -> None:
-        try:
-            bus.send(msg, timeout=0.05)
-        except can.CanError:
-            return
-        sent.append(msg)
+        if _send(bus, msg, scheduler, observer):
+            sent.append(msg)
 
     for time, msg in frames:
         scheduler.at(time + offset, partial(send, msg), "rogue replay")

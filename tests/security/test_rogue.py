@@ -6,7 +6,10 @@ with another key. Also: an old recording played onto the live bus, and a control
 wrong key. In each: no firing out of turn (the run's firing sequence is the unharmed run's, or
 the beginning of it where the cell held), no machine moving on a frame it was not sent by its
 controller, the rejections and the intrusion on record, the protocol checked from the
-recording's frames against the coordinator table.
+recording's frames against the coordinator table. The issue's burst holds the cell; once the
+rogue is gone and the operator has reset, the cell makes every workpiece with the unharmed run's
+firing sequence exactly, and `replay --verify` proves the attacked run from its recording (the
+rogue's frames are on it), with the key and without.
 """
 
 from __future__ import annotations
@@ -17,13 +20,16 @@ from pathlib import Path
 import pytest
 
 from plcnet.cell import load_cell
-from plcnet.fieldbus import secoc
+from plcnet.cli import main
+from plcnet.fieldbus import Endpoint, Frame, Function, secoc, system_message
+from plcnet.fieldbus.keyfile import CellKey, write_key_file
 from plcnet.fieldbus.secoc import Authenticator
 from plcnet.runtime.cellrun import CellRun
 from plcnet.runtime.launch import open_recording
 from plcnet.runtime.plan import plan_for_cell
-from plcnet.testing.coordination import coordination_problems
-from plcnet.testing.rogue import ROGUE_SEQ, RogueNode, play
+from plcnet.testing.coordination import coordination_problems, recording_database
+from plcnet.testing.rogue import ROGUE, ROGUE_SEQ, RogueNode, play
+from plcnet.trace.reader import TraceReader
 from plcnet.trace.records import CanFrame, CanRejected, CellEvent, NetFiring
 from plcnet.trace.replay import RecordedRun
 
@@ -31,24 +37,38 @@ KEY = bytes(range(16))
 OTHER = bytes(range(16, 32))
 WORKPIECES = 3
 PLAN = plan_for_cell(load_cell("cells/robot_cell.yaml"))
+ROGUE_S = 5.0  # how long the rogue sends (the issue's sent its bursts for 20 s)
 
 
 def _run(path: Path, *, rogue: str | None = None, wrong_key: str | None = None,
-         played: list | None = None) -> dict:
-    """A recorded run to WORKPIECES or a hold, and what the recording says of it."""
+         played: list | None = None, reset: bool = False) -> dict:
+    """A recorded run to WORKPIECES or a hold, and what the recording says of it. `reset`: the
+    rogue sends for ROGUE_S, then leaves; a second later the operator resets the held cell, which
+    then runs to WORKPIECES."""
+    held = False
     with CellRun(PLAN, bus=None, clock="sim", key=KEY) as run:
         if wrong_key is not None:
             run.controllers[wrong_key].port.endpoint.secure(Authenticator(OTHER))
         with open_recording(run, path, None, "sim") as recording:
             node = None
             if rogue is not None:
-                node = RogueNode(run.database, run.open_bus("ROGUE"), run.scheduler, mode=rogue)
+                node = RogueNode(run.database, run.open_bus(ROGUE), run.scheduler, mode=rogue,
+                                 observer=run.observer)
             sent: list = []
             player = None
             if played is not None:
                 player = run.open_bus("PLAYER")
-                sent = play(played, player, run.scheduler)
-            run.run(workpieces=WORKPIECES, until=120.0, stop=lambda: run.holding)
+                sent = play(played, player, run.scheduler, observer=run.observer)
+            if reset:
+                assert node is not None
+                run.run(until=ROGUE_S)
+                held = run.holding
+                node.stop()
+                run.run(until=ROGUE_S + 1.0)
+                run.reset()
+                run.run(workpieces=WORKPIECES, until=ROGUE_S + 120.0)
+            else:
+                run.run(workpieces=WORKPIECES, until=120.0, stop=lambda: run.holding)
             run.hold_and_stop()
             if node is not None:
                 node.stop()
@@ -66,7 +86,8 @@ def _run(path: Path, *, rogue: str | None = None, wrong_key: str | None = None,
         if r.direction == "tx" and name.endswith("_Status"):
             seqs.setdefault(name, set()).add(_seq(run, r.frame))
     return {
-        "path": path, "holding": holding, "out": out, "sent": sent, "device_rejected": device_rejected,
+        "path": path, "held": held, "holding": holding, "out": out, "sent": sent,
+        "device_rejected": device_rejected,
         "firings": [(f.controller, f.transition, f.global_id) for f in record.records(NetFiring)],
         "faults": [(e.node, e.fields.get("code"), e.text) for e in record.records(CellEvent)
                    if e.kind.value == "fault"],
@@ -83,6 +104,23 @@ def _seq(run: CellRun, frame) -> int:
     """The command sequence number a device's Status echoes."""
     message = run.database.get_message_by_frame_id(frame.frame_id)
     return int(message.decode(bytes(frame.data)[: message.length], decode_choices=False)["Seq"])
+
+
+def _fires_on_the_bus(path: Path) -> list[tuple[int, int]]:
+    """The coordinator's Fires on record as the bus carried them (each round once: a re-sent Fire
+    is the same round), checked with the key: (GlobalId, round) in the order they went out."""
+    reader = TraceReader(path)
+    endpoint = Endpoint(recording_database(reader, PLAN.cell.name))
+    endpoint.secure(Authenticator(KEY, clock=lambda: 0))
+    fire, last, fires = system_message(Function.FIRE), {}, []
+    for message in reader.frames():
+        item = endpoint.decode(message)
+        if isinstance(item, Frame) and item.name == fire:
+            gid, round_ = int(item.signals["GlobalId"]), int(item.signals["Sequence"])
+            if last.get(gid) != round_:
+                last[gid] = round_
+                fires.append((gid, round_))
+    return fires
 
 
 def _protocol_problems(path: Path, held: bool) -> list[str]:
@@ -114,16 +152,35 @@ def test_a_sparse_rogue_changes_nothing_and_is_on_record(unharmed, tmp_path) -> 
     assert _protocol_problems(harmed["path"], held=False) == []
 
 
-def test_the_issues_rogue_bursts_hold_the_cell_as_an_intrusion(unharmed, tmp_path) -> None:
-    harmed = _run(tmp_path / "burst.mcap", rogue="burst")
-    assert harmed["holding"]
-    codes = {code for _node, code, _text in harmed["faults"]}
-    assert codes == {"intrusion"}, harmed["faults"]
-    firings = harmed["firings"]
-    assert firings == unharmed["firings"][: len(firings)]  # nothing fired out of turn
-    assert harmed["rejected"]["bad_mac"] > 0
-    assert not any(ROGUE_SEQ in seqs for seqs in harmed["status_seqs"].values())
-    assert _protocol_problems(harmed["path"], held=True) == []
+@pytest.fixture(scope="module")
+def burst(tmp_path_factory) -> dict:
+    """The issue's rogue for its 20 s, then the operator's reset and the rest of the run."""
+    return _run(tmp_path_factory.mktemp("burst") / "burst.mcap", rogue="burst", reset=True)
+
+
+def test_the_issues_rogue_holds_the_cell_and_after_a_reset_changes_no_firing(unharmed, burst) -> None:
+    assert burst["held"] and len(burst["sent"]) >= 64  # the issue's 64 frames in 20 s, and more
+    assert {code for _node, code, _text in burst["faults"]} == {"intrusion"}, burst["faults"]
+    assert burst["out"] == WORKPIECES and not burst["holding"]
+    assert burst["firings"] == unharmed["firings"]  # exactly the unharmed run's sequence, whole
+    assert _fires_on_the_bus(burst["path"]) == _fires_on_the_bus(unharmed["path"])
+    assert burst["rejected"]["bad_mac"] > 0
+    assert not any(ROGUE_SEQ in seqs for seqs in burst["status_seqs"].values())
+    assert _protocol_problems(burst["path"], held=False) == []
+
+
+def test_replay_verify_proves_the_attacked_run_with_the_key_and_without(burst, tmp_path, capsys) -> None:
+    record = RecordedRun(burst["path"])
+    rogue = [r for r in record.records(CanFrame) if r.node == ROGUE]
+    assert len(rogue) == len(burst["sent"]) and {r.direction for r in rogue} == {"rx"}  # all on record
+    keys = write_key_file(tmp_path / "cell.key", CellKey(PLAN.cell.name, KEY))
+    capsys.readouterr()
+    assert main(["replay", str(burst["path"]), "--verify", "--keys", str(keys)]) == 0
+    said = capsys.readouterr().out
+    assert "MACs of the frames sent checked with the key" in said
+    assert f"{len(burst['firings'])} firings match the recording" in said
+    assert main(["replay", str(burst["path"]), "--verify"]) == 0
+    assert "MAC checks skipped (no --keys)" in capsys.readouterr().out
 
 
 def test_an_old_recording_played_onto_the_live_bus_is_stale(unharmed, tmp_path, monkeypatch) -> None:
