@@ -5,7 +5,9 @@ Run: `python benchmarks/secoc.py [--workpieces N] [--frames N]`.
 1. The paper's cell (cells/robot_cell.yaml) on the simulated clock and timed wire (plcnet-sim, at
    the cell's bit rate), N workpieces, three ways in one process: unauthenticated classic CAN
    (the baseline), secured CAN FD at the nominal rate throughout, and secured CAN FD with the
-   data phase switched to 2 Mbit/s (BRS). For each: frames, bus load (wire busy time over the run
+   data phase switched to the data bit rate the cell file gives (BRS): the same cell with
+   `bus: {data_bitrate: 2000000}` unless `--cell` names one that has its own. For each: frames,
+   bus load (wire busy time over the run
    time), every frame's latency from being queued to its last bit (median, p99, max), the Fire
    frames' latency on their own (how fast the coordinator's decision reaches the participants),
    the run's simulated time for the N workpieces, and the ratios against the baseline. The
@@ -19,10 +21,13 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from plcnet.cell import load_cell
+from plcnet.cell.model import Cell
 from plcnet.fieldbus import Endpoint, Frame, cell_database
 from plcnet.fieldbus.secoc import Authenticator
 from plcnet.fieldbus.simbus import WireFrame
@@ -31,7 +36,7 @@ from plcnet.runtime.plan import plan_for_cell
 
 CELL = Path(__file__).resolve().parents[1] / "cells" / "robot_cell.yaml"
 KEY = bytes(range(16))
-DATA_BITRATE = 2_000_000
+DATA_BITRATE = 2_000_000  # the data phase of the FD row, where the cell file gives none
 
 
 def _percentile(values: list[float], q: float) -> float:
@@ -39,8 +44,27 @@ def _percentile(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
 
 
-def bus_run(workpieces: int, key: bytes | None, data_bitrate: int | None) -> dict:
-    plan = plan_for_cell(load_cell(CELL))
+def fd_cell(path: Path, folder: Path) -> Cell:
+    """The cell with a CAN FD data phase: as its file says, or the file with
+    `bus: {bitrate: B, data_bitrate: 2000000}` added (its library where the file's is)."""
+    cell = load_cell(path)
+    if cell.bus.data_bitrate is not None:
+        return cell
+    if "\nbus:" in "\n" + path.read_text(encoding="utf-8"):
+        raise SystemExit(f"{path}: give its bus a data_bitrate for the FD row")
+    library = (path.parent / cell.library).resolve()
+    text = path.read_text(encoding="utf-8").replace(
+        "\nmachines:", f"\nbus: {{bitrate: {cell.bus.bitrate}, data_bitrate: {DATA_BITRATE}}}\n"
+        f"library: {library}\nmachines:", 1)
+    copy = folder / path.name
+    copy.write_text(text, encoding="utf-8")
+    return load_cell(copy)
+
+
+def bus_run(cell: Cell, workpieces: int, key: bytes | None) -> dict:
+    """The cell secured with `key` (or not) on its simulated wire; the wire's data phase and the
+    nodes' bit rate switch are the cell file's (`bus: {data_bitrate}`)."""
+    plan = plan_for_cell(cell)
     latencies: list[float] = []
     fires: list[float] = []
     fire_ids = {m.frame_id for m in cell_database(plan.cell).messages if m.name.endswith("_Fire")}
@@ -53,13 +77,7 @@ def bus_run(workpieces: int, key: bytes | None, data_bitrate: int | None) -> dic
 
     with CellRun(plan, bus=None, clock="sim", key=key, keep_frames=False) as run:
         wire = run.sim_wire
-        assert wire is not None
-        if data_bitrate is not None:
-            wire.data_bitrate = data_bitrate
-            ports = [c.port for c in run.controllers.values()]
-            ports += [d.port for d in run.emulator.nodes.values()] if run.emulator else []
-            for port in ports:
-                port.endpoint.secure(port.endpoint.authenticator, bitrate_switch=True)
+        assert wire is not None and wire.data_bitrate == cell.bus.data_bitrate
         wire.on_arrival.append(arrived)
         started = time.perf_counter()
         run.run(workpieces=workpieces, until=workpieces * 60.0)
@@ -108,14 +126,22 @@ def main() -> None:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--workpieces", type=int, default=10)
     parser.add_argument("--frames", type=int, default=20_000)
+    parser.add_argument("--cell", type=Path, default=CELL, help="the cell file (default: the paper's)")
     args = parser.parse_args()
-    bitrate = load_cell(CELL).bus.bitrate
-    print(f"paper's cell, {args.workpieces} workpieces, simulated wire at {bitrate // 1000} kbit/s")
-    runs = {
-        "classic, unauthenticated": bus_run(args.workpieces, None, None),
-        "secured CAN FD, nominal rate": bus_run(args.workpieces, KEY, None),
-        f"secured CAN FD, BRS {DATA_BITRATE // 10**6} Mbit/s": bus_run(args.workpieces, KEY, DATA_BITRATE),
-    }
+    nominal = load_cell(args.cell)
+    # The nominal rows without a data phase, even where the cell file gives one.
+    nominal = replace(nominal, bus=replace(nominal.bus, data_bitrate=None))
+    with tempfile.TemporaryDirectory() as folder:
+        fast = fd_cell(args.cell, Path(folder))
+        data_bitrate = fast.bus.data_bitrate or 0
+        print(f"{nominal.name}, {args.workpieces} workpieces, simulated wire at "
+              f"{nominal.bus.bitrate // 1000} kbit/s, the FD row's data phase at {data_bitrate / 1e6:g} "
+              f"Mbit/s (the cell file's bus: {{data_bitrate}})")
+        runs = {
+            "classic, unauthenticated": bus_run(nominal, args.workpieces, None),
+            "secured CAN FD, nominal rate": bus_run(nominal, args.workpieces, KEY),
+            f"secured CAN FD, BRS {data_bitrate / 1e6:g} Mbit/s": bus_run(fast, args.workpieces, KEY),
+        }
     base = runs["classic, unauthenticated"]
     print(f"{'':34} {'frames':>7} {'load':>7} {'lat p50':>9} {'p99':>9} {'max':>9} {'Fire p50':>9} "
           f"{'Fire max':>9} {'sim s':>7}  ratios (load, p50, Fire p50, sim time)")

@@ -25,6 +25,7 @@ _TOP = {
     "library", "seed", "bus",
 }
 _MAX_BITRATE = 1_000_000  # classic CAN
+_MAX_DATA_BITRATE = 8_000_000  # CAN FD's data phase (ISO 11898-2 SIC transceivers)
 _MACHINE = {"kind", "node", "scan_ms", "timings", "home", "resource", "faults", "label"}
 _TASK = {"entry", "exit", "operations"}
 _OPERATION = {"name", "subtask", "from", "to", "at", "machines", "roles", "params", "label"}
@@ -202,14 +203,23 @@ def _system(node: Node) -> SystemNode:
 
 
 def _bus(node: Node) -> BusTiming:
-    fields = node.mapping({"bitrate"})
-    if "bitrate" not in fields:
-        return BusTiming()
-    bitrate = fields["bitrate"].integer()
-    if not 0 <= bitrate <= _MAX_BITRATE:
-        raise fields["bitrate"].error(
-            f"bus: bitrate {bitrate} outside 0..{_MAX_BITRATE} bit/s (0: ideal wire)")
-    return BusTiming(bitrate)
+    fields = node.mapping({"bitrate", "data_bitrate"})
+    bitrate = BusTiming.bitrate
+    if "bitrate" in fields:
+        bitrate = fields["bitrate"].integer()
+        if not 0 <= bitrate <= _MAX_BITRATE:
+            raise fields["bitrate"].error(
+                f"bus: bitrate {bitrate} outside 0..{_MAX_BITRATE} bit/s (0: ideal wire)")
+    if "data_bitrate" not in fields:
+        return BusTiming(bitrate)
+    where = fields["data_bitrate"]
+    data_bitrate = where.integer()
+    if bitrate == 0:
+        raise where.error("bus: data_bitrate needs a bitrate (an ideal wire, bitrate 0, has no phases)")
+    if not bitrate <= data_bitrate <= _MAX_DATA_BITRATE:
+        raise where.error(f"bus: data_bitrate {data_bitrate} outside {bitrate}..{_MAX_DATA_BITRATE} "
+                          f"bit/s (CAN FD's data phase: at least the bitrate)")
+    return BusTiming(bitrate, data_bitrate)
 
 
 def _check_node_id(node_id: int, node: Node, who: str) -> None:

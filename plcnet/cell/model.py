@@ -69,10 +69,13 @@ class SystemNode:
 
 @dataclass(frozen=True)
 class BusTiming:
-    """The cell's CAN bus as the simulated wire models it: its bit rate (0: an ideal wire, every
-    frame delivered the instant it is sent)."""
+    """The cell's CAN bus: its (nominal) bit rate, which the simulated wire times frames at (0: an
+    ideal wire, every frame delivered the instant it is sent), and the CAN FD data phase's bit
+    rate (None: FD frames, a secured cell's, stay at the nominal rate throughout; else they switch
+    to it after arbitration, BRS)."""
 
     bitrate: int = 500_000
+    data_bitrate: int | None = None
 
 
 @dataclass(frozen=True)

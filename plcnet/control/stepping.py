@@ -109,7 +109,8 @@ class SteppedController:
         self.scheduler = Scheduler(self.clock)
         self.bus = StepBus()
         port = controller_port(database, name, self.bus, counter_gap)
-        port.endpoint.secure(authenticator)  # a secured run's (`plcnet.runtime.replay_secoc`)
+        # A secured run's (`plcnet.runtime.replay_secoc`), its FD frames switching rate as the cell's did.
+        port.endpoint.secure(authenticator, plan.cell.bus.data_bitrate is not None)
         self.node: ControllerNode = build_controller(plan, name, port, self.scheduler, observer,
                                                      retry_s=retry_s, filtered=filtered)
         if retained is not None:

@@ -20,6 +20,7 @@ from plcnet.devices.plant import Plant
 from plcnet.devices.robot import Robot
 from plcnet.errors import InputError
 from plcnet.fieldbus import cell_database, open_bus
+from plcnet.fieldbus.bus import fd_options
 from plcnet.fieldbus.secoc import Authenticator
 from plcnet.fieldbus.wire import Wire
 
@@ -77,7 +78,7 @@ class Emulator:
         for name in overrides:
             if name not in cell.machine_names:
                 raise InputError(f"faults for unknown machine {name!r}", cell.file or None)
-        open_one = bus_factory or (lambda: open_bus(bus))
+        open_one = bus_factory or (lambda: open_bus(bus, **fd_options(bus, cell.bus.data_bitrate)))
         self.cycle_s = cycle_s
         self.nodes: dict[str, DeviceNode] = {}
         self._tasks: list[Task | CyclicTask] = []
@@ -107,9 +108,11 @@ class Emulator:
 
     def secure(self, key: bytes | None) -> None:
         """Sign and check every frame with the cell's key, as the controllers do (before `start`);
-        None leaves the firmware unauthenticated."""
+        None leaves the firmware unauthenticated. Its FD frames switch to the cell's data bit rate
+        where the cell file gives one (`bus: {data_bitrate: N}`)."""
+        switch = self.cell.bus.data_bitrate is not None
         for node in self.nodes.values():
-            node.port.endpoint.secure(Authenticator(key) if key is not None else None)
+            node.port.endpoint.secure(Authenticator(key) if key is not None else None, switch)
 
     def start(self) -> Emulator:
         """One cycle task runs every node's firmware cycle, one task per status period publishes.

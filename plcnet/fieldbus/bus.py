@@ -18,6 +18,14 @@ from plcnet.errors import InputError
 MONITOR_QUEUE_BYTES = 4 << 20  # a SocketCAN monitor's receive queue: about a second of a saturated bus
 SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
 
+# The python-can interfaces that take the CAN FD data phase's bit rate, and the keyword each takes
+# it as (python-can 4.6). SocketCAN's bit rates are the kernel's (`ip link set can0 type can
+# bitrate 500000 dbitrate 2000000 fd on`); `virtual` and `remote` have none.
+DATA_BITRATE_KEYWORDS = {
+    "etas": "data_bitrate", "ixxat": "data_bitrate", "kvaser": "data_bitrate", "neovi": "data_bitrate",
+    "vector": "data_bitrate", "nixnet": "fd_bitrate", "plcnet-sim": "data_bitrate",
+}
+
 DEFAULT_INTERFACE = "virtual"
 DEFAULT_CHANNEL = "plcnet"
 DEFAULT_SPEC = f"{DEFAULT_INTERFACE}:{DEFAULT_CHANNEL}"
@@ -98,6 +106,17 @@ def open_bus(spec: str | None = None, **kwargs: Any) -> can.BusABC:
         return can.Bus(interface=parsed.interface, channel=channel, **options)
     except Exception as exc:  # an interface can fail in any way (OSError, CanError, ImportError...)
         raise InputError(f"--bus {label}: cannot open: {_one_line(exc)}") from exc
+
+
+def fd_options(spec: str | None, data_bitrate: int | None) -> dict[str, Any]:
+    """The `open_bus` keywords for a cell whose CAN FD frames switch to `data_bitrate` (the cell
+    file's `bus: {data_bitrate: N}`), where the spec's interface takes it; {} otherwise."""
+    if data_bitrate is None:
+        return {}
+    keyword = DATA_BITRATE_KEYWORDS.get(resolve_bus_spec(spec)[0].interface)
+    if keyword is None:
+        return {}
+    return {"fd": True, keyword: data_bitrate}
 
 
 def open_monitor(spec: str | None = None, **kwargs: Any) -> can.BusABC:

@@ -32,6 +32,7 @@ from plcnet.devices.emulator import Emulator
 from plcnet.devices.firmware import Firmware
 from plcnet.errors import InputError
 from plcnet.fieldbus import bus_node, cell_database, device_node, open_bus
+from plcnet.fieldbus.bus import fd_options
 from plcnet.fieldbus.secoc import Authenticator
 from plcnet.fieldbus.simbus import SimWire
 from plcnet.fieldbus.wire import Wire
@@ -85,7 +86,8 @@ class CellRun:
         self.bus_spec = bus
         # One simulated wire for every node of this run, on its scheduler (not shared by name).
         interface, _, channel = (bus or "").partition(":")
-        self.sim_wire = (SimWire(self.cell.bus.bitrate, self.scheduler, name=channel or "plcnet")
+        self.sim_wire = (SimWire(self.cell.bus.bitrate, self.scheduler, name=channel or "plcnet",
+                                 data_bitrate=self.cell.bus.data_bitrate)
                          if interface == SIM_INTERFACE else None)
         self.log = RunLog(keep_frames=keep_frames, keep=log_keep, keep_events=event_keep)
         self._fanout = FanOut(self.log, *observers)
@@ -127,14 +129,19 @@ class CellRun:
         the spec says."""
         if self.sim_wire is not None:
             return open_bus(self.bus_spec, wire=self.sim_wire, node=node)
-        return open_bus(self.bus_spec)
+        return open_bus(self.bus_spec, **fd_options(self.bus_spec, self.cell.bus.data_bitrate))
+
+    @property
+    def bitrate_switch(self) -> bool:
+        """Whether the nodes' CAN FD frames switch to the cell's data bit rate (`bus: {data_bitrate}`)."""
+        return self.cell.bus.data_bitrate is not None
 
     def _authenticator(self) -> Authenticator | None:
         return Authenticator(self.key) if self.key is not None else None
 
     def _controller(self, name: str, retry_s: float) -> ControllerNode:
         port = controller_port(self.database, name, self.open_bus(bus_node(name)))
-        port.endpoint.secure(self._authenticator())
+        port.endpoint.secure(self._authenticator(), bitrate_switch=self.bitrate_switch)
         return build_controller(self.plan, name, port, self.scheduler, self.observer, retry_s=retry_s)
 
     def _device_tap(self, machine: str, direction: str, msg: Any, time: float) -> None:

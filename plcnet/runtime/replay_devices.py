@@ -125,7 +125,8 @@ class DeviceReplay:
         self.clock = StepClock(start)
         self.scheduler = Scheduler(self.clock)
         timed = run.bus.partition(":")[0] == SIM_INTERFACE and cell.bus.bitrate > 0
-        self.wire = SimWire(cell.bus.bitrate if timed else 0, self.scheduler, name="replay")
+        self.wire = SimWire(cell.bus.bitrate if timed else 0, self.scheduler, name="replay",
+                            data_bitrate=cell.bus.data_bitrate)
         self.wakes = Wire(deferred=timed)
         if timed:
             self.wire.on_arrival.append(self.wakes.arrived)
@@ -137,8 +138,9 @@ class DeviceReplay:
         )
         self.nodes = {device_node(name): name for name in self.emulator.nodes}
         if context.secure is not None:  # a secured run's firmware signs and checks (replay_secoc)
+            switch = cell.bus.data_bitrate is not None  # its FD frames at the data bit rate, as the run's
             for name, node in self.emulator.nodes.items():
-                node.port.endpoint.secure(context.secure(device_node(name)))
+                node.port.endpoint.secure(context.secure(device_node(name)), switch)
         self.senders: dict[str, SimBus] = {}
         try:
             self.emulator.add_tap(self._tap)
