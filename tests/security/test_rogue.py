@@ -41,16 +41,18 @@ ROGUE_S = 5.0  # how long the rogue sends (the issue's sent its bursts for 20 s)
 
 
 def _run(path: Path, *, rogue: str | None = None, wrong_key: str | None = None,
-         played: list | None = None, reset: bool = False) -> dict:
+         played: list | None = None, reset: bool = False, rogue_after: int = 0) -> dict:
     """A recorded run to WORKPIECES or a hold, and what the recording says of it. `reset`: the
     rogue sends for ROGUE_S, then leaves; a second later the operator resets the held cell, which
-    then runs to WORKPIECES."""
+    then runs to WORKPIECES. `rogue_after`: the rogue joins once that many workpieces are out."""
     held = False
     with CellRun(PLAN, bus=None, clock="sim", key=KEY) as run:
         if wrong_key is not None:
             run.controllers[wrong_key].port.endpoint.secure(Authenticator(OTHER))
         with open_recording(run, path, None, "sim") as recording:
             node = None
+            if rogue_after:
+                run.run(workpieces=rogue_after, until=120.0)
             if rogue is not None:
                 node = RogueNode(run.database, run.open_bus(ROGUE), run.scheduler, mode=rogue,
                                  observer=run.observer)
@@ -61,12 +63,13 @@ def _run(path: Path, *, rogue: str | None = None, wrong_key: str | None = None,
                 sent = play(played, player, run.scheduler, observer=run.observer)
             if reset:
                 assert node is not None
-                run.run(until=ROGUE_S)
+                start = run.scheduler.now()
+                run.run(until=start + ROGUE_S)
                 held = run.holding
                 node.stop()
-                run.run(until=ROGUE_S + 1.0)
+                run.run(until=start + ROGUE_S + 1.0)
                 run.reset()
-                run.run(workpieces=WORKPIECES, until=ROGUE_S + 120.0)
+                run.run(workpieces=WORKPIECES, until=start + ROGUE_S + 120.0)
             else:
                 run.run(workpieces=WORKPIECES, until=120.0, stop=lambda: run.holding)
             run.hold_and_stop()
@@ -154,7 +157,7 @@ def test_a_sparse_rogue_changes_nothing_and_is_on_record(unharmed, tmp_path) -> 
 
 @pytest.fixture(scope="module")
 def burst(tmp_path_factory) -> dict:
-    """The issue's rogue for its 20 s, then the operator's reset and the rest of the run."""
+    """The issue's rogue from the start (for ROGUE_S), then the operator's reset and the rest."""
     return _run(tmp_path_factory.mktemp("burst") / "burst.mcap", rogue="burst", reset=True)
 
 
@@ -167,6 +170,23 @@ def test_the_issues_rogue_holds_the_cell_and_after_a_reset_changes_no_firing(unh
     assert burst["rejected"]["bad_mac"] > 0
     assert not any(ROGUE_SEQ in seqs for seqs in burst["status_seqs"].values())
     assert _protocol_problems(burst["path"], held=False) == []
+
+
+def test_a_burst_mid_run_pauses_every_controllers_plan_and_changes_none(unharmed, tmp_path) -> None:
+    """Held with a workpiece under way, each controller's own firings are the unharmed ones, in
+    their order, and all of them happen. Not their interleaving across controllers: what a machine
+    was doing when the cell held ends during the hold, and after the reset the machines go on
+    (their local moves, the direct G8) before the coordinator resumes a few heartbeats later, so
+    concurrent firings of different controllers come in another order than unharmed (here G6)."""
+    harmed = _run(tmp_path / "mid.mcap", rogue="burst", reset=True, rogue_after=1)
+    assert harmed["held"] and harmed["out"] == WORKPIECES and not harmed["holding"]
+    assert {code for _node, code, _text in harmed["faults"]} == {"intrusion"}
+    for controller in PLAN.names:
+        assert ([f for f in harmed["firings"] if f[0] == controller]
+                == [f for f in unharmed["firings"] if f[0] == controller]), controller
+    assert Counter(harmed["firings"]) == Counter(unharmed["firings"])
+    assert not any(ROGUE_SEQ in seqs for seqs in harmed["status_seqs"].values())
+    assert _protocol_problems(harmed["path"], held=False) == []
 
 
 def test_replay_verify_proves_the_attacked_run_with_the_key_and_without(burst, tmp_path, capsys) -> None:
