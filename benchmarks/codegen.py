@@ -62,6 +62,7 @@ from plcnet.control.lockstep import (
 )
 from plcnet.control.observer import NullObserver
 from plcnet.runtime.lockstep import _builder
+from plcnet.testing.monitor import unheard
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "cells" / "robot_cell.yaml"
@@ -288,13 +289,7 @@ def _heard(ids: set[int], timeout: float) -> None:
 
     bus = can.Bus(interface="socketcan", channel="vcan0")
     try:
-        deadline = time.monotonic() + timeout
-        missing = set(ids)
-        while missing and time.monotonic() < deadline:
-            msg = bus.recv(timeout=0.2)
-            if msg is not None:
-                missing.discard(msg.arbitration_id)
-        if missing:
+        if missing := unheard(bus, ids, timeout):
             raise SystemExit(f"codegen benchmark: never heard {sorted(hex(i) for i in missing)}")
     finally:
         bus.shutdown()

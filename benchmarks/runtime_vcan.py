@@ -39,6 +39,7 @@ from plcnet.fieldbus import cell_database, function_of, messages_by_id
 from plcnet.runtime.cellrun import CellRun
 from plcnet.runtime.plan import plan_for_cell
 from plcnet.testing.hil import COORDINATION, coordination_floor, coordination_frames, fire_times, private_bus
+from plcnet.testing.monitor import unheard
 from plcnet.trace.reader import TraceReader
 from plcnet.trace.summary import summarise
 
@@ -128,13 +129,7 @@ def worst(figures: Figures) -> tuple[float, float, float]:
 
 
 def wait_heard(bus: can.BusABC, ids: set[int], timeout: float) -> None:
-    deadline = time.monotonic() + timeout
-    missing = set(ids)
-    while missing and time.monotonic() < deadline:
-        msg = bus.recv(timeout=0.2)
-        if msg is not None:
-            missing.discard(msg.arbitration_id)
-    if missing:
+    if missing := unheard(bus, ids, timeout):
         raise SystemExit(f"runtime_vcan: never heard {sorted(hex(i) for i in missing)}")
 
 

@@ -25,6 +25,18 @@ POLL_S = 0.05  # how long the notifier's thread waits on the bus at a time (and 
 FIRE = system_message(Function.FIRE)
 
 
+def unheard(bus: can.BusABC, ids: set[int], timeout: float) -> set[int]:
+    """The identifiers of `ids` no frame on `bus` carried within `timeout` seconds (a process on
+    the bus is up once its cyclic frames come)."""
+    deadline = time.monotonic() + timeout
+    missing = set(ids)
+    while missing and time.monotonic() < deadline:
+        msg = bus.recv(timeout=0.2)
+        if msg is not None:
+            missing.discard(msg.arbitration_id)
+    return missing
+
+
 @dataclass(frozen=True)
 class Seen:
     """One frame the monitor heard: its receive time stamp (python-can's, wall clock) and the
