@@ -5,8 +5,10 @@ reader. One in-process run of the paper's cell on the real clock with the cell's
 makes its first workpiece a rogue socket sends a forged Fire, Release, Command or Status now and
 then (classic, with a made-up MAC, with another key: too few to be an intrusion), then the issue's
 burst (every counter value on each Report). The cell must make its workpiece unharmed, refuse and
-record every forged frame, run no rogue command, then hold on the burst as an intrusion; the
-coordination protocol checks clean from the recording's frames with the key.
+record every forged frame, run no rogue command, then hold on the burst as an intrusion. Then the
+rogue leaves, the operator resets, and the cell makes its second workpiece, each controller firing
+what it fires in an unharmed run, in that order; the coordination protocol checks clean from the
+recording's frames with the key (the rogue's are on record too).
 """
 
 from __future__ import annotations
@@ -22,8 +24,8 @@ from plcnet.runtime.cellrun import CellRun
 from plcnet.runtime.launch import open_recording
 from plcnet.runtime.plan import plan_for_cell
 from plcnet.testing.coordination import coordination_problems
-from plcnet.testing.rogue import ROGUE_SEQ, RogueNode
-from plcnet.trace.records import CanFrame, CanRejected, CellEvent
+from plcnet.testing.rogue import ROGUE, ROGUE_SEQ, RogueNode
+from plcnet.trace.records import CanFrame, CanRejected, CellEvent, NetFiring
 from plcnet.trace.replay import RecordedRun
 
 KEY = bytes(range(16))
@@ -37,18 +39,26 @@ def attacked(tmp_path_factory, vcan_channel="vcan0") -> dict:
     with (CellRun(plan, bus=bus, clock="real", key=KEY) as run,
           open_recording(run, path, bus, "real") as recording):
         rogue = RogueNode(run.database, can.Bus(interface="socketcan", channel=vcan_channel, fd=True),
-                          run.scheduler, mode="sparse", period_s=0.4)
+                          run.scheduler, mode="sparse", period_s=0.4, observer=run.observer)
         run.run(workpieces=1, until=40.0)
         first = {"out": run.workpieces_out, "holding": run.holding, "sent": len(rogue.sent),
                  "faults": [n.faults for n in run.controllers.values() if n.faults]}
         rogue.mode = "burst"
         run.run(until=run.scheduler.now() + 8.0, stop=lambda: run.holding)
         held = run.holding
-        run.hold_and_stop()
         rogue.stop()
+        run.run(until=run.scheduler.now() + 0.5)
+        run.reset()
+        run.run(workpieces=2, until=run.scheduler.now() + 30.0)
+        second = {"out": run.workpieces_out, "holding": run.holding, "sent": len(rogue.sent)}
+        run.hold_and_stop()
         devices = {name: dict(d.port.endpoint.rejected) for name, d in run.emulator.nodes.items()}
         recording.finish(run)
-    return {"plan": plan, "path": path, "first": first, "held": held, "devices": devices}
+    with CellRun(plan, bus=None, clock="sim", key=KEY) as unharmed:  # the same, unharmed, and more
+        unharmed.run(workpieces=3, until=60.0)
+        reference = [(f.node, f.transition) for f in unharmed.log.firings]
+    return {"plan": plan, "path": path, "first": first, "held": held, "second": second, "devices": devices,
+            "reference": reference}
 
 
 def test_the_cell_runs_unharmed_past_a_sparse_rogue_and_holds_on_its_burst(attacked) -> None:
@@ -65,4 +75,16 @@ def test_the_cell_runs_unharmed_past_a_sparse_rogue_and_holds_on_its_burst(attac
                 if r.direction == "tx" and r.frame.frame_id >> 7 == Function.STATUS]
     assert statuses and all(f.fd and f.data[3] != ROGUE_SEQ for f in statuses)  # Seq: byte 3 of a Status
     problems, _counts = coordination_problems(attacked["path"], attacked["plan"], key=KEY)
-    assert [p for p in problems if not p.startswith("never fired")] == []
+    assert problems == []  # every global transition fired too
+
+
+def test_after_the_rogue_left_and_a_reset_each_controller_goes_on_with_its_plan(attacked) -> None:
+    second = attacked["second"]
+    assert second["out"] == 2 and not second["holding"], second
+    record = RecordedRun(attacked["path"])
+    assert sum(1 for r in record.records(CanFrame) if r.node == ROGUE) == second["sent"]  # all on record
+    firings = [(f.controller, f.transition) for f in record.records(NetFiring)]
+    reference = attacked["reference"]
+    for controller in attacked["plan"].names:  # the third workpiece's may have begun
+        mine = [f for f in firings if f[0] == controller]
+        assert mine == [f for f in reference if f[0] == controller][: len(mine)], controller
