@@ -22,6 +22,7 @@ from plcnet.control.failure import MAX_TRACEBACK
 from plcnet.devices.emulator import Emulator
 from plcnet.devices.firmware import Firmware
 from plcnet.fieldbus import device_node
+from plcnet.fieldbus.bus import fd_options
 from plcnet.runtime.launch import attachments
 from plcnet.runtime.recording import BusMonitor, RecordingObserver
 from plcnet.trace.recorder import Recorder
@@ -74,7 +75,8 @@ def open_emulator_recording(
         emulator.plant.listeners.append(observer.workpiece)
         local = [device_node(name) for name in emulator.nodes]
         monitor = BusMonitor(bus, observer, scheduler.now, emulator.database, local,
-                         realtime=scheduler.clock.realtime)
+                             realtime=scheduler.clock.realtime,
+                             options=fd_options(bus, emulator.cell.bus.data_bitrate))
         try:
             yield recorder
         finally:

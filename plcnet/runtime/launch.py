@@ -19,6 +19,7 @@ from plcnet.control.retain import design_digest, envelope, retained_attachment
 from plcnet.control.stats import ScanSummary, percentiles
 from plcnet.devices.emulator import EMULATION
 from plcnet.fieldbus import bus_node, cell_dbc_text, default_dbc_dir, device_node
+from plcnet.fieldbus.bus import fd_options
 from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
 from plcnet.rulebook import load
 from plcnet.runtime.cellrun import CellRun, cell_files
@@ -155,7 +156,8 @@ class Recording:
         self.monitor: BusMonitor | None = None
         if BusMonitor.needed(run.database, senders):
             self.monitor = BusMonitor(run.bus_spec, self.observer, run.scheduler.now, run.database, senders,
-                                      realtime=run.scheduler.clock.realtime)
+                                      realtime=run.scheduler.clock.realtime,
+                                      options=fd_options(run.bus_spec, run.cell.bus.data_bitrate))
 
     def detach(self) -> None:
         """Stop recording what comes from outside the observer (call before the file closes)."""

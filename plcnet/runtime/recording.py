@@ -12,7 +12,7 @@ workpiece move and route step the plant reports as `/cell/workpieces`. Frames of
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 import can
@@ -162,7 +162,9 @@ class BusMonitor(can.Listener):
         local_senders: Iterable[str],
         *,
         realtime: bool = True,
+        options: Mapping[str, Any] | None = None,
     ) -> None:
+        """`options`: keywords its bus is opened with (`fd_options`: a cell's CAN FD data phase)."""
         local = frozenset(local_senders)
         messages = messages_by_id(database)
         self.sender_of = {i: (m.senders[0] if m.senders else None) for i, m in messages.items()}
@@ -173,7 +175,7 @@ class BusMonitor(can.Listener):
         self._wall = WallStamps(clock)
         self.frames = 0
         self.errors = 0  # receive errors (a bus that went away); the recording goes on without it
-        self.bus = open_monitor(spec)
+        self.bus = open_monitor(spec, **(options or {}))
         self._notifier = can.Notifier(self.bus, [self], timeout=0.1)
 
     @staticmethod

@@ -14,7 +14,7 @@ from plcnet.errors import InputError
 from plcnet.fieldbus.bits import frame_duration
 from plcnet.fieldbus.bus import fd_options
 from plcnet.fieldbus.simbus import WireFrame
-from plcnet.runtime import cellrun
+from plcnet.runtime import cellrun, recording
 from plcnet.runtime.cellrun import CellRun
 from plcnet.runtime.launch import open_recording
 from plcnet.runtime.plan import plan_for_cell
@@ -107,7 +107,14 @@ def test_the_buses_that_take_a_data_bitrate_are_given_the_cells(monkeypatch, tmp
         return real_open("virtual:data-bitrate")
 
     monkeypatch.setattr(cellrun, "open_bus", fake_open)
+    monkeypatch.setattr(recording, "open_monitor", fake_open)  # the recording's, for nodes elsewhere
     fd_cell = _cell_file(tmp_path, f"bus: {{data_bitrate: {DATA_BITRATE}}}")[0]
-    with CellRun(plan_for_cell(load_cell(fd_cell)), bus="kvaser:0", clock="real", emulate=()) as run:
+    plan = plan_for_cell(load_cell(fd_cell))
+    with CellRun(plan, bus="kvaser:0", clock="real", emulate=()) as run:
         assert set(run.controllers) == {"system", "CV1", "R", "MC", "CV2"}
-    assert opened and all(kwargs == {"fd": True, "data_bitrate": DATA_BITRATE} for _spec, kwargs in opened)
+    assert len(opened) == 5
+    with CellRun(plan, bus="kvaser:0", clock="real", nodes=["system"], emulate=()) as run, \
+            open_recording(run, tmp_path / "monitored.mcap", "kvaser:0", "real") as monitored:
+        assert monitored is not None and monitored.monitor is not None
+    assert len(opened) == 7
+    assert all(kwargs == {"fd": True, "data_bitrate": DATA_BITRATE} for _spec, kwargs in opened)
