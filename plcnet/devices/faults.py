@@ -12,6 +12,8 @@ A machine's `faults:` mapping in the cell file (all keys optional)::
       corrupt: 0.05              # probability one data byte of an outgoing frame is flipped
       duplicate: 0.05            # probability an outgoing frame is sent twice
       delay: {p: 0.1, s: 0.02}   # probability an outgoing frame is held back s seconds
+      burst: {start_s: 2, stop_s: 2.5}  # drop, corrupt, duplicate and delay only then (a burst);
+                                 # without it they are a steady rate throughout
       crash: 12.5                # at t = 12.5 s (scheduler time) the node falls silent for good
       babble: {period_s: 0.005, start_s: 0, stop_s: 1}  # garbage frames (a number: the period)
       seed: 3                    # mixed into the device's random stream
@@ -34,7 +36,8 @@ from plcnet.devices.vocabulary import CODES, NONE, RESET, Error
 from plcnet.errors import InputError
 from plcnet.yamldoc import parse, read_text
 
-FAULT_KEYS = ("stall", "slow", "fail", "drop", "corrupt", "duplicate", "delay", "crash", "babble", "seed")
+FAULT_KEYS = ("stall", "slow", "fail", "drop", "corrupt", "duplicate", "delay", "burst", "crash", "babble",
+              "seed")
 
 
 @dataclass(frozen=True)
@@ -61,6 +64,8 @@ class FaultPlan:
     duplicate: float = 0.0
     delay: float = 0.0
     delay_s: float = 0.0
+    burst_start_s: float = 0.0  # the frame faults above from here...
+    burst_stop_s: float | None = None  # ...to here (None: to the end)
     crash_at: float | None = None
     babble_period_s: float | None = None
     babble_start_s: float = 0.0
@@ -86,6 +91,10 @@ class FaultPlan:
     @property
     def touches_frames(self) -> bool:
         return any(p > 0 for p in (self.drop, self.corrupt, self.duplicate, self.delay))
+
+    def frames_at(self, now: float) -> bool:
+        """Whether the frame faults act on a frame sent at `now` (inside the burst, if one)."""
+        return self.burst_start_s <= now and (self.burst_stop_s is None or now < self.burst_stop_s)
 
     def to_json(self) -> dict[str, Any]:
         """The plan as JSON (every field), so a recording keeps the plan as it ran."""
@@ -203,6 +212,16 @@ def _delay(value: Any, codes: tuple[str, ...]) -> dict[str, Any]:
     return {"delay": _number(value["p"], 0.0, 1.0), "delay_s": _number(value.get("s", 0.01), 0.0)}
 
 
+def _burst(value: Any, codes: tuple[str, ...]) -> dict[str, Any]:
+    if not isinstance(value, dict) or set(value) - {"start_s", "stop_s"} or not value:
+        raise _Bad("expected {start_s: SECONDS, stop_s: SECONDS}")
+    start = _number(value.get("start_s", 0.0), 0.0)
+    stop = value.get("stop_s")
+    if stop is not None and _number(stop, 0.0) <= start:
+        raise _Bad(f"stop_s {stop} is not after start_s {start:g}")
+    return {"burst_start_s": start, "burst_stop_s": None if stop is None else float(stop)}
+
+
 def _babble(value: Any, codes: tuple[str, ...]) -> dict[str, Any]:
     if not isinstance(value, dict):
         value = {"period_s": value}
@@ -233,6 +252,7 @@ _PARSERS: dict[str, Callable[[Any, tuple[str, ...]], dict[str, Any]]] = {
     "corrupt": _probability("corrupt"),
     "duplicate": _probability("duplicate"),
     "delay": _delay,
+    "burst": _burst,
     "crash": lambda v, codes: {"crash_at": _number(v, 0.0)},
     "babble": _babble,
     "seed": _seed,

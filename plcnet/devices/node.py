@@ -229,7 +229,7 @@ class DeviceNode:
         """Send with the plan's frame faults; whether it reached the bus intact now."""
         plan = self.faults
         intact = True
-        if plan.touches_frames:
+        if plan.touches_frames and plan.frames_at(self.scheduler.now()):
             rng = self.rng
             if plan.drop and rng.random() < plan.drop:
                 self.frame_faults["dropped"] += 1
