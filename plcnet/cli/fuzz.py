@@ -12,11 +12,13 @@ the cell within 3 heartbeats, the workpieces out after the faults (liveness), an
 faults are all re-executed by the replay, `replay --verify` of the run's recording.
 
 A failing run prints the command that reproduces it from its seed, writes its recording to DIR
-and shrinks its schedule to the fewest faults that still fail (`--keep` reruns those only).
+and shrinks its schedule to the fewest faults that still fail, then to the shortest windows
+(`--keep` reruns those only).
 `--exhaustive` runs, for each global transition, every pattern of up to 2 of its first round's
 frames lost or duplicated, and says how many patterns each has.
 
-Profiles (--faults): mixed (default), frames, nodes, devices, protocol, replayable.
+Profiles (--faults): mixed (default), frames, nodes, devices, protocol, replayable, rounds (frame
+faults aimed at coordination rounds: a Report or Fire lost, repeated or held back across one).
 Exit 0 when every run passed, 1 when one failed, 2 on bad input.
 """
 
@@ -29,7 +31,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from plcnet.errors import InputError
-from plcnet.fuzz.schedule import DEFAULT_PROFILE, PROFILES
+from plcnet.fuzz.schedule import DEFAULT_PROFILE, PROFILES, Cut, parse_keep
 from plcnet.runtime.wording import plural
 
 if TYPE_CHECKING:
@@ -49,7 +51,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="run seeds from 0 on for M minutes of wall time")
     budget.add_argument("--seed", type=int, default=None, metavar="S", help="run seed S only")
     parser.add_argument("--keep", default=None, metavar="I,J",
-                        help="with --seed: inject only these faults of its schedule ('none': no fault)")
+                        help="with --seed: inject only these faults of its schedule ('none': no fault; "
+                        "I@A-B: fault I in the share A..B of its window only)")
     parser.add_argument("--faults", default=DEFAULT_PROFILE, metavar="PROFILE",
                         help=f"which faults to draw: {', '.join(PROFILES)} (default {DEFAULT_PROFILE})")
     parser.add_argument("--generated", action="store_true",
@@ -68,17 +71,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=run)
 
 
-def _keep(text: str | None, seed: int | None) -> list[int] | None:
+def _keep(text: str | None, seed: int | None) -> tuple[list[int], list[Cut]] | None:
     if text is None:
         return None
     if seed is None:
         raise InputError("--keep needs --seed (it names faults of one seed's schedule)")
-    if text.strip() == "none":
-        return []
     try:
-        return [int(part) for part in text.split(",") if part.strip()]
-    except ValueError:
-        raise InputError(f"--keep {text!r}: expected fault numbers like 0,2 or 'none'") from None
+        return parse_keep(text.strip())
+    except ValueError as exc:
+        why = str(exc) if "window" in str(exc) else "expected fault numbers like 0,2 (2@0.5-1: " \
+            "the second half of its window) or 'none'"
+        raise InputError(f"--keep {text!r}: {why}") from None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -112,20 +115,21 @@ def run(args: argparse.Namespace) -> int:
     return 1 if totals.failed else 0
 
 
-def _one(campaign: Campaign, seed: int, keep: list[int] | None) -> int:
+def _one(campaign: Campaign, seed: int, kept: tuple[list[int], list[Cut]] | None) -> int:
     target = campaign.target(seed)
     if target is None:
         raise InputError(f"--generated --seed {seed}: the design refuses that generated cell")
+    keep, cuts = kept if kept is not None else (None, [])
     try:
         schedule = target.schedule(seed, campaign.profile)
         if keep is not None:
-            schedule = schedule.only(keep)
+            schedule = schedule.only(keep, cuts)
     except ValueError as exc:
         raise InputError(f"--keep: {exc}") from None
     print(f"{target.cell.name} seed {seed}: {plural(len(schedule.faults), 'fault')}")
     for line in schedule.lines():
         print(f"  fault {line}")
-    outcome = campaign.run_seed(seed, keep)
+    outcome = campaign.run_seed(seed, keep, cuts)
     assert outcome is not None
     if not outcome.failed:
         checked = " and replay --verify" if outcome.verified else ""

@@ -18,7 +18,7 @@ from pathlib import Path
 from plcnet.design.refine import RefinementError
 from plcnet.errors import DesignCheckFailed, InputError
 from plcnet.fuzz.runner import WORKPIECES, Outcome, Target, prepare, run_schedule
-from plcnet.fuzz.schedule import DEFAULT_PROFILE, Schedule
+from plcnet.fuzz.schedule import DEFAULT_PROFILE, Cut, Schedule, keep_words
 from plcnet.fuzz.shrink import shrink
 from plcnet.testing.cells import Limits, generate_cell, write_cell
 
@@ -104,22 +104,24 @@ class Campaign:
         except (InputError, RefinementError, DesignCheckFailed):
             return None
 
-    def command(self, target: Target, seed: int, keep: Iterable[int] | None = None) -> str:
-        """The command that runs this seed's run again."""
+    def command(self, target: Target, seed: int, keep: Iterable[int] | None = None,
+                cuts: Iterable[Cut] = ()) -> str:
+        """The command that runs this seed's run again (its faults at `keep`, windows `cuts`)."""
         where = "--generated" if target.generated is not None else str(target.path)
         words = ["plcnet fuzz", where, f"--seed {seed}", f"--faults {self.profile}"]
         if self.workpieces != WORKPIECES:
             words.append(f"--workpieces {self.workpieces}")
         if keep is not None:
-            words.append("--keep " + (",".join(map(str, keep)) or "none"))
+            words.append("--keep " + keep_words(keep, cuts))
         return " ".join(words)
 
     def _record_path(self, target: Target, seed: int, what: str) -> Path:
         return self.out / f"{target.cell.name}-seed{seed}{what}.mcap"
 
-    def run_seed(self, seed: int, keep: Iterable[int] | None = None) -> Outcome | None:
-        """Run seed `seed` (its faults at `keep` only, if given); a failure is reported, recorded
-        and shrunk. None when the seed's generated cell was refused."""
+    def run_seed(self, seed: int, keep: Iterable[int] | None = None,
+                 cuts: Iterable[Cut] = ()) -> Outcome | None:
+        """Run seed `seed` (its faults at `keep` only, if given, windows cut as `cuts` say); a
+        failure is reported, recorded and shrunk. None when the seed's generated cell was refused."""
         started = time.perf_counter()
         target = self.target(seed)
         if target is None:
@@ -127,7 +129,8 @@ class Campaign:
             return None
         schedule = target.schedule(seed, self.profile)
         if keep is not None:
-            schedule = schedule.only(keep)
+            keep = list(keep)
+            schedule = schedule.only(keep, cuts)
         record = None
         if self.verify and schedule.replayable:
             record = self._record_path(target, seed, "")
@@ -136,11 +139,11 @@ class Campaign:
             record.unlink(missing_ok=True)  # a passing run's recording is not kept
         self.totals.add(outcome)
         if outcome.failed:
-            self._report(outcome, keep)
+            self._report(outcome, keep, tuple(cuts))
         self.totals.wall_s += time.perf_counter() - started
         return outcome
 
-    def _report(self, outcome: Outcome, keep: Iterable[int] | None) -> None:
+    def _report(self, outcome: Outcome, keep: Iterable[int] | None, cuts: tuple[Cut, ...]) -> None:
         target, schedule = outcome.target, outcome.schedule
         seed = schedule.seed
         say = self.say
@@ -149,7 +152,7 @@ class Campaign:
             say(f"  also: {line}")
         for line in schedule.lines():
             say(f"  fault {line}")
-        say(f"  reproduce: {self.command(target, seed, keep)}")
+        say(f"  reproduce: {self.command(target, seed, keep, cuts)}")
         recording = outcome.recording or self._recorded(target, schedule, "")
         say(f"  recording: {recording}")
         if not self.shrinking or not schedule.faults:
@@ -158,7 +161,8 @@ class Campaign:
         say(f"  shrunk to {len(small.schedule.faults)} fault(s) in {tries} run(s): {small.problems[0]}")
         for line in small.schedule.lines():
             say(f"    fault {line}")
-        say(f"  reproduce the shrunk run: {self.command(target, seed, small.schedule.indices)}")
+        say(f"  reproduce the shrunk run: "
+            f"{self.command(target, seed, small.schedule.indices, small.schedule.cuts)}")
         say(f"  its recording: {self._recorded(target, small.schedule, '-shrunk')}")
         self.totals.failures[-1] = small
 

@@ -21,19 +21,33 @@ import can
 from plcnet.clock import Scheduler
 from plcnet.control.node import ControllerNode
 from plcnet.control.stats import ScanTiming
+from plcnet.fieldbus import function_of, messages_by_id
 from plcnet.fuzz.schedule import CONTROLLER_FRAMES, DEVICE_FRAMES, Fault, Schedule
 from plcnet.runtime.cellrun import CellRun
-from plcnet.testing.faulty_bus import FaultyBus
+from plcnet.testing.faulty_bus import FaultyBus, flip_a_bit
 from plcnet.testing.restart import MemoryRetain, kill, restart, retain_all
+
+
+def function_name(message: str) -> str:
+    """A message's function as a fault window names it ("report", "fire", ...; "" if none)."""
+    function = function_of(message)
+    return "" if function is None else function.name.lower()
 
 
 def device_faults(schedule: Schedule) -> dict[str, dict[str, Any]]:
     """Each machine's fault plan in the cell file's syntax; faults of one kind on one machine
-    combine (the larger rate, the first babble window, each command once)."""
+    combine (the larger rate, the first babble window, each command once), and its frame faults
+    are a burst over the span of their windows unless one of them is a steady rate."""
     plans: dict[str, dict[str, Any]] = {}
+    bursts: dict[str, list[Fault]] = {}
+    steady: set[str] = set()
     for fault in schedule.faults:
         plan = plans.setdefault(fault.target, {"seed": schedule.seed})
         if fault.kind in DEVICE_FRAMES:
+            if fault.duration:
+                bursts.setdefault(fault.target, []).append(fault)
+            else:
+                steady.add(fault.target)
             key = fault.kind.removeprefix("device_")
             if key == "delay":
                 old = plan.get("delay", {"p": 0.0, "s": fault.amount})
@@ -46,37 +60,62 @@ def device_faults(schedule: Schedule) -> dict[str, dict[str, Any]]:
             plan.setdefault("fail", {}).setdefault(fault.code, {"nth": fault.nth})
         elif fault.kind == "babble" and "babble" not in plan:
             plan["babble"] = {"period_s": fault.amount, "start_s": fault.at, "stop_s": fault.end}
+    for machine, windows in bursts.items():  # one window a device: the span of its bursts
+        if machine not in steady:
+            plans[machine]["burst"] = {"start_s": min(f.at for f in windows),
+                                       "stop_s": max(f.end for f in windows)}
     return {machine: plan for machine, plan in plans.items() if set(plan) != {"seed"}}
 
 
 class ScheduledBus(FaultyBus):
     """A controller's sends with the frame faults of its windows: at each send the probabilities
-    are the largest of the windows open then (bus-off: every frame lost). One draw per fault
-    kind per frame whatever is open, so a window added or removed moves no other draw."""
+    are the largest of the windows open then for that frame (a window naming a message function,
+    `Fault.code`, hits only frames of it: a gateway's route for one message; bus-off: every frame
+    lost). One draw per fault kind per frame whatever is open, so a window added or removed moves
+    no other draw. A delayed frame is held back the window's time while the sender's later frames
+    go on: they overtake it."""
 
     def __init__(self, bus: can.BusABC, rng: random.Random, scheduler: Scheduler,
-                 windows: list[Fault]) -> None:
+                 windows: list[Fault], functions: dict[int, str] | None = None) -> None:
         self.scheduler = scheduler
         self.windows = windows
+        self.functions = functions or {}  # frame id -> its message's function ("report", ...)
         super().__init__(bus, rng)
 
-    def _rate(self, kind: str, now: float) -> float:
-        return max((f.rate for f in self.windows if f.kind == kind and f.at <= now < f.end), default=0.0)
+    def _open(self, kind: str, now: float, function: str) -> list[Fault]:
+        return [f for f in self.windows
+                if f.kind == kind and f.at <= now < f.end and (not f.code or f.code == function)]
+
+    def _rate(self, kind: str, now: float, function: str = "") -> float:
+        return max((f.rate for f in self._open(kind, now, function)), default=0.0)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         now = self.scheduler.now()
         if any(f.kind == "bus_off" and f.at <= now < f.end for f in self.windows):
             self.faults["bus_off"] += 1
             return
-        delayed = self.rng.random() < self._rate("delay", now)
-        self.drop, self.duplicate, self.corrupt = (self._rate(k, now)
-                                                   for k in ("drop", "duplicate", "corrupt"))
-        if delayed:
-            hold = max(f.amount for f in self.windows if f.kind == "delay" and f.at <= now < f.end)
+        rng = self.rng
+        function = self.functions.get(msg.arbitration_id, "")
+        if rng.random() < self._rate("delay", now, function):
+            hold = max(f.amount for f in self._open("delay", now, function))
             self.faults["delayed"] += 1
             self.scheduler.after(hold, lambda: self._late(msg, timeout), "fuzz.delayed")
             return
-        super().send(msg, timeout)
+        if rng.random() < self._rate("drop", now, function):
+            self.faults["dropped"] += 1
+            return  # the sender believes it went out, as with a frame lost on the wire
+        sent = msg
+        if rng.random() < self._rate("corrupt", now, function) and msg.data:
+            sent = flip_a_bit(msg, rng)
+            self.faults["corrupted"] += 1
+        if rng.random() < self._rate("duplicate", now, function):
+            self.faults["duplicated"] += 1
+            lag = max(f.amount for f in self._open("duplicate", now, function))
+            if lag:  # the copy comes late, after what the sender said since (a slow gateway's)
+                self.scheduler.after(lag, lambda: self._late(sent, timeout), "fuzz.copy")
+            else:
+                self.bus.send(sent, timeout)
+        self.bus.send(sent, timeout)
 
     def _late(self, msg: can.Message, timeout: float | None) -> None:
         if not self._is_shutdown:
@@ -92,6 +131,8 @@ class Injection:
         self.counts: Counter[str] = Counter()
         self.buses: list[ScheduledBus] = []
         self.restarted: set[str] = set()
+        self.functions = {frame_id: function_name(m.name)
+                          for frame_id, m in messages_by_id(run.database).items()}
         kinds = {f.kind for f in schedule.faults}
         self.sinks: dict[str, MemoryRetain] = retain_all(run) if "restart" in kinds else {}
         for name in run.controllers:
@@ -110,7 +151,7 @@ class Injection:
             return
         node = self.run.controllers[name]
         rng = random.Random(f"plcnet-fuzz/{self.schedule.seed}/{name}")
-        bus = ScheduledBus(node.port.bus, rng, self.run.scheduler, windows)
+        bus = ScheduledBus(node.port.bus, rng, self.run.scheduler, windows, self.functions)
         node.port.bus = bus
         self.buses.append(bus)
 

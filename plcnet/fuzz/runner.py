@@ -18,10 +18,11 @@ from pathlib import Path
 
 from plcnet.cell.model import Cell
 from plcnet.control.node import NodeState
-from plcnet.control.plan import CellPlan
+from plcnet.control.plan import CellPlan, Via
 from plcnet.fuzz.inject import Injection, device_faults
 from plcnet.fuzz.invariants import run_problems
-from plcnet.fuzz.schedule import Schedule, draw_schedule
+from plcnet.fuzz.promises import PromiseWatch
+from plcnet.fuzz.schedule import Round, Schedule, draw_schedule
 from plcnet.rulebook import load
 from plcnet.runtime.cellrun import CellRun
 from plcnet.runtime.launch import open_recording
@@ -48,6 +49,7 @@ class Target:
     clean_s: float
     workpieces: int
     generated: int | None = None  # the generator's seed of a generated cell
+    rounds: tuple[Round, ...] = ()  # when each global transition fired in the clean run
 
     @property
     def cell(self) -> Cell:
@@ -58,7 +60,7 @@ class Target:
         return round(self.clean_s * HORIZON_SHARE, 3)
 
     def schedule(self, seed: int, profile: str) -> Schedule:
-        return draw_schedule(self.cell, seed, profile, self.horizon_s, self.plan.names)
+        return draw_schedule(self.cell, seed, profile, self.horizon_s, self.plan.names, self.rounds)
 
 
 @dataclass(frozen=True)
@@ -92,12 +94,25 @@ def prepare(path: str | Path, workpieces: int = WORKPIECES, generated: int | Non
     plan = plan_for_design(load(path).design)
     route = expected_route(plan.cell)
     with CellRun(plan, bus=None, clock="sim") as run:
+        promises = PromiseWatch(run)
         run.run(workpieces=workpieces, until=time_limit(plan.cell, workpieces), stop=lambda: run.holding)
         if run.workpieces_out < workpieces:
             raise RuntimeError(f"{path}: without faults only {run.workpieces_out} of {workpieces} "
                                f"workpieces came out")
         clean = run.scheduler.now()
-    return Target(path, plan, route, clean, workpieces, generated)
+        rounds = clean_rounds(run, promises)
+    return Target(path, plan, route, clean, workpieces, generated, rounds)
+
+
+def clean_rounds(run: CellRun, promises: PromiseWatch) -> tuple[Round, ...]:
+    """Every global transition's firing in a clean run, in time order: the coordinator's Fire
+    with the Report that completed it (from the wire), or a direct one's reply."""
+    found = list(promises.rounds())
+    for spec in run.plan.globals:
+        if spec.via is not Via.COORDINATOR:
+            replies = [r for r in run.log.firings_of(spec.machines[1]) if r.gid == spec.gid]
+            found += [Round(r.time, spec.machines) for r in replies]
+    return tuple(sorted(found, key=lambda r: r.at))
 
 
 def needs_reset(run: CellRun) -> bool:
@@ -116,6 +131,7 @@ def run_schedule(target: Target, schedule: Schedule, record: Path | None = None,
     resets = 0
     with run:
         injection = Injection(run, schedule)  # retained-state sinks before the recording starts
+        promises = PromiseWatch(run)
         if setup is not None:
             setup(run)
         with open_recording(run, record, None, "sim") as recording:
@@ -131,6 +147,7 @@ def run_schedule(target: Target, schedule: Schedule, record: Path | None = None,
             if recording is not None:
                 recording.finish(run)
         problems = run_problems(run, schedule, target.route, target.workpieces, injection.restarted)
+        problems += promises.problems()
         injected = injection.counts + injection.frame_counts()
         injected.update(_command_faults(run, schedule))
         simulated = run.scheduler.now()

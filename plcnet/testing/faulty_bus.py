@@ -79,7 +79,7 @@ class FaultyBus(PassThroughBus):
             return  # no error: the sender believes it went out, as with a frame lost on the wire
         sent = msg
         if rng.random() < self.corrupt and msg.data:
-            sent = _flip_a_bit(msg, rng)
+            sent = flip_a_bit(msg, rng)
             self.faults["corrupted"] += 1
         if rng.random() < self.duplicate:
             self.faults["duplicated"] += 1
@@ -87,7 +87,8 @@ class FaultyBus(PassThroughBus):
         self.bus.send(sent, timeout)
 
 
-def _flip_a_bit(msg: can.Message, rng: random.Random) -> can.Message:
+def flip_a_bit(msg: can.Message, rng: random.Random) -> can.Message:
+    """A copy of `msg` with one bit of its data flipped (drawn from `rng`)."""
     data = bytearray(msg.data)
     data[rng.randrange(len(data))] ^= 1 << rng.randrange(8)
     return can.Message(timestamp=msg.timestamp, arbitration_id=msg.arbitration_id, data=bytes(data),

@@ -10,10 +10,10 @@ TWO_ROBOT_CELL = ROOT / "cells" / "two_robot_cell.yaml"
 
 # The fixed, seeded budget of the test suite: (cell, fault profile, seeds 0..N-1). Chosen to
 # keep the fuzz tests near a minute on a 2-CPU machine (~0.4 s a run, ~1.5 s recorded and
-# verified); the broken-rule tests find their bug within the paper cell's "protocol" seeds.
+# verified); the broken-rule tests find their bugs within the paper cell's "rounds" seeds.
 BUDGET = (
     (PAPER_CELL, "mixed", 8),
-    (PAPER_CELL, "protocol", 6),
+    (PAPER_CELL, "rounds", 6),
     (TWO_ROBOT_CELL, "mixed", 2),
 )
 GENERATED_SEEDS = 2  # generated cells (those the design accepts), one run each, "mixed"

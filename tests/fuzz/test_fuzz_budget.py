@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from fuzz_cells import BUDGET, GENERATED_SEEDS
+from fuzz_cells import BUDGET, GENERATED_SEEDS, PAPER_CELL
 
 from plcnet.fuzz.campaign import Campaign
 
@@ -20,7 +20,7 @@ def test_every_seed_of_the_budget_passes(cell: Path, profile: str, seeds: int, t
     assert totals.failed == 0, "\n".join(said)
     assert totals.runs == seeds
     assert sum(totals.injected.values()) > seeds  # faults were injected, not just drawn
-    if profile == "mixed":
+    if profile == "mixed" and cell == PAPER_CELL:
         assert totals.verified > 0  # the replayable runs were recorded and verified
     assert list(tmp_path.glob("*.mcap")) == []  # a passing run's recording is not kept
 

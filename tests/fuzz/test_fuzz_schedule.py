@@ -9,7 +9,16 @@ from fuzz_cells import PAPER_CELL
 from plcnet.cell import load_cell
 from plcnet.devices.faults import FaultPlan, parse_faults
 from plcnet.fuzz.inject import device_faults
-from plcnet.fuzz.schedule import KINDS, MAX_FAULTS, NOT_REPLAYED, PROFILES, Fault, Schedule, draw_schedule
+from plcnet.fuzz.schedule import (
+    KINDS,
+    MAX_FAULTS,
+    NOT_REPLAYED,
+    PROFILES,
+    Fault,
+    Schedule,
+    draw_schedule,
+    parse_keep,
+)
 
 CONTROLLERS = ("system", "CV1", "R", "MC", "CV2")
 
@@ -69,3 +78,35 @@ def test_device_faults_are_fault_plans_a_cell_file_could_give(cell) -> None:
     assert (parsed["CV1"].babble_period_s, parsed["CV1"].babble_start_s, parsed["CV1"].babble_stop_s) == (
         0.004, 1.0, 1.5)
     assert all(isinstance(p, FaultPlan) and p.seed == 5 for p in parsed.values())
+
+
+def test_device_frame_faults_come_in_bursts_as_well_as_steady_rates(cell) -> None:
+    drawn = [f for seed in range(60) for f in draw_schedule(cell, seed, "devices", 8.0, CONTROLLERS).faults
+             if f.kind.startswith("device_") and f.kind != "device_stall"]
+    bursts = [f for f in drawn if f.duration]
+    assert bursts and len(bursts) < len(drawn)  # both kinds are drawn
+    assert all(f.at > 0.0 and f.end <= 8.0 + 1e-9 and f.rate >= 0.3 for f in bursts)
+    burst = (Fault("device_drop", "R", 2.0, 0.5, 0.8), Fault("device_corrupt", "R", 3.0, 0.25, 0.5))
+    plans = device_faults(Schedule(5, "devices", 10.0, burst))
+    assert plans["R"]["burst"] == {"start_s": 2.0, "stop_s": 3.25}  # the span of its bursts
+    machines = {m.name: m for m in cell.machines}
+    plan = parse_faults(cell, machines["R"], plans["R"])
+    assert (plan.drop, plan.corrupt, plan.burst_start_s, plan.burst_stop_s) == (0.8, 0.5, 2.0, 3.25)
+    assert [plan.frames_at(t) for t in (1.99, 2.0, 3.2, 3.25)] == [False, True, True, False]
+    steady = device_faults(Schedule(5, "devices", 10.0, (*burst, Fault("device_drop", "R", rate=0.01))))
+    assert "burst" not in steady["R"]  # a steady rate on the device: its faults act throughout
+
+
+def test_only_cuts_windows_and_keep_words_say_so(cell) -> None:
+    schedule = Schedule(1, "rounds", 10.0, (Fault("delay", "R", 2.0, 0.4, 0.9, 0.1, "report"),
+                                            Fault("stall", "R", code="grip", nth=1)))
+    part = schedule.only([0], [(0, 0.5, 0.75)])
+    assert part.faults == (Fault("delay", "R", 2.2, 0.1, 0.9, 0.1, "report"),)
+    assert part.keep_text == "0@0.5-0.75"
+    assert parse_keep("0@0.5-0.75,1") == ([0, 1], [(0, 0.5, 0.75)])
+    assert parse_keep("none") == ([], [])
+    with pytest.raises(ValueError, match="window"):
+        parse_keep("0@0.8-0.2")
+    with pytest.raises(ValueError, match="no window"):
+        schedule.only([1], [(1, 0.0, 0.5)])
+    assert "report frames delay" in part.lines()[0]
