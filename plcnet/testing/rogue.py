@@ -64,7 +64,18 @@ class RogueNode:
                        scheduler.every(period_s, self._periodic, "rogue periodic", start=2 * POLL_S)]
 
     def stop(self) -> None:
-        """Send nothing more, and close its bus."""
+        """Send nothing more, and close its bus once what it sent has left it: each frame it sent is
+        on record, so each must reach the wire (a simulated wire's node keeps a queue; a real bus's
+        frames are the kernel's or the interface's once sent)."""
+        for task in self._tasks:
+            task.cancel()
+        if getattr(self.bus, "tx", None):
+            self._tasks = [self.scheduler.after(POLL_S, self.stop, "rogue leaving")]
+            return
+        self.close()
+
+    def close(self) -> None:
+        """Close its bus now (frames still queued on a simulated wire are lost)."""
         for task in self._tasks:
             task.cancel()
         self.bus.shutdown()

@@ -74,7 +74,7 @@ def _run(path: Path, *, rogue: str | None = None, wrong_key: str | None = None,
                 run.run(workpieces=WORKPIECES, until=120.0, stop=lambda: run.holding)
             run.hold_and_stop()
             if node is not None:
-                node.stop()
+                node.close()
                 sent = node.sent
             if player is not None:
                 player.shutdown()
