@@ -146,13 +146,17 @@ class InputViews:
         monitored: bool,
         stamps: bool,
         received_stamps: bool = False,
+        truncated: bool = False,
     ) -> None:
         """`readers`: each replayed controller and what its port accepts; `carried_in`: the file
         does not begin the run; `local_senders`: the DBC nodes of this process (a frame in a first
         drain from any other may predate the monitor, when `monitored`); `stamps`: frames inside
         input images carry their drain's time; `received_stamps`: the monitor stamped each frame
         with when the bus received it, so a read that may go unmatched (a frame of a first drain,
-        perhaps never heard by the monitor) is not given a frame the bus received after it."""
+        perhaps never heard by the monitor) is not given a frame the bus received after it;
+        `truncated`: the file was cut (a killed process), and what its monitor's thread had not yet
+        written went with the cut: a read of another process's frame after the monitor's last
+        record waits for the end of the walk (in flight, if the monitor never got past it)."""
         self.readers = {name: _Reader(name, accepts) for name, accepts in readers.items()}
         self.describe = describe
         self.exact = exact
@@ -163,6 +167,8 @@ class InputViews:
         self.lag_ns = int(MONITOR_LAG_S * NS_PER_S) if monitored else 0
         tolerance = int(STAMP_TOLERANCE_S * NS_PER_S)
         self.lenient_lag_ns = min(self.lag_ns, tolerance) if received_stamps else self.lag_ns
+        self.truncated = truncated
+        self._monitored_ns = -1  # the latest frame of another process on record so far
         self.window_ns = int(ARRIVAL_WINDOW_S * NS_PER_S)
         self.counts = ViewCounts()
         self._heard_ns: int | None = None  # when the monitor recorded its first frame from elsewhere
@@ -195,7 +201,7 @@ class InputViews:
         for reader in self.readers.values():
             while reader.pending:
                 read = reader.pending.popleft()
-                if truncated and self._end_ns - read.time_ns <= self.lag_ns:
+                if truncated and (self._end_ns - read.time_ns <= self.lag_ns or self._past_monitor(read)):
                     self.counts.in_flight += 1
                     continue
                 divergence = self._unmatched(reader, read)
@@ -211,8 +217,10 @@ class InputViews:
         frame = record.frame
         key = frame_key(frame)
         monitored = record.direction == "rx"
-        if monitored and self._heard_ns is None and self._elsewhere(frame):
-            self._heard_ns = record.time_ns
+        if monitored and self._elsewhere(frame):
+            if self._heard_ns is None:
+                self._heard_ns = record.time_ns
+            self._monitored_ns = max(self._monitored_ns, record.time_ns)
         for reader in self.readers.values():
             if (record.direction == "tx" and record.node == reader.name) or not reader.accepts(frame):
                 continue
@@ -347,10 +355,16 @@ class InputViews:
         """Reads no frame on record matched within the arrival window."""
         for reader in self.readers.values():
             while reader.pending and now_ns - reader.pending[0].time_ns > self.lag_ns:
+                if self.truncated and self._past_monitor(reader.pending[0]):
+                    break  # the monitor's record of it may be in what the cut lost: see `finish`
                 divergence = self._unmatched(reader, reader.pending.popleft())
                 if divergence is not None:
                     return divergence
         return None
+
+    def _past_monitor(self, read: _Read) -> bool:
+        """A read of another process's frame that no record of the monitor's so far is later than."""
+        return self._elsewhere(read.frame) and read.time_ns + self.lenient_lag_ns > self._monitored_ns
 
     def _unmatched(self, reader: _Reader, read: _Read) -> Divergence | None:
         if self._may_go_unmatched(read):

@@ -33,11 +33,11 @@ def at(frame: RawFrame, time_ns: int) -> RawFrame:
     return RawFrame.from_message(frame.to_message(), time_ns)
 
 
-def views(received: bool = False) -> InputViews:
+def views(received: bool = False, truncated: bool = False) -> InputViews:
     status_id = DATABASE.get_message_by_name("R_Status").frame_id
     return InputViews({"R": lambda frame: frame.frame_id == status_id},
                       Describer(DATABASE), exact=False, carried_in=False, local_senders=["R"], monitored=True,
-                      stamps=True, received_stamps=received)
+                      stamps=True, received_stamps=received, truncated=truncated)
 
 
 def walk(records: list[CanFrame | ControlInputs], received: bool = False) -> str | None:
@@ -123,3 +123,28 @@ def test_a_node_that_stalls_after_its_first_drain_reads_what_the_bus_received_af
     assert walk(records, received=True) is None
     found = walk(records, received=False)
     assert found is not None and found.startswith("1.600 R_Status"), found
+
+
+def test_in_a_cut_file_reads_after_the_monitors_last_record_are_in_flight() -> None:
+    """A process killed while its monitor's thread was behind: the monitor's records stop at 1.0 s,
+    the node's own go on to 1.4 s. Reads after the monitor's last record are in flight (their
+    records went with the cut); a read before it of a frame nobody recorded is still a divergence,
+    and so is the same file's story when it was not cut."""
+    frames = statuses(12)
+    tail = [drain((1100 + 100 * k) * MS, [frames[6 + k]]) for k in range(4)]
+
+    def verdict(records: list[CanFrame | ControlInputs], truncated: bool) -> str | None:
+        replay = views(received=True, truncated=truncated)
+        for record in records:
+            divergence = replay.step([record])
+            if divergence is not None:
+                return f"{divergence.time:.3f}"
+        divergence = replay.finish(truncated)
+        return None if divergence is None else f"{divergence.time:.3f}"
+
+    recorded = [heard((900 + 20 * k) * MS, frames[k]) for k in range(6)]  # the last at 1.000 s
+    walk_ = [recorded[0], drain(905 * MS, [frames[0]]), *recorded[1:], drain(1001 * MS, frames[1:6]), *tail]
+    assert verdict(walk_, truncated=True) is None
+    assert verdict(walk_, truncated=False) == "1.100"
+    unexplained = [*walk_[:2], drain(910 * MS, [frames[11]]), *walk_[2:]]
+    assert verdict(unexplained, truncated=True) == "0.910"
