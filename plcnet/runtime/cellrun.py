@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import can
+from cantools.database.can import Database
 
 from plcnet.cell.model import Cell
 from plcnet.clock import RealClock, Scheduler, SimClock
@@ -72,6 +73,7 @@ class CellRun:
         log_keep: int | None = LOG_KEEP,
         event_keep: int | None = EVENT_KEEP,
         key: bytes | None = None,
+        database: Database | None = None,
     ) -> None:
         self.plan = plan
         self.key = key  # the cell's SecOC key (`plcnet.fieldbus.secoc`): every node signs and checks
@@ -80,7 +82,8 @@ class CellRun:
             raise InputError(f"--clock must be 'real' or 'sim', not {clock!r}")
         self.clock_name = clock
         self.scheduler = Scheduler(SimClock() if clock == "sim" else RealClock())
-        self.database = cell_database(self.cell)
+        # The cell's DBC, built from the cell unless given (many runs of one cell share one).
+        self.database = database if database is not None else cell_database(self.cell)
         if bus is None and clock == "sim":
             bus = SIM_BUS  # the simulated clock's own wire, with the cell's bit rate
         self.bus_spec = bus
