@@ -67,13 +67,14 @@ class Campaign:
     def __init__(self, cells: Iterable[str | Path], *, generated: bool = False,
                  profile: str = DEFAULT_PROFILE, workpieces: int = WORKPIECES,
                  out: str | Path = Path("logs") / "fuzz", verify: bool = True,
-                 shrinking: bool = True, say: Callable[[str], None] = print) -> None:
+                 shrinking: bool = True, say: Callable[[str], None] = print, verify_every: int = 1) -> None:
         self.cells = [Path(c) for c in cells]
         self.generated = generated
         self.profile = profile
         self.workpieces = workpieces
         self.out = Path(out)
         self.verify = verify
+        self.verify_every = verify_every  # record and verify every n-th seed's run (a sample)
         self.shrinking = shrinking
         self.say = say
         self.totals = Totals()
@@ -132,7 +133,7 @@ class Campaign:
             keep = list(keep)
             schedule = schedule.only(keep, cuts)
         record = None
-        if self.verify and schedule.replayable:
+        if self.verify and schedule.replayable and seed % self.verify_every == 0:
             record = self._record_path(target, seed, "")
         outcome = run_schedule(target, schedule, record)
         if not outcome.failed and record is not None:

@@ -8,7 +8,8 @@ controller believes: the oracles of `plcnet.testing.oracles` and a few of the fu
 - no interlock broken: no device refused or tripped on a command, no fault that only a bug
   explains (an internal failure, a protocol violation, a machine contradicting its controller);
 - a silent or faulted machine controller holds the cell within `HOLD_HEARTBEATS` heartbeat
-  periods (and the system's scans that read them);
+  periods (and the system's scans that read them), or, silent from before the system
+  controller's own restart, is waited for by the restarted system, firing nothing of it;
 - liveness: after the faults and the operator's resets, the workpieces came out.
 """
 
@@ -20,7 +21,7 @@ from plcnet.control.plan import SYSTEM, CellPlan
 from plcnet.fieldbus.vocabulary import FaultCode
 from plcnet.fuzz.schedule import Schedule
 from plcnet.runtime.cellrun import CellRun
-from plcnet.testing.oracles import global_firing_problems, path_problems, route_problems
+from plcnet.testing.oracles import fire_times, global_firing_problems, path_problems, route_problems
 
 HOLD_HEARTBEATS = 3
 # Fault codes no injected fault explains: each is a bug of the controllers (or of the plant).
@@ -87,23 +88,52 @@ def silences(run: CellRun, schedule: Schedule) -> list[tuple[str, float, float]]
 
 def hold_problems(run: CellRun, schedule: Schedule) -> list[str]:
     """A machine controller silenced for longer than `hold_bound`, or faulted, while the cell was
-    not holding: the cell must hold within the bound."""
+    not holding: the cell must hold within the bound.
+
+    One exception, the design's rule for a controller that starts: a node it has not heard from
+    since it started is not up yet (a cell's processes start in any order). So a machine silent
+    from before the system controller's own restart until after it is answered by the restarted
+    system's "waiting for NODE" within the bound instead of a hold (or by nothing, if the node is
+    back within the bound of the restart), provided no global transition of that node fires until
+    it is back (none can without its Report).
+    """
     plan = run.plan
     if run.system is None:
         return []
     bound = hold_bound(plan)
     holds = [e.time for e in run.log.events_of("hold")]
     backs = [e.time for e in run.log.events_of("resume")]  # the hold cleared
-    starts = [(at, f"{node} silent") for node, at, end in silences(run, schedule)
+    spans = silences(run, schedule)
+    system_down = [(at, end) for node, at, end in spans if node == SYSTEM]
+    starts = [(at, f"{node} silent", node, end) for node, at, end in spans
               if node != SYSTEM and end - at > bound]
-    starts += [(e.time, f"{e.node} fault {dict(e.fields).get('code')}") for e in run.log.events_of("fault")
-               if e.node in run.controllers and e.node != SYSTEM]
+    starts += [(e.time, f"{e.node} fault {dict(e.fields).get('code')}", "", e.time)
+               for e in run.log.events_of("fault") if e.node in run.controllers and e.node != SYSTEM]
     problems = []
-    for at, what in sorted(starts):
+    for at, what, node, end in sorted(starts):
         if _holding_at(holds, backs, at):
             continue
-        if not any(at <= h <= at + bound for h in holds):
-            after = min((h for h in holds if h >= at), default=None)
-            late = "never" if after is None else f"at {after:.3f} s"
-            problems.append(f"hold: {what} at {at:.3f} s, the cell held {late} (bound {bound:.3f} s)")
+        if any(at <= h <= at + bound for h in holds):
+            continue
+        if node and _waited_for(run, node, at, end, system_down, bound):
+            continue
+        after = min((h for h in holds if h >= at), default=None)
+        late = "never" if after is None else f"at {after:.3f} s"
+        problems.append(f"hold: {what} at {at:.3f} s, the cell held {late} (bound {bound:.3f} s)")
     return problems
+
+
+def _waited_for(run: CellRun, node: str, at: float, end: float, system_down: list[tuple[float, float]],
+                bound: float) -> bool:
+    """The system was down when `node` fell silent, said it waited for it within `bound` of its
+    restart, and fired none of the node's global transitions until the node was back at `end`."""
+    restarted = next((up for down, up in system_down if down <= at <= up), None)
+    if restarted is None:
+        return False
+    said = f"waiting for {node} to come up"
+    waits = [e.time for e in run.log.events_of("waiting") if e.text == said]
+    if end > restarted + bound and not any(restarted <= t <= restarted + bound for t in waits):
+        return False  # (back within the bound of the restart: nothing to say)
+    fired = fire_times(run.log)
+    return not any(at <= t <= end for spec in run.plan.globals if node in spec.participants
+                   for t in fired.get(spec.gid, ()))

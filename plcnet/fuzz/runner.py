@@ -16,6 +16,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from cantools.database.can import Database
+
 from plcnet.cell.model import Cell
 from plcnet.control.node import NodeState
 from plcnet.control.plan import CellPlan, Via
@@ -50,6 +52,7 @@ class Target:
     workpieces: int
     generated: int | None = None  # the generator's seed of a generated cell
     rounds: tuple[Round, ...] = ()  # when each global transition fired in the clean run
+    database: Database | None = None  # the cell's DBC, built once for all its runs
 
     @property
     def cell(self) -> Cell:
@@ -101,7 +104,8 @@ def prepare(path: str | Path, workpieces: int = WORKPIECES, generated: int | Non
                                f"workpieces came out")
         clean = run.scheduler.now()
         rounds = clean_rounds(run, promises)
-    return Target(path, plan, route, clean, workpieces, generated, rounds)
+        database = run.database
+    return Target(path, plan, route, clean, workpieces, generated, rounds, database)
 
 
 def clean_rounds(run: CellRun, promises: PromiseWatch) -> tuple[Round, ...]:
@@ -127,7 +131,7 @@ def run_schedule(target: Target, schedule: Schedule, record: Path | None = None,
     started = time.perf_counter()
     plan = target.plan
     run = CellRun(plan, bus=None, clock="sim", faults=device_faults(schedule), log_keep=None,
-                  event_keep=None)
+                  event_keep=None, database=target.database)
     resets = 0
     with run:
         injection = Injection(run, schedule)  # retained-state sinks before the recording starts

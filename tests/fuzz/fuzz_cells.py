@@ -3,17 +3,31 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER_CELL = ROOT / "cells" / "robot_cell.yaml"  # the paper's cell (Fig. 1)
 TWO_ROBOT_CELL = ROOT / "cells" / "two_robot_cell.yaml"
 
-# The fixed, seeded budget of the test suite: (cell, fault profile, seeds 0..N-1). Chosen to
-# keep the fuzz tests near a minute on a 2-CPU machine (~0.4 s a run, ~1.5 s recorded and
-# verified); the broken-rule tests find their bugs within the paper cell's "rounds" seeds.
+
+class Budget(NamedTuple):
+    """Seeds 0..seeds-1 of one cell and profile, each run bringing out `workpieces`; every
+    `verify_every`-th seed's run recorded and `replay --verify`'d where its faults replay."""
+
+    cell: Path
+    profile: str
+    seeds: int
+    workpieces: int
+    verify_every: int
+
+
+# The fixed, seeded budget of the test suite. Most seeds run one workpiece (faults for 60 % of
+# its clean time, then liveness: ~0.2 s a run, where three took ~0.5 s) and a sample is recorded
+# and verified (~1 s each); the "rounds" seeds run three workpieces, so that a round comes again
+# after the one a fault crossed, and the broken-rule tests find their bugs within them.
 BUDGET = (
-    (PAPER_CELL, "mixed", 8),
-    (PAPER_CELL, "rounds", 6),
-    (TWO_ROBOT_CELL, "mixed", 2),
+    Budget(PAPER_CELL, "mixed", 64, 1, 8),
+    Budget(PAPER_CELL, "rounds", 6, 3, 1),
+    Budget(TWO_ROBOT_CELL, "mixed", 16, 1, 4),
 )
-GENERATED_SEEDS = 2  # generated cells (those the design accepts), one run each, "mixed"
+GENERATED_SEEDS = 6  # generated cells (those the design accepts), one run each, "mixed", 1 workpiece

@@ -51,7 +51,9 @@ def accept_reports_of_earlier_rounds(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def found_and_shrunk(campaign: Campaign) -> Outcome:
     """The first failure of the budget's seeds, shrunk."""
-    seeds = next(n for cell, profile, n in BUDGET if cell == PAPER_CELL and profile == PROFILE)
+    budget = next(b for b in BUDGET if b.cell == PAPER_CELL and b.profile == PROFILE)
+    assert campaign.workpieces == budget.workpieces
+    seeds = budget.seeds
     for seed in range(seeds):
         outcome = campaign.run_seed(seed)
         if outcome is not None and outcome.failed:

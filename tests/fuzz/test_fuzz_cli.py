@@ -19,17 +19,27 @@ def fuzz(capsys: pytest.CaptureFixture[str], *words: str) -> tuple[int, str, str
 
 
 def test_one_seed_prints_its_schedule_and_passes(capsys, tmp_path: Path) -> None:
-    code, out, err = fuzz(capsys, str(PAPER_CELL), "--seed", "3", "-o", str(tmp_path))
+    code, out, err = fuzz(capsys, str(PAPER_CELL), "--seed", "3", "--workpieces", "1", "-o", str(tmp_path))
     assert (code, err) == (0, "")
     lines = out.splitlines()
     assert lines[0] == "robot_cell seed 3: 1 fault"
-    assert lines[1].startswith("  fault [0] CV1 device frames corrupt")
-    assert lines[2].startswith("passed every invariant and replay --verify: 3 workpieces out")
+    assert lines[1] == "  fault [0] CV1 device frames corrupt p=0.942 at 1.140-1.521 s"  # a burst
+    assert lines[2].startswith("passed every invariant and replay --verify: 1 workpieces out")
     assert lines[3].startswith("faults injected: ")
 
 
+def test_keep_runs_part_of_a_window(capsys, tmp_path: Path) -> None:
+    code, out, _ = fuzz(capsys, str(PAPER_CELL), "--seed", "1", "--workpieces", "1", "--keep", "0@0.5-1",
+                        "-o", str(tmp_path))
+    assert code == 0, out
+    assert out.splitlines()[1] == "  fault [0] CV1 frames delay p=0.853, 256 ms at 4.159-4.346 s"
+    code, _, err = fuzz(capsys, str(PAPER_CELL), "--seed", "1", "--keep", "0@0.5-0.2", "-o", str(tmp_path))
+    assert code == 2 and "--keep '0@0.5-0.2': window '0.5-0.2' of fault 0" in err
+
+
 def test_keep_none_runs_the_seed_without_its_faults(capsys, tmp_path: Path) -> None:
-    code, out, _ = fuzz(capsys, str(PAPER_CELL), "--seed", "4", "--keep", "none", "-o", str(tmp_path))
+    code, out, _ = fuzz(capsys, str(PAPER_CELL), "--seed", "4", "--keep", "none", "--workpieces", "1",
+                        "-o", str(tmp_path))
     assert code == 0
     assert out.splitlines()[0] == "robot_cell seed 4: 0 faults"
     assert "faults injected: 0" in out
