@@ -60,7 +60,7 @@ def device_faults(schedule: Schedule) -> dict[str, dict[str, Any]]:
             plan.setdefault("fail", {}).setdefault(fault.code, {"nth": fault.nth})
         elif fault.kind == "babble" and "babble" not in plan:
             plan["babble"] = {"period_s": fault.amount, "start_s": fault.at, "stop_s": fault.end}
-    for machine, windows in bursts.items():  # one window a device: the span of its bursts
+    for machine, windows in bursts.items():  # one window a device (`schedule._one_regime`)
         if machine not in steady:
             plans[machine]["burst"] = {"start_s": min(f.at for f in windows),
                                        "stop_s": max(f.end for f in windows)}

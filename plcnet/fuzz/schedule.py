@@ -208,7 +208,23 @@ def draw_schedule(cell: Cell, seed: int, profile: str, horizon_s: float,
     for _ in range(rng.randint(1, MAX_FAULTS)):
         kind = rng.choice(kinds)
         faults.append(_draw(rng, kind, names, machines, horizon_s, aims, aimed))
-    return Schedule(seed, profile, horizon_s, tuple(faults))
+    return Schedule(seed, profile, horizon_s, _one_regime(faults))
+
+
+def _one_regime(faults: list[Fault]) -> tuple[Fault, ...]:
+    """A device's frame faults all in the window of its first (a device's fault plan has one):
+    a later burst on a device with a steady rate becomes a steady rate (at most the steady
+    range's 3 %), a later steady rate on a device with a burst acts in that burst."""
+    first: dict[str, Fault] = {}
+    out = []
+    for fault in faults:
+        if fault.kind in DEVICE_FRAMES:
+            lead = first.setdefault(fault.target, fault)
+            if bool(lead.duration) != bool(fault.duration):
+                rate = fault.rate if lead.duration else min(fault.rate, 0.03)
+                fault = replace(fault, at=lead.at, duration=lead.duration, rate=rate)
+        out.append(fault)
+    return tuple(out)
 
 
 def _draw(rng: random.Random, kind: str, controllers: tuple[str, ...], machines: tuple[Machine, ...],

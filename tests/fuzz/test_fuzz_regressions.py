@@ -5,13 +5,28 @@
   so the restarted controller heard nobody and the cell held for good after any restart
   (`plcnet fuzz cells/robot_cell.yaml --seed 0 --faults mixed`: one fault, R killed and
   restarted from its retained state).
+- The hold oracle took a machine controller killed while the system controller was itself down
+  for a hold the cell never made; the restarted system waits for a node it has not heard from
+  since it started, as the design says, and fires nothing of it meanwhile (`plcnet fuzz
+  cells/robot_cell.yaml --seed 23 --workpieces 1 --keep 0@0-0.5,2@0.4375-0.5`: CV1 killed 6 ms
+  into the system's 71 ms restart).
+- A device's fault plan has one window for its frame faults, and a burst on a device that also
+  had a steady rate was given as a steady rate of the burst's (91 % of its frames corrupt for the
+  whole run: a generated cell held for good, `plcnet fuzz --generated --seed 95 --workpieces 1
+  --keep 0,3`); a device's frame faults now all take the regime of its first.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from fuzz_cells import PAPER_CELL
 
+from plcnet.fuzz import runner
+from plcnet.fuzz.campaign import Campaign
+from plcnet.fuzz.inject import device_faults
+from plcnet.fuzz.invariants import hold_bound
 from plcnet.fuzz.runner import prepare, run_schedule
 
 
@@ -27,3 +42,38 @@ def test_a_controller_restarted_on_the_simulated_wire_rejoins_the_cell(target) -
     assert outcome.problems == ()
     assert dict(outcome.injected) == {"killed": 1, "restarted": 1}
     assert outcome.workpieces >= target.workpieces
+
+
+def test_a_node_killed_while_the_system_restarts_is_waited_for(monkeypatch) -> None:
+    one = prepare(PAPER_CELL, workpieces=1)
+    schedule = one.schedule(23, "mixed").only([0, 2], [(0, 0.0, 0.5), (2, 0.4375, 0.5)])
+    assert [(f.kind, f.target) for f in schedule.faults] == [("restart", "CV1"), ("restart", "system")]
+    cv1, system = schedule.faults
+    assert system.at < cv1.at < system.end < cv1.end  # CV1 dies while the system is down
+    seen = {}
+    judge = runner.run_problems
+
+    def spy(run, *args, **kwargs):
+        waits = run.log.events_of("waiting")
+        seen["waiting"] = [e.time for e in waits if e.text == "waiting for CV1 to come up"]
+        seen["holds"] = [e.time for e in run.log.events_of("hold")]
+        return judge(run, *args, **kwargs)
+
+    monkeypatch.setattr(runner, "run_problems", spy)
+    outcome = run_schedule(one, schedule)
+    assert outcome.problems == ()
+    assert seen["holds"] == []  # no hold: the restarted system waits for CV1 instead
+    assert seen["waiting"] and system.end <= seen["waiting"][0] <= system.end + hold_bound(one.plan)
+
+
+def test_a_device_burst_beside_a_steady_rate_stays_a_steady_rate(tmp_path: Path) -> None:
+    campaign = Campaign([], generated=True, workpieces=1, out=tmp_path, verify=False)
+    target = campaign.target(95)
+    assert target is not None
+    schedule = target.schedule(95, "mixed").only([0, 3])
+    duplicate, corrupt = schedule.faults
+    assert (duplicate.kind, corrupt.kind) == ("device_duplicate", "device_corrupt")
+    assert duplicate.target == corrupt.target
+    assert corrupt.duration == 0 and corrupt.rate <= 0.03  # the device's first fault is steady
+    assert "burst" not in device_faults(schedule)[corrupt.target]
+    assert run_schedule(target, schedule).problems == ()
