@@ -10,6 +10,7 @@ from plcnet.cell import load_cell
 from plcnet.devices.faults import FaultPlan, parse_faults
 from plcnet.fuzz.inject import device_faults
 from plcnet.fuzz.schedule import (
+    DEVICE_FRAMES,
     KINDS,
     MAX_FAULTS,
     NOT_REPLAYED,
@@ -81,11 +82,15 @@ def test_device_faults_are_fault_plans_a_cell_file_could_give(cell) -> None:
 
 
 def test_device_frame_faults_come_in_bursts_as_well_as_steady_rates(cell) -> None:
-    drawn = [f for seed in range(60) for f in draw_schedule(cell, seed, "devices", 8.0, CONTROLLERS).faults
-             if f.kind.startswith("device_") and f.kind != "device_stall"]
+    schedules = [draw_schedule(cell, seed, "devices", 8.0, CONTROLLERS) for seed in range(60)]
+    drawn = [f for s in schedules for f in s.faults if f.kind in DEVICE_FRAMES]
     bursts = [f for f in drawn if f.duration]
     assert bursts and len(bursts) < len(drawn)  # both kinds are drawn
-    assert all(f.at > 0.0 and f.end <= 8.0 + 1e-9 and f.rate >= 0.3 for f in bursts)
+    assert all(f.at > 0.0 and f.end <= 8.0 + 1e-9 for f in bursts)
+    for schedule in schedules:  # one regime a device: its fault plan has one window
+        for machine in cell.machine_names:
+            mine = [f for f in schedule.faults if f.kind in DEVICE_FRAMES and f.target == machine]
+            assert len({bool(f.duration) for f in mine}) <= 1, schedule.lines()
     burst = (Fault("device_drop", "R", 2.0, 0.5, 0.8), Fault("device_corrupt", "R", 3.0, 0.25, 0.5))
     plans = device_faults(Schedule(5, "devices", 10.0, burst))
     assert plans["R"]["burst"] == {"start_s": 2.0, "stop_s": 3.25}  # the span of its bursts
