@@ -202,6 +202,14 @@ def _system(node: Node) -> SystemNode:
     return system
 
 
+def parse_bus(text: str, file: str) -> BusTiming:
+    """The `bus:` of a cell file's text alone, by the same rules (the default without one): what a
+    recording's attached cell file says of its bus, without loading the rest of the cell."""
+    root = parse(text, file)
+    top = dict(root.items()) if root.is_mapping else {}
+    return _bus(top["bus"]) if "bus" in top else BusTiming()
+
+
 def _bus(node: Node) -> BusTiming:
     fields = node.mapping({"bitrate", "data_bitrate"})
     bitrate = BusTiming.bitrate

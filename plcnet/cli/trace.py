@@ -1,10 +1,13 @@
 """`plcnet trace FILE`: what a recording holds, its firing table, or its frames for other CAN tools.
 
-- no option: the summary: duration, frames per identifier and node, bus load at 125..1000 kbit/s,
-  rejected frames, firings per controller, global firings (each global transition's firing counted
-  once, as `global firings N (coordinator N1, direct N2)`), each workpiece's route on one line
-  (when it came in, every operation of the task done to it and when, when it went out; the first
-  20 workpieces, `--json` has them all), faults, holds, the bus during holds, scan lateness per
+- no option: the summary: duration, frames per identifier and node, bus load at 125..1000 kbit/s
+  and the recording's own bit rate (classic frames with worst-case bit stuffing, CAN FD frames bit
+  for bit with their data phase at the data bit rate; the rates are the attached cell file's
+  `bus:`, and the summary says where they come from and what it assumes without them), rejected
+  frames, firings per controller, global firings (each global transition's firing counted once,
+  as `global firings N (coordinator N1, direct N2)`), each workpiece's route on one line (when it
+  came in, every operation of the task done to it and when, when it went out; the first 20
+  workpieces, `--json` has them all), faults, holds, the bus during holds, scan lateness per
   node. `--json` prints it as one JSON object (the bus during holds as `bus_in_holds`).
 - `--firings [--controller NAME]`: the paper's Table 2 for one controller (default "system" if it
   fired anything, else every controller); `--json` prints the rows.
@@ -39,9 +42,9 @@ import cantools
 from cantools.database.can import Database
 
 from plcnet.cell.participants import SYSTEM
+from plcnet.cli.recorded_bus import recorded_bus
 from plcnet.errors import InputError
 from plcnet.fieldbus import SYSTEM_NODE, Function, messages_by_id, parse_message_name
-from plcnet.trace.busload import BITRATES
 from plcnet.trace.coordination import Announcer
 from plcnet.trace.export import export_frames
 from plcnet.trace.holds import (
@@ -108,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         info = reader.metadata().get(METADATA_NAME, {})
         database = cell_database(reader, info.get("cell"))
-        summary = summarise(reader, frame_kinds(database), announcer(database))
+        summary = summarise(reader, frame_kinds(database), announcer(database), recorded_bus(reader, info))
         if args.json:
             print(json.dumps(summary.to_json(), indent=2))
         else:
@@ -251,10 +254,7 @@ def _print_summary(s: TraceSummary, info: dict[str, str], names: dict[int, str])
         for node, count in s.frames_by_node.items():
             print(f"    {node:<10} {count:>9}")
     if s.frames:
-        print("bus load (worst-case bit stuffing): mean, busiest second")
-        for rate in BITRATES:
-            mean, peak = 100 * s.bus_load[rate], 100 * s.bus_load_peak[rate]
-            print(f"  {rate // 1000:>5} kbit/s  {mean:6.1f} %  {peak:6.1f} %")
+        _print_bus_load(s)
     print(f"rejected frames: {sum(s.rejected_by_reason.values())}" + _counts(s.rejected_by_reason))
     total = sum(sum(counts.values()) for counts in s.firings.values())
     print(f"firings: {total}")
@@ -289,6 +289,20 @@ def _print_summary(s: TraceSummary, info: dict[str, str], names: dict[int, str])
                 f"  {node:<10} {1e3 * stats['lateness_p50_s']:8.3f} {1e3 * stats['lateness_p99_s']:8.3f} "
                 f"{1e3 * stats['lateness_max_s']:8.3f}   {stats['overruns']} of {stats['scans']}"
             )
+
+
+def _print_bus_load(s: TraceSummary) -> None:
+    print("bus load (classic frames: worst-case bit stuffing): mean, busiest second")
+    if s.fd_frames:
+        if s.data_bitrate is not None:
+            phase = f"their data phase at {s.data_bitrate / 1000:g} kbit/s where they switch"
+        else:
+            phase = "at the nominal rate throughout (no data bit rate said: an upper bound where they switch)"
+        print(f"  {s.fd_frames} CAN FD frames bit for bit, {phase}; {s.rates_from}")
+    for rate, load in s.bus_load.items():
+        mean, peak = 100 * load, 100 * s.bus_load_peak[rate]
+        own = "  the recording's bit rate" if rate == s.bitrate else ""
+        print(f"  {rate // 1000:>5} kbit/s  {mean:6.1f} %  {peak:6.1f} %{own}")
 
 
 def route_line(route: WorkpieceRoute) -> str:

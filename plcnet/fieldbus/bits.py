@@ -207,14 +207,35 @@ def frame_duration(msg: can.Message, bitrate: int, data_bitrate: int | None = No
         return ERROR_FRAME_BITS / bitrate
     if not msg.is_fd:
         return frame_bits(msg) / bitrate
-    header, payload = _header(msg), _payload(msg)
-    switch = len(header) - 5  # after BRS: ESI and the DLC are sent at the data rate
-    arbitration, data_phase = header[:switch], header[switch:] + payload
-    nominal_stuff = stuff_bits(arbitration)
-    data_stuff = stuff_bits(arbitration + data_phase) - nominal_stuff
-    crc_width = 17 if len(payload) <= 128 else 21
-    crc_field = 4 + crc_width + (crc_width + 4) // 4 + 1  # stuff count, CRC, fixed stuff bits
+    nominal_bits, data_bits = fd_phase_bits(msg)
     fast = data_bitrate if msg.bitrate_switch and data_bitrate else bitrate
-    nominal_bits = len(arbitration) + nominal_stuff + TRAILER_BITS
-    data_bits = len(data_phase) + data_stuff + crc_field
     return nominal_bits / bitrate + data_bits / fast
+
+
+def fd_phase_bits(msg: can.Message) -> tuple[int, int]:
+    """A CAN FD frame's bits before its bit-rate switch (SOF to BRS, the trailer) and after it (ESI,
+    DLC, data, CRC field), stuff bits included: what a trace needs to time it at any pair of rates.
+    A frame without BRS sends both at the nominal rate. The same bits as `_header` + `_payload`,
+    built as numbers, their stuff bits counted a byte at a time (a trace times every FD frame)."""
+    if not msg.is_fd:
+        raise ValueError("a classic frame has one bit rate: use frame_bits")
+    code = _dlc_code(msg)
+    size = FD_LENGTHS[code]
+    brs = 1 if msg.bitrate_switch else 0
+    if msg.is_extended_id:
+        ident = msg.arbitration_id & 0x1FFFFFFF
+        # SOF, 11 identifier bits, SRR and IDE recessive, 18 identifier bits, RRS, FDF, r0, BRS
+        arbitration = (ident >> 18) << 24 | 0b11 << 22 | (ident & 0x3FFFF) << 4 | 0b100 | brs
+        width = 36
+    else:
+        arbitration = (msg.arbitration_id & 0x7FF) << 5 | 0b100 | brs  # SOF, id, RRS, IDE, FDF, r0, BRS
+        width = 17
+    esi = 1 if msg.error_state_indicator else 0
+    data = int.from_bytes(bytes(msg.data).ljust(size, b"\0"), "big")
+    data_width = 5 + 8 * size
+    data_phase = (esi << 4 | code) << (8 * size) | data  # ESI, DLC, the data padded to its length
+    nominal_stuff = _stuff_count(arbitration, width)
+    data_stuff = _stuff_count(arbitration << data_width | data_phase, width + data_width) - nominal_stuff
+    crc_width = 17 if size <= 16 else 21
+    crc_field = 4 + crc_width + (crc_width + 4) // 4 + 1  # stuff count, CRC, fixed stuff bits
+    return width + nominal_stuff + TRAILER_BITS, data_width + data_stuff + crc_field

@@ -9,7 +9,9 @@ count). Whether it went through the coordinator or directly follows from its rec
 by the coordinator table's rule (the system controller or three or more machines: coordinator; two
 machines: direct). Each workpiece's route is read from its recorded route steps. Each hold
 interval, and the time outside holds, gets its frames per second by kind (`plcnet.trace.holds`;
-the kinds come from the caller, who may read message names).
+the kinds come from the caller, who may read message names). The bus load counts classic frames
+with worst-case bit stuffing and CAN FD frames bit for bit, their data phase at the recording's
+data bit rate (`plcnet.trace.busload`; the caller gives both, from the attached cell file).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from collections import Counter, defaultdict
 from dataclasses import dataclass, field
 from typing import Any
 
-from plcnet.trace.busload import BITRATES, bus_load, frame_bits
+from plcnet.trace.busload import BITRATES, RecordedBus, frame_bits, phase_load
 from plcnet.trace.coordination import Announcer, RoundLatency, RoundTimer
 from plcnet.trace.holds import HOLD_EDGES, FrameKey, FrameKinds, HoldReport, HoldSplitter
 from plcnet.trace.reader import TraceReader
@@ -128,6 +130,11 @@ class TraceSummary:
     hold_report: HoldReport | None = None  # hold intervals and frames per second in and out of them
     wire: WireReport | None = None  # a timed simulated wire's figures (`/can/wire`), if recorded
     rounds: dict[str, RoundLatency] = field(default_factory=dict)  # last Report/Sync -> firings
+    fd_frames: int = 0  # CAN FD frames among `frames`
+    data_phase_bits: int = 0  # of `bus_bits`, those sent at the data bit rate (FD frames that switch)
+    bitrate: int | None = None  # the recording's nominal bit rate, where it says
+    data_bitrate: int | None = None  # its CAN FD data phase's, where it says
+    rates_from: str | None = None  # where those come from (None: no caller said)
 
     def global_rounds(self, via: str | None = None) -> int:
         """Firings of global transitions, each once (a round); of those synchronized `via` only."""
@@ -150,6 +157,11 @@ class TraceSummary:
             "bus_bits": self.bus_bits,
             "bus_load": {str(rate): load for rate, load in self.bus_load.items()},
             "bus_load_peak": {str(rate): load for rate, load in self.bus_load_peak.items()},
+            "fd_frames": self.fd_frames,
+            "data_phase_bits": self.data_phase_bits,
+            "bitrate": self.bitrate,
+            "data_bitrate": self.data_bitrate,
+            "rates_from": self.rates_from,
             "rejected": sum(self.rejected_by_reason.values()),
             "rejected_by_reason": self.rejected_by_reason,
             "firings": self.firings,
@@ -175,12 +187,15 @@ NOTICED = frozenset({EventKind.FAULT, EventKind.HOLD})
 
 
 def summarise(
-    reader: TraceReader, kinds: FrameKinds | None = None, announcer: Announcer | None = None
+    reader: TraceReader, kinds: FrameKinds | None = None, announcer: Announcer | None = None,
+    bus: RecordedBus | None = None,
 ) -> TraceSummary:
     """Read the whole recording once and count what it holds (a damaged one raises
     `CorruptRecording`; a cut one is summarised as far as it goes). `kinds` tells the frames
     apart by kind in and out of holds (without it they are all "other"); `announcer` tells the
-    Reports and Syncs of global transitions, to time their rounds (without it, not timed)."""
+    Reports and Syncs of global transitions, to time their rounds (without it, not timed); `bus`
+    times CAN FD frames and gives the recording's bit rates (without it, FD frames are counted
+    as classic ones at the nominal rate)."""
     by_id: Counter[FrameKey] = Counter()  # of the stretch of time being read (see `holds`)
     holds = HoldSplitter()
     tail: list[FrameKey] = []  # the frames counted at `tail_ns`, the latest frame's time
@@ -193,9 +208,11 @@ def summarise(
     routes: dict[str, _RouteBuilder] = {}
     events: list[CellEvent] = []
     scan: dict[str, dict[str, Any]] = {}
-    bits_by_window: Counter[int] = Counter()
+    bits_by_window: Counter[int] = Counter()  # bits at the nominal rate
+    fast_by_window: Counter[int] = Counter()  # bits at the data rate (FD frames that switch)
+    phase_bits = bus.phase_bits if bus is not None else None
     first_ns = reader.first_log_time_ns()  # of any topic: times count from the first message
-    frames = error_frames = bus_bits = 0
+    frames = error_frames = bus_bits = fd_frames = fast_bits = 0
     window_ns = int(LOAD_WINDOW_S * NS_PER_S)
     wire = WireMeter()
     rounds = RoundTimer()
@@ -218,9 +235,20 @@ def summarise(
             if key is None:
                 error_frames += 1
                 continue
-            bits = frame_bits(0 if frame.remote else len(frame.data), frame.extended)
+            window = (stamp - first_ns) // window_ns
+            if frame.fd and phase_bits is not None:
+                fd_frames += 1
+                bits, fast = phase_bits(frame)
+                if not frame.brs:
+                    bits, fast = bits + fast, 0
+                elif fast:
+                    fast_by_window[window] += fast
+                    fast_bits += fast
+                    bus_bits += fast
+            else:
+                bits = frame_bits(0 if frame.remote else len(frame.data), frame.extended)
             bus_bits += bits
-            bits_by_window[(stamp - first_ns) // window_ns] += bits
+            bits_by_window[window] += bits
             if frame.frame_id in announcing and not frame.extended and announcer is not None:
                 number = announcer.number(frame.frame_id, frame.data)
                 if number is not None:
@@ -257,7 +285,18 @@ def summarise(
     gids = sorted(global_parts, key=natural_key)
     duration_s = (last_ns - start) / NS_PER_S
     window_s = min(LOAD_WINDOW_S, duration_s)
-    peak_bits = max(bits_by_window.values(), default=0)
+    rates = BITRATES
+    if bus is not None and bus.bitrate and bus.bitrate not in rates:
+        rates = tuple(sorted((*rates, bus.bitrate)))
+
+    def data_rate(rate: int) -> int:
+        return rate if bus is None else bus.data_rate(rate)
+
+    def peak(rate: int) -> float:
+        windows = bits_by_window.keys() | fast_by_window.keys()
+        return max((phase_load(bits_by_window[w], fast_by_window[w], window_s, rate, data_rate(rate))
+                    for w in windows), default=0.0)
+
     ordered_events = [
         Event((e.time_ns - start) / NS_PER_S, e.kind.value, e.node, e.text) for e in events
     ]
@@ -270,8 +309,9 @@ def summarise(
         frames_by_id={frame_key(fid, ext): n for (ext, fid), n in sorted(known.items())},
         frames_by_node=dict(sorted(by_node.items())),
         bus_bits=bus_bits,
-        bus_load={rate: bus_load(bus_bits, duration_s, rate) for rate in BITRATES},
-        bus_load_peak={rate: bus_load(peak_bits, window_s, rate) for rate in BITRATES},
+        bus_load={rate: phase_load(bus_bits - fast_bits, fast_bits, duration_s, rate, data_rate(rate))
+                  for rate in rates},
+        bus_load_peak={rate: peak(rate) for rate in rates},
         rejected_by_reason=dict(rejected.most_common()),
         firings={name: dict(sorted(counts.items())) for name, counts in sorted(firings.items())},
         global_firings={gid: max(global_parts[gid].values()) for gid in gids},
@@ -286,6 +326,11 @@ def summarise(
         hold_report=hold_report,
         wire=wire.report(),
         rounds=rounds.results(),
+        fd_frames=fd_frames,
+        data_phase_bits=fast_bits,
+        bitrate=None if bus is None else bus.bitrate,
+        data_bitrate=None if bus is None else bus.data_bitrate,
+        rates_from=None if bus is None else bus.source,
     )
 
 
