@@ -16,6 +16,7 @@ came (`rounds`), where the fuzzer aims its faults.
 from __future__ import annotations
 
 from plcnet.control.plan import Via
+from plcnet.control.protocol import next_seq
 from plcnet.fieldbus import Frame, Function, ReportState, controller_of, function_of, messages_by_id
 from plcnet.fieldbus.endpoint import Endpoint
 from plcnet.fieldbus.simbus import WireFrame
@@ -62,6 +63,10 @@ class PromiseWatch:
         if (spec.gid, seq) in self.fired:
             return
         self.fired[(spec.gid, seq)] = frame.timestamp
+        coming = next_seq(seq)  # its number's last use was 254 rounds ago: forget it
+        if self.fired.pop((spec.gid, coming), None) is not None:
+            for machine in spec.machines:
+                self.promised.pop((machine, spec.gid, coming), None)
         missing = [m for m in spec.machines if (m, spec.gid, seq) not in self.promised]
         if missing:
             self.unpromised.append(f"{spec.gid} round {seq} fired at {frame.timestamp:.3f} s without "
