@@ -14,14 +14,14 @@ from __future__ import annotations
 import posixpath
 
 from plcnet.cell.load import parse_bus
-from plcnet.cell.model import BusTiming
 from plcnet.errors import InputError
 from plcnet.fieldbus.bits import fd_phase_bits
 from plcnet.trace.busload import RecordedBus
 from plcnet.trace.reader import TraceReader
 from plcnet.trace.records import RawFrame
 
-NO_CELL_FILE = "the recording names no attached cell file: its bit rates are not said"
+NO_CELL_FILE = "the recording names no attached cell file"
+
 
 def recorded_bus(reader: TraceReader, info: dict[str, str]) -> RecordedBus:
     """The recording's bus as its attached cell file gives it (`info`: its plcnet metadata)."""
@@ -34,7 +34,8 @@ def recorded_bus(reader: TraceReader, info: dict[str, str]) -> RecordedBus:
     except InputError as exc:  # the place inside the attachment, the recording as the file
         where = ":".join(part for part in (exc.file, exc.where) if part)
         raise InputError(f"attachment {where}: {exc.message}", reader.path) from None
-    return RecordedBus(_phase_bits, timing.bitrate or None, timing.data_bitrate, _source(name, timing))
+    source = f"bus: of the attached cell file {name}" + ("" if timing.bitrate else ", an ideal wire")
+    return RecordedBus(_phase_bits, timing.bitrate or None, timing.data_bitrate, source)
 
 
 def cell_attachment(info: dict[str, str], names: list[str]) -> str | None:
@@ -43,16 +44,9 @@ def cell_attachment(info: dict[str, str], names: list[str]) -> str | None:
     named = info.get("cell_attachment")
     if named:
         return named if named in names else None
-    base = posixpath.basename(info.get("cell_file", "").replace("\\", "/"))
+    base = posixpath.basename((info.get("cell_file") or "").replace("\\", "/"))
     matches = [n for n in names if base and posixpath.basename(n) == base and not n.startswith("dbc/")]
     return matches[0] if len(matches) == 1 else None
-
-
-def _source(name: str, timing: BusTiming) -> str:
-    if timing.data_bitrate is not None:
-        return f"bus: bitrate and data_bitrate of the attached cell file {name}"
-    return (f"bus: bitrate of the attached cell file {name}, which gives no data_bitrate "
-            f"(its FD frames keep the nominal rate)")
 
 
 def _phase_bits(frame: RawFrame) -> tuple[int, int]:

@@ -292,17 +292,31 @@ def _print_summary(s: TraceSummary, info: dict[str, str], names: dict[int, str])
 
 
 def _print_bus_load(s: TraceSummary) -> None:
-    print("bus load (classic frames: worst-case bit stuffing): mean, busiest second")
-    if s.fd_frames:
+    print("bus load (classic frames: worst-case bit stuffing; CAN FD frames: bit for bit): "
+          "mean, busiest second")
+    if s.rates_from is not None and (s.fd_frames or s.bitrate):
+        said = [f"{s.bitrate / 1000:g} kbit/s"] if s.bitrate else []
         if s.data_bitrate is not None:
-            phase = f"their data phase at {s.data_bitrate / 1000:g} kbit/s where they switch"
-        else:
-            phase = "at the nominal rate throughout (no data bit rate said: an upper bound where they switch)"
-        print(f"  {s.fd_frames} CAN FD frames bit for bit, {phase}; {s.rates_from}")
+            said.append(f"CAN FD data phase {s.data_bitrate / 1000:g} kbit/s")
+        elif s.bitrate:
+            said.append("no CAN FD data bit rate")
+        print(f"  bit rates: {', '.join(said) or 'not said'} ({s.rates_from})")
+    if s.fd_frames:
+        print(f"  {s.fd_frames} CAN FD frames, {_switching(s)}")
     for rate, load in s.bus_load.items():
         mean, peak = 100 * load, 100 * s.bus_load_peak[rate]
         own = "  the recording's bit rate" if rate == s.bitrate else ""
         print(f"  {rate // 1000:>5} kbit/s  {mean:6.1f} %  {peak:6.1f} %{own}")
+
+
+def _switching(s: TraceSummary) -> str:
+    """What the FD frames' line says of their data phase."""
+    if not s.switching_frames:
+        return "none switching bit rate: the nominal rate throughout"
+    if s.data_bitrate is None:
+        return (f"{s.switching_frames} switching bit rate to a data bit rate the recording does not "
+                f"say: counted at the nominal rate throughout, an upper bound")
+    return f"{s.switching_frames} switching to the data bit rate after arbitration"
 
 
 def route_line(route: WorkpieceRoute) -> str:

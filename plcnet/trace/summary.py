@@ -131,6 +131,7 @@ class TraceSummary:
     wire: WireReport | None = None  # a timed simulated wire's figures (`/can/wire`), if recorded
     rounds: dict[str, RoundLatency] = field(default_factory=dict)  # last Report/Sync -> firings
     fd_frames: int = 0  # CAN FD frames among `frames`
+    switching_frames: int = 0  # of those, the ones that switch bit rate (BRS)
     data_phase_bits: int = 0  # of `bus_bits`, those sent at the data bit rate (FD frames that switch)
     bitrate: int | None = None  # the recording's nominal bit rate, where it says
     data_bitrate: int | None = None  # its CAN FD data phase's, where it says
@@ -158,6 +159,7 @@ class TraceSummary:
             "bus_load": {str(rate): load for rate, load in self.bus_load.items()},
             "bus_load_peak": {str(rate): load for rate, load in self.bus_load_peak.items()},
             "fd_frames": self.fd_frames,
+            "switching_frames": self.switching_frames,
             "data_phase_bits": self.data_phase_bits,
             "bitrate": self.bitrate,
             "data_bitrate": self.data_bitrate,
@@ -212,7 +214,7 @@ def summarise(
     fast_by_window: Counter[int] = Counter()  # bits at the data rate (FD frames that switch)
     phase_bits = bus.phase_bits if bus is not None else None
     first_ns = reader.first_log_time_ns()  # of any topic: times count from the first message
-    frames = error_frames = bus_bits = fd_frames = fast_bits = 0
+    frames = error_frames = bus_bits = fd_frames = switching = fast_bits = 0
     window_ns = int(LOAD_WINDOW_S * NS_PER_S)
     wire = WireMeter()
     rounds = RoundTimer()
@@ -241,7 +243,8 @@ def summarise(
                 bits, fast = phase_bits(frame)
                 if not frame.brs:
                     bits, fast = bits + fast, 0
-                elif fast:
+                else:
+                    switching += 1
                     fast_by_window[window] += fast
                     fast_bits += fast
                     bus_bits += fast
@@ -327,6 +330,7 @@ def summarise(
         wire=wire.report(),
         rounds=rounds.results(),
         fd_frames=fd_frames,
+        switching_frames=switching,
         data_phase_bits=fast_bits,
         bitrate=None if bus is None else bus.bitrate,
         data_bitrate=None if bus is None else bus.data_bitrate,

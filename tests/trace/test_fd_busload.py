@@ -67,8 +67,9 @@ def test_the_trace_loads_each_fd_frame_by_its_wire_time(secured: dict[str, Path]
     switching = name == "fd"
     assert frames and all(f.is_fd and f.bitrate_switch == switching for f in frames)
     assert s["fd_frames"] == s["frames"] == len(frames)
+    assert s["switching_frames"] == (len(frames) if switching else 0)
     assert (s["bitrate"], s["data_bitrate"]) == (BITRATE, DATA_BITRATE if switching else None)
-    assert "cell.yaml" in s["rates_from"]
+    assert s["rates_from"] == f"bus: of the attached cell file {name}0/cell.yaml"  # as attached
     data_rate = DATA_BITRATE if switching else None
     for rate in ROWS:  # every row: the frames' own durations, the data phase at 2 Mbit/s
         busy = sum(frame_duration(f, rate, data_rate and max(rate, data_rate)) for f in frames)
@@ -91,8 +92,10 @@ def test_the_data_phase_lowers_the_load_and_the_summary_says_at_what_rate(
     code, out, _ = _trace(capsys, str(secured["fd"]))
     lines = out.splitlines()
     assert code == 0
-    assert any("CAN FD frames bit for bit, their data phase at 2000 kbit/s" in line
-               and "data_bitrate of the attached cell file" in line for line in lines)
+    assert "  bit rates: 500 kbit/s, CAN FD data phase 2000 kbit/s (bus: of the attached cell file " \
+        "fd0/cell.yaml)" in lines
+    frames = len(_frames(secured["fd"]))
+    assert f"  {frames} CAN FD frames, {frames} switching to the data bit rate after arbitration" in lines
     row = next(line for line in lines if line.strip().startswith("500 kbit/s"))
     assert row.endswith("the recording's bit rate") and f"{100 * loads['fd']:6.1f} %" in row
 
@@ -123,12 +126,15 @@ def test_a_recording_that_does_not_say_its_data_bitrate_gets_the_nominal_rate_th
     assert (code, err) == (0, "")
     s = json.loads(out)
     assert (s["bitrate"], s["data_bitrate"], s["fd_frames"]) == (None, None, 200)
+    assert s["switching_frames"] == sum(f.bitrate_switch for f in frames) > 0
     for rate in ROWS:  # an upper bound: as if no frame switched
         busy = sum(frame_duration(f, rate) for f in frames)
         assert s["bus_load"][str(rate)] * s["duration_s"] == pytest.approx(busy, rel=1e-9)
     code, out, _ = _trace(capsys, str(path))
-    assert "at the nominal rate throughout (no data bit rate said: an upper bound" in out
-    assert "names no attached cell file" in out and "the recording's bit rate" not in out
+    assert (f"  200 CAN FD frames, {s['switching_frames']} switching bit rate to a data bit rate the "
+            "recording does not say: counted at the nominal rate throughout, an upper bound") in out
+    assert "  bit rates: not said (the recording names no attached cell file)" in out
+    assert "the recording's bit rate" not in out
 
 
 def test_a_bad_data_bitrate_in_the_attached_cell_file_is_one_line(
