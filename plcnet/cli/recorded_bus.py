@@ -6,7 +6,7 @@ what every node of the run opened its bus with and the simulated wire timed fram
 SocketCAN the kernel sets the rates (`ip link`); the cell file says what the cell expects of it.
 A recording without a cell file (one from `can_logger`, say) says neither: its FD frames that
 switch bit rate are then counted at the nominal rate throughout, an upper bound of their load.
-An FD frame's bits are counted on the frame itself (`plcnet.fieldbus.bits.fd_phase_bits`).
+An FD frame's bits are counted on the frame itself (`plcnet.fieldbus.bits.fd_bits`).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import posixpath
 
 from plcnet.cell.load import parse_bus
 from plcnet.errors import InputError
-from plcnet.fieldbus.bits import fd_phase_bits
+from plcnet.fieldbus.bits import fd_bits
 from plcnet.trace.busload import RecordedBus
 from plcnet.trace.reader import TraceReader
 from plcnet.trace.records import RawFrame
@@ -50,6 +50,6 @@ def cell_attachment(info: dict[str, str], names: list[str]) -> str | None:
 
 
 def _phase_bits(frame: RawFrame) -> tuple[int, int]:
-    """`fd_phase_bits` of a recorded frame (counted on each: a secured frame's freshness value and
-    MAC make nearly every one different)."""
-    return fd_phase_bits(frame.to_message())
+    """`fd_bits` of a recorded frame (counted on each: a secured frame's freshness value and MAC
+    make nearly every one different)."""
+    return fd_bits(frame.frame_id, frame.extended, frame.brs, frame.esi, frame.data)

@@ -215,27 +215,63 @@ def frame_duration(msg: can.Message, bitrate: int, data_bitrate: int | None = No
 def fd_phase_bits(msg: can.Message) -> tuple[int, int]:
     """A CAN FD frame's bits before its bit-rate switch (SOF to BRS, the trailer) and after it (ESI,
     DLC, data, CRC field), stuff bits included: what a trace needs to time it at any pair of rates.
-    A frame without BRS sends both at the nominal rate. The same bits as `_header` + `_payload`,
-    built as numbers, their stuff bits counted a byte at a time (a trace times every FD frame)."""
+    A frame without BRS sends both at the nominal rate."""
     if not msg.is_fd:
         raise ValueError("a classic frame has one bit rate: use frame_bits")
-    code = _dlc_code(msg)
+    return fd_bits(msg.arbitration_id, msg.is_extended_id, msg.bitrate_switch, msg.error_state_indicator,
+                   bytes(msg.data))
+
+
+def fd_bits(frame_id: int, extended: bool, brs: bool, esi: bool, data: bytes) -> tuple[int, int]:
+    """`fd_phase_bits` of a frame given by its fields (a recorded frame needs no `can.Message`):
+    the same bits as `_header` + `_payload`, built as numbers, their stuff bits counted a byte at a
+    time, the data phase's from where the arbitration's left the transmitter."""
+    size = len(data)
+    if size > 64:
+        raise ValueError(f"a CAN FD frame carries at most 64 data bytes, not {size}")
+    code = _FD_CODE[size]
     size = FD_LENGTHS[code]
-    brs = 1 if msg.bitrate_switch else 0
-    if msg.is_extended_id:
-        ident = msg.arbitration_id & 0x1FFFFFFF
+    switch = 1 if brs else 0
+    if extended:
+        ident = frame_id & 0x1FFFFFFF
         # SOF, 11 identifier bits, SRR and IDE recessive, 18 identifier bits, RRS, FDF, r0, BRS
-        arbitration = (ident >> 18) << 24 | 0b11 << 22 | (ident & 0x3FFFF) << 4 | 0b100 | brs
+        arbitration = (ident >> 18) << 24 | 0b11 << 22 | (ident & 0x3FFFF) << 4 | 0b100 | switch
         width = 36
     else:
-        arbitration = (msg.arbitration_id & 0x7FF) << 5 | 0b100 | brs  # SOF, id, RRS, IDE, FDF, r0, BRS
+        arbitration = (frame_id & 0x7FF) << 5 | 0b100 | switch  # SOF, id, RRS, IDE, FDF, r0, BRS
         width = 17
-    esi = 1 if msg.error_state_indicator else 0
-    data = int.from_bytes(bytes(msg.data).ljust(size, b"\0"), "big")
-    data_width = 5 + 8 * size
-    data_phase = (esi << 4 | code) << (8 * size) | data  # ESI, DLC, the data padded to its length
-    nominal_stuff = _stuff_count(arbitration, width)
-    data_stuff = _stuff_count(arbitration << data_width | data_phase, width + data_width) - nominal_stuff
+    state, nominal_stuff = _stuff_on(0, arbitration, width)
+    state, data_stuff = _stuff_on(state, (1 if esi else 0) << 4 | code, 5)  # ESI, DLC
+    if size:
+        padded = data.ljust(size, b"\0")
+        table = _STUFF_TABLE
+        for byte in padded:
+            entry = table[state << 8 | byte]
+            state = entry >> 2
+            data_stuff += entry & 3
     crc_width = 17 if size <= 16 else 21
     crc_field = 4 + crc_width + (crc_width + 4) // 4 + 1  # stuff count, CRC, fixed stuff bits
-    return width + nominal_stuff + TRAILER_BITS, data_width + data_stuff + crc_field
+    return width + nominal_stuff + TRAILER_BITS, 5 + 8 * size + data_stuff + crc_field
+
+
+def _stuff_on(state: int, value: int, width: int) -> tuple[int, int]:
+    """The transmitter's state after the `width` bits of `value`, from `state`, and the stuff bits
+    among them: the leading `width % 8` bits at once (`_STUFF_PART`), then a byte at a time."""
+    lead = width % 8
+    rest = width - lead
+    entry = _STUFF_PART[lead][state << lead | value >> rest]
+    state, count = entry >> 2, entry & 3
+    table = _STUFF_TABLE
+    for byte in (value & ((1 << rest) - 1)).to_bytes(rest // 8, "big"):
+        entry = table[state << 8 | byte]
+        state = entry >> 2
+        count += entry & 3
+    return state, count
+
+
+_FD_CODE = tuple(next(code for code, size in enumerate(FD_LENGTHS) if size >= length) for length in range(65))
+# Per count of leading bits, per state and those bits (`state << lead | bits`).
+_STUFF_PART = tuple(
+    tuple(_stuff_through(state, value, lead) for state in range(11) for value in range(1 << lead))
+    for lead in range(8)
+)

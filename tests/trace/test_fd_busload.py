@@ -166,3 +166,25 @@ def test_fd_phase_bits_are_the_bits_of_the_frame_as_transmitted() -> None:
         nominal, fast = expected
         assert frame_duration(frame, BITRATE, DATA_BITRATE) == pytest.approx(
             nominal / BITRATE + fast / (DATA_BITRATE if frame.bitrate_switch else BITRATE))
+
+
+def test_the_recordings_own_bitrate_gets_a_row_of_its_own(tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "800k.mcap"
+    frames = [can.Message(timestamp=1_700_000_000.0 + 0.01 * i, arbitration_id=0x100, is_extended_id=False,
+                          data=bytes(8)) for i in range(11)]
+    cell = b"name: c\nbus: {bitrate: 800000}\n"
+    with Recorder(path, metadata={"cell_file": "/elsewhere/cells/c.yaml"},  # found by its file name
+                  attachments=[("cells/c.yaml", "application/yaml", cell)]) as rec:
+        for frame in frames:
+            rec.record_frame(frame, node=None)
+    code, out, _ = _trace(capsys, str(path), "--json")
+    s = json.loads(out)
+    assert code == 0 and (s["bitrate"], s["data_bitrate"], s["fd_frames"]) == (800_000, None, 0)
+    assert list(s["bus_load"]) == ["125000", "250000", "500000", "800000", "1000000"]
+    assert s["bus_load"]["800000"] == pytest.approx(11 * 135 / (0.1 * 800_000))  # classic: worst case
+    code, out, _ = _trace(capsys, str(path))
+    assert "  bit rates: 800 kbit/s, no CAN FD data bit rate (bus: of the attached cell file " \
+        "cells/c.yaml)" in out
+    row = next(line for line in out.splitlines() if line.strip().startswith("800 kbit/s"))
+    assert row.endswith("the recording's bit rate")
