@@ -88,6 +88,7 @@ class _Sent:
     sender: str | None
     monitored: bool  # recorded by the bus monitor (another process's frame, stamped on arrival)
     frame: RawFrame
+    order: int = 0  # its place in the file
     matched: bool = False
 
 
@@ -167,8 +168,10 @@ class InputViews:
         self.lag_ns = int(MONITOR_LAG_S * NS_PER_S) if monitored else 0
         tolerance = int(STAMP_TOLERANCE_S * NS_PER_S)
         self.lenient_lag_ns = min(self.lag_ns, tolerance) if received_stamps else self.lag_ns
+        self.received_stamps = received_stamps
         self.truncated = truncated
         self._monitored_ns = -1  # the latest frame of another process on record so far
+        self._order = 0
         self.window_ns = int(ARRIVAL_WINDOW_S * NS_PER_S)
         self.counts = ViewCounts()
         self._heard_ns: int | None = None  # when the monitor recorded its first frame from elsewhere
@@ -224,7 +227,8 @@ class InputViews:
         for reader in self.readers.values():
             if (record.direction == "tx" and record.node == reader.name) or not reader.accepts(frame):
                 continue
-            sent = _Sent(key, record.time_ns, record.node, monitored, frame)
+            self._order += 1
+            sent = _Sent(key, record.time_ns, record.node, monitored, frame, self._order)
             if not self.exact and monitored and self._read_earlier(reader, sent):
                 continue
             reader.queue.append(sent)
@@ -321,14 +325,18 @@ class InputViews:
         """Each frame read is the earliest unread one of its content; a frame recorded long enough
         before this drain and never read vanished."""
         pending = 0
-        for raw in record.frames:
+        aligned = self._align_from_the_end(reader, record.frames) if first and self.received_stamps else None
+        for index, raw in enumerate(record.frames):
             key = frame_key(raw)
-            waiting = reader.by_key.get(key)
-            if waiting:
-                sent = waiting.popleft()
-                sent.matched = True
-                if not waiting:
+            if aligned is not None and (index in aligned or self._elsewhere(raw)):
+                sent = aligned.get(index)  # none: from before the monitor listened
+            else:
+                waiting = reader.by_key.get(key)
+                sent = waiting.popleft() if waiting else None
+                if waiting is not None and not waiting:
                     del reader.by_key[key]
+            if sent is not None:
+                sent.matched = True
                 if sent.monitored and self._needs_no_match(raw, record.time_ns, first):
                     # A first drain's read may be of a frame the monitor never heard, and the
                     # monitor's frame of its content the one a later read got: that read may take
@@ -350,6 +358,34 @@ class InputViews:
         if queue and record.time_ns - queue[0].time_ns > self.window_ns:
             return self._diverge(record, self._sent(queue[0]), "nothing (no drain read it)"), 0
         return None, pending
+
+    def _align_from_the_end(self, reader: _Reader, frames: Sequence[RawFrame]) -> dict[int, _Sent]:
+        """A first drain's reads matched with the frames on record, from its last read backwards,
+        each to the latest unread frame of its content before the one the next read got.
+
+        Only frames of other processes, which the monitor records in the order the bus received
+        them. A first drain may hold a long backlog, most of it from before the monitor listened,
+        and its reads are the bus's frames in order: its end is what the monitor heard first. Matched
+        from the front, a backlog's repeats of a content (the alive counter comes round) would take
+        the monitor's frames that the drain had not reached, and that the next drain read."""
+        aligned: dict[int, _Sent] = {}
+        bound: int | None = None
+        for index in range(len(frames) - 1, -1, -1):
+            if not self._elsewhere(frames[index]):
+                continue  # this process's frames: recorded as sent, not in the order they arrived
+            key = frame_key(frames[index])
+            waiting = reader.by_key.get(key)
+            earlier = (sent for sent in reversed(waiting or ())
+                       if sent.monitored and (bound is None or sent.order < bound))
+            pick = next(earlier, None)
+            if pick is None:
+                continue  # from before the monitor listened, or not on record yet: as unmatched
+            waiting.remove(pick)  # type: ignore[union-attr]
+            if not waiting:
+                del reader.by_key[key]
+            aligned[index] = pick
+            bound = pick.order
+        return aligned
 
     def _expire(self, now_ns: int) -> Divergence | None:
         """Reads no frame on record matched within the arrival window."""

@@ -148,3 +148,20 @@ def test_in_a_cut_file_reads_after_the_monitors_last_record_are_in_flight() -> N
     assert verdict(walk_, truncated=False) == "1.100"
     unexplained = [*walk_[:2], drain(910 * MS, [frames[11]]), *walk_[2:]]
     assert verdict(unexplained, truncated=True) == "0.910"
+
+
+def test_a_first_drains_backlog_is_matched_from_its_end() -> None:
+    """A first drain of 32 frames, the monitor listening since its 21st: the bus had received two
+    more before the drain's time that the drain had not reached (it read the clock a little after
+    the port), and the next drain read them. Matched from the front, the backlog's first frames
+    (the same bytes, the alive counter come round) would take those two."""
+    frames = statuses(40)
+    assert frames[0].data == frames[16].data == frames[32].data
+    records: list[CanFrame | ControlInputs] = [heard((1000 + 50 * (i - 20)) * MS, frames[i])
+                                               for i in range(20, 34)]
+    records.append(drain(1660 * MS, frames[:32]))
+    records += [heard((1700 + 50 * (i - 34)) * MS, frames[i]) for i in range(34, 40)]
+    records += [drain(2300 * MS, frames[32:40]), drain(3400 * MS, [])]
+    assert walk(records, received=True) is None
+    found = walk(records, received=False)
+    assert found is not None and found.startswith("2.300 R_Status"), found
