@@ -322,7 +322,7 @@ def verify_recording(
         monitored=monitored, stamps=run.stamps_on_run_clock, received_stamps=run.monitor_stamps_received,
         truncated=run.truncation is not None,
     )
-    decoded = DecodedView(database, describe)
+    decoded = DecodedView(database, describe, truncated=run.truncation is not None)
     plugged = _plugged(_context(ReplayContext(run, cell, plan, database, describe, origins,
                                               secure=security.authenticator), snapshot))
     replayers: list[Replayer] = [inputs, *controllers.values(), *plugged, decoded]

@@ -430,12 +430,18 @@ class InputViews:
 class DecodedView:
     """`/can/decoded` against a fresh decode of `/can/frames` with the attached DBC (a `Replayer`)."""
 
-    def __init__(self, database: Database, describe: Describer) -> None:
+    def __init__(self, database: Database, describe: Describer, truncated: bool = False) -> None:
+        """`truncated`: the file was cut (a killed process); the decoded records of its last
+        instant may have gone with the cut while their frames made it."""
         self.describe = describe
         self.database = database
+        self.truncated = truncated
         self.counts = ViewCounts()
+        self._undecoded: Divergence | None = None  # the last instant's, in a cut file
 
     def step(self, records: Sequence[TraceRecord]) -> Divergence | None:
+        if self._undecoded is not None:
+            return self._undecoded  # the file went on past that instant: not the cut
         waiting: deque[tuple[CanFrame, CanDecoded]] = deque()
         for record in records:
             if isinstance(record, CanFrame):
@@ -457,12 +463,16 @@ class DecodedView:
                 self.counts.decoded += 1
         if waiting:
             frame, expected = waiting[0]
-            return Divergence(seconds(frame.time_ns), frame.node or "bus", DECODED, _decoded(expected),
-                              "nothing")
+            divergence = Divergence(seconds(frame.time_ns), frame.node or "bus", DECODED, _decoded(expected),
+                                    "nothing")
+            if not self.truncated:
+                return divergence
+            self._undecoded = divergence
+            self.counts.in_flight += len(waiting)
         return None
 
     def finish(self, truncated: bool) -> Divergence | None:
-        return None
+        return None  # frames of the last instant of a cut file without their decoded records: in flight
 
     def _decode(self, record: CanFrame) -> CanDecoded | None:
         """The record the recorder writes for this frame (`RecordingObserver.frame`), if any."""
