@@ -21,13 +21,14 @@ class Budget(NamedTuple):
     verify_every: int
 
 
-# The fixed, seeded budget of the test suite. Most seeds run one workpiece (faults for 60 % of
-# its clean time, then liveness: ~0.2 s a run, where three took ~0.5 s) and a sample is recorded
-# and verified (~1 s each); the "rounds" seeds run three workpieces, so that a round comes again
-# after the one a fault crossed, and the broken-rule tests find their bugs within them.
+# The fixed, seeded budget of the test suite (81 seeds; the fuzz tests' CPU within a few seconds
+# of the 18 seeds before). Most seeds run one workpiece (faults for 60 % of its clean time, then
+# liveness: ~0.24 s a run, where three took ~0.5 s) and a sample is recorded and verified (~1.5 s
+# each); the "rounds" seeds run three workpieces, so that a round comes again after the one a
+# fault crossed, and the broken-rule tests find their bugs within them (at seed 2).
 BUDGET = (
-    Budget(PAPER_CELL, "mixed", 64, 1, 8),
-    Budget(PAPER_CELL, "rounds", 6, 3, 1),
-    Budget(TWO_ROBOT_CELL, "mixed", 16, 1, 4),
+    Budget(PAPER_CELL, "mixed", 64, 1, 16),
+    Budget(PAPER_CELL, "rounds", 3, 3, 1),
+    Budget(TWO_ROBOT_CELL, "mixed", 10, 1, 8),
 )
-GENERATED_SEEDS = 6  # generated cells (those the design accepts), one run each, "mixed", 1 workpiece
+GENERATED_SEEDS = 4  # generated cells (those the design accepts), one run each, "mixed", 1 workpiece

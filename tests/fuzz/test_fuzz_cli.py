@@ -47,13 +47,13 @@ def test_keep_none_runs_the_seed_without_its_faults(capsys, tmp_path: Path) -> N
 
 def test_a_failing_seed_exits_1_with_its_reproducers(capsys, monkeypatch, tmp_path: Path) -> None:
     act_on_repeated_fires(monkeypatch)
-    code, out, _ = fuzz(capsys, str(PAPER_CELL), "--seeds", "3", "--faults", "rounds", "--no-shrink",
-                        "-o", str(tmp_path))
+    code, out, _ = fuzz(capsys, str(PAPER_CELL), "--seeds", "5", "--faults", "rounds", "--workpieces", "1",
+                        "--no-shrink", "-o", str(tmp_path))
     assert code == 1
-    assert f"reproduce: plcnet fuzz {PAPER_CELL} --seed 2 --faults rounds" in out
+    assert f"reproduce: plcnet fuzz {PAPER_CELL} --seed 4 --faults rounds --workpieces 1" in out
     assert "shrunk" not in out  # (the shrinking: test_fuzz_broken_rules)
-    assert "3 run(s), 1 failed" in out
-    assert [p.name for p in tmp_path.glob("*.mcap")] == ["robot_cell-seed2.mcap"]
+    assert "5 run(s), 1 failed" in out
+    assert [p.name for p in tmp_path.glob("*.mcap")] == ["robot_cell-seed4.mcap"]
 
 
 def test_exhaustive_says_how_many_patterns_a_round_has(capsys) -> None:
