@@ -21,11 +21,12 @@ class Budget(NamedTuple):
     verify_every: int
 
 
-# The fixed, seeded budget of the test suite (81 seeds; the fuzz tests' CPU within a few seconds
-# of the 18 seeds before). Most seeds run one workpiece (faults for 60 % of its clean time, then
-# liveness: ~0.24 s a run, where three took ~0.5 s) and a sample is recorded and verified (~1.5 s
-# each); the "rounds" seeds run three workpieces, so that a round comes again after the one a
-# fault crossed, and the broken-rule tests find their bugs within them (at seed 2).
+# The fixed, seeded budget of the test suite (81 seeds, were 18; the fuzz tests took 64 s of CPU
+# against 59 s before, measured back to back on a quiet machine). Most seeds run one workpiece
+# (faults for 60 % of its clean time, then liveness: ~0.24 s a run, where three took ~0.5 s) and a
+# sample is recorded and verified (~1.5 s each); the "rounds" seeds run three workpieces, so that a
+# round comes again after the one a fault crossed, and the broken-rule tests find their bugs
+# within them (at seed 2).
 BUDGET = (
     Budget(PAPER_CELL, "mixed", 64, 1, 16),
     Budget(PAPER_CELL, "rounds", 3, 3, 1),
