@@ -320,9 +320,8 @@ def verify_recording(
         describe,
         exact=exact, carried_in=run.part > 1 or start_states is not None, local_senders=local,
         monitored=monitored, stamps=run.stamps_on_run_clock, received_stamps=run.monitor_stamps_received,
-        truncated=run.truncation is not None,
     )
-    decoded = DecodedView(database, describe, truncated=run.truncation is not None)
+    decoded = DecodedView(database, describe)
     plugged = _plugged(_context(ReplayContext(run, cell, plan, database, describe, origins,
                                               secure=security.authenticator), snapshot))
     replayers: list[Replayer] = [inputs, *controllers.values(), *plugged, decoded]

@@ -147,17 +147,17 @@ class InputViews:
         monitored: bool,
         stamps: bool,
         received_stamps: bool = False,
-        truncated: bool = False,
     ) -> None:
         """`readers`: each replayed controller and what its port accepts; `carried_in`: the file
         does not begin the run; `local_senders`: the DBC nodes of this process (a frame in a first
         drain from any other may predate the monitor, when `monitored`); `stamps`: frames inside
         input images carry their drain's time; `received_stamps`: the monitor stamped each frame
         with when the bus received it, so a read that may go unmatched (a frame of a first drain,
-        perhaps never heard by the monitor) is not given a frame the bus received after it;
-        `truncated`: the file was cut (a killed process), and what its monitor's thread had not yet
-        written went with the cut: a read of another process's frame after the monitor's last
-        record waits for the end of the walk (in flight, if the monitor never got past it)."""
+        perhaps never heard by the monitor) is not given a frame the bus received after it.
+
+        A read of another process's frame after the monitor's last record waits for the end of
+        the walk: in a file cut by a kill (known only then), what the monitor's thread had not yet
+        written went with the cut, and such a read is in flight."""
         self.readers = {name: _Reader(name, accepts) for name, accepts in readers.items()}
         self.describe = describe
         self.exact = exact
@@ -169,7 +169,6 @@ class InputViews:
         tolerance = int(STAMP_TOLERANCE_S * NS_PER_S)
         self.lenient_lag_ns = min(self.lag_ns, tolerance) if received_stamps else self.lag_ns
         self.received_stamps = received_stamps
-        self.truncated = truncated
         self._monitored_ns = -1  # the latest frame of another process on record so far
         self._order = 0
         self.window_ns = int(ARRIVAL_WINDOW_S * NS_PER_S)
@@ -391,8 +390,8 @@ class InputViews:
         """Reads no frame on record matched within the arrival window."""
         for reader in self.readers.values():
             while reader.pending and now_ns - reader.pending[0].time_ns > self.lag_ns:
-                if self.truncated and self._past_monitor(reader.pending[0]):
-                    break  # the monitor's record of it may be in what the cut lost: see `finish`
+                if self._past_monitor(reader.pending[0]):
+                    break  # the monitor has not got past it yet (or never will, in a cut file): `finish`
                 divergence = self._unmatched(reader, reader.pending.popleft())
                 if divergence is not None:
                     return divergence
@@ -430,18 +429,17 @@ class InputViews:
 class DecodedView:
     """`/can/decoded` against a fresh decode of `/can/frames` with the attached DBC (a `Replayer`)."""
 
-    def __init__(self, database: Database, describe: Describer, truncated: bool = False) -> None:
-        """`truncated`: the file was cut (a killed process); the decoded records of its last
-        instant may have gone with the cut while their frames made it."""
+    def __init__(self, database: Database, describe: Describer) -> None:
         self.describe = describe
         self.database = database
-        self.truncated = truncated
         self.counts = ViewCounts()
-        self._undecoded: Divergence | None = None  # the last instant's, in a cut file
+        # Frames of the latest instant without their decoded records: a divergence unless the
+        # file ends there and was cut (a kill between the two records; known only at the end).
+        self._undecoded: tuple[Divergence, int] | None = None
 
     def step(self, records: Sequence[TraceRecord]) -> Divergence | None:
         if self._undecoded is not None:
-            return self._undecoded  # the file went on past that instant: not the cut
+            return self._undecoded[0]  # the file went on past that instant: not the cut
         waiting: deque[tuple[CanFrame, CanDecoded]] = deque()
         for record in records:
             if isinstance(record, CanFrame):
@@ -465,14 +463,16 @@ class DecodedView:
             frame, expected = waiting[0]
             divergence = Divergence(seconds(frame.time_ns), frame.node or "bus", DECODED, _decoded(expected),
                                     "nothing")
-            if not self.truncated:
-                return divergence
-            self._undecoded = divergence
-            self.counts.in_flight += len(waiting)
+            self._undecoded = divergence, len(waiting)
         return None
 
     def finish(self, truncated: bool) -> Divergence | None:
-        return None  # frames of the last instant of a cut file without their decoded records: in flight
+        if self._undecoded is None:
+            return None
+        if not truncated:
+            return self._undecoded[0]
+        self.counts.in_flight += self._undecoded[1]
+        return None
 
     def _decode(self, record: CanFrame) -> CanDecoded | None:
         """The record the recorder writes for this frame (`RecordingObserver.frame`), if any."""

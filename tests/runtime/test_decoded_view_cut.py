@@ -21,7 +21,7 @@ MS = 1_000_000
 
 
 def walk(groups: list[list], truncated: bool) -> float | None:
-    view = DecodedView(DATABASE, Describer(DATABASE), truncated=truncated)
+    view = DecodedView(DATABASE, Describer(DATABASE))
     for group in groups:
         divergence = view.step(group)
         if divergence is not None:

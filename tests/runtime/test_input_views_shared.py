@@ -33,11 +33,11 @@ def at(frame: RawFrame, time_ns: int) -> RawFrame:
     return RawFrame.from_message(frame.to_message(), time_ns)
 
 
-def views(received: bool = False, truncated: bool = False) -> InputViews:
+def views(received: bool = False) -> InputViews:
     status_id = DATABASE.get_message_by_name("R_Status").frame_id
     return InputViews({"R": lambda frame: frame.frame_id == status_id},
                       Describer(DATABASE), exact=False, carried_in=False, local_senders=["R"], monitored=True,
-                      stamps=True, received_stamps=received, truncated=truncated)
+                      stamps=True, received_stamps=received)
 
 
 def walk(records: list[CanFrame | ControlInputs], received: bool = False) -> str | None:
@@ -134,7 +134,7 @@ def test_in_a_cut_file_reads_after_the_monitors_last_record_are_in_flight() -> N
     tail = [drain((1100 + 100 * k) * MS, [frames[6 + k]]) for k in range(4)]
 
     def verdict(records: list[CanFrame | ControlInputs], truncated: bool) -> str | None:
-        replay = views(received=True, truncated=truncated)
+        replay = views(received=True)
         for record in records:
             divergence = replay.step([record])
             if divergence is not None:
