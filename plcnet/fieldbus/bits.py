@@ -154,19 +154,8 @@ def _crc15(bits: int, width: int) -> int:
 
 
 def _stuff_count(bits: int, width: int) -> int:
-    """`stuff_bits` over the `width` bits of a number: the leading `width % 8` bits at once
-    (`_STUFF_LEAD`), then a byte at a time through `_STUFF_TABLE` (the transmitter's state: last
-    bit and run length)."""
-    lead = width % 8
-    rest = width - lead
-    entry = _STUFF_LEAD[lead][bits >> rest]
-    state, count = entry >> 2, entry & 3
-    table = _STUFF_TABLE
-    for byte in (bits & ((1 << rest) - 1)).to_bytes(rest // 8, "big"):
-        entry = table[state << 8 | byte]
-        state = entry >> 2
-        count += entry & 3
-    return count
+    """`stuff_bits` over the `width` bits of a number, from the first bit (`_stuff_on`)."""
+    return _stuff_on(0, bits, width)[1]
 
 
 def _stuff_step(state: int, bit: int) -> tuple[int, int]:
@@ -190,9 +179,8 @@ def _stuff_through(state: int, value: int, width: int) -> int:
     return state << 2 | count
 
 
-# Per state and byte (`state << 8 | byte`); and from the first bit, per count of leading bits.
+# Per state and byte (`state << 8 | byte`); the CRC register from zero, per count of leading bits.
 _STUFF_TABLE = tuple(_stuff_through(state, byte, 8) for state in range(11) for byte in range(256))
-_STUFF_LEAD = tuple(tuple(_stuff_through(0, value, lead) for value in range(1 << lead)) for lead in range(8))
 _CRC15_LEAD = tuple(
     tuple(crc(_bits(value, lead), CRC15_POLY, 15) for value in range(1 << lead)) for lead in range(8)
 )

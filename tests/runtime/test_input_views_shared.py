@@ -40,13 +40,16 @@ def views(received: bool = False) -> InputViews:
                       stamps=True, received_stamps=received)
 
 
-def walk(records: list[CanFrame | ControlInputs], received: bool = False) -> str | None:
+def walk(records: list[CanFrame | ControlInputs], received: bool = False,
+         truncated: bool = False) -> str | None:
+    """The first divergence's time and what was found, or None: the whole walk, then its end (of
+    a file cut by a kill when `truncated`)."""
     replay = views(received)
     for record in records:
         divergence = replay.step([record])
         if divergence is not None:
             return f"{divergence.time:.3f} {divergence.found}"
-    divergence = replay.finish(False)
+    divergence = replay.finish(truncated)
     return None if divergence is None else f"{divergence.time:.3f} {divergence.found}"
 
 
@@ -134,13 +137,8 @@ def test_in_a_cut_file_reads_after_the_monitors_last_record_are_in_flight() -> N
     tail = [drain((1100 + 100 * k) * MS, [frames[6 + k]]) for k in range(4)]
 
     def verdict(records: list[CanFrame | ControlInputs], truncated: bool) -> str | None:
-        replay = views(received=True)
-        for record in records:
-            divergence = replay.step([record])
-            if divergence is not None:
-                return f"{divergence.time:.3f}"
-        divergence = replay.finish(truncated)
-        return None if divergence is None else f"{divergence.time:.3f}"
+        found = walk(records, received=True, truncated=truncated)
+        return None if found is None else found.split()[0]
 
     recorded = [heard((900 + 20 * k) * MS, frames[k]) for k in range(6)]  # the last at 1.000 s
     walk_ = [recorded[0], drain(905 * MS, [frames[0]]), *recorded[1:], drain(1001 * MS, frames[1:6]), *tail]
