@@ -73,6 +73,12 @@ def _frame_count(path: Path) -> int:
         return 0
 
 
+def _interruptible() -> None:
+    """In the child, before it starts: SIGINT as a terminal's Ctrl-C gives it. A suite run as a
+    background job ignores SIGINT, and a child inherits that: `can_logger` would never stop."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_can_logger_records_and_can_player_plays_over_a_remote_bus(tmp_path: Path) -> None:
     path = tmp_path / "logged.mcap"
     sent = [
@@ -89,6 +95,7 @@ def test_can_logger_records_and_can_player_plays_over_a_remote_bus(tmp_path: Pat
             stdin=subprocess.DEVNULL,
             text=True,
             env=env,
+            preexec_fn=_interruptible,
         )
         try:
             assert logger.stdout is not None
