@@ -223,10 +223,10 @@ class InputViews:
             if self._heard_ns is None:
                 self._heard_ns = record.time_ns
             self._monitored_ns = max(self._monitored_ns, record.time_ns)
+        self._order += 1
         for reader in self.readers.values():
             if (record.direction == "tx" and record.node == reader.name) or not reader.accepts(frame):
                 continue
-            self._order += 1
             sent = _Sent(key, record.time_ns, record.node, monitored, frame, self._order)
             if not self.exact and monitored and self._read_earlier(reader, sent):
                 continue
@@ -321,8 +321,9 @@ class InputViews:
         return None, carried
 
     def _shared_drain(self, reader: _Reader, record: ControlInputs, first: bool) -> _Drained:
-        """Each frame read is the earliest unread one of its content; a frame recorded long enough
-        before this drain and never read vanished."""
+        """Each frame read is the earliest unread one of its content (in a first drain, frames of
+        other processes are matched from its end: `_align_from_the_end`); a frame recorded long
+        enough before this drain and never read vanished."""
         pending = 0
         aligned = self._align_from_the_end(reader, record.frames) if first and self.received_stamps else None
         for index, raw in enumerate(record.frames):
