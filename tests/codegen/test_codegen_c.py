@@ -14,6 +14,7 @@ import shutil
 import subprocess
 import sys
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -32,13 +33,9 @@ NODES = ("system", "CV1", "R", "MC", "CV2")
 
 
 @pytest.fixture(scope="session")
-def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def built(c_programs: Callable[[Path], Path]) -> Path:
     """The robot cell's controllers, generated and built once."""
-    out = tmp_path_factory.mktemp("codegen") / "c"
-    assert main(["codegen", str(CELL), "-o", str(out)]) == 0
-    done = subprocess.run(["make", "-s", "-j2", "-C", str(out)], capture_output=True, text=True, check=False)
-    assert done.returncode == 0, done.stderr
-    return out
+    return c_programs(CELL)
 
 
 @pytest.fixture(scope="session")

@@ -30,7 +30,7 @@ from plcnet.rulebook import load
 from plcnet.runtime.lockstep import on_grid
 from plcnet.runtime.plan import plan_for_design
 from plcnet.runtime.replay_external import ExternalController
-from plcnet.testing.hilcell import start_cell
+from plcnet.testing.recorded import LOSSY_FIRMWARE, record_faults_hold_and_reset
 from plcnet.trace.reader import TraceReader
 from plcnet.trace.records import CanRejected, CellEvent, ControlInputs
 from plcnet.trace.replay import RecordedRun
@@ -56,17 +56,7 @@ def faulty(tmp_path_factory: pytest.TempPathFactory) -> Path:
     falls silent 3 s after the start (the cell holds) and runs again a second later, and the
     operator resets the cell half a second after that."""
     path = tmp_path_factory.mktemp("external") / "faulty.mcap"
-    faults = {"MC": {"drop": 0.03, "corrupt": 0.03, "duplicate": 0.03, "seed": 5}}
-    cell = start_cell(PAPER, faults=faults, record=path)
-    run = cell.run
-    run.start()
-    node = run.machine("CV2")
-    run.scheduler.after(3.0, node.crash, "test.crash")
-    run.scheduler.after(4.0, node.resume, "test.resume")
-    run.scheduler.after(4.5, run.reset, "test.reset")
-    assert cell.run_until(lambda: run.workpieces_out >= 1, timeout=60.0)
-    cell.close()
-    return path
+    return record_faults_hold_and_reset(PAPER, path, firmware_faults={"MC": LOSSY_FIRMWARE}, silent="CV2")
 
 
 def _recorded(tmp_path_factory: pytest.TempPathFactory, cell: Path) -> Path:
@@ -94,10 +84,10 @@ def test_the_reference_program_verifies_every_controller_of_a_run_with_faults(
     assert "(system, CV1, R, MC, CV2 by external programs)" in out[-1]
 
 
-@pytest.mark.parametrize("cell", ["two_robot_cell.yaml", "two_step_line.yaml"])
-def test_the_reference_program_verifies_every_controller_of_the_other_cells(
-    cell: str, tmp_path_factory: pytest.TempPathFactory, capsys: pytest.CaptureFixture[str]
+def test_the_reference_program_verifies_every_controller_of_another_cell(
+    tmp_path_factory: pytest.TempPathFactory, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    cell = "two_robot_cell.yaml"  # two robots in one hop; the C programs take the third cell too
     path = _recorded(tmp_path_factory, CELLS / cell)
     nodes = RecordedRun(path).nodes
     assert len(nodes) >= 6
