@@ -75,10 +75,15 @@ def clear_states(folder: Path, cell: str, controllers: Iterable[str]) -> list[Pa
 
 
 class StateFile:
-    """The retained state of one controller: read once at start, written on every change."""
+    """The retained state of one controller: read once at start, written on every change.
+
+    With `background`, writes go to a thread of its own that ends after `idle_s` with nothing to
+    write (the next write starts another), so a process that builds controllers again and again
+    (tests, fuzz campaigns, an in-process restart) keeps no thread per controller it dropped.
+    """
 
     def __init__(self, path: Path, plan: CellPlan, controller: str, digest: str | None = None,
-                 *, background: bool = False) -> None:
+                 *, background: bool = False, idle_s: float = 5.0) -> None:
         self.path = Path(path)
         self.plan = plan
         self.controller = controller
@@ -88,6 +93,7 @@ class StateFile:
         self.write_s_max = 0.0
         self.problem: str | None = None  # why the last write failed
         self.background = background
+        self.idle_s = idle_s
         self._lock = threading.Condition()
         self._state: bytes | None = None  # the newest state not yet written
         self._then: list[Callable[[], None]] = []  # output images waiting for it, in order
@@ -137,8 +143,11 @@ class StateFile:
     def _work(self) -> None:
         while True:
             with self._lock:
-                while self._state is None and not self._then:
-                    self._lock.wait()
+                if self._state is None and not self._then:
+                    self._lock.wait(self.idle_s)
+                if self._state is None and not self._then:
+                    self._thread = None  # idle: `write` starts a thread again when it needs one
+                    return
                 state, self._state = self._state, None
                 then, self._then = self._then, []
                 self._busy = True

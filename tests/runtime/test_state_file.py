@@ -56,6 +56,26 @@ def test_no_output_image_leaves_before_its_state_is_on_disk(tmp_path: Path) -> N
     assert all(on_disk >= k for k, on_disk in enumerate(seen_on_disk)), seen_on_disk
 
 
+def _writer_threads() -> list[threading.Thread]:
+    return [t for t in threading.enumerate() if t.name == "plcnet-retain-R" and t.is_alive()]
+
+
+def test_an_idle_background_writer_ends_its_thread_and_the_next_write_starts_one(tmp_path: Path) -> None:
+    before = set(_writer_threads())
+    file = StateFile(tmp_path / "s.state.json", PLAN, "R", background=True, idle_s=0.05)
+    for round_ in range(3):  # each round: a thread of its own, gone once the file is idle
+        file.write(a_state(round_))
+        file.flush()
+        assert file.load() == a_state(round_)
+        ended = threading.Event()
+        for _ in range(400):
+            if not set(_writer_threads()) - before:
+                ended.set()
+                break
+            threading.Event().wait(0.01)
+        assert ended.is_set(), "the idle writer's thread is still alive"
+
+
 def test_a_state_that_cannot_be_written_is_reported_for_the_next_scan(tmp_path: Path) -> None:
     file = StateFile(tmp_path / "gone" / "s.state.json", PLAN, "R", background=True)
     done = threading.Event()
