@@ -24,8 +24,10 @@ from plcnet.control.stats import ScanTiming
 from plcnet.fieldbus import function_of, messages_by_id
 from plcnet.fuzz.schedule import CONTROLLER_FRAMES, DEVICE_FRAMES, Fault, Schedule
 from plcnet.runtime.cellrun import CellRun
-from plcnet.testing.faulty_bus import FaultyBus, flip_a_bit
+from plcnet.testing.faulty_bus import FaultyBus
 from plcnet.testing.restart import MemoryRetain, kill, restart, retain_all
+from plcnet.trace.records import TraceRecord
+from plcnet.trace.records.fate import DELAYED, DUPLICATED, LOST
 
 
 def function_name(message: str) -> str:
@@ -76,11 +78,12 @@ class ScheduledBus(FaultyBus):
     go on: they overtake it."""
 
     def __init__(self, bus: can.BusABC, rng: random.Random, scheduler: Scheduler,
-                 windows: list[Fault], functions: dict[int, str] | None = None) -> None:
+                 windows: list[Fault], functions: dict[int, str] | None = None,
+                 node: str | None = None) -> None:
         self.scheduler = scheduler
         self.windows = windows
         self.functions = functions or {}  # frame id -> its message's function ("report", ...)
-        super().__init__(bus, rng)
+        super().__init__(bus, rng, node=node)
 
     def _open(self, kind: str, now: float, function: str) -> list[Fault]:
         return [f for f in self.windows
@@ -93,24 +96,27 @@ class ScheduledBus(FaultyBus):
         now = self.scheduler.now()
         if any(f.kind == "bus_off" and f.at <= now < f.end for f in self.windows):
             self.faults["bus_off"] += 1
+            self.fate(msg, LOST)
             return
         rng = self.rng
         function = self.functions.get(msg.arbitration_id, "")
         if rng.random() < self._rate("delay", now, function):
             hold = max(f.amount for f in self._open("delay", now, function))
             self.faults["delayed"] += 1
+            self.fate(msg, DELAYED, at=now + hold)
             self.scheduler.after(hold, lambda: self._late(msg, timeout), "fuzz.delayed")
             return
         if rng.random() < self._rate("drop", now, function):
             self.faults["dropped"] += 1
+            self.fate(msg, LOST)
             return  # the sender believes it went out, as with a frame lost on the wire
         sent = msg
         if rng.random() < self._rate("corrupt", now, function) and msg.data:
-            sent = flip_a_bit(msg, rng)
-            self.faults["corrupted"] += 1
+            sent = self.damaged(msg)
         if rng.random() < self._rate("duplicate", now, function):
             self.faults["duplicated"] += 1
             lag = max(f.amount for f in self._open("duplicate", now, function))
+            self.fate(msg, DUPLICATED, at=now + lag)
             if lag:  # the copy comes late, after what the sender said since (a slow gateway's)
                 self.scheduler.after(lag, lambda: self._late(sent, timeout), "fuzz.copy")
             else:
@@ -131,6 +137,7 @@ class Injection:
         self.counts: Counter[str] = Counter()
         self.buses: list[ScheduledBus] = []
         self.restarted: set[str] = set()
+        self._write: Callable[[TraceRecord], None] | None = None  # the recording's, once attached
         self.functions = {frame_id: function_name(m.name)
                           for frame_id, m in messages_by_id(run.database).items()}
         kinds = {f.kind for f in schedule.faults}
@@ -151,9 +158,17 @@ class Injection:
             return
         node = self.run.controllers[name]
         rng = random.Random(f"plcnet-fuzz/{self.schedule.seed}/{name}")
-        bus = ScheduledBus(node.port.bus, rng, self.run.scheduler, windows, self.functions)
+        bus = ScheduledBus(node.port.bus, rng, self.run.scheduler, windows, self.functions, name)
+        if self._write is not None:
+            bus.record_fates(self._write, self.run.scheduler.now)
         node.port.bus = bus
         self.buses.append(bus)
+
+    def record_to(self, write: Callable[[TraceRecord], None]) -> None:
+        """Put what the wire did to each frame on record (`/can/fate`) with `write`, a recorder's."""
+        self._write = write
+        for bus in self.buses:
+            bus.record_fates(write, self.run.scheduler.now)
 
     def arm(self) -> None:
         """Schedule the silences and restarts (call once the run started)."""

@@ -139,6 +139,8 @@ def run_schedule(target: Target, schedule: Schedule, record: Path | None = None,
         if setup is not None:
             setup(run)
         with open_recording(run, record, None, "sim") as recording:
+            if recording is not None:  # what the injectors did to each frame, on record
+                injection.record_to(lambda item: recording.recorder.write(item))
             try:
                 run.start()
                 injection.arm()

@@ -37,9 +37,10 @@ COMMANDS = ("stall", "fail")
 NODES = ("silent", "restart", "slow", "bus_off")
 KINDS = (*CONTROLLER_FRAMES, *DEVICE_FRAMES, *COMMANDS, "babble", *NODES)
 
-# What `replay --verify` re-executes: a controller's frames are on record as its scan made them,
-# so a fault between its scan and the wire, or a new process, is not in the recording.
-NOT_REPLAYED = frozenset({*CONTROLLER_FRAMES, "restart", "bus_off"})
+# What `replay --verify` cannot re-execute. A controller's frames are on record as its scan made
+# them and what the injector did to each on the wire as its fate (`/can/fate`), which the verify
+# honours; a restart's new process is not re-executed (it would begin from its retained state).
+NOT_REPLAYED = frozenset({"restart"})
 
 PROFILES: dict[str, tuple[str, ...]] = {
     "mixed": KINDS,

@@ -8,7 +8,8 @@ verdict:
 1. `InputViews` (`plcnet.runtime.replay_views`): every frame a scan read was on the bus, sent
    before it by another node, and every frame on the bus a controller receives was read by
    exactly one of its drains (or is one of the exceptions, counted: in flight at the end, drained
-   stale at a resume, sent before the file began);
+   stale at a resume, sent before the file began); the bus as the wire carried it, where a fault
+   injector says on `/can/fate` what it did to a frame (lost, corrupted, duplicated, delayed);
 2. one `ControllerReplay` per recorded controller (`plcnet.runtime.replay_node`): re-executed from
    its recorded inputs, its frames, firings, gate changes and rejections compared in order;
 3. the replayers plugged in (a device re-execution, below);
@@ -84,7 +85,7 @@ from plcnet.runtime.replay_secoc import RecordedSecurity
 from plcnet.runtime.replay_views import DecodedView, InputViews, ViewCounts, port_filter
 from plcnet.runtime.wording import CYCLES_WITH_WORK, plural
 from plcnet.trace.reader import Truncation
-from plcnet.trace.records import Snapshot
+from plcnet.trace.records import FrameFate, Snapshot
 from plcnet.trace.replay import REPLAYED, RecordedRun, seconds
 
 DEVICE_REPLAYERS = "plcnet.runtime.replay_devices"  # plugs in with `replayers(context)`
@@ -147,11 +148,12 @@ class VerifyReport:
         gates = sum(c.gates for c in self.counts.values())
         rejections = sum(c.rejections for c in self.counts.values())
         how = "in order" if self.exact else "as on a shared bus"
+        fates = f", {plural(v.fates, 'fate')} of the wire (/can/fate) honoured" if v.fates else ""
         return (
             f"{self.path}: {plural(v.frames, 'frame')} on /can/frames, {v.decoded} decoded again; "
             f"{plural(v.reads, 'frame')} read by scans, each on the bus ({how}), "
             f"{v.stale} drained stale at a resume, {v.in_flight} in flight at the end, "
-            f"{v.carried} sent before the file; {plural(gates, 'gate change')} and "
+            f"{v.carried} sent before the file{fates}; {plural(gates, 'gate change')} and "
             f"{plural(rejections, 'rejection')} recomputed"
         )
 
@@ -329,7 +331,7 @@ def verify_recording(
     divergence: Divergence | None = None
     end = 0.0
     try:
-        for group in run.groups(*REPLAYED, *kinds):
+        for group in run.groups(*REPLAYED, FrameFate, *kinds):
             end = seconds(group[0].time_ns)
             divergence = _first(replayer.step(group) for replayer in replayers)
             if divergence is not None:

@@ -13,7 +13,11 @@ what it sends is compared with the recording, stream by stream and in order: eve
 (time and bytes), `/device/state` and `/cell/workpieces`. The first difference is a `Divergence`
 (time, node, topic, expected, found); something the devices did that the record lacks shows at the
 next recorded time after it (at the last one it is not held against them: a run stops in the
-middle of an instant).
+middle of an instant). A frame with fates on record (`/can/fate`: a fault injector between its
+sender and the wire) goes on the replay's wire as the run's wire carried it: not at all (lost),
+with its damaged bytes, once more at its copy's time, or at its delivery (delayed); its sender's
+port tells the in-process wake-ups of the frame as sent, as the run's did (a damaged copy, a
+different frame, wakes nobody on a timed wire).
 
 A part of a rotated recording begins with the devices' saved state in its `/snapshot`
 (`Emulator.saved`); `end_state()` is where the devices ended. Where a device was real or in
@@ -44,8 +48,18 @@ from plcnet.runtime.cellrun import SIM_INTERFACE
 from plcnet.runtime.recording import RecordingObserver
 from plcnet.runtime.replay import ReplayContext
 from plcnet.runtime.replay_base import Divergence, Replayer, frame_key, message_key
+from plcnet.runtime.replay_views import wire_fates
 from plcnet.runtime.wording import plural
-from plcnet.trace.records import CanFrame, DeviceState, TraceRecord, Workpiece, WorkpieceStep, time_ns_of
+from plcnet.trace.records import (
+    CanFrame,
+    DeviceState,
+    FrameFate,
+    TraceRecord,
+    Workpiece,
+    WorkpieceStep,
+    time_ns_of,
+)
+from plcnet.trace.records.fate import CORRUPTED, DELAYED, DUPLICATED, LOST
 from plcnet.trace.replay import seconds
 
 KINDS: tuple[type[TraceRecord], ...] = (DeviceState, Workpiece)  # read besides the controllers' kinds
@@ -184,10 +198,11 @@ class DeviceReplay:
         grid = origin + round((t - origin) / period) * period
         return grid if abs(grid - t) <= GRID_SNAP_S else t
 
-    def _inject(self, record: CanFrame) -> list[bool]:
+    def _inject(self, record: CanFrame, fates: list[FrameFate] | None = None) -> list[bool]:
         """Put the recorded frame on the wire from its sender at the float its scheduler had (a
         task run late, woken by what a device did, sends at the device's time: then it is due
-        in the past here too, and runs next); a list that holds True once it is sent."""
+        in the past here too, and runs next), as the wire carried it (`fates`); a list that holds
+        True once it is sent."""
         msg = record.to_message()
         name = self.describe.name(msg)
         heartbeat = name is not None and function_of(name) is Function.HEARTBEAT
@@ -196,9 +211,13 @@ class DeviceReplay:
             sender = self.senders[str(record.node)] = SimBus(wire=self.wire, node=str(record.node))
 
         sent: list[bool] = []
+        now, later = _on_wire(msg, fates or ())
+        for at, copy in later:
+            self.scheduler.at(at, lambda copy=copy: sender.send(copy), "replayed copy", rank=self.rank)
 
         def send() -> None:
-            sender.send(msg)
+            for copy in now:
+                sender.send(copy)
             # As the run's ports: heartbeats only refresh, they wake nobody; nor does a frame of a
             # node with no port here (recorded "rx", a rogue's): it passed no in-process wire.
             if not heartbeat and record.direction == "tx":
@@ -218,13 +237,14 @@ class DeviceReplay:
         at = seconds(time_ns)
         self.scheduler.run(until=at - HALF_NS)
         divergence = self._overdue(time_ns)
-        for record in records:
+        fates, _ = wire_fates(records)  # a fate of no frame: the input views' divergence
+        for index, record in enumerate(records):
             if divergence is not None:
                 return divergence
             if isinstance(record, CanFrame) and not (record.direction == "tx" and record.node in self.nodes):
                 # Up to the send only: what comes later at that instant (the wire's arbitration,
                 # after every task of the instant) waits for the instant's other frames, as in the run.
-                sent = self._inject(record)
+                sent = self._inject(record, fates.get(index))
                 self.scheduler.run(stop=lambda sent=sent: bool(sent))
             elif isinstance(record, CanFrame | DeviceState | Workpiece):
                 produced = self._stream(record)
@@ -315,6 +335,26 @@ class DeviceReplay:
             return Divergence(at, "plant", WORKPIECES, _workpiece(piece), _workpiece(record))
         self.counts["workpieces"] += 1
         return None
+
+
+def _on_wire(msg: can.Message, fates: Sequence[FrameFate]) -> tuple[list[can.Message],
+                                                                  list[tuple[float, can.Message]]]:
+    """What the wire carried of `msg` at its send, and later (time, frame), after its fates: the
+    same message object where it carried the frame as sent (a wake-up follows the sent object)."""
+    carried = msg
+    now: list[can.Message] = [] if fates and fates[0].fate in (LOST, DELAYED) else [msg]
+    later: list[tuple[float, can.Message]] = []
+    for fate in fates:
+        if fate.fate == CORRUPTED:
+            carried = fate.on_wire().to_message(is_rx=False)
+            now = [carried]
+        elif fate.fate in (DUPLICATED, DELAYED):
+            copy = carried if fate.fate == DUPLICATED else msg
+            if fate.at_ns == fate.time_ns:
+                now.append(copy)
+            else:
+                later.append((seconds(fate.at_ns or 0), copy))
+    return now, later
 
 
 def _plain(value: Any) -> str:

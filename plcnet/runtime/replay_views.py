@@ -17,6 +17,14 @@ of every frame on `/can/frames`). They must tell one story:
   processes, frames of those processes in a controller's first drain, sent before the bus monitor
   listened). In a recording whose frames carry the run's clock, each frame inside an input image
   is stamped with the time its scan drained it.
+- The wire's fates (`/can/fate`, written by a fault injector between a sender and the wire:
+  `plcnet.trace.records.FrameFate`): a frame lost is on the wire for nobody, a corrupted one
+  carries its damaged bytes, a duplicated one is on it once more (at its copy's time), a delayed
+  one only from its delivery. Each fate must be of a frame its sender recorded at that instant
+  (`wire_fates`), in an order an injector can do them (one corruption before any copy; a loss or
+  a delay alone), else it is a divergence; and readers are held to the frames as the wire carried
+  them, so a fate that says other than what was read (damaged bytes no reader got, a "lost" frame
+  a scan read) is a divergence as well.
 - `DecodedView`: every record on `/can/decoded` is the decode, with the attached DBC, of a frame
   on `/can/frames` of the same time, and every frame that decodes has its record.
 
@@ -44,6 +52,7 @@ How strictly the reads are matched depends on how the bus delivers:
 
 from __future__ import annotations
 
+import heapq
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -52,7 +61,16 @@ from typing import Any
 from cantools.database.can import Database
 
 from plcnet.runtime.replay_base import Describer, Divergence, FrameKey, frame_key
-from plcnet.trace.records import NS_PER_S, CanDecoded, CanFrame, ControlInputs, RawFrame, TraceRecord
+from plcnet.trace.records import (
+    NS_PER_S,
+    CanDecoded,
+    CanFrame,
+    ControlInputs,
+    FrameFate,
+    RawFrame,
+    TraceRecord,
+)
+from plcnet.trace.records.fate import CORRUPTED, DELAYED, DUPLICATED, LOST
 from plcnet.trace.replay import seconds
 
 ARRIVAL_WINDOW_S = 1.0  # on a shared bus: the longest a frame may take from its record to a read
@@ -60,7 +78,7 @@ MONITOR_LAG_S = 0.2  # on a shared bus: the longest the monitor may record a fra
 # With the bus's receive time as the monitor's stamp, a frame is on record at or before the scan that
 # read it, but for the mapping of the bus's clock onto the run's (`plcnet.clock.WallStamps`).
 STAMP_TOLERANCE_S = 0.005
-INPUTS, DECODED = ControlInputs.TOPIC.topic, CanDecoded.TOPIC.topic
+INPUTS, DECODED, FATES = ControlInputs.TOPIC.topic, CanDecoded.TOPIC.topic, FrameFate.TOPIC.topic
 
 Accepts = Callable[[RawFrame], bool]
 _Drained = tuple[Divergence | None, int]  # the divergence, and the frames not yet counted as read
@@ -77,6 +95,7 @@ class ViewCounts:
     stale: int = 0
     in_flight: int = 0
     carried: int = 0
+    fates: int = 0  # what the wire did to frames (lost, corrupted, duplicated, delayed), honoured
 
 
 @dataclass(slots=True, eq=False)
@@ -113,6 +132,49 @@ class _Reader:
     # or one before the monitor listened): a later read of the same content may take one back.
     lenient: dict[FrameKey, deque[_Sent]] = field(default_factory=dict)
     drains: int = 0
+
+
+Fates = dict[int, list[FrameFate]]  # a record's index in its instant -> the fates of its frame
+
+
+def wire_fates(records: Sequence[TraceRecord]) -> tuple[Fates, FrameFate | None]:
+    """Each frame sent at this instant (its index in `records`) with its fates on record, and the
+    first fate of no frame: of a frame no record of this instant shows its node sending (before
+    or after the fate: a frame sent from a scan is on record before it goes out, one sent outside
+    a scan once it went), or one an injector cannot have done (after a loss or a delay, a
+    corruption after a copy)."""
+    fates: Fates = {}
+    if not any(type(record) is FrameFate for record in records):
+        return fates, None
+    sent: dict[tuple[str | None, FrameKey], list[int]] = {}
+    said: list[FrameFate] = []
+    for index, record in enumerate(records):
+        if type(record) is CanFrame:
+            if record.direction == "tx":
+                sent.setdefault((record.node, frame_key(record.frame)), []).append(index)
+        elif type(record) is FrameFate:
+            said.append(record)
+    for fate in said:
+        for candidate in sent.get((fate.node, frame_key(fate.frame)), ()):
+            if _may_follow(fates.get(candidate, []), fate.fate):
+                fates.setdefault(candidate, []).append(fate)
+                break
+        else:
+            return fates, fate
+    return fates, None
+
+
+def _may_follow(done: list[FrameFate], fate: str) -> bool:
+    """Whether an injector can do `fate` to a frame after `done` (its order: a loss or a delay
+    is all that happens to a frame; a corruption comes first, copies after it)."""
+    if not done:
+        return True
+    return fate == DUPLICATED and all(f.fate in (CORRUPTED, DUPLICATED) for f in done)
+
+
+def fate_text(describe: Describer, fate: FrameFate) -> str:
+    by = fate.node or "an unknown sender"
+    return f"{describe.raw(fate.frame)} sent by {by}: {fate.describe()}"
 
 
 def port_filter(filters: Sequence[Mapping[str, Any]] | None) -> Accepts:
@@ -175,6 +237,8 @@ class InputViews:
         self.counts = ViewCounts()
         self._heard_ns: int | None = None  # when the monitor recorded its first frame from elsewhere
         self._end_ns = 0  # the latest record walked
+        # Copies and delayed frames the wire carries later: (time, order, sender, frame).
+        self._due: list[tuple[int, int, str | None, RawFrame]] = []
         self._sender_of: dict[int, str | None] = {
             frame_id: (message.senders[0] if message.senders else None)
             for frame_id, message in describe.messages.items()
@@ -185,10 +249,17 @@ class InputViews:
     def step(self, records: Sequence[TraceRecord]) -> Divergence | None:
         if records:
             self._end_ns = max(self._end_ns, records[-1].time_ns)
-        for record in records:
+            self._deliver(records[0].time_ns)
+        fates, stray = wire_fates(records)
+        if stray is not None:
+            expected = (f"a frame {stray.node or 'its sender'} sent at t={seconds(stray.time_ns):.6f} s on "
+                        f"/can/frames, with fates an injector can give it")
+            return Divergence(seconds(stray.time_ns), stray.node or "bus", FATES, expected,
+                              fate_text(self.describe, stray))
+        for index, record in enumerate(records):
             divergence = None
             if isinstance(record, CanFrame):
-                self._on_bus(record)
+                self._on_bus(record, fates.get(index))
             elif isinstance(record, ControlInputs) and record.node in self.readers:
                 divergence = self._drain(self.readers[record.node], record)
             if divergence is not None:
@@ -199,7 +270,10 @@ class InputViews:
 
     def finish(self, truncated: bool) -> Divergence | None:
         """The end of the walk. In a file cut short (a killed process), a frame read within the
-        monitor's lag of the cut may have had its record in what was lost: in flight, not gone."""
+        monitor's lag of the cut may have had its record in what was lost: in flight, not gone.
+        A copy or a delayed frame due after the last record never reached the wire on record."""
+        self.counts.in_flight += len(self._due)
+        self._due.clear()
         for reader in self.readers.values():
             while reader.pending:
                 read = reader.pending.popleft()
@@ -214,20 +288,46 @@ class InputViews:
 
     # -- the bus -----------------------------------------------------------------------------
 
-    def _on_bus(self, record: CanFrame) -> None:
+    def _on_bus(self, record: CanFrame, fates: list[FrameFate] | None = None) -> None:
         self.counts.frames += 1
         frame = record.frame
-        key = frame_key(frame)
         monitored = record.direction == "rx"
         if monitored and self._elsewhere(frame):
             if self._heard_ns is None:
                 self._heard_ns = record.time_ns
             self._monitored_ns = max(self._monitored_ns, record.time_ns)
+        if not fates:
+            self._put(record.node, record.direction, frame, monitored)
+            return
+        self.counts.fates += len(fates)
+        carried = frame
+        for fate in fates:  # in the order the injector did them (`wire_fates`)
+            if fate.fate == CORRUPTED:
+                carried = fate.on_wire()
+            elif fate.fate == DUPLICATED and fate.at_ns == record.time_ns:
+                self._put(record.node, record.direction, carried, monitored)
+            elif fate.fate in (DUPLICATED, DELAYED):
+                late = replace_time(carried, fate.at_ns)
+                heapq.heappush(self._due, (late.time_ns, self._order, record.node, late))
+                self._order += 1
+        if fates[0].fate not in (LOST, DELAYED):
+            self._put(record.node, record.direction, carried, monitored)
+
+    def _deliver(self, now_ns: int) -> None:
+        """Put on the bus the copies and delayed frames due by this instant (before its records)."""
+        due = self._due
+        while due and due[0][0] <= now_ns:
+            _, _, node, frame = heapq.heappop(due)
+            self._put(node, "tx", frame, False)
+
+    def _put(self, node: str | None, direction: str, frame: RawFrame, monitored: bool) -> None:
+        """A frame on the wire: for each reader whose port accepts it, one to read."""
+        key = frame_key(frame)
         self._order += 1
         for reader in self.readers.values():
-            if (record.direction == "tx" and record.node == reader.name) or not reader.accepts(frame):
+            if (direction == "tx" and node == reader.name) or not reader.accepts(frame):
                 continue
-            sent = _Sent(key, record.time_ns, record.node, monitored, frame, self._order)
+            sent = _Sent(key, frame.time_ns, node, monitored, frame, self._order)
             if not self.exact and monitored and self._read_earlier(reader, sent):
                 continue
             reader.queue.append(sent)
@@ -425,6 +525,14 @@ class InputViews:
 
     def _diverge(self, record: ControlInputs, expected: str, found: str) -> Divergence:
         return Divergence(seconds(record.time_ns), record.node, INPUTS, expected, found)
+
+
+def replace_time(frame: RawFrame, time_ns: int | None) -> RawFrame:
+    """`frame` at another time (a copy's or a delayed frame's on the wire)."""
+    if time_ns is None or time_ns == frame.time_ns:
+        return frame
+    return RawFrame(time_ns, frame.frame_id, frame.extended, frame.remote, frame.error, frame.fd,
+                    frame.brs, frame.esi, frame.dlc, frame.data, frame.channel)
 
 
 class DecodedView:

@@ -70,8 +70,9 @@ def test_every_message_validates_against_its_channel_schema(sample: Path) -> Non
             data = message.data if channel.message_encoding == "protobuf" else json.loads(message.data)
             validators[channel.topic](data)
             seen.add(channel.topic)
-    # a snapshot only where a rotated recording's part begins, wire timing only on a timed simulated wire
-    assert seen == set(channels) - {"/snapshot", "/can/wire"}
+    # a snapshot only where a rotated recording's part begins, wire timing only on a timed simulated
+    # wire, fates only where a fault injector acted between a sender and the wire
+    assert seen == set(channels) - {"/snapshot", "/can/wire", "/can/fate"}
 
 
 def test_frames_round_trip_exactly(tmp_path: Path) -> None:

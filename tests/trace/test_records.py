@@ -30,6 +30,7 @@ from plcnet.trace.records import (
     ControlInputs,
     DeviceState,
     EventKind,
+    FrameFate,
     NetFiring,
     NetGate,
     RawFrame,
@@ -104,6 +105,13 @@ RECORDS[WireTiming] = st.builds(
         t[2], frame_id, extended, node, t[0], t[1], busy, losses, errors),
     st.lists(times, min_size=3, max_size=3).map(sorted), st.integers(min_value=0, max_value=0x1FFFFFFF),
     st.booleans(), optional_names, st.floats(min_value=0, max_value=1), counts, counts,
+)
+RECORDS[FrameFate] = st.builds(
+    lambda frame, node, fate, flip, late: FrameFate(
+        frame, node, fate, bytes([frame.data[0] ^ flip]) + frame.data[1:] if fate == "corrupted" else None,
+        frame.time_ns + late if fate in ("duplicated", "delayed") else None),
+    raw_frames.filter(lambda frame: frame.data), optional_names,
+    st.sampled_from(["lost", "corrupted", "duplicated", "delayed"]), st.integers(1, 255), counts,
 )
 any_record = st.one_of(*RECORDS.values())
 
@@ -238,8 +246,8 @@ def test_an_old_recording_reads_into_records_that_write_the_same_json() -> None:
                 assert record.fields == {k: v for k, v in data["fields"].items() if k != "what"}
                 continue
             assert record.json_bytes() == message.data
-    # a part of a rotated recording begins with a snapshot; wire timing is newer than the sample
-    assert seen == set(RECORD_TYPES) - {Snapshot, WireTiming}
+    # a part of a rotated recording begins with a snapshot; wire timing and fates are newer
+    assert seen == set(RECORD_TYPES) - {Snapshot, WireTiming, FrameFate}
     assert [(event.kind, event.fields) for event in legacy] == [
         (EventKind.GLOBAL, {"gid": "G1"}), (EventKind.REFIRE, {}),
     ]

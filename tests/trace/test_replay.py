@@ -39,6 +39,7 @@ from plcnet.trace.records import (
     CanRejected,
     ControlInputs,
     DeviceState,
+    FrameFate,
     NetFiring,
     RawFrame,
     Snapshot,
@@ -288,8 +289,9 @@ def test_a_real_clock_recording_verifies(tmp_path: Path, capsys: pytest.CaptureF
 def test_a_run_recording_is_self_contained(recording: Path) -> None:
     reader = TraceReader(recording)
     kinds = {type(record) for record in reader.records()}
-    # rejections only where a frame was bad, snapshots where a rotated recording's part begins
-    assert set(RECORD_TYPES) - {CanRejected, Snapshot} <= kinds
+    # rejections only where a frame was bad, snapshots where a rotated recording's part begins,
+    # fates where a fault injector acted between a sender and the wire
+    assert set(RECORD_TYPES) - {CanRejected, Snapshot, FrameFate} <= kinds
     info = reader.metadata()["plcnet"]
     assert info["clock"] == "sim" and info["bus"] == "plcnet-sim:plcnet" and info["plcnet_version"]
     names = {a.name for a in reader.attachments()}

@@ -19,6 +19,7 @@ JSON schema). The topics, in the order a recording registers its channels:
 | `/control/inputs` | `ControlInputs` (the `RawFrame`s one scan read) |
 | `/snapshot` | `Snapshot` (the cell's state where a part of a rotated recording begins) |
 | `/can/wire` | `WireTiming` (a frame's queueing, arbitration and end on a timed simulated wire) |
+| `/can/fate` | `FrameFate` (what a fault injector between a sender and the wire did to its frame) |
 
 Each module's docstring describes its topics' fields.
 """
@@ -36,6 +37,7 @@ from plcnet.trace.records.cell import (
     WorkpieceStep,
     event_kind,
 )
+from plcnet.trace.records.fate import FrameFate
 from plcnet.trace.records.net import Command, NetFiring, NetGate, ScanStats
 from plcnet.trace.records.snapshot import Snapshot
 from plcnet.trace.records.wire import WireTiming
@@ -54,6 +56,7 @@ RECORD_TYPES: tuple[type[TraceRecord], ...] = (
     ControlInputs,
     Snapshot,
     WireTiming,
+    FrameFate,
 )
 TOPICS: tuple[Topic, ...] = tuple(kind.TOPIC for kind in RECORD_TYPES)
 RECORD_BY_TOPIC: dict[str, type[TraceRecord]] = {kind.TOPIC.topic: kind for kind in RECORD_TYPES}
@@ -72,6 +75,7 @@ __all__ = [
     "ControlInputs",
     "DeviceState",
     "EventKind",
+    "FrameFate",
     "NetFiring",
     "NetGate",
     "RawFrame",
