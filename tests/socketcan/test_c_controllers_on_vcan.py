@@ -8,12 +8,14 @@ transcript, until WORKPIECES workpieces are out (after the first, the operator's
 the system controller); SIGTERM stops the controllers, then the emulator.
 `plcnet replay BUS --verify --transcript NODE=FILE ...` must pass: every step of every transcript
 re-executed by the Python controller gives the same outputs, and every frame sent and read is the
-bus record's (plcnet.runtime.replay_transcript). Three workpieces, not ten: the guest is one slow
-CPU, and this run (build, start-up, run, verify) must stay within about a minute.
+bus record's (plcnet.runtime.replay_transcript). Two workpieces, not ten: the guest is one slow
+CPU, and this run (build, start-up, run, verify) must stay within about a minute in CI;
+`PLCNET_C_WORKPIECES=10` runs the issue's ten by hand.
 """
 
 from __future__ import annotations
 
+import os
 import shutil
 import signal
 import subprocess
@@ -26,10 +28,10 @@ from vcancell import LAST_GLOBAL, MACHINES, BusWatch, Daemon, plcnet_emulate, qu
 
 from plcnet.cli import main
 
-WORKPIECES = 2
+WORKPIECES = int(os.environ.get("PLCNET_C_WORKPIECES", "2"))
 CONTROLLERS = (*MACHINES, "system")
 STARTUP_S = 120.0  # the emulator is a Python process: 5-40 s to start in the guest
-RUN_S = 90.0
+RUN_S = 45.0 * WORKPIECES
 QUIET_S = 1.0
 STOP_S = 10.0
 
