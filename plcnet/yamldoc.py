@@ -6,6 +6,7 @@ walk plain values and still say "cells/x.yaml:12:5: unknown machine 'R2'".
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -81,24 +82,40 @@ class Node:
         """The plain Python value (scalars typed as YAML's safe loader types them)."""
         return _construct(self._node)
 
+    def _expected(self, what: str) -> InputError:
+        """A list or mapping where a scalar belongs, named without building it (it may be an alias bomb)."""
+        return self.error(f"expected {what}, got a {'list' if self.is_sequence else 'mapping'}")
+
     def text(self) -> str:
         if not self.is_scalar:
             raise self.error("expected a scalar")
         return str(self.value())
 
     def integer(self) -> int:
+        if not self.is_scalar:
+            raise self._expected("an integer")
         value = self.value()
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.error(f"expected an integer, got {value!r}")
         return value
 
     def number(self) -> float:
+        if not self.is_scalar:
+            raise self._expected("a number")
         value = self.value()
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.error(f"expected a number, got {value!r}")
-        return float(value)
+        try:
+            number = float(value)
+        except OverflowError:  # an integer no float holds
+            number = math.inf
+        if not math.isfinite(number):  # YAML's .nan and .inf: no timing, rate or cycle means them
+            raise self.error(f"expected a finite number, got {value!r}")
+        return number
 
     def boolean(self) -> bool:
+        if not self.is_scalar:
+            raise self._expected("true or false")
         value = self.value()
         if not isinstance(value, bool):
             raise self.error(f"expected true or false, got {value!r}")
@@ -126,11 +143,54 @@ def parse(text: str, file: str) -> Node:
         mark = exc.problem_mark or exc.context_mark
         where = f"{mark.line + 1}:{mark.column + 1}" if mark else None
         raise InputError(f"YAML syntax error: {exc.problem or exc}", file, where) from None
+    except yaml.reader.ReaderError as exc:  # a character YAML forbids: PyYAML gives no mark, only a position
+        where = _place_of(text, exc.position)
+        raise InputError(f"YAML error: character #x{exc.character:04x} is not allowed ({exc.reason})",
+                         file, where) from None
     except yaml.YAMLError as exc:
         raise InputError(f"YAML error: {exc}", file) from None
     if node is None:
         raise InputError("the file is empty", file)
+    _check_expansion(node, file)
     return Node(node, file)
+
+
+MAX_VALUES = 1_000_000  # values a document may expand to through its aliases
+
+
+def _check_expansion(root: yaml.Node, file: str) -> None:
+    """Refuse a document whose aliases expand it past `MAX_VALUES` values (an alias bomb: a few
+    lines that a walk or a message would take hours and gigabytes to spell out) or into itself.
+
+    The composer gives an alias the node of its anchor, so sizes are counted once per node.
+    """
+    sizes: dict[int, int] = {}
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        if id(node) in sizes and not done:
+            if sizes[id(node)] < 0:
+                raise Node(node, file).error("an alias that contains itself")
+            continue
+        children = [c for pair in node.value for c in pair] if isinstance(node, yaml.MappingNode) else (
+            node.value if isinstance(node, yaml.SequenceNode) else [])
+        if not done:
+            sizes[id(node)] = -1  # being counted
+            stack.append((node, True))
+            stack.extend((child, False) for child in children)
+            continue
+        size = 1 + sum(sizes[id(child)] for child in children)
+        if size > MAX_VALUES:
+            raise Node(node, file).error(
+                f"the aliases in this value expand it to more than {MAX_VALUES:,} values")
+        sizes[id(node)] = size
+
+
+def _place_of(text: str, position: int) -> str:
+    """line:column of a reader error's position: libyaml counts UTF-8 bytes, PyYAML characters."""
+    libyaml = COMPOSER is not yaml.SafeLoader
+    before = text.encode()[:position].decode(errors="ignore") if libyaml else text[:position]
+    return f"{before.count(chr(10)) + 1}:{len(before) - before.rfind(chr(10))}"
 
 
 def locate(file: str, *keys: str) -> str | None:
@@ -165,5 +225,11 @@ def read_text(path: str | Path) -> str:
         raise InputError("no such file", str(path)) from None
     except IsADirectoryError:
         raise InputError("is a directory, not a file", str(path)) from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError as exc:  # the place of the first byte that is not UTF-8
+        data = exc.object
+        line = data.count(b"\n", 0, exc.start) + 1
+        column = len(data[data.rfind(b"\n", 0, exc.start) + 1:exc.start].decode(errors="replace")) + 1
+        raise InputError(f"not UTF-8: byte 0x{data[exc.start]:02x} ({exc.reason})", str(path),
+                         f"{line}:{column}") from None
+    except OSError as exc:
         raise InputError(f"cannot read: {exc}", str(path)) from None

@@ -125,6 +125,8 @@ def parse_cell(text: str, file: str) -> Cell:
         _operation(node, machine_names, states) for node in task["operations"].sequence()
     ]
     op_nodes = task["operations"].sequence()
+    if not op_nodes:
+        raise task["operations"].error("the task has no operations")
     for operation, node in zip(operations, op_nodes, strict=True):
         claim(operation.name, node)
     _check_flow(operations, op_nodes, entry, exit_)

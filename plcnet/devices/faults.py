@@ -26,6 +26,7 @@ disturb each other's streams.
 from __future__ import annotations
 
 import dataclasses
+import math
 import random
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -188,9 +189,13 @@ def _commands(value: Any, codes: tuple[str, ...], with_error: bool) -> tuple[Com
 def _number(value: Any, low: float, high: float | None = None) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise _Bad(f"expected a number, got {value!r}")
-    if value < low or (high is not None and value > high):
-        raise _Bad(f"{value} outside [{low}, {'∞' if high is None else high}]")
-    return float(value)
+    try:
+        number = float(value)
+    except OverflowError:  # an integer no float holds
+        number = math.inf
+    if math.isinf(number) or not low <= number <= (math.inf if high is None else high):  # nan fails `<=`
+        raise _Bad(f"{value} outside [{low}, {'∞)' if high is None else f'{high}]'}")
+    return number
 
 
 def _probability(name: str) -> Callable[[Any, tuple[str, ...]], dict[str, Any]]:

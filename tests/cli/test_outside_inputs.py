@@ -1,0 +1,120 @@
+"""Damaged cell files as someone outside the project writes them: every one is one line on stderr
+naming the file and the place, exit 2, never a traceback, a hang or a silently accepted value."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from pytest import CaptureFixture
+
+from plcnet.cli import main
+from plcnet.errors import InputError
+from plcnet.yamldoc import MAX_VALUES, parse
+
+ROOT = Path(__file__).resolve().parents[2]
+CELL_TEXT = (ROOT / "cells" / "robot_cell.yaml").read_text().replace(
+    "name: robot_cell\n", f"name: robot_cell\nlibrary: {ROOT / 'cells' / 'library'}\n"
+)
+BOMB_ANCHORS = "[" + ", ".join(
+    ['&a ["x","x","x","x","x","x","x","x","x"]']
+    + [f"&{b} [{', '.join(['*' + a] * 9)}]" for a, b in zip("abcdefgh", "bcdefghi", strict=True)]
+) + "]"  # 9**9 values from ten short lines
+
+
+def check(capsys: CaptureFixture[str], path: Path) -> tuple[int, str]:
+    code = main(["check", str(path)])
+    return code, capsys.readouterr().err
+
+
+def write(tmp_path: Path, data: bytes | str, name: str = "cell.yaml") -> Path:
+    path = tmp_path / name
+    path.write_bytes(data.encode() if isinstance(data, str) else data)
+    return path
+
+
+def test_the_undamaged_cell_passes(tmp_path: Path, capsys: CaptureFixture[str]) -> None:
+    code, err = check(capsys, write(tmp_path, CELL_TEXT))
+    assert (code, err) == (0, "")
+
+
+def test_a_control_character_is_one_line_at_its_place(tmp_path: Path, capsys: CaptureFixture[str]) -> None:
+    path = write(tmp_path, CELL_TEXT.replace("carries raw workpieces in", "carries r\x00w workpieces in"))
+    line = next(i for i, text in enumerate(CELL_TEXT.splitlines(), 1) if "carries raw workpieces" in text)
+    column = CELL_TEXT.splitlines()[line - 1].index("raw workpieces") + 2
+    code, err = check(capsys, path)
+    assert code == 2
+    assert err == f"plcnet check: {path}:{line}:{column}: YAML error: character #x0000 is not allowed " \
+                  "(control characters are not allowed)\n"
+
+
+def test_a_byte_not_utf8_is_one_line_at_its_place(tmp_path: Path, capsys: CaptureFixture[str]) -> None:
+    data = CELL_TEXT.replace("label: one robot", "label: \u00e4 one \udcff robot")
+    path = write(tmp_path, data.encode(errors="surrogateescape"))
+    line = next(i for i, text in enumerate(CELL_TEXT.splitlines(), 1) if text.startswith("label: one robot"))
+    code, err = check(capsys, path)
+    assert code == 2
+    assert err == f"plcnet check: {path}:{line}:14: not UTF-8: byte 0xff (invalid start byte)\n"
+
+
+def test_an_empty_operation_list_names_the_file_and_line(tmp_path: Path, capsys: CaptureFixture[str]) -> None:
+    head, _, _ = CELL_TEXT.partition("  operations:\n")
+    path = write(tmp_path, head + "  operations: []\n")
+    code, err = check(capsys, path)
+    line = head.count("\n") + 1
+    assert (code, err) == (2, f"plcnet check: {path}:{line}:15: the task has no operations\n")
+
+
+@pytest.mark.parametrize("value", [".nan", ".inf", "-.inf", "1" + "0" * 400])
+def test_a_timing_that_is_no_finite_number_is_refused(
+    tmp_path: Path, capsys: CaptureFixture[str], value: str
+) -> None:
+    """A run with `move_s: .nan` made workpieces; one with `.inf` never ended."""
+    path = write(tmp_path, CELL_TEXT.replace("move_s: 0.4", f"move_s: {value}"))
+    code, err = check(capsys, path)
+    assert code == 2 and err.count("\n") == 1
+    assert f"{path}:" in err and ": expected a finite number, got " in err
+
+
+@pytest.mark.parametrize("plan", ["drop: .nan", "delay: {p: .nan, s: 0.01}", "delay: {p: 0.01, s: .inf}",
+                                  "delay: {p: 0.01, s: .nan}", "delay: {p: 0.01, s: 1" + "0" * 400 + "}"])
+def test_a_fault_plan_number_that_is_no_finite_number_is_refused(
+    tmp_path: Path, capsys: CaptureFixture[str], plan: str
+) -> None:
+    timings = "    timings: {carry_s: 1.0}\n"
+    text = CELL_TEXT.replace(timings, f"{timings}    faults: {{{plan}}}\n", 1)
+    code, err = check(capsys, write(tmp_path, text))
+    assert code == 2 and err.count("\n") == 1
+    assert "outside [0.0, " in err and "[rule fault-plan]" in err
+
+
+def test_an_alias_bomb_is_refused_before_anything_walks_it(
+    tmp_path: Path, capsys: CaptureFixture[str]
+) -> None:
+    """`node: *i` used to spell out 387 million values for its message: the command never ended."""
+    text = CELL_TEXT.replace("label: one robot, one machining center, two conveyors",
+                             f"label: {BOMB_ANCHORS}")
+    path = write(tmp_path, text.replace("node: 3", "node: *i"))
+    with pytest.raises(InputError, match=f"expand it to more than {MAX_VALUES:,} values"):
+        parse(path.read_text(), str(path))
+    code, err = check(capsys, path)
+    assert code == 2 and err.startswith(f"plcnet check: {path}:") and err.count("\n") == 1
+
+
+def test_aliases_that_expand_modestly_still_load() -> None:
+    text = "a: &a [1, 2, 3]\nb: [*a, *a, *a]\n"
+    assert parse(text, "x.yaml").value() == {"a": [1, 2, 3], "b": [[1, 2, 3]] * 3}
+
+
+def test_an_alias_inside_itself_is_refused() -> None:
+    with pytest.raises(InputError, match=r"x\.yaml:2:4: an alias that contains itself"):
+        parse("name: x\na: &a [1, *a]\n", "x.yaml")
+
+
+def test_a_list_where_a_number_belongs_is_named_without_building_it(
+    tmp_path: Path, capsys: CaptureFixture[str]
+) -> None:
+    path = write(tmp_path, CELL_TEXT.replace("node: 3", "node: [3, 4]"))
+    code, err = check(capsys, path)
+    line = next(i for i, text in enumerate(CELL_TEXT.splitlines(), 1) if "node: 3" in text)
+    assert (code, err) == (2, f"plcnet check: {path}:{line}:11: expected an integer, got a list\n")
