@@ -189,7 +189,7 @@ class Injection:
         return act
 
     def _restart(self, name: str) -> None:
-        restart(self.run, name, self.sinks[name])
+        restart(self.run, name, self.sinks[name], self._write)
         self.restarted.add(name)
         self._wrap(name)
 

@@ -37,10 +37,10 @@ COMMANDS = ("stall", "fail")
 NODES = ("silent", "restart", "slow", "bus_off")
 KINDS = (*CONTROLLER_FRAMES, *DEVICE_FRAMES, *COMMANDS, "babble", *NODES)
 
-# What `replay --verify` cannot re-execute. A controller's frames are on record as its scan made
-# them and what the injector did to each on the wire as its fate (`/can/fate`), which the verify
-# honours; a restart's new process is not re-executed (it would begin from its retained state).
-NOT_REPLAYED = frozenset({"restart"})
+# What `replay --verify` cannot re-execute: nothing now. A controller's frames are on record as its
+# scan made them and what the injector did to each on the wire as its fate (`/can/fate`), which
+# the verify honours; a restarted controller's state at its restart is a `/snapshot` of it.
+NOT_REPLAYED: frozenset[str] = frozenset()
 
 PROFILES: dict[str, tuple[str, ...]] = {
     "mixed": KINDS,

@@ -11,7 +11,9 @@ verdict:
    stale at a resume, sent before the file began); the bus as the wire carried it, where a fault
    injector says on `/can/fate` what it did to a frame (lost, corrupted, duplicated, delayed);
 2. one `ControllerReplay` per recorded controller (`plcnet.runtime.replay_node`): re-executed from
-   its recorded inputs, its frames, firings, gate changes and rejections compared in order;
+   its recorded inputs, its frames, firings, gate changes and rejections compared in order (a
+   controller killed and restarted, a `/snapshot` of `RESTART_PART`, built again there from the
+   state it came back with);
 3. the replayers plugged in (a device re-execution, below);
 4. `DecodedView`: `/can/decoded` is the decode of `/can/frames` with the attached DBC.
 
@@ -85,7 +87,7 @@ from plcnet.runtime.replay_secoc import RecordedSecurity
 from plcnet.runtime.replay_views import DecodedView, InputViews, ViewCounts, port_filter
 from plcnet.runtime.wording import CYCLES_WITH_WORK, plural
 from plcnet.trace.reader import Truncation
-from plcnet.trace.records import FrameFate, Snapshot
+from plcnet.trace.records import RESTART_PART, FrameFate, Snapshot
 from plcnet.trace.replay import REPLAYED, RecordedRun, seconds
 
 DEVICE_REPLAYERS = "plcnet.runtime.replay_devices"  # plugs in with `replayers(context)`
@@ -149,6 +151,8 @@ class VerifyReport:
         rejections = sum(c.rejections for c in self.counts.values())
         how = "in order" if self.exact else "as on a shared bus"
         fates = f", {plural(v.fates, 'fate')} of the wire (/can/fate) honoured" if v.fates else ""
+        if v.killed:
+            fates += f", {v.killed} unread by a killed controller"
         return (
             f"{self.path}: {plural(v.frames, 'frame')} on /can/frames, {v.decoded} decoded again; "
             f"{plural(v.reads, 'frame')} read by scans, each on the bus ({how}), "
@@ -217,10 +221,11 @@ def _start_states(
 
 
 def part_snapshot(run: RecordedRun) -> Snapshot | None:
-    """The `/snapshot` a part of a rotated recording begins with (None: the part has none)."""
+    """The `/snapshot` a part of a rotated recording begins with (None: the part has none; a
+    controller's restart, `RESTART_PART`, is not where a part begins)."""
     records = run.records(Snapshot)
     try:
-        return next(iter(records), None)  # type: ignore[return-value]
+        return next((r for r in records if isinstance(r, Snapshot) and r.part != RESTART_PART), None)
     finally:
         close = getattr(records, "close", None)
         if close is not None:
@@ -331,7 +336,7 @@ def verify_recording(
     divergence: Divergence | None = None
     end = 0.0
     try:
-        for group in run.groups(*REPLAYED, FrameFate, *kinds):
+        for group in run.groups(*REPLAYED, FrameFate, Snapshot, *kinds):
             end = seconds(group[0].time_ns)
             divergence = _first(replayer.step(group) for replayer in replayers)
             if divergence is not None:

@@ -35,7 +35,7 @@ from typing import Any
 
 import can
 
-from plcnet.clock import Scheduler
+from plcnet.clock import Scheduler, Task
 from plcnet.control.stepping import StepClock
 from plcnet.devices.emulator import EMULATION, Emulator
 from plcnet.devices.faults import FaultPlan
@@ -51,9 +51,11 @@ from plcnet.runtime.replay_base import Divergence, Replayer, frame_key, message_
 from plcnet.runtime.replay_views import wire_fates
 from plcnet.runtime.wording import plural
 from plcnet.trace.records import (
+    RESTART_PART,
     CanFrame,
     DeviceState,
     FrameFate,
+    Snapshot,
     TraceRecord,
     Workpiece,
     WorkpieceStep,
@@ -156,6 +158,7 @@ class DeviceReplay:
             for name, node in self.emulator.nodes.items():
                 node.port.endpoint.secure(context.secure(device_node(name)), switch)
         self.senders: dict[str, SimBus] = {}
+        self.held: dict[str, list[Task]] = {}  # a sender's copies and delayed frames still to send
         try:
             self.emulator.add_tap(self._tap)
             self.emulator.plant.listeners.append(self.observer.workpiece)
@@ -212,8 +215,11 @@ class DeviceReplay:
 
         sent: list[bool] = []
         now, later = _on_wire(msg, fates or ())
-        for at, copy in later:
-            self.scheduler.at(at, lambda copy=copy: sender.send(copy), "replayed copy", rank=self.rank)
+        for at, copy in later:  # held by the injector on the sender's port (gone if it restarts)
+            task = self.scheduler.at(at, lambda copy=copy: sender.send(copy), "replayed copy", rank=self.rank)
+            held = self.held.setdefault(str(record.node), [])
+            held[:] = [t for t in held if not t.runs]  # those not yet sent
+            held.append(task)
 
         def send() -> None:
             for copy in now:
@@ -246,6 +252,10 @@ class DeviceReplay:
                 # after every task of the instant) waits for the instant's other frames, as in the run.
                 sent = self._inject(record, fates.get(index))
                 self.scheduler.run(stop=lambda sent=sent: bool(sent))
+            elif isinstance(record, Snapshot) and record.part == RESTART_PART:
+                for name in record.controllers:  # its port closed: what it held back is gone
+                    for task in self.held.pop(name, ()):
+                        task.cancel()
             elif isinstance(record, CanFrame | DeviceState | Workpiece):
                 produced = self._stream(record)
                 if not produced:

@@ -11,7 +11,9 @@ controller's statistics, heartbeats and watchdog are the run's. The operator's r
 the scan where the record shows it took effect (a reset is a signal to the process, not a frame),
 and timers on its scheduler, if it sets any, run on the replay's clock. Where the record
 shows it fell silent (a `crash` event) it falls silent, and where it runs again (`recover`) it
-resumes, dropping the frames its stale drain on record shows.
+resumes, dropping the frames its stale drain on record shows. Where it was killed and started
+again (a `/snapshot` of `RESTART_PART` naming it, after it fell silent), the new process is built
+there from the retained-state document the snapshot holds, as the run's was, and re-executed on.
 
 Compared in order, each stream on its own, what the re-execution produces ("expected") with what
 the recording holds ("found"): every frame it sent, byte for byte (counters and CRCs included; in
@@ -41,8 +43,10 @@ from cantools.database.can import Database
 
 from plcnet.control.observer import NullObserver
 from plcnet.control.plan import CellPlan
+from plcnet.control.retain import design_digest, opened
 from plcnet.control.stats import ON_TIME, ScanTiming
 from plcnet.control.stepping import SteppedController
+from plcnet.errors import InputError
 from plcnet.fieldbus import Function, function_of
 from plcnet.fieldbus.e2e import CRC
 from plcnet.fieldbus.secoc import Authenticator
@@ -50,6 +54,7 @@ from plcnet.net.engine import Firing
 from plcnet.runtime.replay_base import Describer, Divergence, message_key
 from plcnet.runtime.replay_external import ExternalController
 from plcnet.trace.records import (
+    RESTART_PART,
     CanFrame,
     CanRejected,
     CellEvent,
@@ -57,6 +62,7 @@ from plcnet.trace.records import (
     EventKind,
     NetFiring,
     NetGate,
+    Snapshot,
     TraceRecord,
 )
 from plcnet.trace.replay import LIFE_EVENTS, OPERATOR_EVENTS, owner, seconds
@@ -175,6 +181,10 @@ class ControllerReplay:
                                              retry_s=retry_s, counter_gap=counter_gap, retained=retained,
                                              retaining=retaining, filtered=filtered,
                                              authenticator=authenticator)
+        # What a restarted process is built with again (`_restart`).
+        self._rebuild = dict(plan=plan, database=database, retry_s=retry_s, counter_gap=counter_gap,
+                             retaining=retaining, filtered=filtered, authenticator=authenticator)
+        self.restarts = 0
         self.program = program
         self.origin = origin
         self.on_grid = on_grid
@@ -252,7 +262,7 @@ class ControllerReplay:
 
     def step(self, records: Sequence[TraceRecord]) -> Divergence | None:
         """Replay this controller's records of one recorded time (in file order)."""
-        mine = [r for r in records if owner(r) == self.name]
+        mine = [r for r in records if owner(r) == self.name or type(r) is Snapshot]
         for index, record in enumerate(mine):
             self._advance(record.time_ns)
             divergence: Divergence | None = None
@@ -286,8 +296,34 @@ class ControllerReplay:
                     divergence = self._compare_gate(record)
             elif isinstance(record, CanRejected):
                 divergence = self._compare_rejection(record)
+            elif isinstance(record, Snapshot) and restarts(record, self.name):
+                divergence = self._extra() or self._restart(record)
             if divergence is not None:
                 return divergence
+        return None
+
+    def _restart(self, snapshot: Snapshot) -> Divergence | None:
+        """The controller killed and started again here, from the state the snapshot says it came
+        back with (an empty document: a cold start); one that had not fallen silent cannot be."""
+        at = seconds(snapshot.time_ns)
+        if not self.stepped.node.suspended:
+            return Divergence(at, self.name, Snapshot.TOPIC.topic, "no restart (the controller was "
+                              "running: a killed one falls silent first)", "a restart")
+        if self.program is not None:
+            raise InputError(f"--external: {self.name} restarted at t={at:.6f} s; external controllers "
+                             f"verify runs without restarts (for now)")
+        build = self._rebuild
+        document = snapshot.controllers[self.name]
+        plan = build["plan"]
+        where = f"/snapshot at t={at:.6f} s (the restart of {self.name})"
+        state = opened(document, design_digest(plan), self.name, where) if document else None
+        self.stepped.close()
+        self.origin = at
+        self.stepped = SteppedController(
+            plan, self.name, build["database"], self.capture, origin=at, retry_s=build["retry_s"],
+            counter_gap=build["counter_gap"], retained=state, retaining=build["retaining"],
+            filtered=build["filtered"], authenticator=build["authenticator"])
+        self.restarts += 1
         return None
 
     def _compare(self, records: list[TraceRecord], index: int) -> Divergence | None:
@@ -387,6 +423,11 @@ class ControllerReplay:
             return "nothing"
         detail = "" if item.detail is None else f" ({item.detail})"
         return f"{item.reason}{detail} of {self.describe.frame(item.frame)}"
+
+
+def restarts(snapshot: Snapshot, name: str) -> bool:
+    """Whether `snapshot` is the restart of controller `name` (not where a part begins)."""
+    return snapshot.part == RESTART_PART and name in snapshot.controllers
 
 
 def _gate(item: Gate | None) -> str:

@@ -25,6 +25,8 @@ of every frame on `/can/frames`). They must tell one story:
   a delay alone), else it is a divergence; and readers are held to the frames as the wire carried
   them, so a fate that says other than what was read (damaged bytes no reader got, a "lost" frame
   a scan read) is a divergence as well.
+- A controller killed and started again (a `/snapshot` of `RESTART_PART` naming it): the frames
+  its old process had not read went with it (counted), and the new one reads on from there.
 - `DecodedView`: every record on `/can/decoded` is the decode, with the attached DBC, of a frame
   on `/can/frames` of the same time, and every frame that decodes has its record.
 
@@ -63,11 +65,13 @@ from cantools.database.can import Database
 from plcnet.runtime.replay_base import Describer, Divergence, FrameKey, frame_key
 from plcnet.trace.records import (
     NS_PER_S,
+    RESTART_PART,
     CanDecoded,
     CanFrame,
     ControlInputs,
     FrameFate,
     RawFrame,
+    Snapshot,
     TraceRecord,
 )
 from plcnet.trace.records.fate import CORRUPTED, DELAYED, DUPLICATED, LOST
@@ -96,6 +100,7 @@ class ViewCounts:
     in_flight: int = 0
     carried: int = 0
     fates: int = 0  # what the wire did to frames (lost, corrupted, duplicated, delayed), honoured
+    killed: int = 0  # unread by a controller when it was killed (and restarted)
 
 
 @dataclass(slots=True, eq=False)
@@ -262,6 +267,8 @@ class InputViews:
                 self._on_bus(record, fates.get(index))
             elif isinstance(record, ControlInputs) and record.node in self.readers:
                 divergence = self._drain(self.readers[record.node], record)
+            elif type(record) is Snapshot and record.part == RESTART_PART:
+                self._restarted(record)
             if divergence is not None:
                 return divergence
         if not self.exact and records:
@@ -379,6 +386,27 @@ class InputViews:
         taken.popleft()
         self.counts.carried += 1  # the earlier read: sent before the file, after all
         return True
+
+    def _restarted(self, snapshot: Snapshot) -> None:
+        """Controllers killed and started again: what the old process had not read went with it
+        (its port closed), as did what a fault injector on its port still held back (a copy or a
+        delayed frame not yet on the wire); the new one reads from here as a first drain does."""
+        for name in snapshot.controllers:
+            # Its copies and delayed frames still held went with its port too.
+            held = [due for due in self._due if due[2] == name]
+            if held:
+                self.counts.killed += len(held)
+                self._due = [due for due in self._due if due[2] != name]
+                heapq.heapify(self._due)
+            reader = self.readers.get(name)
+            if reader is None:
+                continue
+            self.counts.killed += sum(1 for sent in reader.queue if not sent.matched)
+            reader.queue.clear()
+            reader.by_key.clear()
+            reader.pending.clear()
+            reader.lenient.clear()
+            reader.drains = 0
 
     # -- a drain -----------------------------------------------------------------------------
 

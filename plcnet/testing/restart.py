@@ -4,6 +4,11 @@
 simulated clock the same happens when the old controller object is thrown away (nothing of its
 memory survives but what it retained) and a new one is built from the plan and restored from the
 retained document. `MemoryRetain` is the state file of such a test: the last document written.
+
+A recorded run says where a controller came back and with what (`restart(record=...)`): a
+`/snapshot` of part 0 at the restart, holding the retained-state document the new controller
+loads (the serialization a state file and a rotated recording's part hold), so `replay --verify`
+builds it again there from the same state and re-executes the new process too.
 """
 
 from __future__ import annotations
@@ -15,8 +20,10 @@ from typing import Any
 
 from plcnet.control.build import build_controller, controller_port
 from plcnet.control.node import ControllerNode
+from plcnet.control.retain import design_digest, envelope
 from plcnet.fieldbus import bus_node
 from plcnet.runtime.cellrun import CellRun
+from plcnet.trace.records import RESTART_PART, Snapshot, TraceRecord, time_ns_of
 
 
 class MemoryRetain:
@@ -54,11 +61,17 @@ def kill(run: CellRun, name: str) -> None:
     node.stop()
 
 
-def restart(run: CellRun, name: str, sink: MemoryRetain | None) -> ControllerNode:
+def restart(run: CellRun, name: str, sink: MemoryRetain | None,
+            record: Callable[[TraceRecord], None] | None = None) -> ControllerNode:
     """A new controller `name` on the run's bus and clock, from `sink`'s retained state (None or an
-    empty sink: a cold start), retaining into the same sink."""
+    empty sink: a cold start), retaining into the same sink; `record` (a recorder's `write`) gets
+    the `/snapshot` of the restart first."""
     old = run.controllers[name]
     old.port.close()
+    if record is not None:
+        state = sink.state if sink is not None else None
+        document = {} if state is None else envelope(run.plan, design_digest(run.plan), name, state)
+        record(Snapshot(time_ns_of(run.scheduler.now()), RESTART_PART, {name: document}, {}, {}))
     port = controller_port(run.database, name, run.open_bus(bus_node(name)))  # on the run's wire
     node = build_controller(run.plan, name, port, run.scheduler, run.observer)
     if sink is not None and sink.state is not None:

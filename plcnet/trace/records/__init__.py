@@ -39,7 +39,7 @@ from plcnet.trace.records.cell import (
 )
 from plcnet.trace.records.fate import FrameFate
 from plcnet.trace.records.net import Command, NetFiring, NetGate, ScanStats
-from plcnet.trace.records.snapshot import Snapshot
+from plcnet.trace.records.snapshot import RESTART_PART, Snapshot
 from plcnet.trace.records.wire import WireTiming
 from plcnet.trace.schemas import Topic
 
@@ -66,6 +66,7 @@ __all__ = [
     "NS_PER_S",
     "RECORD_BY_TOPIC",
     "RECORD_TYPES",
+    "RESTART_PART",
     "TOPICS",
     "CanDecoded",
     "CanFrame",

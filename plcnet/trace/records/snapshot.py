@@ -3,7 +3,9 @@
 A part of a rotated recording (`--record-rotate`) is verified on its own, so it must say where
 every controller and emulated device stood when it began. `Snapshot` holds, at one scan boundary:
 
-- `part`: the part it begins (2, 3, ...);
+- `part`: the part it begins (2, 3, ...); or `RESTART_PART` (0): not where a part begins, but
+  where the controllers named in `controllers` were killed and started again, each from the
+  document in it (an empty object: a cold start), with nothing `live` (a new process);
 - `controllers`: each controller's retained state, as the document a restarted controller reloads
   (`plcnet.control.retain.envelope`: format, cell, design, controller, state);
 - `live`: what each running controller holds beyond that and a restart forgets (the input image,
@@ -32,6 +34,7 @@ from plcnet.trace.records.base import (
 )
 from plcnet.trace.schemas import COUNT, TIME, Topic, object_schema
 
+RESTART_PART = 0  # a snapshot of controllers restarted mid-part (see the module docstring)
 _STATES: dict[str, Any] = {"type": "object", "additionalProperties": {"type": "object"}}
 
 SNAPSHOT = Topic(
