@@ -102,7 +102,8 @@ Buses
 `virtual:plcnet`. `BusPort` owns a bus and an endpoint: `send(name, signals)` (never blocks
 forever: a send that times out is counted in `BusPort.failed_sends`), `poll()` drains without
 blocking and returns the accepted frames, `receive()` returns the rejected ones too (to record).
-`open_monitor(spec)` opens a receive-only bus on the same channel that sees every frame.
+`open_monitor(spec)` opens a receive-only bus on the same channel that sees every frame;
+`shared_with_other_processes(spec)` says whether anyone outside this process can send on it.
 """
 
 from plcnet.fieldbus.bus import (
@@ -112,6 +113,7 @@ from plcnet.fieldbus.bus import (
     open_monitor,
     parse_bus_spec,
     resolve_bus_spec,
+    shared_with_other_processes,
 )
 from plcnet.fieldbus.cell_dbc import (
     cell_database,
@@ -187,6 +189,7 @@ __all__ = [
     "parse_message_name",
     "position_codes",
     "resolve_bus_spec",
+    "shared_with_other_processes",
     "split_id",
     "system_message",
     "write_cell_dbc",

@@ -84,6 +84,20 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
+IN_PROCESS_INTERFACES = frozenset({"virtual", "plcnet-sim"})  # no other process reaches these
+
+
+def shared_with_other_processes(spec: str | None) -> bool:
+    """Whether another process or a device may put frames on this bus: every interface but
+    python-can's in-process `virtual` and plcnet's simulated wire (a spec that does not parse:
+    assumed shared)."""
+    try:
+        interface = resolve_bus_spec(spec)[0].interface
+    except InputError:
+        return True
+    return interface not in IN_PROCESS_INTERFACES
+
+
 def open_bus(spec: str | None = None, **kwargs: Any) -> can.BusABC:
     """A python-can bus; close it (`with open_bus(...) as bus:`) or it warns and leaks.
 

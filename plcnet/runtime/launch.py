@@ -19,7 +19,7 @@ from plcnet.control.retain import design_digest, envelope, retained_attachment
 from plcnet.control.stats import ScanSummary, percentiles
 from plcnet.devices.emulator import EMULATION
 from plcnet.fieldbus import bus_node, cell_dbc_text, default_dbc_dir, device_node
-from plcnet.fieldbus.bus import fd_options
+from plcnet.fieldbus.bus import fd_options, shared_with_other_processes
 from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
 from plcnet.rulebook import load
 from plcnet.runtime.cellrun import CellRun, cell_files
@@ -154,10 +154,13 @@ class Recording:
                                           run.scheduler.now() + STATS_PERIOD_S)
         senders = local_senders(run)
         self.monitor: BusMonitor | None = None
-        if BusMonitor.needed(run.database, senders):
+        # On a bus others can reach, anyone may send a local node's identifiers too: listen always.
+        shared = shared_with_other_processes(run.bus_spec)
+        if shared or BusMonitor.needed(run.database, senders):
             self.monitor = BusMonitor(run.bus_spec, self.observer, run.scheduler.now, run.database, senders,
                                       realtime=run.scheduler.clock.realtime,
-                                      options=fd_options(run.bus_spec, run.cell.bus.data_bitrate))
+                                      options=fd_options(run.bus_spec, run.cell.bus.data_bitrate),
+                                      shared=shared)
 
     def detach(self) -> None:
         """Stop recording what comes from outside the observer (call before the file closes)."""

@@ -6,7 +6,9 @@ rejected are recorded by the node that received them. A device's Status that dif
 last one (counter and CRC aside) is also recorded as its state (`/device/state`), where the
 device sent it (not a node that sends its identifier without being it), and every
 workpiece move and route step the plant reports as `/cell/workpieces`. Frames of senders in other processes
-(controllers or firmware elsewhere on the bus) reach the recording through a `BusMonitor`.
+(controllers or firmware elsewhere on the bus) reach the recording through a `BusMonitor`; on a
+bus other processes can reach, so do frames someone else sent with a local node's identifier
+(`plcnet.runtime.foreign`), recorded as from an unknown sender.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from plcnet.fieldbus import Function, device_node, messages_by_id, open_monitor,
 from plcnet.fieldbus.e2e import E2E_SIGNALS
 from plcnet.fieldbus.simbus import WireFrame
 from plcnet.net.engine import Firing
+from plcnet.runtime.foreign import LocalEchoes
 from plcnet.trace.recorder import Recorder
 from plcnet.trace.records import WireTiming, WorkpieceStep, time_ns_of
 
@@ -42,6 +45,7 @@ class RecordingObserver:
         self._device_states: dict[str, dict[str, Any]] = {}
         # cantools' decode of each payload seen, per identifier: a cell sends few distinct ones
         self._decoded: dict[tuple[int, bytes], dict[str, Any]] = {}
+        self.local_echoes: LocalEchoes | None = None  # told of every local send, on a shared bus
 
     def firing(self, time: float, node: str, firing: Firing, gid: str | None) -> None:
         order = self.places.get(node, ())
@@ -68,6 +72,8 @@ class RecordingObserver:
 
     def frame(self, time: float, node: str | None, direction: str, msg: can.Message) -> None:
         self.recorder.record_frame(msg, node=node, direction=direction, log_time=time)
+        if direction == "tx" and self.local_echoes is not None:
+            self.local_echoes.sent(msg)
         message = self._names.get(msg.arbitration_id)
         if message is not None and not msg.is_extended_id:
             key = (msg.arbitration_id, bytes(msg.data))
@@ -142,7 +148,9 @@ class BusMonitor(can.Listener):
     """Records the frames that senders in other processes put on the bus, from a listening bus.
 
     Frames of the local nodes are recorded by their senders already, so their identifiers are
-    skipped; the rest are recorded with the DBC sender as node and direction "rx". On a real clock
+    skipped; the rest are recorded with the DBC sender as node and direction "rx". On a bus
+    `shared` with other processes, a frame with a local identifier that is not a local node's own
+    (`LocalEchoes`) is recorded too, direction "rx", with no node: someone else sent it. On a real clock
     each is stamped with when the bus received it (the message's timestamp: the kernel's receive
     time on SocketCAN, the send time on `virtual`), moved onto the run's clock, so a monitor thread
     kept from the interpreter for a while by the scans does not stamp what it catches up on late.
@@ -163,17 +171,23 @@ class BusMonitor(can.Listener):
         *,
         realtime: bool = True,
         options: Mapping[str, Any] | None = None,
+        shared: bool = False,
     ) -> None:
-        """`options`: keywords its bus is opened with (`fd_options`: a cell's CAN FD data phase)."""
+        """`options`: keywords its bus is opened with (`fd_options`: a cell's CAN FD data phase);
+        `shared`: other processes can send on the bus (`shared_with_other_processes`)."""
         local = frozenset(local_senders)
         messages = messages_by_id(database)
         self.sender_of = {i: (m.senders[0] if m.senders else None) for i, m in messages.items()}
         self.skip = frozenset(i for i, sender in self.sender_of.items() if sender in local)
+        self.echoes = LocalEchoes(self.skip) if shared else None
+        if self.echoes is not None:
+            observer.local_echoes = self.echoes
         self.observer = observer
         self.clock = clock
         self.realtime = realtime
         self._wall = WallStamps(clock)
         self.frames = 0
+        self.foreign = 0  # frames with a local identifier that someone else sent
         self.errors = 0  # receive errors (a bus that went away); the recording goes on without it
         self.bus = open_monitor(spec, **(options or {}))
         self._notifier = can.Notifier(self.bus, [self], timeout=0.1)
@@ -186,10 +200,18 @@ class BusMonitor(can.Listener):
 
     def on_message_received(self, msg: can.Message) -> None:
         if not msg.is_extended_id and msg.arbitration_id in self.skip:
+            if self.echoes is not None:
+                self._record_foreign(self.echoes.heard(msg, self.arrival(msg)))
             return
         node = None if msg.is_extended_id else self.sender_of.get(msg.arbitration_id)
         self.observer.frame(self.arrival(msg), node, "rx", msg)
         self.frames += 1
+
+    def _record_foreign(self, found: list[tuple[float, can.Message]]) -> None:
+        for stamp, msg in found:
+            self.observer.frame(stamp, None, "rx", msg)
+            self.frames += 1
+            self.foreign += 1
 
     def arrival(self, msg: can.Message) -> float:
         """When `msg` reached the bus interface, on the run's clock (never later than now)."""
@@ -213,6 +235,9 @@ class BusMonitor(can.Listener):
                 self.on_message_received(msg)
         except (can.CanError, OSError, ValueError):
             self.errors += 1
+        if self.echoes is not None:
+            self._record_foreign(self.echoes.foreign(everything=True))
+            self.observer.local_echoes = None
         self.bus.shutdown()
 
 

@@ -1,0 +1,93 @@
+"""Which frames a bus monitor hears on a shared bus are this process's own, and which are foreign.
+
+On a bus other processes can reach (SocketCAN, python-can-remote, hardware), a frame with the
+identifier of a node of this process is usually that node's own, come back to the monitor: its
+sender has recorded it already. But anyone on the bus can send that identifier too (a rogue on the
+service port, a second controller configured as the same node, an old log played back), and the
+nodes read such a frame as they read their own kind's. A recording that leaves it out cannot prove
+the run: the scan that read it had an input that is nowhere on `/can/frames`.
+
+`LocalEchoes` matches each frame the monitor hears with a local identifier against what the local
+nodes sent (same identifier, form and bytes), in either order: the monitor's thread may hear the
+echo before the sender's note of it. A heard frame that no local send matches within `GRACE_S` is
+foreign, and so is every one still unmatched at the end. A local send never heard back within
+`GRACE_S` is forgotten (an interface that does not echo other handles' frames), so memory stays
+bounded. A foreign frame byte for byte equal to a local one sent within the grace (an unsecured
+frame replayed) is taken for it, and the echo that follows is then the foreign one: one record
+either way, its time off by less than the grace.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+
+import can
+
+GRACE_S = 1.0
+
+_Key = tuple[int, bool, bytes]  # identifier, FD, data
+
+
+def _key(msg: can.Message) -> _Key:
+    return msg.arbitration_id, bool(msg.is_fd), bytes(msg.data)
+
+
+class LocalEchoes:
+    """See the module docstring; `clock` is monotonic seconds (a test may give its own)."""
+
+    def __init__(self, local_ids: frozenset[int], clock: Callable[[], float] = time.monotonic) -> None:
+        self.ids = local_ids
+        self.clock = clock
+        self._lock = threading.Lock()
+        self._sent: dict[_Key, deque[float]] = {}  # local sends not heard back yet: when
+        self._heard: deque[tuple[float, _Key, float, can.Message]] = deque()  # (when, key, stamp, msg)
+
+    def local(self, msg: can.Message) -> bool:
+        """Whether `msg` has the identifier of a node of this process."""
+        return not msg.is_extended_id and msg.arbitration_id in self.ids
+
+    def sent(self, msg: can.Message) -> None:
+        """A node of this process sent `msg` (called from its scan, after the send)."""
+        key, now = _key(msg), self.clock()
+        with self._lock:
+            for index, (_, heard_key, _, _) in enumerate(self._heard):
+                if heard_key == key:  # heard before the sender's note: its echo
+                    del self._heard[index]
+                    return
+            self._sent.setdefault(key, deque()).append(now)
+
+    def heard(self, msg: can.Message, stamp: float) -> list[tuple[float, can.Message]]:
+        """The monitor heard `msg` (a local identifier) at run time `stamp`. Returns the foreign
+        frames found by now, each with its stamp, oldest first."""
+        key, now = _key(msg), self.clock()
+        with self._lock:
+            waiting = self._sent.get(key)
+            if waiting:
+                waiting.popleft()
+                if not waiting:
+                    del self._sent[key]
+            else:
+                self._heard.append((now, key, stamp, msg))
+            return self._expired(now - GRACE_S)
+
+    def foreign(self, everything: bool = False) -> list[tuple[float, can.Message]]:
+        """The heard frames no local send matched within the grace (`everything`: all still
+        unmatched, at the end), each with its stamp, oldest first."""
+        with self._lock:
+            return self._expired(float("inf") if everything else self.clock() - GRACE_S)
+
+    def _expired(self, before: float) -> list[tuple[float, can.Message]]:
+        found = []
+        while self._heard and self._heard[0][0] <= before:
+            _, _, stamp, msg = self._heard.popleft()
+            found.append((stamp, msg))
+        for key in [k for k, times in self._sent.items() if times[0] <= before]:
+            times = self._sent[key]
+            while times and times[0] <= before:
+                times.popleft()
+            if not times:
+                del self._sent[key]
+        return found
