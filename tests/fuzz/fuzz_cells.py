@@ -26,10 +26,13 @@ class Budget(NamedTuple):
 # (faults for 60 % of its clean time, then liveness: ~0.24 s a run, where three took ~0.5 s) and a
 # sample is recorded and verified (~1.5 s each); the "rounds" seeds run three workpieces, so that a
 # round comes again after the one a fault crossed, and the broken-rule tests find their bugs
-# within them (at seed 2).
+# within them (at seed 2). Every fault kind replays now, so every sampled run is verified: 5 runs
+# (were 2 of a larger sample), the "rounds" sample one seed at three workpieces; with the wire-fate
+# tests the fuzz tests took 21 s more CPU than before them, measured side by side on a loaded
+# machine, before the paper cell's sample was halved.
 BUDGET = (
-    Budget(PAPER_CELL, "mixed", 64, 1, 16),
-    Budget(PAPER_CELL, "rounds", 3, 3, 1),
+    Budget(PAPER_CELL, "mixed", 64, 1, 32),
+    Budget(PAPER_CELL, "rounds", 3, 3, 3),
     Budget(TWO_ROBOT_CELL, "mixed", 10, 1, 8),
 )
 GENERATED_SEEDS = 4  # generated cells (those the design accepts), one run each, "mixed", 1 workpiece

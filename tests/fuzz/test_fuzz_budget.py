@@ -1,5 +1,5 @@
 """The fixed fuzz budget of the test suite: every seed of it passes every invariant, with faults
-that really happened, and the sampled replayable runs' recordings verified by re-execution."""
+that really happened, and the sampled runs' recordings verified by re-execution."""
 
 from __future__ import annotations
 
@@ -20,8 +20,8 @@ def test_every_seed_of_the_budget_passes(budget: Budget, tmp_path: Path) -> None
     assert totals.failed == 0, "\n".join(said)
     assert totals.runs == budget.seeds
     assert sum(totals.injected.values()) > budget.seeds  # faults were injected, not just drawn
-    if budget.profile == "mixed":
-        assert totals.verified > 0  # the sampled replayable runs were recorded and verified
+    # Every sampled run recorded and verified, whatever its faults (every kind replays).
+    assert totals.verified == len(range(0, budget.seeds, budget.verify_every))
     assert list(tmp_path.glob("*.mcap")) == []  # a passing run's recording is not kept
 
 

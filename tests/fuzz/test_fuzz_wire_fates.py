@@ -163,9 +163,9 @@ def test_a_restart_of_a_running_controller_is_a_divergence(recorded: tuple[Path,
                                                             tmp_path: Path) -> None:
     path, _ = recorded
     copy = tmp_path / "restart-other.mcap"
-    state = verify_recording(path).end_states["R"]
-    document = {"format": 1, "cell": "x", "design": "x", "controller": "R", "state": state}
-    tamper(path, copy, Snapshot.TOPIC.topic, lambda m: {**m, "controllers": {"R": document}})
+    # R said restarted where MC was (R never fell silent), with a state document of its own.
+    tamper(path, copy, Snapshot.TOPIC.topic,
+           lambda m: {**m, "controllers": {"R": {**m["controllers"]["MC"], "controller": "R"}}})
     match = _diverges(copy)
     assert (match["node"], match["topic"]) == ("R", "/snapshot")
 
