@@ -8,8 +8,9 @@ device; a slow scan clock; a controller bus-off), runs the cell on the simulated
 through the faults, resets it as an operator would until it runs again, and checks from the
 plant and the run's log: every global transition fired whole and once, every workpiece out
 along its route and none lost or doubled, no interlock broken, a silent or faulted node holding
-the cell within 3 heartbeats, the workpieces out after the faults (liveness), and, where the
-faults are all re-executed by the replay, `replay --verify` of the run's recording.
+the cell within 3 heartbeats, the workpieces out after the faults (liveness), and `replay
+--verify` of the run's recording (what the faults did to each frame and a restart's state on
+record in it).
 
 A failing run prints the command that reproduces it from its seed, writes its recording to DIR
 and shrinks its schedule to the fewest faults that still fail, then to the shortest windows

@@ -7,6 +7,10 @@ each send, and a delay (frames held back overtake nothing of their own sender's 
 by other senders' frames: a reorder between senders). A silent controller is `crash`/`resume`, a
 restart `plcnet.testing.restart` (killed, built again from its retained state), a slow clock
 scans given a late timing as the scan task would measure it.
+
+With a recording (`Injection.record_to`) each frame fault goes on record as the frame's fate
+(`/can/fate`: lost, corrupted, duplicated with its copy's time, delayed with its delivery; a
+bus-off loses every frame), and each restart as a `/snapshot` of the state it came back with.
 """
 
 from __future__ import annotations

@@ -5,7 +5,9 @@ until the cell runs again, and every invariant judged (`plcnet.fuzz.invariants`)
 A run has two phases: faults, up to the schedule's horizon; recovery, where whatever holds is
 reset (at most `MAX_RESETS` times) and the cell must bring its workpieces out within the time
 a clean run of them may take (`plcnet.testing.cellcheck.time_limit`). With a recording, a run
-whose faults the replay can re-execute (`Schedule.replayable`) must pass `replay --verify`.
+whose faults the replay can re-execute (`Schedule.replayable`: every kind now) must pass `replay
+--verify`; the injectors put on record what they did to each frame (`/can/fate`) and the state a
+restarted controller came back with (a `/snapshot` of part 0), which the verify honours.
 """
 
 from __future__ import annotations
