@@ -15,6 +15,9 @@ from typing import Any
 
 from plcnet.errors import NetError
 
+# Tokens in a place, an arc's weight: what the analysis' int64 arrays hold with room to add.
+MAX_COUNT = 2**31 - 1
+
 
 class GateKind(Enum):
     """The four gate arcs of §2: permissive or inhibitive, internal (enabling) or external (firing)."""
@@ -164,6 +167,9 @@ class Net:
             seen.add(place.name)
             if place.tokens < 0:
                 raise NetError("negative initial marking", where=f"place {place.name}")
+            if place.tokens > MAX_COUNT:
+                raise NetError(f"{place.tokens} tokens: at most {MAX_COUNT} in a place",
+                               where=f"place {place.name}")
             if self.semantics is Semantics.SAFE and place.tokens > 1:
                 raise NetError(
                     f"{place.tokens} tokens in a safe net: a place holds at most one",
@@ -182,8 +188,9 @@ class Net:
                 for arc in side:
                     if arc.place not in seen:
                         raise NetError(f"unknown place {arc.place!r}", where=where)
-                    if arc.weight < 1:
-                        raise NetError(f"arc weight {arc.weight} to {arc.place!r}", where=where)
+                    if not 1 <= arc.weight <= MAX_COUNT:
+                        raise NetError(f"arc weight {arc.weight} to {arc.place!r} (1 to {MAX_COUNT})",
+                                       where=where)
                     if self.semantics is Semantics.SAFE and arc.weight != 1:
                         raise NetError(
                             f"arc weight {arc.weight} to {arc.place!r} in a safe net", where=where

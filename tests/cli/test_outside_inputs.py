@@ -1,5 +1,6 @@
-"""Damaged cell files as someone outside the project writes them: every one is one line on stderr
-naming the file and the place, exit 2, never a traceback, a hang or a silently accepted value."""
+"""Damaged cell and net files as someone outside the project writes them: every one is one line on
+stderr naming the file and the place, exit 2, never a traceback, a hang or a silently accepted value;
+a net that is odd but well formed gets a verdict."""
 
 from __future__ import annotations
 
@@ -118,3 +119,45 @@ def test_a_list_where_a_number_belongs_is_named_without_building_it(
     code, err = check(capsys, path)
     line = next(i for i, text in enumerate(CELL_TEXT.splitlines(), 1) if "node: 3" in text)
     assert (code, err) == (2, f"plcnet check: {path}:{line}:11: expected an integer, got a list\n")
+
+
+EMPTY_PNML = """<?xml version="1.0"?>
+<pnml xmlns="http://www.pnml.org/version-2009/grammar/pnml">
+  <net id="n" type="http://www.pnml.org/version-2009/grammar/ptnet">{page}</net>
+</pnml>
+"""
+
+
+@pytest.mark.parametrize(("name", "text"), [
+    ("empty.pnml", EMPTY_PNML.format(page='<page id="p"/>')),
+    ("no_transitions.pnml", EMPTY_PNML.format(
+        page='<page id="p"><place id="a"><initialMarking><text>2</text></initialMarking></place></page>')),
+    ("no_transitions.yaml", "name: x\nplaces: {a: {tokens: 1}}\ntransitions: {}\n"),
+])
+def test_a_net_without_transitions_gets_a_verdict(
+    tmp_path: Path, capsys: CaptureFixture[str], name: str, text: str
+) -> None:
+    """Its invariants used to be an internal error (numpy's lexsort given no keys)."""
+    path = write(tmp_path, text, name)
+    code, err = check(capsys, path)
+    assert (code, err) == (1, "")  # the initial marking is a deadlock
+
+
+def test_an_arc_weight_no_integer_array_holds_is_refused(tmp_path: Path, capsys: CaptureFixture[str]) -> None:
+    """On line 3, the transition's: its element has no children (an error there lost its line)."""
+    weight = "<inscription><text>99999999999999999999</text></inscription>"
+    arc = f'<arc id="x" source="a" target="t">{weight}</arc>'
+    page = f'<page id="p"><place id="a"/><transition id="t"/>{arc}</page>'
+    path = write(tmp_path, EMPTY_PNML.format(page=page), "heavy.pnml")
+    code, err = check(capsys, path)
+    assert (code, err) == (2, f"plcnet check: {path}:3: transition t: arc weight 99999999999999999999 to 'a' "
+                              "(1 to 2147483647)\n")
+
+
+def test_a_marking_no_integer_array_holds_is_refused(tmp_path: Path, capsys: CaptureFixture[str]) -> None:
+    marking = "<initialMarking><text>4294967296</text></initialMarking>"
+    page = f'<page id="p"><place id="a">{marking}</place></page>'
+    path = write(tmp_path, EMPTY_PNML.format(page=page), "full.pnml")
+    code, err = check(capsys, path)
+    assert code == 2 and err.startswith(f"plcnet check: {path}:3: ")
+    assert err.endswith("4294967296 tokens: at most 2147483647 in a place\n")

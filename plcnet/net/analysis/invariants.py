@@ -105,6 +105,8 @@ def semiflows(matrix: np.ndarray, row_limit: int, what: str = "invariants") -> n
             basis = np.concatenate([old_basis, new_basis[keep]])
         else:
             rest, basis = old_rest, old_basis
+    if n_rows == 0:  # no places (or no transitions): nothing to combine, and lexsort needs a key
+        return basis
     order = np.lexsort(basis.T[::-1] == 0)
     return basis[order]
 

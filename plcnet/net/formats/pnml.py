@@ -200,7 +200,9 @@ def _read_net(doc: _Document, net_el: ET.Element) -> Net:
     try:
         return Net.build(name, places, transitions, rules, semantics, label)
     except InputError as exc:
-        element = _element_named(exc.where, nodes.values()) or ours
+        element = _element_named(exc.where, nodes.values())
+        if element is None:  # not `or`: an element without children is false
+            element = ours
         if element is None:
             raise exc.located(doc.file) from None
         message = f"{exc.where}: {exc.message}" if exc.where else exc.message
