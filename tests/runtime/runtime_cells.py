@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
+
+from plcnet.testing.cell_copy import cell_copy
 
 ROOT = Path(__file__).resolve().parents[2]
 ROBOT_CELL = ROOT / "cells" / "robot_cell.yaml"
@@ -13,22 +14,4 @@ TABLE1 = ROOT / "cells" / "paper" / "table1.yaml"
 # S12 -> R -> S32 -> R -> S41 -> out: CV1 to the robot, into MC, back to the robot, onto CV2.
 PAPER_PATH = ("S12", "R", "S32", "R", "S41", "out")
 
-
-def cell_copy(source: Path, folder: Path, scale: float = 1.0, scan_ms: float | None = None) -> Path:
-    """`source` with every firmware timing × `scale` and every scan cycle `scan_ms`, in `folder`.
-
-    The library is found next to the cell file, so the copy points at the original library.
-    """
-    text = source.read_text(encoding="utf-8")
-
-    def timing(match: re.Match[str]) -> str:
-        return f"{match.group(1)}: {float(match.group(2)) * scale:g}"
-
-    text = re.sub(r"(\w+_s): ([0-9.]+)", timing, text)
-    if scan_ms is not None:
-        text = re.sub(r"scan_ms: [0-9.]+", f"scan_ms: {scan_ms:g}", text)
-        text = re.sub(r"(\n    node: \d+)", rf"\1\n    scan_ms: {scan_ms:g}", text)
-    text += f"\nlibrary: {(source.parent / 'library').as_posix()}\n"
-    path = folder / source.name
-    path.write_text(text, encoding="utf-8")
-    return path
+__all__ = ["PAPER_PATH", "ROBOT_CELL", "TABLE1", "TWO_ROBOT_CELL", "cell_copy"]
