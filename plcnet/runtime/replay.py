@@ -351,6 +351,8 @@ def verify_recording(
         ends = [replayer.end_state(devices_until) for replayer in plugged if hasattr(replayer, "end_state")]
         said = tuple(replayer.summary() for replayer in plugged if hasattr(replayer, "summary"))
         said += tuple(line for line in (security.line(),) if line is not None)
+    except InputError as exc:  # a restart's state on record that its controller cannot load
+        raise exc.located(run.path) from None
     finally:
         for replayer in replayers:
             close = getattr(replayer, "close", None)

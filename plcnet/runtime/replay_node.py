@@ -36,6 +36,7 @@ import json
 from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import can
@@ -173,18 +174,16 @@ class ControllerReplay:
         self.capture = _Capture(tuple(p.name for p in plan.controller(name).net.places))
         # The replay calls scans and heartbeats at the recorded times.
         self.stepped: SteppedController | ExternalController
+        # How this controller's process is built: at the start, and again where it restarted.
+        self._plan = plan
+        self._build = partial(SteppedController, plan, name, database, self.capture, retry_s=retry_s,
+                              counter_gap=counter_gap, retaining=retaining, filtered=filtered,
+                              authenticator=authenticator)
         if program is not None:
             self.stepped = ExternalController(plan, name, database, self.capture, program=program,
                                               origin=origin, filtered=filtered)
         else:
-            self.stepped = SteppedController(plan, name, database, self.capture, origin=origin,
-                                             retry_s=retry_s, counter_gap=counter_gap, retained=retained,
-                                             retaining=retaining, filtered=filtered,
-                                             authenticator=authenticator)
-        # What a restarted process is built with again (`_restart`).
-        self._rebuild = dict(plan=plan, database=database, retry_s=retry_s, counter_gap=counter_gap,
-                             retaining=retaining, filtered=filtered, authenticator=authenticator)
-        self.restarts = 0
+            self.stepped = self._build(origin=origin, retained=retained)
         self.program = program
         self.origin = origin
         self.on_grid = on_grid
@@ -312,18 +311,18 @@ class ControllerReplay:
         if self.program is not None:
             raise InputError(f"--external: {self.name} restarted at t={at:.6f} s; external controllers "
                              f"verify runs without restarts (for now)")
-        build = self._rebuild
         document = snapshot.controllers[self.name]
-        plan = build["plan"]
         where = f"/snapshot at t={at:.6f} s (the restart of {self.name})"
-        state = opened(document, design_digest(plan), self.name, where) if document else None
+        try:
+            state = opened(document, design_digest(self._plan), self.name, where) if document else None
+            stepped = self._build(origin=at, retained=state)
+        except InputError as exc:
+            raise InputError(f"{where}: {exc.message}") from None  # the verify names the file
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"{where}: the retained state does not fit its controller: {exc!r}") from None
         self.stepped.close()
+        self.stepped = stepped
         self.origin = at
-        self.stepped = SteppedController(
-            plan, self.name, build["database"], self.capture, origin=at, retry_s=build["retry_s"],
-            counter_gap=build["counter_gap"], retained=state, retaining=build["retaining"],
-            filtered=build["filtered"], authenticator=build["authenticator"])
-        self.restarts += 1
         return None
 
     def _compare(self, records: list[TraceRecord], index: int) -> Divergence | None:

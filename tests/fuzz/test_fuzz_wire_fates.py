@@ -12,6 +12,7 @@ from typing import Any
 import pytest
 from fuzz_cells import PAPER_CELL
 
+from plcnet.cli import main
 from plcnet.fuzz.runner import prepare, run_schedule
 from plcnet.fuzz.schedule import NOT_REPLAYED, Fault, Schedule
 from plcnet.runtime.replay import verify_recording
@@ -188,3 +189,15 @@ def test_a_fate_record_says_only_what_its_kind_has() -> None:
     for data in bad:
         with pytest.raises(RecordError):
             FrameFate.from_json(data)
+
+
+def test_a_restart_state_its_controller_cannot_load_is_bad_input(recorded: tuple[Path, Any], tmp_path: Path,
+                                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    path, _ = recorded
+    copy = tmp_path / "restart-unloadable.mcap"
+    tamper(path, copy, Snapshot.TOPIC.topic,
+           lambda m: {**m, "controllers": {"MC": {**m["controllers"]["MC"], "state": {"marking": 1}}}})
+    assert main(["replay", str(copy), "--verify"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(copy) in err, err
+    assert "/snapshot at t=3.500000 s (the restart of MC): the retained state does not fit" in err, err
