@@ -16,7 +16,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
+import threading
 import traceback
 from collections.abc import Sequence
 from typing import Any
@@ -92,8 +94,36 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+class _Stopped(BaseException):
+    """SIGTERM before a command took it over (a daemon's own handler stops it cleanly)."""
+
+
+def _on_sigterm(_signum: int, _frame: object) -> None:
+    raise _Stopped
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    command = chosen_subcommand(argv) or "plcnet"
+    # Until `run` and `emulate` install their own handlers (a second or so of imports and loading),
+    # SIGTERM or Ctrl-C must stop the command with one line, not kill it silently or print the
+    # traceback of an import; an ignored signal (a background job's SIGINT) stays ignored.
+    previous = signal.getsignal(signal.SIGTERM)
+    ours = previous is signal.SIG_DFL and threading.current_thread() is threading.main_thread()
+    if ours:
+        signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        return _main(argv)
+    except (_Stopped, KeyboardInterrupt) as exc:
+        name = "SIGTERM" if isinstance(exc, _Stopped) else "SIGINT"
+        print(f"plcnet {command}: stopped by {name}", file=sys.stderr)
+        return 128 + (signal.SIGTERM if isinstance(exc, _Stopped) else signal.SIGINT)
+    finally:
+        if ours:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv: list[str]) -> int:
     parser = build_parser(argv)
     args = parser.parse_args(argv)
     if not getattr(args, "run", None):
@@ -108,8 +138,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         where = f"{args.cell}: " if getattr(args, "cell", None) else ""
         print(f"plcnet {args.command}: {where}{exc}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        return 130
     except BrokenPipeError:
         return 0
     except Exception as exc:  # a bug in plcnet, not the user's mistake

@@ -4,6 +4,8 @@ a net that is odd but well formed gets a verdict."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -161,3 +163,18 @@ def test_a_marking_no_integer_array_holds_is_refused(tmp_path: Path, capsys: Cap
     code, err = check(capsys, path)
     assert code == 2 and err.startswith(f"plcnet check: {path}:3: ")
     assert err.endswith("4294967296 tokens: at most 2147483647 in a place\n")
+
+
+@pytest.mark.parametrize(("name", "code"), [("SIGTERM", 143), ("SIGINT", 130)])
+def test_a_signal_before_the_command_takes_it_over_is_one_line(name: str, code: int) -> None:
+    """The signal as it lands during the second of imports before `plcnet run` installs its
+    handlers: SIGTERM used to kill it without a word, Ctrl-C to print an import's traceback."""
+    script = (
+        "import signal, sys, plcnet.cli as cli\n"
+        "build = cli.build_parser\n"
+        f"cli.build_parser = lambda argv: (signal.raise_signal(signal.{name}), build(argv))[1]\n"
+        "sys.exit(cli.main(sys.argv[1:]))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script, "run", str(ROOT / "cells" / "robot_cell.yaml")],
+                          capture_output=True, text=True)
+    assert (done.returncode, done.stderr, done.stdout) == (code, f"plcnet run: stopped by {name}\n", "")
