@@ -37,6 +37,7 @@ import json
 import math
 import os
 import struct
+import zlib
 from bisect import bisect_left, bisect_right
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
@@ -616,26 +617,47 @@ class TraceReader:
         """Attachment or Metadata records: through the summary's index, else by a pass over the
         file's records (chunks not opened), as far as the file reads; damage there is an error."""
         with self._open() as file:
-            if self._summary(file) is not None:
+            summary = self._summary(file)
+            if summary is not None:
                 try:
                     reader = make_reader(file)
                     if kind is Attachment:
-                        return list(reader.iter_attachments())
+                        found = list(reader.iter_attachments())
+                        self._check_attachments(file, [(ix.offset, ix.length, ix.name)
+                                                       for ix in summary.attachment_indexes])
+                        return found
                     return list(reader.iter_metadata())
                 except _READ_ERRORS:
                     pass  # a damaged index: read the records themselves
             file.seek(0)
-            found: list[Any] = []
+            found = []
+            places: list[tuple[int, int, str]] = []
             begin = len(MCAP_MAGIC)
             try:
                 for record in StreamReader(file, emit_chunks=True).records:
-                    begin = file.tell()
+                    start, begin = begin, file.tell()
                     if isinstance(record, kind):
                         found.append(record)
+                        if kind is Attachment:
+                            places.append((start, begin - start, record.name))
                     if isinstance(record, (DataEnd, Footer)):
                         break
             except _READ_ERRORS as exc:
                 size = _size(file)
                 if not self._is_cut(file, size, begin):
                     raise CorruptRecording(self.path, _damage(exc), offset=begin) from None
+            self._check_attachments(file, places)
             return found
+
+    def _check_attachments(self, file: IO[bytes], places: list[tuple[int, int, str]]) -> None:
+        """Each attachment record against its CRC (mcap's reader checks none): a cell file or DBC
+        damaged in a recording is an error, not a different cell rebuilt from it."""
+        for offset, length, name in places:
+            file.seek(offset)
+            raw = file.read(length)
+            if len(raw) != length or length < 13 or raw[0] != 0x09:  # not an attachment record there
+                continue
+            body = raw[9:]
+            expected = int.from_bytes(body[-4:], "little")
+            if expected and zlib.crc32(body[:-4]) != expected:
+                raise CorruptRecording(self.path, f"attachment {name!r} fails its CRC", offset=offset)

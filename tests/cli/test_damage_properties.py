@@ -96,3 +96,19 @@ def test_a_damaged_recording_is_read_or_one_line_naming_it(
         assert err.count("\n") == 1 and str(path) in err, err
     if kind == "cut" and code == 1:
         assert "cut at byte" in err
+
+
+def test_a_changed_attachment_is_damage_not_another_cell(
+    recording: bytes, tmp_path: Path, capsys: CaptureFixture[str]
+) -> None:
+    """The attached cell file with one timing changed: its record's CRC says so (mcap's reader
+    checks no attachment CRC, and the replay rebuilt the cell from whatever the file held)."""
+    assert recording.count(b"carry_s: 1.0}") == 2  # CV1's and CV2's, in the cell file attached as it is
+    path = tmp_path / "changed.mcap"
+    path.write_bytes(recording.replace(b"carry_s: 1.0}", b"carry_s: 9.0}", 1))
+    for argv in (["trace", str(path)], ["replay", str(path), "--verify"]):
+        capsys.readouterr()
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.endswith(": attachment 'cells/robot_cell.yaml' fails its CRC\n"), err
+        assert err.count("\n") == 1 and f"{path}: corrupt record at byte " in err
