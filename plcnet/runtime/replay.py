@@ -82,7 +82,7 @@ from plcnet.fieldbus.secoc import Authenticator
 from plcnet.runtime.cellrun import SIM_INTERFACE
 from plcnet.runtime.plan import plan_for_cell
 from plcnet.runtime.replay_base import Describer, Divergence, Replayer
-from plcnet.runtime.replay_node import ControllerReplay, NodeCounts
+from plcnet.runtime.replay_node import ControllerReplay, NodeCounts, RestartStateError
 from plcnet.runtime.replay_secoc import RecordedSecurity
 from plcnet.runtime.replay_views import DecodedView, InputViews, ViewCounts, port_filter
 from plcnet.runtime.wording import CYCLES_WITH_WORK, plural
@@ -351,7 +351,7 @@ def verify_recording(
         ends = [replayer.end_state(devices_until) for replayer in plugged if hasattr(replayer, "end_state")]
         said = tuple(replayer.summary() for replayer in plugged if hasattr(replayer, "summary"))
         said += tuple(line for line in (security.line(),) if line is not None)
-    except InputError as exc:  # a restart's state on record that its controller cannot load
+    except RestartStateError as exc:  # a restart's state on record its controller cannot load
         raise exc.located(run.path) from None
     finally:
         for replayer in replayers:

@@ -79,6 +79,10 @@ INPUTS = ControlInputs.TOPIC.topic
 GATES, REJECTED = NetGate.TOPIC.topic, CanRejected.TOPIC.topic
 
 
+class RestartStateError(InputError):
+    """A restart's state on record that its controller cannot load (the verify names the file)."""
+
+
 @dataclass(frozen=True)
 class Output:
     """One thing a controller did, recorded or replayed: a frame sent or a transition fired."""
@@ -317,9 +321,10 @@ class ControllerReplay:
             state = opened(document, design_digest(self._plan), self.name, where) if document else None
             stepped = self._build(origin=at, retained=state)
         except InputError as exc:
-            raise InputError(f"{where}: {exc.message}") from None  # the verify names the file
+            raise RestartStateError(f"{where}: {exc.message}") from None
         except (KeyError, TypeError, ValueError) as exc:
-            raise InputError(f"{where}: the retained state does not fit its controller: {exc!r}") from None
+            why = f"{where}: the retained state does not fit its controller: {exc!r}"
+            raise RestartStateError(why) from None
         self.stepped.close()
         self.stepped = stepped
         self.origin = at
