@@ -61,7 +61,7 @@ def recording_taps(args: argparse.Namespace, emulator: Emulator) -> list[Tap]:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.duration is not None and args.duration < 0:
+    if args.duration is not None and not args.duration >= 0:  # nan too
         raise InputError(f"--duration {args.duration}: must not be negative")
     if args.clock == "sim" and args.duration is None:
         raise InputError("--clock sim needs --duration (simulated time runs as fast as it can)")

@@ -92,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("name a cell file, or --generated for generated cells")
     if args.seeds is not None and args.seeds < 1:
         raise InputError(f"--seeds {args.seeds}: must be at least 1")
-    if args.minutes is not None and args.minutes <= 0:
+    if args.minutes is not None and not args.minutes > 0:  # nan too
         raise InputError(f"--minutes {args.minutes}: must be more than 0")
     if args.workpieces is not None and args.workpieces < 1:
         raise InputError(f"--workpieces {args.workpieces}: must be at least 1")

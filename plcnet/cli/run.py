@@ -86,6 +86,8 @@ def run(args: argparse.Namespace) -> int:
         workpieces = 0 if args.node else 3
     if workpieces < 0:
         raise InputError(f"--workpieces {workpieces}: must be 0 or more")
+    if args.duration is not None and not args.duration >= 0:  # nan too
+        raise InputError(f"--duration {args.duration}: must not be negative")
     rotation = None if args.record_rotate is None else parse_rotation(args.record_rotate)
     if rotation is not None and args.no_record:
         raise InputError("--record-rotate needs a recording, not --no-record")

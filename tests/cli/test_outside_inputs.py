@@ -171,10 +171,25 @@ def test_a_signal_before_the_command_takes_it_over_is_one_line(name: str, code: 
     handlers: SIGTERM used to kill it without a word, Ctrl-C to print an import's traceback."""
     script = (
         "import signal, sys, plcnet.cli as cli\n"
+        "signal.signal(signal.SIGINT, signal.default_int_handler)\n"  # as in a terminal, not a background job
         "build = cli.build_parser\n"
         f"cli.build_parser = lambda argv: (signal.raise_signal(signal.{name}), build(argv))[1]\n"
         "sys.exit(cli.main(sys.argv[1:]))\n"
     )
-    done = subprocess.run([sys.executable, "-c", script, "run", str(ROOT / "cells" / "robot_cell.yaml")],
-                          capture_output=True, text=True)
+    argv = ["run", str(ROOT / "cells" / "robot_cell.yaml"), "--clock", "sim", "--workpieces", "1",
+            "--no-record"]
+    done = subprocess.run([sys.executable, "-c", script, *argv], capture_output=True, text=True)
     assert (done.returncode, done.stderr, done.stdout) == (code, f"plcnet run: stopped by {name}\n", "")
+
+
+@pytest.mark.parametrize("argv", [
+    ["run", str(ROOT / "cells" / "robot_cell.yaml"), "--clock", "sim", "--no-record", "--duration", "nan"],
+    ["emulate", str(ROOT / "cells" / "robot_cell.yaml"), "--no-record", "--duration", "nan"],
+    ["fuzz", str(ROOT / "cells" / "robot_cell.yaml"), "--minutes", "nan"],
+])
+def test_a_nan_time_limit_is_refused(capsys: CaptureFixture[str], argv: list[str]) -> None:
+    """`--duration nan` ran `run` for its workpieces and `emulate` for ever; `--minutes nan` fuzzed
+    for ever."""
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and " nan: must " in err
