@@ -35,15 +35,28 @@ def _key(msg: can.Message) -> _Key:
     return msg.arbitration_id, bool(msg.is_fd), bytes(msg.data)
 
 
+class _Heard:
+    """A frame the monitor heard that no local send has matched yet."""
+
+    __slots__ = ("key", "matched", "msg", "stamp", "when")
+
+    def __init__(self, when: float, key: _Key, stamp: float, msg: can.Message) -> None:
+        self.when, self.key, self.stamp, self.msg, self.matched = when, key, stamp, msg, False
+
+
 class LocalEchoes:
-    """See the module docstring; `clock` is monotonic seconds (a test may give its own)."""
+    """See the module docstring; `clock` is monotonic seconds (a test may give its own). Each
+    operation is constant time whatever a rogue floods the bus with: unmatched frames are kept
+    by key and in the order they came, and a match is marked, not searched for."""
 
     def __init__(self, local_ids: frozenset[int], clock: Callable[[], float] = time.monotonic) -> None:
         self.ids = local_ids
         self.clock = clock
         self._lock = threading.Lock()
         self._sent: dict[_Key, deque[float]] = {}  # local sends not heard back yet: when
-        self._heard: deque[tuple[float, _Key, float, can.Message]] = deque()  # (when, key, stamp, msg)
+        self._sent_order: deque[tuple[float, _Key]] = deque()
+        self._heard: dict[_Key, deque[_Heard]] = {}  # heard, not matched yet, by key
+        self._heard_order: deque[_Heard] = deque()
 
     def local(self, msg: can.Message) -> bool:
         """Whether `msg` has the identifier of a node of this process."""
@@ -53,11 +66,14 @@ class LocalEchoes:
         """A node of this process sent `msg` (called from its scan, after the send)."""
         key, now = _key(msg), self.clock()
         with self._lock:
-            for index, (_, heard_key, _, _) in enumerate(self._heard):
-                if heard_key == key:  # heard before the sender's note: its echo
-                    del self._heard[index]
-                    return
+            heard = self._heard.get(key)
+            if heard:  # heard before the sender's note: its echo
+                heard.popleft().matched = True
+                if not heard:
+                    del self._heard[key]
+                return
             self._sent.setdefault(key, deque()).append(now)
+            self._sent_order.append((now, key))
 
     def heard(self, msg: can.Message, stamp: float) -> list[tuple[float, can.Message]]:
         """The monitor heard `msg` (a local identifier) at run time `stamp`. Returns the foreign
@@ -70,7 +86,9 @@ class LocalEchoes:
                 if not waiting:
                     del self._sent[key]
             else:
-                self._heard.append((now, key, stamp, msg))
+                entry = _Heard(now, key, stamp, msg)
+                self._heard.setdefault(key, deque()).append(entry)
+                self._heard_order.append(entry)
             return self._expired(now - GRACE_S)
 
     def foreign(self, everything: bool = False) -> list[tuple[float, can.Message]]:
@@ -81,13 +99,20 @@ class LocalEchoes:
 
     def _expired(self, before: float) -> list[tuple[float, can.Message]]:
         found = []
-        while self._heard and self._heard[0][0] <= before:
-            _, _, stamp, msg = self._heard.popleft()
-            found.append((stamp, msg))
-        for key in [k for k, times in self._sent.items() if times[0] <= before]:
-            times = self._sent[key]
-            while times and times[0] <= before:
+        while self._heard_order and self._heard_order[0].when <= before:
+            entry = self._heard_order.popleft()
+            if entry.matched:
+                continue
+            same = self._heard[entry.key]
+            same.popleft()  # the oldest of its key, as it came first
+            if not same:
+                del self._heard[entry.key]
+            found.append((entry.stamp, entry.msg))
+        while self._sent_order and self._sent_order[0][0] <= before:
+            _, key = self._sent_order.popleft()
+            times = self._sent.get(key)
+            if times and times[0] <= before:  # not heard back in time: forgotten
                 times.popleft()
-            if not times:
-                del self._sent[key]
+                if not times:
+                    del self._sent[key]
         return found

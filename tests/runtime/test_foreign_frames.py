@@ -67,7 +67,7 @@ def test_local_sends_never_heard_back_are_forgotten() -> None:
         echoes.sent(msg(n.to_bytes(2, "big")))
         clock.now += 0.01
     echoes.foreign()
-    assert len(echoes._sent) <= GRACE_S / 0.01 + 1
+    assert len(echoes._sent) <= GRACE_S / 0.01 + 1 and len(echoes._sent_order) <= GRACE_S / 0.01 + 1
     assert [bytes(m.data) for _, m in [*echoes.heard(msg(b"\x00\x05"), 9.0),
                                        *echoes.foreign(everything=True)]] == [b"\x00\x05"]
 
