@@ -8,7 +8,9 @@ burst (every counter value on each Report). The cell must make its workpiece unh
 record every forged frame, run no rogue command, then hold on the burst as an intrusion. Then the
 rogue leaves, the operator resets, and the cell makes its second workpiece, each controller firing
 what it fires in an unharmed run, in that order; the coordination protocol checks clean from the
-recording's frames with the key (the rogue's are on record too).
+recording's frames with the key: the rogue's are on record too, heard by the recording's bus
+monitor as frames with the cell's identifiers that no node of the run sent, and `replay --verify
+--keys` proves the attacked run.
 """
 
 from __future__ import annotations
@@ -19,12 +21,14 @@ import can
 import pytest
 
 from plcnet.cell import load_cell
+from plcnet.cli import main
 from plcnet.fieldbus import Function
+from plcnet.fieldbus.keyfile import CellKey, write_key_file
 from plcnet.runtime.cellrun import CellRun
 from plcnet.runtime.launch import open_recording
 from plcnet.runtime.plan import plan_for_cell
 from plcnet.testing.coordination import coordination_problems
-from plcnet.testing.rogue import ROGUE, ROGUE_SEQ, RogueNode
+from plcnet.testing.rogue import ROGUE_SEQ, RogueNode
 from plcnet.trace.records import CanFrame, CanRejected, CellEvent, NetFiring
 from plcnet.trace.replay import RecordedRun
 
@@ -39,7 +43,7 @@ def attacked(tmp_path_factory, vcan_channel="vcan0") -> dict:
     with (CellRun(plan, bus=bus, clock="real", key=KEY) as run,
           open_recording(run, path, bus, "real") as recording):
         rogue = RogueNode(run.database, can.Bus(interface="socketcan", channel=vcan_channel, fd=True),
-                          run.scheduler, mode="sparse", period_s=0.4, observer=run.observer)
+                          run.scheduler, mode="sparse", period_s=0.4)  # on record through the monitor
         run.run(workpieces=1, until=40.0)
         first = {"out": run.workpieces_out, "holding": run.holding, "sent": len(rogue.sent),
                  "faults": [n.faults for n in run.controllers.values() if n.faults]}
@@ -85,9 +89,19 @@ def test_after_the_rogue_left_and_a_reset_each_controller_goes_on_with_its_plan(
     second = attacked["second"]
     assert second["out"] == 2 and not second["holding"], second
     record = RecordedRun(attacked["path"])
-    assert sum(1 for r in record.records(CanFrame) if r.node == ROGUE) == second["sent"]  # all on record
+    foreign = [r for r in record.records(CanFrame) if r.direction == "rx" and r.node is None]
+    assert len(foreign) == second["sent"]  # every frame the rogue sent, once
     firings = [(f.controller, f.transition) for f in record.records(NetFiring)]
     reference = attacked["reference"]
     for controller in attacked["plan"].names:  # the third workpiece's may have begun
         mine = [f for f in firings if f[0] == controller]
         assert mine == [f for f in reference if f[0] == controller][: len(mine)], controller
+
+
+def test_replay_verify_proves_the_attacked_run(attacked, tmp_path, capsys) -> None:
+    keys = write_key_file(tmp_path / "cell.key", CellKey(attacked["plan"].cell.name, KEY))
+    capsys.readouterr()
+    assert main(["replay", str(attacked["path"]), "--verify", "--keys", str(keys)]) == 0, \
+        capsys.readouterr().err
+    out = capsys.readouterr().out
+    assert "MACs of the frames sent checked with the key" in out and "match the recording" in out
