@@ -21,7 +21,7 @@ import sys
 import threading
 import traceback
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NoReturn
 
 from plcnet.errors import DesignCheckFailed, InputError
 
@@ -56,6 +56,14 @@ class _Version(argparse.Action):
         parser.exit()
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """A bad command line is one line and exit 2, as every other bad input (argparse prints the
+    usage first, two lines or more); `--help` still prints the usage."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
 class _HelpedSubparsers:
     """The subparsers action as a subcommand's `register` sees it: its parser gets its help line
     from `SUBCOMMANDS`."""
@@ -78,7 +86,7 @@ def chosen_subcommand(argv: Sequence[str]) -> str | None:
 def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     """The command's parser, with the full parser of the subcommand `argv` names (every one's when
     `argv` is None) and a one-line entry for each of the others."""
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog="plcnet", description="Petri-net PLC for multi-robot cells on CAN."
     )
     parser.add_argument("--version", action=_Version)
