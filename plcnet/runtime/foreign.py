@@ -49,18 +49,13 @@ class LocalEchoes:
     operation is constant time whatever a rogue floods the bus with: unmatched frames are kept
     by key and in the order they came, and a match is marked, not searched for."""
 
-    def __init__(self, local_ids: frozenset[int], clock: Callable[[], float] = time.monotonic) -> None:
-        self.ids = local_ids
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
         self.clock = clock
         self._lock = threading.Lock()
         self._sent: dict[_Key, deque[float]] = {}  # local sends not heard back yet: when
         self._sent_order: deque[tuple[float, _Key]] = deque()
         self._heard: dict[_Key, deque[_Heard]] = {}  # heard, not matched yet, by key
         self._heard_order: deque[_Heard] = deque()
-
-    def local(self, msg: can.Message) -> bool:
-        """Whether `msg` has the identifier of a node of this process."""
-        return not msg.is_extended_id and msg.arbitration_id in self.ids
 
     def sent(self, msg: can.Message) -> None:
         """A node of this process sent `msg` (called from its scan, after the send)."""

@@ -179,7 +179,7 @@ class BusMonitor(can.Listener):
         messages = messages_by_id(database)
         self.sender_of = {i: (m.senders[0] if m.senders else None) for i, m in messages.items()}
         self.skip = frozenset(i for i, sender in self.sender_of.items() if sender in local)
-        self.echoes = LocalEchoes(self.skip) if shared else None
+        self.echoes = LocalEchoes() if shared else None
         if self.echoes is not None:
             observer.local_echoes = self.echoes
         self.observer = observer

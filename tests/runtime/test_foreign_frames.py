@@ -37,7 +37,7 @@ def msg(data: bytes, frame: int = 0x182) -> can.Message:
 
 def test_a_local_frame_heard_back_is_not_foreign_in_either_order() -> None:
     clock = Clock()
-    echoes = LocalEchoes(frozenset({0x182}), clock)
+    echoes = LocalEchoes(clock)
     echoes.sent(msg(b"\x01"))
     assert echoes.heard(msg(b"\x01"), 1.0) == []  # its echo, after the sender's note
     assert echoes.heard(msg(b"\x02"), 2.0) == []  # heard first ...
@@ -48,7 +48,7 @@ def test_a_local_frame_heard_back_is_not_foreign_in_either_order() -> None:
 
 def test_a_frame_no_local_node_sent_is_foreign_after_the_grace_or_at_the_end() -> None:
     clock = Clock()
-    echoes = LocalEchoes(frozenset({0x182}), clock)
+    echoes = LocalEchoes(clock)
     echoes.sent(msg(b"\x01"))
     assert echoes.heard(msg(b"\x09"), 1.5) == []  # not yet: its sender's note may still come
     clock.now += GRACE_S / 2
@@ -62,7 +62,7 @@ def test_a_frame_no_local_node_sent_is_foreign_after_the_grace_or_at_the_end() -
 
 def test_local_sends_never_heard_back_are_forgotten() -> None:
     clock = Clock()
-    echoes = LocalEchoes(frozenset({0x182}), clock)
+    echoes = LocalEchoes(clock)
     for n in range(1000):  # an interface that does not echo other handles' frames
         echoes.sent(msg(n.to_bytes(2, "big")))
         clock.now += 0.01
