@@ -14,8 +14,6 @@ import itertools
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import NamedTuple
 
 
 class SimClock:
@@ -84,30 +82,38 @@ class WallStamps:
                 best, self._offset, self._measured_at = after - before, run - (before + after) / 2, run
 
 
-class _Entry(NamedTuple):
-    """A heap entry, ordered as a tuple (in C): due time, rank, then the unique sequence number,
-    so the task itself is never compared."""
-
-    due: float
-    rank: int
-    seq: int
-    task: Task
-
-
-@dataclass
 class Task:
-    """A scheduled callback; periodic when `period` is set. `cancel()` stops it."""
+    """A scheduled callback; periodic when `period` is set. `cancel()` stops it.
 
-    callback: Callable[[], None]
-    period: float | None = None
-    name: str = ""
-    origin: float = 0.0
-    runs: int = 0
-    index: int = 0  # which deadline (origin + index·period) is next, for periodic tasks
-    skipped: int = 0  # deadlines missed entirely because a run overran (real clock only)
-    cancelled: bool = False
-    last_lateness: float = 0.0
-    rank: int = 0  # order among the tasks due at one instant (0: one-shot timers, first)
+    A plain slotted class rather than a dataclass: the simulated wire and the event-driven scans
+    make one for nearly every event, and its construction is on that path.
+    """
+
+    __slots__ = ("callback", "cancelled", "index", "last_lateness", "name", "origin", "period", "rank",
+                 "runs", "skipped")
+
+    def __init__(
+        self,
+        callback: Callable[[], None],
+        period: float | None = None,
+        name: str = "",
+        origin: float = 0.0,
+        rank: int = 0,  # order among the tasks due at one instant (0: one-shot timers, first)
+        index: int = 0,  # which deadline (origin + index·period) is next, for periodic tasks
+    ) -> None:
+        self.callback = callback
+        self.period = period
+        self.name = name
+        self.origin = origin
+        self.rank = rank
+        self.index = index
+        self.runs = 0
+        self.skipped = 0  # deadlines missed entirely because a run overran (real clock only)
+        self.cancelled = False
+        self.last_lateness = 0.0
+
+    def __repr__(self) -> str:
+        return f"Task({self.name or self.callback!r}, period={self.period}, origin={self.origin})"
 
     def cancel(self) -> None:
         self.cancelled = True
@@ -125,7 +131,9 @@ class Scheduler:
 
     def __init__(self, clock: Clock) -> None:
         self.clock = clock
-        self._heap: list[_Entry] = []
+        # Entries (due time, rank, sequence number, task), ordered as tuples (in C): the unique
+        # sequence number comes before the task, so a task is never compared.
+        self._heap: list[tuple[float, int, int, Task]] = []
         self._seq = itertools.count()
         self._ranks = itertools.count(1)
         self._stopped = False
@@ -138,9 +146,16 @@ class Scheduler:
         return next(self._ranks)
 
     def at(self, when: float, callback: Callable[[], None], name: str = "", rank: int = 0) -> Task:
-        task = Task(callback, None, name, when, rank=rank)
-        heapq.heappush(self._heap, _Entry(when, rank, next(self._seq), task))
+        task = Task(callback, None, name, when, rank)
+        heapq.heappush(self._heap, (when, rank, next(self._seq), task))
         return task
+
+    def again(self, task: Task, when: float) -> None:
+        """Run a one-shot task (one that has run or is not queued) once more at `when`: for an
+        event that recurs at irregular times, such as a simulated wire's frame ends, without a
+        new task each time."""
+        task.cancelled = False
+        heapq.heappush(self._heap, (when, task.rank, next(self._seq), task))
 
     def after(self, delay: float, callback: Callable[[], None], name: str = "") -> Task:
         return self.at(self.now() + max(0.0, delay), callback, name)
@@ -159,10 +174,9 @@ class Scheduler:
         if period <= 0:
             raise ValueError("period must be positive")
         origin = self.now() if start is None else start
-        task = Task(callback, period, name, origin, rank=self.new_rank() if rank is None else rank,
-                    index=index)
-        heapq.heappush(self._heap, _Entry(origin + index * period if index else origin, task.rank,
-                                          next(self._seq), task))
+        task = Task(callback, period, name, origin, self.new_rank() if rank is None else rank, index)
+        heapq.heappush(self._heap, (origin + index * period if index else origin, task.rank,
+                                    next(self._seq), task))
         return task
 
     def cyclic(
@@ -185,23 +199,26 @@ class Scheduler:
 
     @property
     def next_due(self) -> float | None:
-        while self._heap and self._heap[0].task.cancelled:
-            heapq.heappop(self._heap)
-        return self._heap[0].due if self._heap else None
+        heap = self._heap
+        while heap and heap[0][3].cancelled:
+            heapq.heappop(heap)
+        return heap[0][0] if heap else None
 
     def run(self, until: float | None = None, stop: Callable[[], bool] | None = None) -> None:
         """Run tasks until time `until`, until `stop()` is true, or until `stop()` is called."""
         self._stopped = False
+        if type(self.clock) is SimClock:  # (a subclass may keep its time elsewhere)
+            self._run_simulated(until, stop)
+            return
         while not self._stopped:
             due = self.next_due
             if due is None or (until is not None and due > until):
                 if until is not None:
                     self.clock.sleep_until(until)
                 return
-            entry = heapq.heappop(self._heap)
-            self.clock.sleep_until(entry.due)
-            task = entry.task
-            task.last_lateness = max(0.0, self.clock.now() - entry.due)
+            _due, rank, _seq, task = heapq.heappop(self._heap)
+            self.clock.sleep_until(due)
+            task.last_lateness = max(0.0, self.clock.now() - due)
             task.runs += 1
             if task.period is not None:
                 # The next deadline is absolute; a run that overran skips the deadlines it missed.
@@ -213,8 +230,36 @@ class Scheduler:
                     task.skipped += index - task.index
                     task.index = index
                     next_due = task.origin + index * task.period
-                heapq.heappush(self._heap, _Entry(next_due, task.rank, next(self._seq), task))
-            self.running_rank = task.rank
+                heapq.heappush(self._heap, (next_due, rank, next(self._seq), task))
+            self.running_rank = rank
+            try:
+                task.callback()
+            finally:
+                self.running_rank = 0
+            if stop is not None and stop():
+                return
+
+    def _run_simulated(self, until: float | None, stop: Callable[[], bool] | None) -> None:
+        """`run` on the simulated clock: time jumps to each deadline, no task is ever late (the
+        loop of `run` with what cannot happen here left out: it runs once per event)."""
+        heap, clock, seq = self._heap, self.clock, self._seq
+        pop, push = heapq.heappop, heapq.heappush
+        while not self._stopped:
+            while heap and heap[0][3].cancelled:
+                pop(heap)
+            if not heap or (until is not None and heap[0][0] > until):
+                if until is not None:
+                    clock.sleep_until(until)
+                return
+            due, rank, _seq, task = pop(heap)
+            if due > clock._now:
+                clock._now = due
+            task.last_lateness = 0.0
+            task.runs += 1
+            if task.period is not None:
+                task.index += 1
+                push(heap, (task.origin + task.index * task.period, rank, next(seq), task))
+            self.running_rank = rank
             try:
                 task.callback()
             finally:
@@ -312,8 +357,10 @@ class CyclicTask:
         if wanted is not None and wanted <= index:
             return
         self._wanted = index
-        if not any(entry <= index for entry in self._entries):
-            self._enqueue(index)
+        for entry in self._entries:
+            if entry <= index:
+                return
+        self._enqueue(index)
 
     def _enqueue(self, index: int) -> None:
         when = self.origin + index * self.period
@@ -336,8 +383,10 @@ class CyclicTask:
         if wanted is None:
             return
         if wanted > index:  # wanted later since this entry was queued: pass it on
-            if not any(entry <= wanted for entry in self._entries):
-                self._enqueue(wanted)
+            for entry in self._entries:
+                if entry <= wanted:
+                    return
+            self._enqueue(wanted)
             return
         self._wanted = None
         self._last_index = index

@@ -398,7 +398,10 @@ class ControllerNode:
         and whether the last scan overran."""
         task = self._scan_task
         skipped = task.skipped if task else 0
-        timing = ScanTiming(task.last_lateness if task else 0.0, skipped - self._skipped_seen, self._overran)
+        late = task.last_lateness if task else 0.0
+        if not late and skipped == self._skipped_seen and not self._overran:
+            return ON_TIME  # (every scan on the simulated clock)
+        timing = ScanTiming(late, skipped - self._skipped_seen, self._overran)
         self._skipped_seen, self._overran = skipped, False
         return timing
 
@@ -406,6 +409,8 @@ class ControllerNode:
         """What of a scan's timing changes what the node does or sends: a lateness that is a new
         maximum (the heartbeat's `Lateness`) or over the watchdog limit, skipped deadlines, an
         overrun (the heartbeat's `Overruns`). ON_TIME when none does."""
+        if timing is ON_TIME:
+            return ON_TIME
         late = timing.lateness_s
         matters = late > self.stats.lateness_max_s or late > self.watchdog_s
         if not matters and not timing.skipped and not timing.overrun:

@@ -206,19 +206,19 @@ class Endpoint:
             raise InputError(f"unknown message {name!r}")
         if self.node is not None and spec.sender != self.node:
             raise InputError(f"{self.node} does not send {name} (its sender is {spec.sender})")
-        values = dict(spec.defaults)
-        if signals:
-            if not signals.keys() <= spec.names:
-                unknown = ", ".join(sorted(signals.keys() - spec.names))
-                raise InputError(f"{name}: unknown signal(s) {unknown}")
-            values.update(signals)
         counter = self._tx_counter.get(name, 0)
-        try:
-            key: tuple[Any, ...] | None = tuple(values.items())
+        try:  # the signals as given are the key: the same ones always encode the same
+            key: tuple[Any, ...] | None = tuple(signals.items()) if signals else ()
             base = spec.encoded.get(key)  # type: ignore[arg-type]
         except TypeError:  # a value that cannot be a key (cantools will say whether it encodes)
             key, base = None, None
         if base is None:
+            values = dict(spec.defaults)
+            if signals:
+                if not signals.keys() <= spec.names:
+                    unknown = ", ".join(sorted(signals.keys() - spec.names))
+                    raise InputError(f"{name}: unknown signal(s) {unknown}")
+                values.update(signals)
             values[COUNTER] = 0
             values[CRC] = 0
             # cantools checks each signal's value on its own: once a value has passed its check

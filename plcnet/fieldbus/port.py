@@ -101,9 +101,19 @@ class BusPort:
     def receive(self, limit: int | None = None) -> list[Frame | Rejected]:
         """Every frame that has arrived (at most `limit`), checked, without waiting for more."""
         results: list[Frame | Rejected] = []
-        recv = self.bus.recv
         decode = self.endpoint.decode
         accepted = self._software_filter
+        drain = getattr(self.bus, "drain", None)  # a bus that hands over its queue at once
+        if drain is not None:
+            while limit is None or len(results) < limit:
+                batch = drain(None if limit is None else limit - len(results))
+                if not batch:
+                    break
+                for msg in batch:
+                    if accepted is None or not (msg.is_extended_id or msg.arbitration_id not in accepted):
+                        results.append(decode(msg))
+            return results
+        recv = self.bus.recv
         while limit is None or len(results) < limit:
             msg = recv(0)
             if msg is None:

@@ -38,7 +38,7 @@ from typing import Any, ClassVar
 
 import can
 
-from plcnet.clock import RealClock, Scheduler
+from plcnet.clock import RealClock, Scheduler, Task
 from plcnet.fieldbus.bits import ERROR_FRAME_BITS, frame_duration
 
 DEFAULT_BITRATE = 500_000
@@ -53,15 +53,24 @@ class WireFrame(can.Message):
     last bit passed; `busy_s` the wire time it took (error frames and resends included), `losses`
     the arbitrations it lost while it waited, `errors` the attempts an error destroyed."""
 
-    __slots__ = ("busy_s", "errors", "losses", "origin", "queued_at", "sender", "started_at")
+    __slots__ = ("busy_s", "errors", "key", "losses", "origin", "queued_at", "sender", "started_at")
 
     def __init__(self, msg: can.Message, queued_at: float, sender: str | None, channel: Any) -> None:
-        super().__init__(
-            timestamp=queued_at, arbitration_id=msg.arbitration_id, is_extended_id=msg.is_extended_id,
-            is_remote_frame=msg.is_remote_frame, is_error_frame=msg.is_error_frame, channel=channel,
-            dlc=msg.dlc, data=bytes(msg.data), is_fd=msg.is_fd, bitrate_switch=msg.bitrate_switch,
-            error_state_indicator=msg.error_state_indicator, check=False,
-        )
+        # What `can.Message.__init__(..., check=False)` sets, set here directly: every frame on
+        # the wire is made here, and the copy of its data is the one copy it ever gets.
+        self.timestamp = queued_at
+        self.arbitration_id = msg.arbitration_id
+        self.is_extended_id = msg.is_extended_id
+        self.is_remote_frame = remote = msg.is_remote_frame
+        self.is_error_frame = msg.is_error_frame
+        self.channel = channel
+        self.is_fd = msg.is_fd
+        self.is_rx = True
+        self.bitrate_switch = msg.bitrate_switch
+        self.error_state_indicator = msg.error_state_indicator
+        self.data = bytearray() if remote else bytearray(msg.data)
+        self.dlc = msg.dlc
+        self.key = arbitration_key(msg)
         self.queued_at = queued_at
         self.started_at = queued_at
         self.sender = sender
@@ -108,19 +117,21 @@ class _Acceptance:
         return False
 
 
-def arbitration_key(msg: can.Message) -> tuple[int, ...]:
-    """The frame's arbitration field bit by bit as comparable numbers: the lowest key wins.
+def arbitration_key(msg: can.Message) -> int:
+    """The frame's arbitration field bit by bit as one number: the lowest key wins.
 
-    Base frame: identifier, RTR, IDE (dominant). Extended: the first 11 identifier bits, SRR and
-    IDE (recessive), the other 18, RTR. So a base data frame beats an extended frame that shares
-    its first 11 bits, and a data frame beats a remote frame of the same identifier."""
+    Base frame: identifier, RTR, IDE (dominant), then nothing (zeros: it has won or lost by its
+    IDE bit). Extended: the first 11 identifier bits, SRR and IDE (recessive), the other 18, RTR.
+    So a base data frame beats an extended frame that shares its first 11 bits, and a data frame
+    beats a remote frame of the same identifier."""
     rtr = 1 if msg.is_remote_frame else 0
     if msg.is_extended_id:
-        return (msg.arbitration_id >> 18, 1, 1, msg.arbitration_id & 0x3FFFF, rtr)
-    return (msg.arbitration_id, rtr, 0, 0, 0)
+        ident = msg.arbitration_id
+        return ((ident >> 18) << 2 | 0b11) << 19 | (ident & 0x3FFFF) << 1 | rtr
+    return (msg.arbitration_id << 2 | rtr << 1) << 19
 
 
-@dataclass
+@dataclass(slots=True)
 class _Transmission:
     frame: WireFrame
     sender: SimBus
@@ -162,6 +173,9 @@ class SimWire:
         self._busy_s = 0.0
         self._durations: dict[tuple[Any, ...], float] = {}
         self.on_arrival: list[Callable[[WireFrame], None]] = []
+        # The wire's two recurring events, queued again each time (at most one of each is queued).
+        self._start_task = Task(self._start, None, "wire arbitration", rank=LAST_AT_AN_INSTANT)
+        self._end_task = Task(self._end, None, "wire frame end", rank=LAST_AT_AN_INSTANT)
 
     @classmethod
     def named(cls, name: str, bitrate: int, data_bitrate: int | None = None) -> SimWire:
@@ -229,25 +243,22 @@ class SimWire:
             self._start()
         elif not self._start_armed:
             self._start_armed = True
-            self.scheduler.at(self.now(), self._start, "wire arbitration", rank=LAST_AT_AN_INSTANT)
+            self.scheduler.again(self._start_task, self.now())
 
     def _start(self) -> None:
         with self._lock:
             self._start_armed = False
             if self._on_wire is not None:
                 return
-            heads = [(node.tx[0], node) for node in self._nodes if node.tx]
+            heads = [node for node in self._nodes if node.tx]
             if not heads:
                 return
-            # The wire starts when it is free and a frame waits; every frame waiting by then competes.
-            start = max(self._idle_at, min(frame.queued_at for frame, _ in heads))
-            ready = [(arbitration_key(frame), frame.queued_at, frame, node)
-                     for frame, node in heads if frame.queued_at <= start]
-            _, _, frame, sender = min(ready, key=lambda item: item[:2])
-            self._losses += len(ready) - 1
-            for _, _, waiting, _ in ready:
-                if waiting is not frame:
-                    waiting.losses += 1
+            if len(heads) == 1:  # the usual case: one frame waits, and it has the wire when free
+                sender = heads[0]
+                frame = sender.tx[0]
+                start = max(self._idle_at, frame.queued_at)
+            else:
+                frame, sender, start = self._arbitrate(heads)
             frame.started_at = start
             duration = self._duration(frame)
             destroyed = self._destroyed(frame)
@@ -260,7 +271,21 @@ class SimWire:
             self._idle_at = start + duration
             self._on_wire = _Transmission(frame, sender, self._idle_at, destroyed)
             if self.scheduler is not None:
-                self.scheduler.at(self._idle_at, self._end, "wire frame end", rank=LAST_AT_AN_INSTANT)
+                self.scheduler.again(self._end_task, self._idle_at)
+
+    def _arbitrate(self, heads: list[SimBus]) -> tuple[WireFrame, SimBus, float]:
+        """The frame that wins the wire among the first frames of the nodes `heads`, its sender,
+        and when it starts: when the wire is free and a frame waits; every frame waiting by then
+        competes, and each that loses counts an arbitration loss."""
+        start = max(self._idle_at, min(node.tx[0].queued_at for node in heads))
+        ready = [node for node in heads if node.tx[0].queued_at <= start]
+        sender = min(ready, key=lambda node: (node.tx[0].key, node.tx[0].queued_at))
+        frame = sender.tx[0]
+        self._losses += len(ready) - 1
+        for node in ready:
+            if node is not sender:
+                node.tx[0].losses += 1
+        return frame, sender, start
 
     def _duration(self, frame: WireFrame) -> float:
         """The frame's time on the wire; remembered by content, since a cell sends the same few
@@ -358,6 +383,18 @@ class SimBus(can.BusABC):
         if not self._open:
             raise can.CanOperationError("the bus is shut down")
         self.wire.send(self, msg)
+
+    def drain(self, limit: int | None = None) -> list[WireFrame]:
+        """Every frame received and not read yet (at most `limit`), without waiting: what
+        `recv(0)` would return one call at a time, taken at once (`BusPort.receive` uses it)."""
+        if not self.rx:
+            self.wire.catch_up()
+        rx = self.rx
+        if limit is None or limit >= len(rx):
+            frames = list(rx)
+            rx.clear()
+            return frames
+        return [rx.popleft() for _ in range(limit)]
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         if not self.rx:

@@ -146,6 +146,33 @@ def test_a_base_frame_beats_an_extended_one_with_the_same_first_bits() -> None:
     assert arbitration_key(base) < arbitration_key(remote) < arbitration_key(extended)
 
 
+def _arbitration_bits(msg: can.Message) -> list[int]:
+    """The arbitration field as the bits a transceiver sends, one by one (ISO 11898-1)."""
+    rtr = [1 if msg.is_remote_frame else 0]
+    if msg.is_extended_id:
+        ident = msg.arbitration_id
+        return ([ident >> (28 - k) & 1 for k in range(11)] + [1, 1]
+                + [ident >> (17 - k) & 1 for k in range(18)] + rtr)
+    return [msg.arbitration_id >> (10 - k) & 1 for k in range(11)] + rtr + [0]
+
+
+_FRAMES = st.builds(
+    lambda extended, frame_id, remote: can.Message(
+        arbitration_id=frame_id & (0x1FFFFFFF if extended else 0x7FF), is_extended_id=extended,
+        is_remote_frame=remote),
+    st.booleans(), st.integers(0, 0x1FFFFFFF), st.booleans(),
+)
+
+
+@settings(max_examples=300, derandomize=True, deadline=None)
+@given(_FRAMES, _FRAMES)
+def test_arbitration_keys_order_frames_as_their_bits_do(a: can.Message, b: can.Message) -> None:
+    """The wire compares one number per frame; the bus compares bits until one is dominant."""
+    bits_a, bits_b = _arbitration_bits(a), _arbitration_bits(b)
+    assert (arbitration_key(a) < arbitration_key(b)) == (bits_a < bits_b)
+    assert (arbitration_key(a) == arbitration_key(b)) == (bits_a == bits_b)
+
+
 def test_python_can_opens_it_by_name_and_shares_a_channel_in_real_time() -> None:
     assert "plcnet-sim" in can.VALID_INTERFACES
     with can.Bus(interface="plcnet-sim", channel="shared-test", bitrate=125_000) as a, \
