@@ -67,3 +67,17 @@ def check_e2e_layout(message: Message, file: str | None = None) -> E2ELayout:
     if crc_byte >= message.length:
         raise InputError(f"{where}: {CRC!r} lies outside the message", file=file)
     return E2ELayout(crc_byte=crc_byte)
+
+
+def counter_layout(message: Message, zero: dict[str, object], crc_byte: int) -> tuple[tuple[int, ...], int]:
+    """Where the alive counter's bits lie, for each of its values, as big-endian numbers of the
+    payload (what cantools encodes for that value alone: its field is disjoint from every other
+    signal's), and the mask of every bit but the counter's and the CRC's. `zero`: a value for
+    every signal, the counter and the CRC 0."""
+    base = int.from_bytes(message.encode(zero, strict=False), "big")
+    single = [int.from_bytes(message.encode({**zero, COUNTER: 1 << k}, strict=False), "big") ^ base
+              for k in range(COUNTER_BITS)]
+    bits = tuple(sum(b for k, b in enumerate(single) if value >> k & 1) for value in range(COUNTER_MODULO))
+    crc_mask = 0xFF << (8 * (message.length - 1 - crc_byte))
+    return bits, ((1 << (8 * message.length)) - 1) & ~(bits[COUNTER_MODULO - 1] | crc_mask)
+

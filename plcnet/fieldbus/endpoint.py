@@ -26,7 +26,7 @@ from cantools.database.errors import Error as CantoolsError
 
 from plcnet.errors import InputError
 from plcnet.fieldbus.crc import TABLE, XOR_OUT, data_id_state
-from plcnet.fieldbus.e2e import COUNTER, COUNTER_BITS, COUNTER_MODULO, CRC, check_e2e_layout
+from plcnet.fieldbus.e2e import COUNTER, COUNTER_MODULO, CRC, check_e2e_layout, counter_layout
 from plcnet.fieldbus.secoc import Authenticator, secured_length
 
 Value = int | float | str
@@ -114,20 +114,12 @@ class _Spec:
         self.checked: set[tuple[str, Any]] = set()  # (signal, value) pairs cantools found encodable
 
     def lay_out(self) -> None:
-        """Where the counter's bits lie (each value's bits as a big-endian number, as cantools lays
-        them out: the value's bits alone, since the field is disjoint from the others) and the
-        mask of every other bit. On first use, so that endpoints start without encoding."""
+        """Where the counter's bits lie (`counter_layout`) and the mask of every other bit. On
+        first use, so that endpoints start without encoding."""
         zero = {**self.defaults, COUNTER: 0, CRC: 0}
-        base = int.from_bytes(self.message.encode(zero, strict=False), "big")
-        single = [int.from_bytes(self.message.encode({**zero, COUNTER: 1 << k}, strict=False), "big") ^ base
-                  for k in range(COUNTER_BITS)]
-        self.counter_bits = tuple(
-            sum(bits for k, bits in enumerate(single) if value >> k & 1) for value in range(COUNTER_MODULO)
-        )
+        self.counter_bits, self.keep_mask = counter_layout(self.message, zero, self.crc_byte)
         self.counter_mask = self.counter_bits[COUNTER_MODULO - 1]
         self.counter_of = {bits: value for value, bits in enumerate(self.counter_bits)}
-        crc_mask = 0xFF << (8 * (self.length - 1 - self.crc_byte))
-        self.keep_mask = ((1 << (8 * self.length)) - 1) & ~(self.counter_mask | crc_mask)
 
     def crc(self, data: bytes | bytearray) -> int:
         """CRC-8 over the data id and every data byte except the CRC byte."""

@@ -23,14 +23,13 @@ from cantools.database.can import Database
 from plcnet.clock import WallStamps
 from plcnet.control.stats import ON_TIME, ScanSummary, ScanTiming
 from plcnet.fieldbus import Function, device_node, messages_by_id, open_monitor, parse_message_name
+from plcnet.fieldbus.decoded import DecodedSignals
 from plcnet.fieldbus.e2e import E2E_SIGNALS
 from plcnet.fieldbus.simbus import WireFrame
 from plcnet.net.engine import Firing
 from plcnet.runtime.foreign import LocalEchoes
 from plcnet.trace.recorder import Recorder
 from plcnet.trace.records import WireTiming, WorkpieceStep, time_ns_of
-
-DECODED_KEPT = 16_384  # payloads whose decode is remembered (then forgotten, all at once)
 
 
 class RecordingObserver:
@@ -43,8 +42,7 @@ class RecordingObserver:
         self._names = messages_by_id(database)
         self._status_of = _status_owners(database)  # a device's Status frame id -> its machine
         self._device_states: dict[str, dict[str, Any]] = {}
-        # cantools' decode of each payload seen, per identifier: a cell sends few distinct ones
-        self._decoded: dict[tuple[int, bytes], dict[str, Any]] = {}
+        self._decoded = DecodedSignals(database)  # cantools' decodes, remembered
         self.local_echoes: LocalEchoes | None = None  # told of every local send, on a shared bus
 
     def firing(self, time: float, node: str, firing: Firing, gid: str | None) -> None:
@@ -76,17 +74,12 @@ class RecordingObserver:
             self.local_echoes.sent(msg)
         message = self._names.get(msg.arbitration_id)
         if message is not None and not msg.is_extended_id:
-            key = (msg.arbitration_id, bytes(msg.data))
-            plain = self._decoded.get(key)
+            try:
+                plain = self._decoded.of(msg.arbitration_id, bytes(msg.data))
+            except Exception:  # a frame we sent always decodes; a recorder never stops a run
+                return
             if plain is None:
-                try:
-                    signals = message.decode(msg.data, decode_choices=True, scaling=True)
-                except Exception:  # a frame we sent always decodes; a recorder never stops a run
-                    return
-                plain = {k: _plain(v) for k, v in signals.items()}
-                if len(self._decoded) >= DECODED_KEPT:
-                    self._decoded.clear()
-                self._decoded[key] = plain
+                return
             self.recorder.record_decoded(
                 message.name, plain, frame_id=msg.arbitration_id, node=node, log_time=time,
             )
@@ -239,8 +232,3 @@ class BusMonitor(can.Listener):
             self._record_foreign(self.echoes.foreign(everything=True))
             self.observer.local_echoes = None
         self.bus.shutdown()
-
-
-def _plain(value: Any) -> Any:
-    name = getattr(value, "name", None)
-    return name if isinstance(name, str) else value

@@ -17,6 +17,7 @@ import can
 from cantools.database.can import Database
 
 from plcnet.fieldbus import messages_by_id
+from plcnet.fieldbus.decoded import DecodedSignals
 from plcnet.fieldbus.e2e import CRC
 from plcnet.trace.records import RawFrame, TraceRecord
 
@@ -60,22 +61,12 @@ def message_key(msg: can.Message) -> FrameKey:
     return frame_key(RawFrame.from_message(msg, 0))
 
 
-def plain(value: Any) -> Any:
-    """A decoded signal value as a recording keeps it (a named value as its name)."""
-    name = getattr(value, "name", None)
-    return name if isinstance(name, str) else value
-
-
 class Describer:
     """Frames and firings as one readable phrase, with the DBC's names."""
 
-    DECODED_KEPT = 16_384  # payloads whose decode is remembered (then forgotten, all at once)
-
     def __init__(self, database: Database) -> None:
         self.messages = messages_by_id(database)
-        # A cell sends few distinct payloads (a status, a heartbeat and its counter values), so
-        # each is decoded once: cantools' decode is the slowest part of reading a frame.
-        self._decoded: dict[tuple[int, bytes], dict[str, Any]] = {}
+        self._decoded = DecodedSignals(database)  # cantools' decodes, remembered
 
     def name(self, msg: can.Message) -> str | None:
         message = self.messages.get(msg.arbitration_id)
@@ -90,21 +81,10 @@ class Describer:
 
     def signals_of(self, frame_id: int, data: bytes) -> dict[str, Any]:
         """`signals` of a base frame's identifier and payload (a fresh dict each time)."""
-        key = (frame_id, data)
-        known = self._decoded.get(key)
-        if known is None:
-            message = self.messages.get(frame_id)
-            if message is None:
-                return {}
-            try:
-                decoded = message.decode(data, decode_choices=True, scaling=True)
-                known = {k: plain(v) for k, v in decoded.items()}
-            except Exception:  # a frame that does not decode is described by its bytes alone
-                known = {}
-            if len(self._decoded) >= self.DECODED_KEPT:
-                self._decoded.clear()
-            self._decoded[key] = known
-        return dict(known)
+        try:
+            return self._decoded.of(frame_id, data) or {}
+        except Exception:  # a frame that does not decode is described by its bytes alone
+            return {}
 
     def frame(self, msg: can.Message) -> str:
         values = " ".join(f"{k}={v}" for k, v in self.signals(msg).items() if k != CRC)

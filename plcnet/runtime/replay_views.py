@@ -188,6 +188,13 @@ def port_filter(filters: Sequence[Mapping[str, Any]] | None) -> Accepts:
     if not filters:
         return lambda _frame: True
     rules = [(f.get("extended"), f["can_id"], f["can_mask"]) for f in filters]
+    if all(extended is False and mask == 0x7FF for extended, _, mask in rules):
+        ids = frozenset(can_id & 0x7FF for _, can_id, _ in rules)  # a node's usual filters: its ids
+
+        def accepts_id(frame: RawFrame) -> bool:
+            return not frame.extended and frame.frame_id in ids
+
+        return accepts_id
 
     def accepts(frame: RawFrame) -> bool:
         for extended, can_id, can_mask in rules:

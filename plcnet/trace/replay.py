@@ -21,9 +21,10 @@ from __future__ import annotations
 import json
 import os
 import posixpath
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from itertools import groupby
 from pathlib import Path
+from typing import Any
 
 from plcnet.errors import InputError
 from plcnet.trace.reader import TraceReader, Truncation
@@ -57,6 +58,9 @@ def seconds(time_ns: int) -> float:
 
 def owner(record: TraceRecord) -> str | None:
     """The controller (or node) a record is about; None for a device's frame or a decoded frame."""
+    of = _OWNER_OF.get(type(record))  # each replayer asks this of every record: by type at once
+    if of is not None:
+        return of(record)
     if isinstance(record, CanFrame):
         return record.node if record.direction == "tx" else None
     if isinstance(record, NetFiring | NetGate):
@@ -64,6 +68,16 @@ def owner(record: TraceRecord) -> str | None:
     if isinstance(record, ControlInputs | CanRejected | CellEvent):
         return record.node
     return getattr(record, "node", None)
+
+
+_OWNER_OF: dict[type, Callable[[Any], str | None]] = {
+    CanFrame: lambda record: record.node if record.direction == "tx" else None,
+    NetFiring: lambda record: record.controller,
+    NetGate: lambda record: record.controller,
+    ControlInputs: lambda record: record.node,
+    CanRejected: lambda record: record.node,
+    CellEvent: lambda record: record.node,
+}
 
 
 class RecordedRun:

@@ -124,9 +124,10 @@ class DecodedBatch(Batch):
         self.signals: list[int] = []
         self.signal: list[int] = []
         self.values = Scalars(self.names)
-        # The columns each set of signals adds, by its items: a cell sends few distinct payloads,
-        # so most records repeat one added before (the names table is this batch's own).
-        self._added: dict[tuple[tuple[str, Any], ...], tuple[list[int], ...]] = {}
+        # What each signal and value adds to the columns, by (name, type, value): a cell's frames
+        # repeat a few values of each signal, though hardly ever all of a frame's at once (its
+        # alive counter and CRC change each time). The names table is this batch's own.
+        self._added: dict[tuple[str, type, Any], tuple[int, int, int, Any]] = {}
 
     def add(self, record: CanDecoded, seq: int) -> None:
         self.times.append(record.time_ns)
@@ -135,33 +136,39 @@ class DecodedBatch(Batch):
         self.name.append(self.names.of(record.name))
         self.node.append(self.names.optional(record.node))
         self.signals.append(len(record.signals))
-        items = tuple(record.signals.items())
-        try:
-            added = self._added.get(items)
-        except TypeError:  # a value that is not hashable: added as it is, not remembered
-            self._add_signals(items)
-            return
-        if added is None:
-            added = self._added[items] = self._add_signals(items)
-            return
-        signal, kinds, ints, floats, texts = added
-        values = self.values
-        self.signal.extend(signal)
-        values.kinds.extend(kinds)
-        values.ints.extend(ints)
-        values.floats.extend(floats)  # type: ignore[arg-type]
-        values.texts.extend(texts)
+        values, added = self.values, self._added
+        signal, kinds = self.signal, values.kinds
+        columns = (values.ints, values.floats, values.texts)
+        for name, value in record.signals.items():
+            try:
+                key: tuple[str, type, Any] | None = (name, type(value), value)
+                known = added.get(key)  # type: ignore[arg-type]
+            except TypeError:  # a value that is not hashable: added as it is, not remembered
+                key, known = None, None
+            if known is None:
+                known = self._add_signal(name, value)
+                if key is not None:
+                    added[key] = known
+                continue
+            index, kind, column, cell = known
+            signal.append(index)
+            kinds.append(kind)
+            if column >= 0:
+                columns[column].append(cell)
 
-    def _add_signals(self, items: tuple[tuple[str, Any], ...]) -> tuple[list[int], ...]:
-        """Add the signals' columns; what each column got."""
+    def _add_signal(self, name: str, value: Any) -> tuple[int, int, int, Any]:
+        """Add one signal's columns; what they got: its name's index, the value's kind, which of
+        the value columns (ints, floats, texts; -1: none) got what."""
         values = self.values
-        marks = (len(self.signal), len(values.kinds), len(values.ints), len(values.floats), len(values.texts))
-        of, add = self.names.of, values.add
-        for name, value in items:
-            self.signal.append(of(name))
-            add(value)
-        columns = (self.signal, values.kinds, values.ints, values.floats, values.texts)
-        return tuple(list(column[mark:]) for column, mark in zip(columns, marks, strict=True))  # type: ignore[arg-type]
+        columns = (values.ints, values.floats, values.texts)
+        lengths = [len(column) for column in columns]
+        index = self.names.of(name)
+        self.signal.append(index)
+        values.add(value)
+        for number, column in enumerate(columns):
+            if len(column) > lengths[number]:
+                return index, values.kinds[-1], number, column[-1]
+        return index, values.kinds[-1], -1, None
 
     def _columns(self) -> dict[str, Any]:
         return {

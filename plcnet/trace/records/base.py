@@ -79,8 +79,9 @@ def split_time(seconds: float) -> tuple[int, int]:
 
 
 def time_ns_of(seconds: float) -> int:
-    sec, nsec = split_time(seconds)
-    return sec * NS_PER_S + nsec
+    """`split_time` as one number of nanoseconds (its arithmetic, inline: every record's time)."""
+    sec = int(seconds)
+    return sec * NS_PER_S + round((seconds - sec) * NS_PER_S)
 
 
 def seconds_of(time_ns: int) -> float:
