@@ -80,6 +80,9 @@ class SystemController(ControllerNode):
         self.exhausted_at: dict[str, float] = {}  # when a node's Fires were all sent again in vain
         self.starts_seen: dict[str, int] = {}  # each node's Starts, as its last heartbeat said
         self.heard_from: set[str] = set()  # nodes whose reports were ever taken
+        # Machines whose heartbeat it had heard before it was restarted (from its retained state):
+        # the cell was running with them, so one not heard again is silent, not "not up yet".
+        self.up_before: set[str] = set()
         self.lost_memory: dict[str, str] = {}  # node -> why its rounds and ours no longer match
         self._fire_name = system_message(Function.FIRE)
         self._resync_name = system_message(Function.RESYNC)
@@ -98,6 +101,7 @@ class SystemController(ControllerNode):
             "fires_sent": dict(self.fires_sent),
             "fire_log": {m: [[gid, seq] for _, gid, seq in log] for m, log in self.fire_log.items() if log},
             "heard_from": sorted(self.heard_from),
+            "up": sorted(m for m in self.machines if m in self.last_seen or m in self.up_before),
             "global_firings": self.global_firings,
             "hold_reason": self.hold_reason,
             "faulted": sorted(self.faulted),
@@ -118,6 +122,10 @@ class SystemController(ControllerNode):
         for machine, log in state["fire_log"].items():
             self.fire_log[machine].extend((0.0, str(gid), int(seq)) for gid, seq in log)
         self.heard_from = {str(m) for m in state["heard_from"]}
+        up = {str(m) for m in state.get("up", state["heard_from"])}  # (older states: who reported)
+        if not up <= set(self.machines):
+            raise ValueError(f"up: {sorted(up - set(self.machines))} are not machines of the cell")
+        self.up_before = up
         self.global_firings = int(state["global_firings"])
         self.hold_reason = state["hold_reason"]
         self.faulted = {str(m) for m in state["faulted"]}
@@ -154,7 +162,8 @@ class SystemController(ControllerNode):
         limit = SILENT_HEARTBEATS * self.heartbeat_s
         due = [seen + limit for machine, seen in self.last_seen.items()
                if machine not in self.down and machine in self.machines]
-        if any(m not in self.last_seen and m not in self.waiting for m in self.machines):
+        if any(m not in self.last_seen and m not in self.waiting and m not in self.down
+               for m in self.machines):
             due.append(self.started_at + limit)
         return min(due, default=None)
 
@@ -324,11 +333,14 @@ class SystemController(ControllerNode):
 
         A cell's processes start in any order (systemd starts them in parallel): until a node's
         first heartbeat nothing involving it can fire anyway (it has reported nothing), so the
-        system waits for it instead of holding the cell.
+        system waits for it instead of holding the cell. A restarted system knows which machines
+        were up before (`up_before`): one of them not heard since the restart is silent from it.
         """
         limit = SILENT_HEARTBEATS * self.heartbeat_s
         for machine in self.machines:
             seen = self.last_seen.get(machine)
+            if seen is None and machine in self.up_before:
+                seen = self.started_at
             if seen is None:
                 if machine not in self.waiting and now - self.started_at > limit:
                     self.waiting.add(machine)
@@ -340,7 +352,8 @@ class SystemController(ControllerNode):
             silent = now - seen > limit
             if silent and machine not in self.down:
                 self.down.add(machine)
-                self._hold(now, f"{machine} silent for {now - seen:.3f} s")
+                since = "" if machine in self.last_seen else " (not heard since this controller restarted)"
+                self._hold(now, f"{machine} silent for {now - seen:.3f} s{since}")
             elif not silent and machine in self.down:
                 self.down.discard(machine)
                 self.observer.event(now, "back", self.name, f"{machine} is back")

@@ -109,6 +109,29 @@ def test_a_restarted_system_without_its_state_holds_instead_of_firing_rounds_it_
         assert cell.holding()
 
 
+def test_a_restarted_system_holds_on_a_machine_that_died_while_it_was_down() -> None:
+    """The system and R die together; only the system comes back. R was up before, so the
+    restarted system holds on its silence instead of waiting for it to come up; R back and a
+    reset, the cell finishes."""
+    with start_cell(ROBOT_CELL) as cell:
+        sinks = retain_all(cell.run)
+        assert cell.run_until(lambda: cell.run.machine("R").fires_done >= 2, timeout=60)
+        kill(cell.run, "system")
+        kill(cell.run, "R")
+        cell.run_for(0.5)
+        system = restart(cell.run, "system", sinks["system"])
+        cell.run_for(4 * system.heartbeat_s)
+        assert cell.holding()
+        assert any("R silent" in text and "restarted" in text for _, text in cell.holds()), cell.holds()
+        assert not any(e.node == "system" and "R" in e.text for e in cell.log.events_of("waiting"))
+        restart(cell.run, "R", sinks["R"])
+        cell.run_for(1.0)
+        cell.reset()
+        assert cell.run_until(lambda: not cell.holding(), timeout=5.0), cell.holds()
+        assert cell.run_workpieces(WORKPIECES, timeout=400.0), cell.where()
+        assert global_firing_problems(cell.log, cell.plan, allow_in_flight=True, timed=False) == []
+
+
 def test_generated_cells_survive_a_controller_restart(tmp_path) -> None:
     """The same on cells nobody wrote by hand (seeded): every cell the design accepts finishes its
     workpieces along their route after any one of its controllers was killed and restarted."""
