@@ -22,7 +22,7 @@ from plcnet.control.failure import MAX_TRACEBACK
 from plcnet.devices.emulator import Emulator
 from plcnet.devices.firmware import Firmware
 from plcnet.fieldbus import device_node
-from plcnet.fieldbus.bus import fd_options
+from plcnet.fieldbus.bus import fd_options, shared_with_other_processes
 from plcnet.runtime.launch import attachments
 from plcnet.runtime.recording import BusMonitor, RecordingObserver
 from plcnet.trace.recorder import Recorder
@@ -74,9 +74,11 @@ def open_emulator_recording(
         emulator.add_failure_listener(failed)
         emulator.plant.listeners.append(observer.workpiece)
         local = [device_node(name) for name in emulator.nodes]
+        # On a bus others can reach, anyone may send a device's identifiers too: on record as well.
         monitor = BusMonitor(bus, observer, scheduler.now, emulator.database, local,
                              realtime=scheduler.clock.realtime,
-                             options=fd_options(bus, emulator.cell.bus.data_bitrate))
+                             options=fd_options(bus, emulator.cell.bus.data_bitrate),
+                             shared=shared_with_other_processes(bus))
         try:
             yield recorder
         finally:

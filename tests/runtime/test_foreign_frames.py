@@ -16,8 +16,12 @@ import can
 import pytest
 from runtime_cells import ROBOT_CELL, cell_copy
 
+from plcnet.cell import load_cell
 from plcnet.cli import main
+from plcnet.clock import RealClock, Scheduler
+from plcnet.devices.emulator import Emulator
 from plcnet.fieldbus import shared_with_other_processes
+from plcnet.runtime.emulation import open_emulator_recording
 from plcnet.runtime.foreign import GRACE_S, LocalEchoes
 from plcnet.trace.reader import TraceReader
 from plcnet.trace.records import CanFrame, CanRejected
@@ -110,3 +114,32 @@ def test_frames_another_client_sent_with_a_local_id_are_on_record_and_the_run_ve
     capsys.readouterr()
     assert main(["replay", str(path), "--verify"]) == 0, capsys.readouterr().err
     assert "match the recording" in capsys.readouterr().out
+
+
+def test_the_emulators_recording_has_what_another_client_sent_with_a_device_id(
+    remote_bus: str, tmp_path: Path
+) -> None:
+    """`plcnet emulate` on a python-can-remote bus, no controller anywhere; another client sends
+    CV1's Status identifier twice. The emulator's recording has both once, as received from an
+    unknown sender, and none of the devices' own frames twice."""
+    cell = load_cell(cell_copy(ROBOT_CELL, tmp_path, scale=0.15))
+    scheduler = Scheduler(RealClock())
+    path = tmp_path / "emulate.mcap"
+    emulator = Emulator(cell, scheduler, bus=remote_bus)
+    status = emulator.database.get_message_by_name("CV1_Status").frame_id
+    forged = [bytes([0xA5, n, 0, 0, 0, 0, 0, 0x5A]) for n in (1, 2)]
+    stranger = can.Bus(interface="remote", channel=remote_bus.removeprefix("remote:"))
+    try:
+        with emulator, open_emulator_recording(emulator, path, remote_bus, "real"):
+            scheduler.run(until=scheduler.now() + 0.5)
+            for data in forged:
+                stranger.send(can.Message(arbitration_id=status, data=data, is_extended_id=False))
+                scheduler.run(until=scheduler.now() + 0.5)
+            scheduler.run(until=scheduler.now() + 1.5)  # past the monitor's grace for a late echo
+    finally:
+        stranger.shutdown()
+    frames = list(TraceReader(path).records(CanFrame))
+    assert [bytes(f.frame.data) for f in frames if f.direction == "rx" and f.node is None] == forged
+    sent = {(f.frame.frame_id, bytes(f.frame.data)) for f in frames if f.direction == "tx"}
+    assert len(sent) > 10
+    assert not sent & {(f.frame.frame_id, bytes(f.frame.data)) for f in frames if f.direction == "rx"}
