@@ -48,7 +48,6 @@ from plcnet.trace.records import (
     CanRejected,
     CellEvent,
     Command,
-    ControlInputs,
     DeviceState,
     NetFiring,
     NetGate,
@@ -285,8 +284,13 @@ class Recorder:
         frame with the wall clock, which a simulated run does not run on); with the scan's timing
         where it matters, or `stale` for a resumed controller's drain (`ControlInputs`)."""
         stamp = self._time_ns(log_time)
-        frames = tuple(RawFrame.from_message(msg, stamp) for msg in messages)
-        self.write(ControlInputs(stamp, node, frames, lateness, skipped, overrun, stale))
+        messages = messages if isinstance(messages, list | tuple) else list(messages)
+        with self._lock:
+            if self._closed:
+                raise ValueError("the recorder is closed")
+            self._channels.write_inputs(node, messages, stamp, lateness, skipped, overrun, stale)
+            self._pending += 1
+            self.messages_written += 1
 
     def add_attachment(self, name: str, media_type: str, data: bytes) -> None:
         """Attach a file later than at opening (attachments sit between chunks)."""

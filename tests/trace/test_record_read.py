@@ -107,6 +107,36 @@ def test_frames_round_trip_exactly(tmp_path: Path) -> None:
         validator.validate(message.data)
 
 
+@pytest.mark.parametrize("encoding", ["protobuf", "json"])
+def test_input_images_round_trip_in_batches_of_their_size(tmp_path: Path, encoding: str) -> None:
+    """Scans' input images over several batches: each back as written (every frame at its scan's
+    time), and each batch a message of its own size on disk, never one growing batch again."""
+    frames = sample_frames()
+    scans = [(f"n{k % 3}", frames[k % len(frames):k % len(frames) + k % 4], START + k * 0.01, k % 5 == 0)
+             for k in range(23)]
+
+    def timing(late: bool, images: list[can.Message]) -> tuple[float, int, bool, bool]:
+        return (0.004 if late else 0.0), (1 if late else 0), late, not late and len(images) == 3
+
+    path = tmp_path / "inputs.mcap"
+    with Recorder(path, encoding=encoding, batch_records=5) as recorder:
+        for node, images, when, late in scans:
+            lateness, skipped, overrun, stale = timing(late, images)
+            recorder.record_inputs(node, iter(images), log_time=when, lateness=lateness, skipped=skipped,
+                                   overrun=overrun, stale=stale)
+    back = list(TraceReader(path).records(ControlInputs))
+    assert [(r.node, r.time_ns, r.lateness, r.skipped, r.overrun, r.stale) for r in back] == [
+        (node, time_ns_of(when), *timing(late, images)) for node, images, when, late in scans]
+    for record, (_, images, _, _) in zip(back, scans, strict=True):
+        assert [bytes(f.data) for f in record.frames] == [bytes(m.data) for m in images]
+        assert all(f.time_ns == record.time_ns for f in record.frames)
+    with path.open("rb") as file:
+        summary = make_reader(file).get_summary()
+    assert summary is not None
+    counts = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
+    assert counts[ControlInputs.TOPIC.topic] == (5 if encoding == "protobuf" else len(scans))
+
+
 def test_record_methods_store_their_fields(sample: Path) -> None:
     records = list(TraceReader(sample).records())
 

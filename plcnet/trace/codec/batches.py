@@ -19,7 +19,6 @@ from google.protobuf.message import DecodeError
 from plcnet.trace.codec.columns import (
     FLAG_TABLE,
     MESSAGE_FLAGS,
-    TX,
     Frames,
     Names,
     Scalars,
@@ -27,6 +26,7 @@ from plcnet.trace.codec.columns import (
     deltas,
     frame_columns,
     frame_flags,
+    message_flags,
     names_of,
     optional_names_of,
     scalars_of,
@@ -93,12 +93,8 @@ class FrameBatch(Batch):
         self.times.append(time_ns)
         self.seqs.append(seq)
         self.node.append(self.names.optional(node))
-        flags = (
-            (1 if msg.is_extended_id else 0) | (2 if msg.is_remote_frame else 0)
-            | (4 if msg.is_error_frame else 0) | (8 if msg.is_fd else 0) | (16 if msg.bitrate_switch else 0)
-            | (32 if msg.error_state_indicator else 0) | (TX if direction == "tx" else 0)
-        )
-        self.frames.add(msg.arbitration_id, flags, msg.dlc, bytes(msg.data), msg.channel)
+        self.frames.add(msg.arbitration_id, message_flags(msg, direction == "tx"), msg.dlc, bytes(msg.data),
+                        msg.channel)
 
     def add(self, record: CanFrame, seq: int) -> None:
         frame = record.frame
@@ -223,6 +219,24 @@ class InputsBatch(Batch):
         for frame in record.frames:
             self.frame_time.append(frame.time_ns - stamp)
             add(frame.frame_id, frame_flags(frame), frame.dlc, frame.data, frame.channel)
+
+    def add_messages(
+        self, node: str, messages: Sequence[can.Message], time_ns: int, lateness: float, skipped: int,
+        overrun: bool, stale: bool, seq: int,
+    ) -> None:
+        """The recorder's hot path: a scan's input image as python-can messages, every frame at
+        the scan's time (what `add` gets from `Recorder.record_inputs`' record), without it."""
+        self.times.append(time_ns)
+        self.seqs.append(seq)
+        self.node.append(self.names.of(node))
+        self.count.append(len(messages))
+        self.lateness.append(lateness)
+        self.skipped.append(skipped)
+        self.marks.append((OVERRUN if overrun else 0) | (STALE if stale else 0))
+        add, frame_time = self.frames.add, self.frame_time
+        for msg in messages:
+            frame_time.append(0)
+            add(msg.arbitration_id, message_flags(msg), msg.dlc, bytes(msg.data), msg.channel)
 
     def _columns(self) -> dict[str, Any]:
         return {"node": self.node, "frames": self.count, "frame_time": self.frame_time,

@@ -11,6 +11,8 @@ from collections.abc import Iterable, Sequence
 from itertools import accumulate
 from typing import Any
 
+import can
+
 from plcnet.trace.records.base import JsonScalar, RecordError, compact_json
 from plcnet.trace.records.bus import RawFrame
 
@@ -39,6 +41,15 @@ def deltas(values: Sequence[int]) -> list[int]:
 def sums(column: Iterable[int]) -> list[int]:
     """The values `deltas` was made from."""
     return list(accumulate(column))
+
+
+def message_flags(msg: can.Message, tx: bool = False) -> int:
+    """`frame_flags` of a python-can message (the recorder's hot paths take messages as they are)."""
+    return (
+        (EXTENDED if msg.is_extended_id else 0) | (REMOTE if msg.is_remote_frame else 0)
+        | (ERROR if msg.is_error_frame else 0) | (FD if msg.is_fd else 0) | (BRS if msg.bitrate_switch else 0)
+        | (ESI if msg.error_state_indicator else 0) | (TX if tx else 0)
+    )
 
 
 def frame_flags(frame: RawFrame, tx: bool = False) -> int:

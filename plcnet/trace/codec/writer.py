@@ -15,13 +15,13 @@ run that stopped there). The mcap `Writer` is made with `UNCHUNKED_BY_SIZE` as i
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 import can
 from mcap.writer import Writer
 
 from plcnet.trace.codec import BINARY, JSON, PROTOBUF, SCHEMA_DATA, SEQ_MASK, Batch
-from plcnet.trace.records import CanFrame, TraceRecord
+from plcnet.trace.records import CanFrame, ControlInputs, RawFrame, TraceRecord
 
 BATCH_RECORDS = 512  # records per batch: per 100k frames about 200 messages, and 200 index entries
 RECORD_BYTES = 16  # about what a frame takes in a batch before compression (a decoded record more)
@@ -65,6 +65,7 @@ class ChannelWriter:
                 self._batches[kind] = codec.batch()
         self._frames = self._batches.get(CanFrame)
         self._frames_channel = self._channels.get(CanFrame)
+        self._inputs = self._batches.get(ControlInputs)
 
     def write(self, record: TraceRecord) -> None:
         kind = type(record)
@@ -101,6 +102,26 @@ class ChannelWriter:
         if self._chunk_bytes >= self._chunk_size:
             self.close_chunk()
 
+    def write_inputs(
+        self, node: str, messages: Sequence[can.Message], time_ns: int, lateness: float, skipped: int,
+        overrun: bool, stale: bool,
+    ) -> None:
+        """A scan's input image on `/control/inputs` straight from python-can messages (a hot path:
+        a controller's every scan that read something)."""
+        batch = self._inputs
+        if batch is None:
+            frames = tuple(RawFrame.from_message(msg, time_ns) for msg in messages)
+            self.write(ControlInputs(time_ns, node, frames, lateness, skipped, overrun, stale))
+            return
+        seq = self._seq
+        self._seq += 1
+        batch.add_messages(node, messages, time_ns, lateness, skipped, overrun, stale, seq)
+        if len(batch) < self._batch_records:
+            return
+        self._write_batch(ControlInputs, batch)
+        if self._chunk_bytes >= self._chunk_size:
+            self.close_chunk()
+
     def flush(self) -> None:
         """Write every batch in progress (before a chunk is closed, or the file finished)."""
         for kind, batch in self._batches.items():
@@ -123,3 +144,5 @@ class ChannelWriter:
         self._batches[kind] = fresh
         if kind is CanFrame:
             self._frames = fresh  # type: ignore[assignment]
+        elif kind is ControlInputs:
+            self._inputs = fresh  # type: ignore[assignment]
