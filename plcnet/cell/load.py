@@ -26,6 +26,7 @@ _TOP = {
 }
 _MAX_BITRATE = 1_000_000  # classic CAN
 _MAX_DATA_BITRATE = 8_000_000  # CAN FD's data phase (ISO 11898-2 SIC transceivers)
+LONGEST_TIMING_S = 86_400.0  # no motion, process or carry of a cell takes a day
 _MACHINE = {"kind", "node", "scan_ms", "timings", "home", "resource", "faults", "label"}
 _TASK = {"entry", "exit", "operations"}
 _OPERATION = {"name", "subtask", "from", "to", "at", "machines", "roles", "params", "label"}
@@ -263,6 +264,9 @@ def _machine(name: str, node: Node) -> Machine:
             seconds = value.number()
             if seconds < 0:
                 raise value.error(f"machine {name!r}: negative timing {key!r}")
+            if seconds > LONGEST_TIMING_S:  # a slip of the exponent: the cell would never finish
+                raise value.error(f"machine {name!r}: timing {key!r} of {seconds:g} s is longer than a day "
+                                  f"({LONGEST_TIMING_S:g} s)")
             timings.append((key, seconds))
     resource = ResourcePolarity.FREE
     if "resource" in fields:

@@ -79,6 +79,18 @@ def test_a_timing_that_is_no_finite_number_is_refused(
     assert f"{path}:" in err and ": expected a finite number, got " in err
 
 
+def test_a_timing_longer_than_a_day_is_refused(tmp_path: Path, capsys: CaptureFixture[str]) -> None:
+    """`retreat_s: 1.0e+30` was taken, and the run never finished."""
+    text = CELL_TEXT.replace("retreat_s: 0.2", "retreat_s: 1.0e+30")
+    path = write(tmp_path, text)
+    code, err = check(capsys, path)
+    line = text[:text.index("retreat_s: 1.0e+30")].count("\n") + 1
+    assert code == 2 and err.count("\n") == 1, err
+    assert err.startswith(f"plcnet check: {path}:{line}:"), err
+    assert "timing 'retreat_s' of 1e+30 s is longer than a day" in err
+    assert check(capsys, write(tmp_path, CELL_TEXT.replace("retreat_s: 0.2", "retreat_s: 86400")))[0] == 0
+
+
 @pytest.mark.parametrize("plan", ["drop: .nan", "delay: {p: .nan, s: 0.01}", "delay: {p: 0.01, s: .inf}",
                                   "delay: {p: 0.01, s: .nan}", "delay: {p: 0.01, s: 1" + "0" * 400 + "}"])
 def test_a_fault_plan_number_that_is_no_finite_number_is_refused(
