@@ -110,14 +110,18 @@ class SteppedController:
         self.bus = StepBus()
         port = controller_port(database, name, self.bus, counter_gap)
         # A secured run's (`plcnet.runtime.replay_secoc`), its FD frames switching rate as the cell's did.
-        port.endpoint.secure(authenticator, plan.cell.bus.data_bitrate is not None)
-        self.node: ControllerNode = build_controller(plan, name, port, self.scheduler, observer,
-                                                     retry_s=retry_s, filtered=filtered)
-        if retained is not None:
-            self.node.restore(retained)
-        if retaining:
-            self.node.retain = _Discard()
-        self.node.start(at=origin, scheduled=False)
+        try:
+            port.endpoint.secure(authenticator, plan.cell.bus.data_bitrate is not None)
+            self.node: ControllerNode = build_controller(plan, name, port, self.scheduler, observer,
+                                                         retry_s=retry_s, filtered=filtered)
+            if retained is not None:
+                self.node.restore(retained)  # a malformed state raises: the caller says where
+            if retaining:
+                self.node.retain = _Discard()
+            self.node.start(at=origin, scheduled=False)
+        except BaseException:
+            port.close()  # nobody else holds it: no bus left open behind the error
+            raise
 
     @property
     def cycle_s(self) -> float:

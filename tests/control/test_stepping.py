@@ -3,6 +3,8 @@ and the state read back, through public methods only (what the replay relies on)
 
 from __future__ import annotations
 
+import gc
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -226,3 +228,14 @@ def test_build_controller_builds_what_the_plan_names(plan: CellPlan, database: D
     finally:
         for port in ports:
             port.close()
+
+
+def test_a_retained_state_it_cannot_restore_raises_and_leaves_no_bus_open(
+    plan: CellPlan, database: Database, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A replay given a malformed state says so; the stepped controller's bus is closed behind it
+    (python-can logged "StepBus was not properly shut down" once the half-made one was collected)."""
+    with caplog.at_level(logging.WARNING, logger="can.bus"), pytest.raises(KeyError):
+        SteppedController(plan, "R", database, retained={"marking": {}})
+    gc.collect()
+    assert not [r for r in caplog.records if "not properly shut down" in r.getMessage()]
