@@ -191,7 +191,8 @@ def _rebuild(run: RecordedRun) -> tuple[Cell, CellPlan, Database]:
             plan = plan_for_cell(cell)
             database = cell_database(cell, Path(folder) / "dbc")
         except InputError as exc:
-            raise _attachment_error(exc, Path(folder), run.path) from None
+            error = _attachment_error(exc, Path(folder), run.path)
+            raise (run.missing(error.message) if run.reader.cut_before_end is not None else error) from None
     unknown = [n for n in run.nodes if n not in plan.names]
     if unknown:
         names = ", ".join(unknown)

@@ -209,6 +209,9 @@ class TraceReader:
                 raise TypeError(f"reading a recording seeks: {self.path} is not seekable")
             self._source = path
         self.truncation: Truncation | None = None
+        # The file's size when a pass over its attachments or metadata ran into its cut end (those
+        # found are those before the cut; a missing one may be past it).
+        self.cut_before_end: int | None = None
         self.message_count: int | None = None
         self.topic_counts: dict[str, int] = {}
         self.log_times: tuple[int, int] | None = None
@@ -646,6 +649,7 @@ class TraceReader:
                 size = _size(file)
                 if not self._is_cut(file, size, begin):
                     raise CorruptRecording(self.path, _damage(exc), offset=begin) from None
+                self.cut_before_end = size
             self._check_attachments(file, places)
             return found
 

@@ -135,10 +135,18 @@ class RecordedRun:
             written.append(name)
         cell = self.metadata.get("cell_attachment") or _cell_attachment(self.metadata, written)
         if cell is None or cell not in written:
-            raise InputError("the recording has no cell file attached", self.path)
+            raise self.missing("the recording has no cell file attached")
         if not any(name.startswith("dbc/") for name in written):
-            raise InputError("the recording has no DBC files attached", self.path)
+            raise self.missing("the recording has no DBC files attached")
         return root / _safe_name(cell, self.path)
+
+    def missing(self, text: str) -> InputError:
+        """An attached file is missing or does not load: said as the cut it is, in a cut file."""
+        size = self.reader.cut_before_end
+        if size is not None:
+            text = (f"cut at byte {size} before its attached files end: the cell cannot be rebuilt "
+                    f"from it ({text})")
+        return InputError(text, self.path)
 
     # -- the records -------------------------------------------------------------------------
 

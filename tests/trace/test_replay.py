@@ -19,6 +19,8 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
+from mcap.records import Attachment
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 from rotated_runs import fast_cell
 from trace_samples import cut_inside_data, write_sample
@@ -242,6 +244,39 @@ def test_a_cut_recording_verifies_its_complete_chunks_and_says_so(
     report = verify_recording(cut)
     assert report.divergence is None and report.truncation is not None
     assert sum(c.scans for c in report.counts.values()) > 100
+
+
+@pytest.mark.parametrize("where", ["in the cell file", "in the DBC files"])
+def test_a_recording_cut_inside_its_attachments_says_it_was_cut(
+    recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], where: str
+) -> None:
+    """A file that ends before its attached files do (a run killed as it opened its recording)
+    is one line saying so, exit 2, not "no such DBC file" as if the cell were wrong."""
+    name = "cells/robot_cell.yaml" if where == "in the cell file" else "dbc/robot_cell.dbc"
+    start, end = _attachment_places(recording)[name]
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(recording.read_bytes()[:(start + end) // 2])
+    capsys.readouterr()
+    assert main(["replay", str(cut), "--verify"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(cut) in err, err
+    assert f"cut at byte {(start + end) // 2} before its attached files end" in err, err
+
+
+MAGIC = b"\x89MCAP0\r\n"  # the MCAP file's opening bytes
+
+
+def _attachment_places(path: Path) -> dict[str, tuple[int, int]]:
+    """Where each attachment record lies in the file, by name: (start, end)."""
+    places = {}
+    with path.open("rb") as file:
+        file.seek(len(MAGIC))
+        begin = len(MAGIC)
+        for record in StreamReader(file, skip_magic=True, emit_chunks=True).records:
+            start, begin = begin, file.tell()
+            if isinstance(record, Attachment):
+                places[record.name] = (start, begin)
+    return places
 
 
 def test_garbage_is_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
