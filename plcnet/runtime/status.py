@@ -50,10 +50,12 @@ def global_firings(run: CellRun) -> tuple[int, int]:
 def summary_lines(run: CellRun, wall_s: float) -> list[str]:
     now = run.scheduler.now()
     out = run.workpieces_out
-    lines = [
-        f"cell {run.cell.name}: {plural(out, 'workpiece')} out in {now:.2f} s of {run.clock_name} time "
-        f"({wall_s:.2f} s wall)",
-    ]
+    if run.emulator is None:  # the machines (and the workpieces) are another process's to count
+        lines = [f"cell {run.cell.name}: ran {now:.2f} s of {run.clock_name} time ({wall_s:.2f} s wall); "
+                 "workpieces are counted where the machines run (plcnet emulate)"]
+    else:
+        lines = [f"cell {run.cell.name}: {plural(out, 'workpiece')} out in {now:.2f} s of {run.clock_name} "
+                 f"time ({wall_s:.2f} s wall)"]
     if out:
         lines.append(f"  cycle time {now / out:.2f} s per workpiece, throughput {out / now * 3600:.0f}/h")
     system = run.system

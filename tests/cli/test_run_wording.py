@@ -98,3 +98,12 @@ def test_run_clock_has_a_help_text(capsys: pytest.CaptureFixture[str]):
         main(["run", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "--clock {real,sim} real: scans at their cycle in real time (default); sim: simulated time" in text
+
+
+def test_a_run_without_the_machines_does_not_count_workpieces_it_cannot_see() -> None:
+    """`plcnet run --node system` (the machines emulated elsewhere) printed "0 workpieces out"."""
+    plan = plan_for_cell(load_cell(CELL))
+    with CellRun(plan, bus="virtual:wording-no-plant", clock="sim", nodes=["system"], emulate=()) as run:
+        first = summary_lines(run, 0.0)[0]
+    assert first.startswith("cell robot_cell: ran 0.00 s of sim time"), first
+    assert "workpieces are counted where the machines run" in first and "0 workpieces out" not in first
