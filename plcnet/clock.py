@@ -231,12 +231,7 @@ class Scheduler:
                     task.index = index
                     next_due = task.origin + index * task.period
                 heapq.heappush(self._heap, (next_due, rank, next(self._seq), task))
-            self.running_rank = rank
-            try:
-                task.callback()
-            finally:
-                self.running_rank = 0
-            if stop is not None and stop():
+            if self._dispatch(task, rank, stop):
                 return
 
     def _run_simulated(self, until: float | None, stop: Callable[[], bool] | None) -> None:
@@ -259,13 +254,17 @@ class Scheduler:
             if task.period is not None:
                 task.index += 1
                 push(heap, (task.origin + task.index * task.period, rank, next(seq), task))
-            self.running_rank = rank
-            try:
-                task.callback()
-            finally:
-                self.running_rank = 0
-            if stop is not None and stop():
+            if self._dispatch(task, rank, stop):
                 return
+
+    def _dispatch(self, task: Task, rank: int, stop: Callable[[], bool] | None) -> bool:
+        """Run the task's callback as the running task of `rank`; whether `stop()` says to return."""
+        self.running_rank = rank
+        try:
+            task.callback()
+        finally:
+            self.running_rank = 0
+        return stop is not None and stop()
 
 
 class CyclicTask:
