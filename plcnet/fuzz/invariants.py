@@ -90,12 +90,13 @@ def hold_problems(run: CellRun, schedule: Schedule) -> list[str]:
     """A machine controller silenced for longer than `hold_bound`, or faulted, while the cell was
     not holding: the cell must hold within the bound.
 
-    One exception, the design's rule for a controller that starts: a node it has not heard from
-    since it started is not up yet (a cell's processes start in any order). So a machine silent
-    from before the system controller's own restart until after it is answered by the restarted
-    system's "waiting for NODE" within the bound instead of a hold (or by nothing, if the node is
-    back within the bound of the restart), provided no global transition of that node fires until
-    it is back (none can without its Report).
+    A machine silent from before the system controller's own restart until after it: the
+    restarted system cannot have seen the silence begin, so the bound runs from its restart. A
+    machine it knew was up (`SystemController.up_before`) must hold the cell by then; one it
+    never heard before is not up yet (the design's rule for a controller that starts: a cell's
+    processes start in any order), answered by "waiting for NODE" within the bound instead (or by
+    nothing, if the node is back within the bound of the restart), provided no global transition
+    of that node fires until it is back (none can without its Report).
     """
     plan = run.plan
     if run.system is None:
@@ -115,7 +116,7 @@ def hold_problems(run: CellRun, schedule: Schedule) -> list[str]:
             continue
         if any(at <= h <= at + bound for h in holds):
             continue
-        if node and _waited_for(run, node, at, end, system_down, bound):
+        if node and _answered_after_restart(run, node, at, end, system_down, holds, bound):
             continue
         after = min((h for h in holds if h >= at), default=None)
         late = "never" if after is None else f"at {after:.3f} s"
@@ -123,13 +124,19 @@ def hold_problems(run: CellRun, schedule: Schedule) -> list[str]:
     return problems
 
 
-def _waited_for(run: CellRun, node: str, at: float, end: float, system_down: list[tuple[float, float]],
-                bound: float) -> bool:
-    """The system was down when `node` fell silent, said it waited for it within `bound` of its
-    restart, and fired none of the node's global transitions until the node was back at `end`."""
+def _answered_after_restart(run: CellRun, node: str, at: float, end: float,
+                            system_down: list[tuple[float, float]], holds: list[float], bound: float) -> bool:
+    """The system was down when `node` fell silent, and once restarted it held the cell within
+    `bound` (a node it knew was up), or said it waited for it within `bound` and fired none of the
+    node's global transitions until the node was back at `end` (a node it had never heard)."""
     restarted = next((up for down, up in system_down if down <= at <= up), None)
     if restarted is None:
         return False
+    if any(restarted <= h <= restarted + bound for h in holds):
+        return True
+    system = run.system
+    if system is not None and node in system.up_before:
+        return end <= restarted + bound  # (back within the bound of the restart: nothing to say)
     said = f"waiting for {node} to come up"
     waits = [e.time for e in run.log.events_of("waiting") if e.text == said]
     if end > restarted + bound and not any(restarted <= t <= restarted + bound for t in waits):

@@ -44,7 +44,9 @@ def test_a_controller_restarted_on_the_simulated_wire_rejoins_the_cell(target) -
     assert outcome.workpieces >= target.workpieces
 
 
-def test_a_node_killed_while_the_system_restarts_is_waited_for(monkeypatch) -> None:
+def test_a_node_killed_while_the_system_restarts_holds_the_cell_from_the_restart(monkeypatch) -> None:
+    """CV1 dies while the system is down. The restarted system knew CV1 was up, so it holds on its
+    silence within the bound of its restart (it used to wait for CV1 as for a node not up yet)."""
     one = prepare(PAPER_CELL, workpieces=1)
     schedule = one.schedule(23, "mixed").only([0, 2], [(0, 0.0, 0.5), (2, 0.4375, 0.5)])
     assert [(f.kind, f.target) for f in schedule.faults] == [("restart", "CV1"), ("restart", "system")]
@@ -56,14 +58,15 @@ def test_a_node_killed_while_the_system_restarts_is_waited_for(monkeypatch) -> N
     def spy(run, *args, **kwargs):
         waits = run.log.events_of("waiting")
         seen["waiting"] = [e.time for e in waits if e.text == "waiting for CV1 to come up"]
-        seen["holds"] = [e.time for e in run.log.events_of("hold")]
+        seen["holds"] = [(e.time, e.text) for e in run.log.events_of("hold")]
         return judge(run, *args, **kwargs)
 
     monkeypatch.setattr(runner, "run_problems", spy)
     outcome = run_schedule(one, schedule)
     assert outcome.problems == ()
-    assert seen["holds"] == []  # no hold: the restarted system waits for CV1 instead
-    assert seen["waiting"] and system.end <= seen["waiting"][0] <= system.end + hold_bound(one.plan)
+    assert seen["waiting"] == []
+    first, text = seen["holds"][0]
+    assert system.end <= first <= system.end + hold_bound(one.plan) and "CV1 silent" in text, seen
 
 
 def test_a_device_burst_beside_a_steady_rate_stays_a_steady_rate(tmp_path: Path) -> None:
