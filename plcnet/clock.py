@@ -207,7 +207,8 @@ class Scheduler:
     def run(self, until: float | None = None, stop: Callable[[], bool] | None = None) -> None:
         """Run tasks until time `until`, until `stop()` is true, or until `stop()` is called."""
         self._stopped = False
-        if type(self.clock) is SimClock:  # (a subclass may keep its time elsewhere)
+        kind = type(self.clock)
+        if kind.now is SimClock.now and kind.sleep_until is SimClock.sleep_until:  # its time in `_now`
             self._run_simulated(until, stop)
             return
         while not self._stopped:

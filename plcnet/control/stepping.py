@@ -31,21 +31,10 @@ from plcnet.fieldbus.secoc import Authenticator
 
 class StepClock(SimClock):
     """Simulated time that its driver sets, forwards or back (a recorded time snapped to a grid
-    may lie a hair before the last timer's)."""
-
-    def __init__(self, start: float = 0.0) -> None:
-        super().__init__(start)
-        self._at = start
-
-    def now(self) -> float:
-        return self._at
-
-    def sleep_until(self, when: float) -> None:
-        if when > self._at:
-            self._at = when
+    may lie a hair before the last timer's); between settings it runs as a `SimClock`."""
 
     def set(self, when: float) -> None:
-        self._at = when
+        self._now = when
 
 
 class StepBus(can.BusABC):
@@ -58,6 +47,16 @@ class StepBus(can.BusABC):
 
     def deliver(self, messages: Iterable[can.Message]) -> None:
         self._queue.extend(messages)
+
+    def drain(self, limit: int | None = None) -> list[can.Message]:
+        """What `recv(0)` would return one call at a time, at once (`BusPort.receive` uses it;
+        it sets no filters on a bus without them, so python-can's would pass every frame)."""
+        queue = self._queue
+        if limit is None or limit >= len(queue):
+            frames = list(queue)
+            queue.clear()
+            return frames
+        return [queue.popleft() for _ in range(limit)]
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         return (self._queue.popleft() if self._queue else None), False
