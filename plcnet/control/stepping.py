@@ -25,6 +25,7 @@ from plcnet.control.observer import Observer
 from plcnet.control.plan import CellPlan
 from plcnet.control.snapshot import ControllerSnapshot
 from plcnet.control.stats import ON_TIME, ScanTiming
+from plcnet.fieldbus.bus import take_queued
 from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
 from plcnet.fieldbus.secoc import Authenticator
 
@@ -51,12 +52,7 @@ class StepBus(can.BusABC):
     def drain(self, limit: int | None = None) -> list[can.Message]:
         """What `recv(0)` would return one call at a time, at once (`BusPort.receive` uses it;
         it sets no filters on a bus without them, so python-can's would pass every frame)."""
-        queue = self._queue
-        if limit is None or limit >= len(queue):
-            frames = list(queue)
-            queue.clear()
-            return frames
-        return [queue.popleft() for _ in range(limit)]
+        return take_queued(self._queue, limit)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         return (self._queue.popleft() if self._queue else None), False

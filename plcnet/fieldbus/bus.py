@@ -7,6 +7,7 @@ comes from `--bus` on the command line.
 from __future__ import annotations
 
 import socket
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -163,3 +164,13 @@ def send_with_timeout(bus: can.BusABC, msg: can.Message, timeout: float) -> str 
     except (can.CanError, OSError, ValueError) as exc:
         return _one_line(exc)
     return None
+
+
+def take_queued(queue: deque[Any], limit: int | None = None) -> list[Any]:
+    """The first `limit` items of a receive queue (None: all), taken off it: the `drain` of a bus
+    that hands a port what it received at once (`BusPort.receive`)."""
+    if limit is None or limit >= len(queue):
+        items = list(queue)
+        queue.clear()
+        return items
+    return [queue.popleft() for _ in range(limit)]

@@ -40,6 +40,7 @@ import can
 
 from plcnet.clock import RealClock, Scheduler, Task
 from plcnet.fieldbus.bits import ERROR_FRAME_BITS, frame_duration
+from plcnet.fieldbus.bus import take_queued
 
 DEFAULT_BITRATE = 500_000
 LAST_AT_AN_INSTANT = 1 << 62  # scheduler rank: after every scan and timer due at the same time
@@ -389,12 +390,7 @@ class SimBus(can.BusABC):
         `recv(0)` would return one call at a time, taken at once (`BusPort.receive` uses it)."""
         if not self.rx:
             self.wire.catch_up()
-        rx = self.rx
-        if limit is None or limit >= len(rx):
-            frames = list(rx)
-            rx.clear()
-            return frames
-        return [rx.popleft() for _ in range(limit)]
+        return take_queued(self.rx, limit)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         if not self.rx:
