@@ -149,10 +149,13 @@ def test_a_real_clock_rotated_recording_verifies_part_by_part_and_as_a_chain(
     assert len(parts) >= 3
     assert RecordedRun(parts[0]).clock == "real"
     firings = 0
-    for part in parts:
+    for index, part in enumerate(parts):
         report = verify_recording(part)
         assert report.ok, report.lines()
-        assert all(c.heartbeats > 0 for c in report.counts.values())
+        # The last part runs from its rotation to the end of the run: a few scans, maybe shorter
+        # than a heartbeat period (seen: 20 ms), so it need not hold every controller's heartbeat.
+        if index < len(parts) - 1:
+            assert all(c.heartbeats > 0 for c in report.counts.values())
         firings += sum(c.firings for c in report.counts.values())
     assert firings > 0
     capsys.readouterr()
