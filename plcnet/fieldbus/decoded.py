@@ -18,8 +18,9 @@ from cantools.database.can import Database, Message
 
 from plcnet.errors import InputError
 from plcnet.fieldbus.e2e import COUNTER, CRC, check_e2e_layout, counter_layout
+from plcnet.fieldbus.names import messages_by_id
 
-KEPT = 16_384  # payloads remembered per message (then forgotten, all at once)
+KEPT = 16_384  # payloads remembered, every message together (then forgotten, all at once)
 
 
 def plain(value: Any) -> Any:
@@ -63,14 +64,11 @@ class DecodedSignals:
     """The decoded signals of base frames of one database's messages, remembered per message."""
 
     def __init__(self, database: Database, kept: int = KEPT) -> None:
-        self._messages = {message.frame_id: message for message in database.messages}
+        self._messages = messages_by_id(database)
         self._layouts: dict[int, _Layout | None] = {}
         self._kept = kept
         self._known: dict[tuple[int, int], dict[str, Any]] = {}  # (id, masked bits) -> signals
         self._whole: dict[tuple[int, bytes], dict[str, Any]] = {}  # (id, payload) -> signals
-
-    def message(self, frame_id: int) -> Message | None:
-        return self._messages.get(frame_id)
 
     def of(self, frame_id: int, data: bytes) -> dict[str, Any] | None:
         """The signals (a fresh dict) of a base frame's identifier and payload; None for an

@@ -63,9 +63,7 @@ class ChannelWriter:
                 schema = writer.register_schema(codec.schema_name, "protobuf", SCHEMA_DATA)
                 self._channels[kind] = writer.register_channel(topic.topic, "protobuf", schema)
                 self._batches[kind] = codec.batch()
-        self._frames = self._batches.get(CanFrame)
         self._frames_channel = self._channels.get(CanFrame)
-        self._inputs = self._batches.get(ControlInputs)
 
     def write(self, record: TraceRecord) -> None:
         kind = type(record)
@@ -89,7 +87,7 @@ class ChannelWriter:
         """A frame on `/can/frames` straight from a python-can message (the recorder's hot path)."""
         seq = self._seq
         self._seq += 1
-        batch = self._frames
+        batch = self._batches.get(CanFrame)  # (a written batch is replaced: never kept aside)
         if batch is None:
             data = CanFrame.encode(msg, time_ns, node, direction)
             self._writer.add_message(self._frames_channel, time_ns, data, time_ns, 0)  # type: ignore[arg-type]
@@ -108,7 +106,7 @@ class ChannelWriter:
     ) -> None:
         """A scan's input image on `/control/inputs` straight from python-can messages (a hot path:
         a controller's every scan that read something)."""
-        batch = self._inputs
+        batch = self._batches.get(ControlInputs)
         if batch is None:
             frames = tuple(RawFrame.from_message(msg, time_ns) for msg in messages)
             self.write(ControlInputs(time_ns, node, frames, lateness, skipped, overrun, stale))
@@ -142,7 +140,3 @@ class ChannelWriter:
         self._chunk_bytes += len(data) + MESSAGE_BYTES
         fresh = BINARY[kind].batch()
         self._batches[kind] = fresh
-        if kind is CanFrame:
-            self._frames = fresh  # type: ignore[assignment]
-        elif kind is ControlInputs:
-            self._inputs = fresh  # type: ignore[assignment]
