@@ -197,6 +197,10 @@ def _rebuild(run: RecordedRun) -> tuple[Cell, CellPlan, Database]:
     if unknown:
         names = ", ".join(unknown)
         raise InputError(f"recorded controller(s) {names} are not in the attached cell", run.path)
+    recorded = run.metadata.get("heartbeat_s")
+    if recorded is not None and float(recorded) != plan.heartbeat_s:
+        raise InputError(f"metadata heartbeat_s {recorded} is not the attached cell's heartbeat "
+                         f"({plan.heartbeat_s!r} s)", run.path)
     return cell, plan, database
 
 
@@ -330,8 +334,12 @@ def verify_recording(
         monitored=monitored, stamps=run.stamps_on_run_clock, received_stamps=run.monitor_stamps_received,
     )
     decoded = DecodedView(database, describe)
-    plugged = _plugged(_context(ReplayContext(run, cell, plan, database, describe, origins,
-                                              secure=security.authenticator), snapshot))
+    try:
+        plugged = _plugged(_context(ReplayContext(run, cell, plan, database, describe, origins,
+                                                  secure=security.authenticator), snapshot))
+    except BaseException:  # an emulation it cannot rebuild: the controllers' buses close first
+        _close(controllers.values())
+        raise
     replayers: list[Replayer] = [inputs, *controllers.values(), *plugged, decoded]
     kinds = tuple(dict.fromkeys(k for replayer in plugged for k in getattr(replayer, "kinds", ())))
     divergence: Divergence | None = None

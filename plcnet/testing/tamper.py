@@ -1,4 +1,4 @@
-"""Altering a recording on purpose: one message, or one attachment, changed; everything else kept.
+"""Altering a recording on purpose: one message, attachment or metadata record changed; everything else kept.
 
 A verification is only as good as what it catches. `tamper` rewrites an MCAP recording with the
 nth message of one topic (that `where` selects) replaced by what `change` makes of its decoded
@@ -66,8 +66,10 @@ def _copy(
     target: str | os.PathLike[str],
     on_message: Callable[[Channel, Message, BatchCodec | None], NewMessage],
     on_attachment: Callable[[Attachment], bytes | None],
+    on_metadata: Callable[[Metadata], dict[str, str] | None] = lambda _metadata: None,
 ) -> None:
-    """Copy every record of `source` to `target`; the callbacks may return new bytes for one."""
+    """Copy every record of `source` to `target`; the callbacks may return new bytes (or, for a
+    metadata record, new values) for one."""
     with open(source, "rb") as src, open(target, "wb") as dst:
         writer = Writer(dst, compression=CompressionType.ZSTD)
         schemas: dict[int, int] = {}
@@ -109,7 +111,8 @@ def _copy(
                         record.data if data is None else data,
                     )
                 elif isinstance(record, Metadata):
-                    writer.add_metadata(record.name, dict(record.metadata))
+                    values = on_metadata(record)
+                    writer.add_metadata(record.name, dict(record.metadata) if values is None else values)
         except Exception:  # a cut source: keep what was read before the cut
             if not started:
                 raise
@@ -198,3 +201,23 @@ def tamper_attachment(
     _copy(source, target, lambda _channel, _message, _codec: None, on_attachment)
     if not found:
         raise NothingToTamper(f"{os.fspath(source)}: no attachment {name!r}")
+
+
+def tamper_metadata(
+    source: str | os.PathLike[str],
+    target: str | os.PathLike[str],
+    name: str,
+    change: Callable[[dict[str, str]], dict[str, str]],
+) -> None:
+    """Write `target`: `source` with the values of metadata record `name` replaced by `change(them)`."""
+    found: list[str] = []
+
+    def on_metadata(metadata: Metadata) -> dict[str, str] | None:
+        if metadata.name != name or found:
+            return None
+        found.append(name)
+        return change(dict(metadata.metadata))
+
+    _copy(source, target, lambda _channel, _message, _codec: None, lambda _attachment: None, on_metadata)
+    if not found:
+        raise NothingToTamper(f"{os.fspath(source)}: no metadata {name!r}")

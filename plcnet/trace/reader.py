@@ -60,10 +60,13 @@ from plcnet.trace.streams import stream_name
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 RECORD_HEADER = 9  # an MCAP record's opcode (1 byte) and length (8 bytes)
+CHUNK_OPCODE = 0x06
 
 # What mcap and its decompressors raise on a file that ends early or is damaged; which of the two
-# it was is decided from where the file ends (see `TraceReader._is_cut`).
-_READ_ERRORS = (McapError, ValueError, KeyError, struct.error, zstandard.ZstdError, RuntimeError, EOFError)
+# it was is decided from where the file ends (see `TraceReader._is_cut`). A damaged length field
+# makes them ask for more bytes than exist or fit: OverflowError, or a MemoryError at once.
+_READ_ERRORS = (McapError, ValueError, KeyError, struct.error, zstandard.ZstdError, RuntimeError, EOFError,
+                OverflowError, MemoryError)
 # What decoding one message's JSON into its record raises when the message is damaged.
 _DECODE_ERRORS = (ValueError, TypeError, IndexError, KeyError, RecordError)
 
@@ -170,6 +173,7 @@ class _Layout:
     starts: list[int]
     spans: dict[int, tuple[int, int, int]]  # end offset -> (start offset, first and last log time)
     known_to: float  # where the pass over the chunks stopped (a cut file); beyond it: unknown
+    message_count: int | None = None  # what the summary's statistics count (None: no statistics)
 
     def later_start(self, end: int) -> float:
         """The earliest first log time of the chunks after byte `end` (-1: unknown, hold)."""
@@ -180,6 +184,8 @@ class _Layout:
 
 
 def _damage(exc: BaseException) -> str:
+    if isinstance(exc, MemoryError | OverflowError):
+        return "a length field in it claims more bytes than the file holds"
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
@@ -371,6 +377,7 @@ class TraceReader:
         near = 0  # the last place in the write order read, to unwrap a message's 32-bit sequence
         per_channel: dict[int, int] = {}
         count = 0
+        messages = 0  # MCAP message records (a batch is one), against the summary's statistics
         first_ns: int | None = None
         last_ns = -1
         last_complete_ns: int | None = None  # the last log time of the last record read whole
@@ -407,6 +414,7 @@ class TraceReader:
                         ordered = True
                     kind = type(record)
                     if kind is Message:
+                        messages += 1
                         channel_id = record.channel_id
                         info = channels.get(channel_id)
                         if info is None:
@@ -488,6 +496,10 @@ class TraceReader:
                 stop = self._stop_reason(file, error, stopped_at, batch_end, layout)
                 if isinstance(stop, CorruptRecording):
                     damaged = stop
+                elif stop is None and layout.message_count not in (None, messages):
+                    damaged = CorruptRecording(
+                        self.path, f"the data section holds {messages} messages, its summary counts "
+                        f"{layout.message_count}", offset=len(MCAP_MAGIC))
                 elif stop is not None:
                     last_s = None
                     if last_complete_ns is not None and first_ns is not None:
@@ -573,7 +585,10 @@ class TraceReader:
         records (without decompressing them) as far as the file reads."""
         with self._open() as file:
             summary = self._summary(file)
+            statistics = None if summary is None else summary.statistics
+            counted = None if statistics is None else statistics.message_count
             if summary is not None and summary.chunk_indexes:
+                self._check_chunk_places(file, summary)
                 spans = {
                     index.chunk_start_offset + index.chunk_length: (
                         index.chunk_start_offset, index.message_start_time, index.message_end_time
@@ -581,7 +596,7 @@ class TraceReader:
                     for index in summary.chunk_indexes
                 }
                 ends = sorted(spans)
-                return _Layout(ends, [spans[end][1] for end in ends], spans, math.inf)
+                return _Layout(ends, [spans[end][1] for end in ends], spans, math.inf, counted)
             file.seek(0)
             spans = {}
             known_to: float = math.inf
@@ -596,7 +611,21 @@ class TraceReader:
                         break
             except _READ_ERRORS:
                 known_to = begin
-            return _Layout(list(spans), [span[1] for span in spans.values()], spans, known_to)
+            return _Layout(list(spans), [span[1] for span in spans.values()], spans, known_to, counted)
+
+    def _check_chunk_places(self, file: IO[bytes], summary: Summary) -> None:
+        """Each chunk the summary indexes is a chunk record of its length where the index says: a
+        damaged opcode or length there would have a reader skip the chunk as a record it does not
+        know, and its messages would be gone without a word."""
+        for index in summary.chunk_indexes:
+            file.seek(index.chunk_start_offset)
+            head = file.read(RECORD_HEADER)
+            if (len(head) == RECORD_HEADER and head[0] == CHUNK_OPCODE
+                    and int.from_bytes(head[1:], "little") == index.chunk_length - RECORD_HEADER):
+                continue
+            span = (index.message_start_time, index.message_end_time)
+            detail = f"not the chunk record of {index.chunk_length} bytes the summary's index places there"
+            raise CorruptRecording(self.path, detail, offset=index.chunk_start_offset, span_ns=span)
 
     # -- attachments and metadata ------------------------------------------------------------
 

@@ -27,8 +27,10 @@ from pathlib import Path
 from typing import Any
 
 from plcnet.errors import InputError
+from plcnet.trace.codec import TRACE_FORMAT as BATCHED_FORMAT
 from plcnet.trace.reader import TraceReader, Truncation
 from plcnet.trace.recorder import METADATA_NAME
+from plcnet.trace.recorder import TRACE_FORMAT as JSON_FORMAT
 from plcnet.trace.records import (
     NS_PER_S,
     CanDecoded,
@@ -52,8 +54,45 @@ WALL_START = "wall_start"  # metadata: the run's start on the wall clock (every 
 MONITOR_STAMPS, RECEIVED = "monitor_stamps", "received"
 
 
+# The run metadata's values a replay acts on, each as this plcnet writes it: any other is damage,
+# not another kind of run (a key that older recordings lack is absent, not wrong).
+KNOWN_VALUES: dict[str, tuple[str, ...]] = {
+    "clock": ("sim", "real"),
+    "retain": ("on", "off"),
+    "scan_timing": ("recorded",),
+    "filters": ("reads",),
+    MONITOR_STAMPS: (RECEIVED,),
+    "trace_format": (JSON_FORMAT, BATCHED_FORMAT),
+}
+NUMBERS: dict[str, tuple[type, float, float]] = {  # a number's type and its bounds
+    "heartbeat_s": (float, 1e-6, 86400.0),
+    "retry_s": (float, 1e-6, 86400.0),
+    "counter_gap": (int, 1, 15),
+    "part": (int, 1, float("inf")),
+}
+
+
 def seconds(time_ns: int) -> float:
     return time_ns / NS_PER_S
+
+
+def checked_metadata(info: dict[str, str], path: str) -> dict[str, str]:
+    """The run metadata, each value a replay acts on checked: one line naming the key if not."""
+    for key, known in KNOWN_VALUES.items():
+        if key in info and info[key] not in known:
+            raise InputError(f"metadata {key} {info[key]!r} is none this plcnet writes "
+                             f"({', '.join(known)})", path)
+    for key, (kind, low, high) in NUMBERS.items():
+        if key not in info:
+            continue
+        try:
+            value = kind(info[key])
+        except ValueError:
+            value = None
+        if value is None or not low <= value <= high:
+            what = "a whole number" if kind is int else "a number"
+            raise InputError(f"metadata {key} {info[key]!r} is not {what} from {low:g} to {high:g}", path)
+    return info
 
 
 def owner(record: TraceRecord) -> str | None:
@@ -89,7 +128,7 @@ class RecordedRun:
         info = self.reader.metadata().get(METADATA_NAME)
         if info is None:
             raise InputError("no plcnet run metadata: not a plcnet recording, or cut before it", self.path)
-        self.metadata: dict[str, str] = info
+        self.metadata: dict[str, str] = checked_metadata(info, self.path)
         self.clock = info.get("clock", "")
         self.bus = info.get("bus", "")
         self.nodes: tuple[str, ...] = _names(info.get("nodes", ""))
@@ -115,10 +154,7 @@ class RecordedRun:
     @property
     def part(self) -> int:
         """Which file of a rotated recording this is (1: the first, or not rotated)."""
-        text = self.metadata.get("part", "1")
-        if not text.isdigit():
-            raise InputError(f"metadata part {text!r} is not a number", self.path)
-        return int(text)
+        return int(self.metadata.get("part", "1"))  # checked: a whole number from 1
 
     # -- files -------------------------------------------------------------------------------
 

@@ -193,3 +193,79 @@ def test_replay_of_a_damaged_recording_is_exit_2_with_one_line(
         err = capsys.readouterr().err
         assert err.startswith(f"plcnet replay: {damaged}: corrupt record at byte {chunk.start} (")
         assert len(err.splitlines()) == 1
+
+
+# Where a chunk record's fields lie (MCAP: opcode, record length, start and end time, uncompressed
+# size and CRC, compression string, records length): the recorder's chunks are zstd-compressed.
+CHUNK_FIELDS = {
+    "uncompressed size, top byte": (1 + 8 + 8 + 8 + 7, 0x80),
+    "compression name's length": (1 + 8 + 8 + 8 + 8 + 4, 0x01),
+    "records length, fifth byte": (1 + 8 + 8 + 8 + 8 + 4 + 4 + 4 + 4, 0x80),
+    "records length, top byte": (1 + 8 + 8 + 8 + 8 + 4 + 4 + 4 + 7, 0x80),
+}
+
+
+@pytest.mark.parametrize("field", CHUNK_FIELDS)
+def test_a_damaged_length_in_a_chunk_is_exit_2_with_one_line(
+    run_recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], field: str
+) -> None:
+    """A length field that claims more than the file holds (zstd or mcap would allocate it)."""
+    chunk = chunk_layout(run_recording)[0]
+    data = bytearray(run_recording.read_bytes())
+    assert data[chunk.start + 1 + 8 + 8 + 8 + 8 + 4 + 4:][:4] == b"zstd"
+    offset, xor = CHUNK_FIELDS[field]
+    data[chunk.start + offset] ^= xor
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data))
+    for argv in (["trace", str(damaged)], ["replay", str(damaged), "--verify"]):
+        capsys.readouterr()
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert f"{damaged}: corrupt record at byte {chunk.start}" in err and len(err.splitlines()) == 1, err
+
+
+def test_a_chunk_whose_opcode_is_damaged_is_damage_not_a_shorter_recording(
+    run_recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An unknown opcode is a record a reader must skip (MCAP); the summary's chunk index says a
+    chunk was there, so its messages are not silently gone."""
+    chunk = chunk_layout(run_recording)[-1]
+    data = bytearray(run_recording.read_bytes())
+    assert data[chunk.start] == 0x06
+    data[chunk.start] ^= 0x8C
+    damaged = tmp_path / "opcode.mcap"
+    damaged.write_bytes(bytes(data))
+    for argv in (["trace", str(damaged)], ["replay", str(damaged), "--verify"]):
+        capsys.readouterr()
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert f"{damaged}: corrupt record at byte {chunk.start} (a chunk of log times " in err, err
+        assert "summary's index" in err and len(err.splitlines()) == 1, err
+
+
+def test_messages_the_summary_counts_but_the_data_lacks_are_damage(tmp_path: Path) -> None:
+    """Messages outside chunks (another writer's file): one whose opcode is damaged is skipped as
+    unknown, and the summary's statistics, which count it, say the file is damaged."""
+    path = tmp_path / "unchunked.mcap"
+    with open(path, "wb") as file:
+        writer = Writer(file, use_chunking=False, enable_crcs=False)
+        writer.start(profile="", library="test")
+        kind = NetFiring
+        schema = writer.register_schema(kind.TOPIC.schema_name, "jsonschema", kind.TOPIC.schema_bytes())
+        channel = writer.register_channel(kind.TOPIC.topic, "json", schema)
+        for record in _firings():
+            writer.add_message(channel, record.time_ns, record.json_bytes(), record.time_ns)
+        writer.finish()
+    assert [f.transition for f in TraceReader(path).records(NetFiring)] == [f"t{i}" for i in range(8)]
+    data = bytearray(path.read_bytes())
+    holding = data.index(b'"transition":"t5"')
+    start = 8  # the records follow the magic, each an opcode and a length
+    while True:
+        end = start + 9 + int.from_bytes(data[start + 1:start + 9], "little")
+        if data[start] == 0x05 and start < holding < end:
+            break
+        start = end
+    data[start] = 0x85  # the message record holding t5: an opcode of the range readers skip
+    path.write_bytes(bytes(data))
+    with pytest.raises(CorruptRecording, match="the data section holds 7 messages, its summary counts 8"):
+        list(TraceReader(path).records(NetFiring))

@@ -23,7 +23,7 @@ import pytest
 
 from plcnet.cli import main
 from plcnet.runtime import launch
-from plcnet.testing.tamper import flip_base64_bit, tamper
+from plcnet.testing.tamper import flip_base64_bit, tamper, tamper_metadata
 from plcnet.trace.reader import TraceReader
 from plcnet.trace.recorder import TRACE_FORMAT as JSON_FORMAT
 from plcnet.trace.recorder import Recorder
@@ -210,3 +210,30 @@ def test_a_changed_snapshot_is_caught_at_its_time(
     assert main(["replay", "--verify", str(tmp_path)]) == 1
     found = _line(capsys)
     assert (found["t"], found["node"], found["topic"]) == (f"{done.time_ns / 1e9:.6f}", node, "/snapshot")
+
+
+METADATA_CHANGES = {
+    "clock": ("xyz", "metadata clock 'xyz' is none this plcnet writes (sim, real)"),
+    "retain": ("on!", "metadata retain 'on!' is none this plcnet writes (on, off)"),
+    "trace_format": ("plcnet-trace/9", "metadata trace_format 'plcnet-trace/9' is none this plcnet writes"),
+    "counter_gap": ("99", "metadata counter_gap '99' is not a whole number from 1 to 15"),
+    "heartbeat_s": ("0.2", "metadata heartbeat_s 0.2 is not the attached cell's heartbeat (0.1 s)"),
+    "emulation": ('{"machines": ["CV1", "R", "MC", "CV9"], "cycle_s": 0.002, "faults": {}}',
+                  "metadata 'emulation' is not an emulation this plcnet rebuilds"),
+}
+
+
+@pytest.mark.parametrize("key", sorted(METADATA_CHANGES))
+def test_a_changed_run_metadata_value_is_one_line_naming_it(
+    key: str, recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The values a replay acts on are checked against what this plcnet writes and, where the
+    attached files say it too, against them: exit 2 with one line (the controllers' buses, open
+    by then, are closed without a word)."""
+    value, said = METADATA_CHANGES[key]
+    target = tmp_path / "changed.mcap"
+    tamper_metadata(recording, target, "plcnet", lambda values: {**values, key: value})
+    capsys.readouterr()
+    assert main(["replay", str(target), "--verify"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{target}: {said}" in err[0], err
