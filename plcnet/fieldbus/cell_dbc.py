@@ -17,6 +17,7 @@ from cantools.database.can.formats.dbc import DbcSpecifics
 from cantools.database.namedsignalvalue import NamedSignalValue
 
 from plcnet.cell import Cell, Machine, MachineKind
+from plcnet.cell.shipped import shipped_folder
 from plcnet.errors import InputError
 from plcnet.fieldbus.e2e import check_e2e_layout
 from plcnet.fieldbus.ids import FUNCTION_OF_MESSAGE, Function, frame_id
@@ -39,8 +40,8 @@ CONTROLLER_MESSAGES = ("Fault", "Report", "Sync", "Heartbeat")
 
 
 def default_dbc_dir() -> Path:
-    """The repository's `dbc/` folder (beside the `plcnet` package)."""
-    return Path(__file__).resolve().parents[2] / "dbc"
+    """The shipped `dbc/` folder (the repository's, beside the `plcnet` package, else a wheel's)."""
+    return shipped_folder("dbc")
 
 
 def position_codes(cell: Cell) -> dict[str, int]:
