@@ -31,6 +31,7 @@ from typing import Any
 import yaml
 
 from plcnet.cell import SYSTEM
+from plcnet.cell.shipped import shipped_folder
 from plcnet.fieldbus.names import SYSTEM_NODE
 
 RULES = ("order", "priority", "rotation")
@@ -45,6 +46,13 @@ _WORDS = {
 }
 _RESERVED = {SYSTEM_NODE, SYSTEM, "in", "out", "entry", "exit", "raw", "done", "none"}
 FAULT_P_MAX = 0.03
+# A machine controller holds the cell when three of its device's Status frames in a row are lost
+# (`DEVICE_SILENCE_CYCLES`): a generated cell must not lose its device by chance. The frames a
+# plan loses or holds back (dropped, corrupted, delayed: a late one widens the gap before it) stay
+# under LOSS_MAX combined, so three in a row (LOSS_MAX³ ≈ 1e-7 per frame) come once in some ten
+# thousand runs of a few thousand Status frames; duplicates lose nothing and keep FAULT_P_MAX.
+LOSS_MAX = 0.005
+LOSS_WEIGHTS = {"drop": 1, "corrupt": 1, "delay": 1}
 # Seconds per command, drawn per machine (short enough that 5 workpieces take a minute or two of
 # simulated time through four machining centers).
 TIMINGS = {
@@ -57,9 +65,9 @@ ENDS = (("in", "out"), ("entry", "exit"), ("raw", "done"))
 
 
 def default_library_dir() -> Path:
-    """The repository's `cells/library` (beside the `plcnet` package), as `default_dbc_dir` finds
-    `dbc/`: generated cells use the shipped subtask nets wherever they are written."""
-    return Path(__file__).resolve().parents[2] / "cells" / "library"
+    """The shipped `cells/library`, as `default_dbc_dir` finds `dbc/`: generated cells use the
+    shipped subtask nets wherever they are written."""
+    return shipped_folder("cells/library")
 
 
 @dataclass(frozen=True)
@@ -210,9 +218,13 @@ def _hops(rng: random.Random, robots: list[str], stations: list[str]) -> list[Ho
 
 
 def _faults(rng: random.Random) -> dict[str, Any]:
+    drawn = {key: rng.uniform(0.001, FAULT_P_MAX)
+             for key in rng.sample(("drop", "corrupt", "duplicate", "delay"), rng.randint(1, 4))}
+    lost = sum(p * LOSS_WEIGHTS.get(key, 0) for key, p in drawn.items())
+    scale = min(1.0, LOSS_MAX / lost) if lost else 1.0
     faults: dict[str, Any] = {}
-    for key in rng.sample(("drop", "corrupt", "duplicate", "delay"), rng.randint(1, 4)):
-        p = round(rng.uniform(0.001, FAULT_P_MAX), 3)
+    for key, p in drawn.items():
+        p = round(p * scale if key in LOSS_WEIGHTS else p, 4) or 0.0001
         faults[key] = {"p": p, "s": round(rng.uniform(0.002, 0.02), 3)} if key == "delay" else p
     return faults
 

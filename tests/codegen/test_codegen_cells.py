@@ -25,7 +25,7 @@ from plcnet.trace.replay import RecordedRun
 
 ROOT = Path(__file__).resolve().parents[2]
 CELLS = ROOT / "cells"
-GENERATED_SEED = 4  # 7 controllers, a robot per hop, firmware faults on four machines
+GENERATED_SEED = 8  # 7 controllers, a robot sharing two hops by rotation, firmware faults on three machines
 
 
 def _externals(recording: Path, programs: Path) -> list[str]:

@@ -105,7 +105,7 @@ def test_a_simulated_run_ends_after_its_duration(
         (["--only", ","], "names no machine"),
         (["--bus", "nonsense:x"], "unknown interface 'nonsense'"),
         (["--clock", "sim"], "needs --duration"),
-        (["--duration", "-1"], "must not be negative"),
+        (["--duration", "-1"], "must be a number of seconds, 0 or more"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(

@@ -243,7 +243,8 @@ def test_a_power_cut_of_every_controller_comes_back_and_a_reset_plant_needs_home
         for name in CONTROLLERS:
             controllers.start(name)
         out = cell.run.workpieces_out
-        assert cell.run_until(lambda: cell.run.workpieces_out >= out + 2, timeout=60.0), cell.where()
+        assert cell.run_until(lambda: cell.run.workpieces_out >= out + 2, timeout=60.0), (
+            cell.where(), cell.faults(), {n: controllers.log(n)[-600:] for n in CONTROLLERS})
         assert route_problems(cell.plant) == [] and path_problems(cell.plant, PAPER_PATH) == []
 
         # The plant loses power too: mid-task controllers meet machines at rest.

@@ -112,7 +112,7 @@ def test_a_state_of_another_design_or_controller_is_refused(tmp_path: Path) -> N
 
 def run_node(tmp_path: Path, *extra: str) -> int:
     return main(["run", str(ROBOT_CELL), "--node", "R", "--bus", f"virtual:state-{tmp_path.name}",
-                 "--duration", "0.2", "--no-record", "--quiet", "--state-dir", str(tmp_path), *extra])
+                 "--duration", "0.5", "--no-record", "--quiet", "--state-dir", str(tmp_path), *extra])
 
 
 def test_the_command_line_refuses_a_bad_state_file_with_one_line(tmp_path: Path, capsys) -> None:
