@@ -43,6 +43,8 @@ from plcnet.fieldbus.bits import ERROR_FRAME_BITS, frame_duration
 from plcnet.fieldbus.bus import take_queued
 
 DEFAULT_BITRATE = 500_000
+MAX_BITRATE = 1_000_000  # classic CAN's nominal rate
+MAX_DATA_BITRATE = 8_000_000  # CAN FD's data phase (ISO 11898-2 SIC transceivers)
 LAST_AT_AN_INSTANT = 1 << 62  # scheduler rank: after every scan and timer due at the same time
 DURATIONS_KEPT = 1 << 16  # frame contents whose wire time is remembered (then forgotten, all at once)
 STANDARD_MASK, EXTENDED_MASK = 0x7FF, 0x1FFFFFFF
@@ -118,6 +120,20 @@ class _Acceptance:
         return False
 
 
+def bit_rate(value: Any, name: str, low: int, high: int) -> int:
+    """A bit rate as a whole number of bit/s within [low, high] (python-can's configuration files
+    give it as text); anything else is a ValueError naming it, as `can.Bus(...)` reports a bad
+    argument, not a wire whose frames take negative or no time."""
+    try:
+        rate = int(value) if not isinstance(value, float) or value.is_integer() else None
+    except (TypeError, ValueError):
+        rate = None
+    if isinstance(value, bool) or rate is None or not low <= rate <= high:
+        raise ValueError(f"{name} {value!r}: must be a whole number of bit/s from {low} to {high}"
+                         + (" (0: an ideal wire)" if low == 0 else ""))
+    return rate
+
+
 def arbitration_key(msg: can.Message) -> int:
     """The frame's arbitration field bit by bit as one number: the lowest key wins.
 
@@ -154,8 +170,9 @@ class SimWire:
         data_bitrate: int | None = None,
         name: str = "plcnet-sim",
     ) -> None:
-        if bitrate < 0:
-            raise ValueError(f"bitrate {bitrate}: must be 0 (ideal wire) or positive")
+        bitrate = bit_rate(bitrate, "bitrate", 0, MAX_BITRATE)
+        if data_bitrate is not None:
+            data_bitrate = bit_rate(data_bitrate, "data_bitrate", max(bitrate, 1), MAX_DATA_BITRATE)
         self.name = name
         self.bitrate = bitrate
         self.data_bitrate = data_bitrate
@@ -177,6 +194,8 @@ class SimWire:
         # The wire's two recurring events, queued again each time (at most one of each is queued).
         self._start_task = Task(self._start, None, "wire arbitration", rank=LAST_AT_AN_INSTANT)
         self._end_task = Task(self._end, None, "wire frame end", rank=LAST_AT_AN_INSTANT)
+        # They only move frames and wake receivers, whose scans run later: no run stops at them.
+        self._start_task.settles = self._end_task.settles = False
 
     @classmethod
     def named(cls, name: str, bitrate: int, data_bitrate: int | None = None) -> SimWire:
@@ -357,14 +376,19 @@ class SimBus(can.BusABC):
         channel: Any = "plcnet-sim",
         can_filters: can.typechecking.CanFilters | None = None,
         *,
-        bitrate: int = DEFAULT_BITRATE,
+        bitrate: int | None = DEFAULT_BITRATE,
         data_bitrate: int | None = None,
         wire: SimWire | None = None,
         receive_own_messages: bool = False,
         node: str | None = None,
         **kwargs: Any,
     ) -> None:
-        self.wire = wire if wire is not None else SimWire.named(str(channel), int(bitrate), data_bitrate)
+        if wire is None:
+            rate = bit_rate(DEFAULT_BITRATE if bitrate is None else bitrate, "bitrate", 0, MAX_BITRATE)
+            fast = None if data_bitrate is None else bit_rate(data_bitrate, "data_bitrate", max(rate, 1),
+                                                                MAX_DATA_BITRATE)
+            wire = SimWire.named(str(channel), rate, fast)
+        self.wire = wire
         self.node = node  # who sends through it, if said: a frame's sender on the wire
         self.channel_info = node or f"plcnet-sim node on {self.wire.name}"
         self.receive_own_messages = receive_own_messages

@@ -8,6 +8,7 @@ frames ready, each sender's frames in order, every receiver given exactly what i
 
 from __future__ import annotations
 
+import re
 import time
 
 import can
@@ -213,3 +214,22 @@ def test_a_frame_lasts_its_stuffed_bits(frame_id: int, data: bytes, extended: bo
     payload = 0 if remote else 8 * len(data)
     header = 67 if extended else 47
     assert header + payload <= frame_bits(msg) <= header + payload + (header - 13 + payload - 1) // 4
+
+
+@pytest.mark.parametrize(("given", "said"), [
+    ({"bitrate": -1}, "bitrate -1: must be a whole number of bit/s from 0 to 1000000"),
+    ({"bitrate": "abc"}, "bitrate 'abc': must be a whole number"),
+    ({"bitrate": 1.5}, "bitrate 1.5: must be a whole number"),
+    ({"bitrate": 10**12}, "bitrate 1000000000000: must be a whole number"),
+    ({"bitrate": 500_000, "data_bitrate": -3}, "data_bitrate -3: must be a whole number of bit/s from 5"),
+    ({"bitrate": 500_000, "data_bitrate": "x"}, "data_bitrate 'x': must be a whole number"),
+])
+def test_a_bus_with_a_bit_rate_no_wire_has_is_refused_when_it_is_made(given: dict, said: str) -> None:
+    """A negative data rate made FD frames arrive before they were sent; text failed at each send."""
+    with pytest.raises(ValueError, match=re.escape(said)):
+        can.Bus(interface="plcnet-sim", channel="bad-rate-test", **given)
+
+
+def test_a_bit_rate_given_as_text_as_configuration_files_give_it_is_taken() -> None:
+    with can.Bus(interface="plcnet-sim", channel="text-rate-test", bitrate="250000") as bus:
+        assert bus.wire.bitrate == 250_000
