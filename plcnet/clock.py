@@ -14,6 +14,7 @@ import itertools
 import math
 import time
 from collections.abc import Callable
+from functools import partial
 
 
 class SimClock:
@@ -90,7 +91,7 @@ class Task:
     """
 
     __slots__ = ("callback", "cancelled", "index", "last_lateness", "name", "origin", "period", "rank",
-                 "runs", "skipped")
+                 "runs", "settles", "skipped")
 
     def __init__(
         self,
@@ -111,6 +112,9 @@ class Task:
         self.skipped = 0  # deadlines missed entirely because a run overran (real clock only)
         self.cancelled = False
         self.last_lateness = 0.0
+        # Whether its run can change what `Scheduler.run`'s stop condition looks at (False: a
+        # simulated wire moving frames, which only queues work for others; stop is not asked then).
+        self.settles = True
 
     def __repr__(self) -> str:
         return f"Task({self.name or self.callback!r}, period={self.period}, origin={self.origin})"
@@ -265,7 +269,7 @@ class Scheduler:
             task.callback()
         finally:
             self.running_rank = 0
-        return stop is not None and stop()
+        return stop is not None and task.settles and stop()
 
 
 class CyclicTask:
@@ -301,6 +305,7 @@ class CyclicTask:
         # Grid points with a run in the scheduler's queue: one that finds a later one wanted
         # passes it on, so a deadline moved later each scan costs no new entry each time.
         self._entries: dict[int, Task] = {}
+        self._spare: list[Task] = []  # entries that have run, queued again for the next grid point
         self._periodic: Task | None = None
         if on_demand:
             self._arm(max(index, _ceil_index(scheduler.now() - self.origin, period)))
@@ -364,7 +369,13 @@ class CyclicTask:
 
     def _enqueue(self, index: int) -> None:
         when = self.origin + index * self.period
-        run = self.scheduler.at(when, lambda: self._run_armed(index), self.name, rank=self.rank)
+        if self._spare:
+            run = self._spare.pop()
+        else:
+            run = Task(lambda: None, None, self.name, when, self.rank)
+            run.callback = partial(self._run_armed, run)
+        run.index = index  # the grid point it runs at (a one-shot task's index is free)
+        self.scheduler.again(run, when)
         self._entries[index] = run
 
     def cancel(self) -> None:
@@ -377,8 +388,10 @@ class CyclicTask:
     def _run_periodic(self) -> None:
         self.callback()
 
-    def _run_armed(self, index: int) -> None:
+    def _run_armed(self, run: Task) -> None:
+        index = run.index
         del self._entries[index]
+        self._spare.append(run)  # off the queue now (a cancelled one is not reused: it may be on it)
         wanted = self._wanted
         if wanted is None:
             return

@@ -236,7 +236,7 @@ class CoordinatorSide:
         ready = []
         for gid in self.order:
             spec = self.specs[gid]
-            if down & set(spec.participants):
+            if not down.isdisjoint(spec.participants):
                 continue
             if SYSTEM in spec.participants and spec.part(SYSTEM) not in system_fireable:
                 continue

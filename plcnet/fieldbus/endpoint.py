@@ -9,8 +9,9 @@ values again and again (a status, a heartbeat). The alive counter and the CRC ar
 those tables: the counter's bits for each of its 16 values are what cantools encodes for it on
 its own (its field is disjoint from every other signal's), so a frame is the remembered payload
 with the counter's bits laid over it and its CRC computed, and a received payload is looked up
-with its counter and CRC bits masked. The checks that depend on what came before (the alive
-counter) run on every frame.
+with its counter and CRC bits masked. A received payload whose CRC was found good is remembered
+whole (its signals and counter value), so a payload seen again costs no CRC. The checks that
+depend on what came before (the alive counter) run on every frame.
 """
 
 from __future__ import annotations
@@ -84,7 +85,7 @@ class _Spec:
     __slots__ = (
         "checked", "choices", "counter_bits", "counter_mask", "counter_of", "crc_byte", "decoded", "defaults",
         "encoded", "frame_id", "keep_mask", "length", "message", "name", "names", "sealed", "secured",
-        "sender", "start",
+        "sender", "start", "valid",
     )
 
     def __init__(self, message: Message) -> None:
@@ -111,6 +112,7 @@ class _Spec:
         self.encoded: dict[tuple[Any, ...], int] = {}  # signal values -> payload, counter and CRC 0
         self.sealed: dict[int, bytes] = {}  # payload with its counter -> the frame's data, CRC filled in
         self.decoded: dict[int, dict[str, Value]] = {}  # payload, counter and CRC masked -> signals
+        self.valid: dict[int, tuple[dict[str, Value], int]] = {}  # good CRC: payload -> signals, counter
         self.checked: set[tuple[str, Any]] = set()  # (signal, value) pairs cantools found encodable
 
     def lay_out(self) -> None:
@@ -287,25 +289,15 @@ class Endpoint:
             return self._reject(
                 msg, Reason.WRONG_LENGTH, f"{spec.name}: {len(data)} bytes, expected {spec.length}"
             )
-        if not spec.counter_bits:
-            spec.lay_out()
         bits = int.from_bytes(data, "big")
-        signals = spec.decoded.get(bits & spec.keep_mask)
-        if signals is None:
-            signals = spec.message.decode(data, decode_choices=False, scaling=True)
-            del signals[CRC], signals[COUNTER]
-            for signal, table in spec.choices:
-                value = signals[signal]
-                signals[signal] = table.get(value, value)
-            if len(spec.decoded) >= CODEC_KEPT:
-                spec.decoded.clear()
-            spec.decoded[bits & spec.keep_mask] = signals
-        crc, expected_crc = data[spec.crc_byte], spec.crc(data)
-        counter = spec.counter_of[bits & spec.counter_mask]
-        if crc != expected_crc:
-            return self._reject(
-                msg, Reason.BAD_CRC, f"{spec.name}: CRC 0x{crc:02X}, expected 0x{expected_crc:02X}"
-            )
+        known = spec.valid.get(bits)  # a payload seen before with a good CRC: no CRC to compute
+        if known is not None:
+            signals, counter = known
+        else:
+            rejected = self._check_payload(spec, msg, data, bits)
+            if rejected is not None:
+                return rejected
+            signals, counter = spec.valid[bits]
         last = self._rx_counter.get(spec.frame_id)
         if last is not None:
             step = (counter - last) % COUNTER_MODULO
@@ -323,6 +315,33 @@ class Endpoint:
             self._rx_counter[spec.frame_id] = counter
         self.accepted += 1
         return Frame(spec.name, spec.sender, dict(signals), counter, msg)
+
+    def _check_payload(
+        self, spec: _Spec, msg: can.Message, data: bytes | bytearray, bits: int
+    ) -> Rejected | None:
+        """A payload not seen before: its CRC checked and its signals decoded (through cantools, or
+        from a payload equal but for its counter and CRC); remembered in `spec.valid` if good."""
+        if not spec.counter_bits:
+            spec.lay_out()
+        signals = spec.decoded.get(bits & spec.keep_mask)
+        if signals is None:
+            signals = spec.message.decode(data, decode_choices=False, scaling=True)
+            del signals[CRC], signals[COUNTER]
+            for signal, table in spec.choices:
+                value = signals[signal]
+                signals[signal] = table.get(value, value)
+            if len(spec.decoded) >= CODEC_KEPT:
+                spec.decoded.clear()
+            spec.decoded[bits & spec.keep_mask] = signals
+        crc, expected_crc = data[spec.crc_byte], spec.crc(data)
+        if crc != expected_crc:
+            return self._reject(
+                msg, Reason.BAD_CRC, f"{spec.name}: CRC 0x{crc:02X}, expected 0x{expected_crc:02X}"
+            )
+        if len(spec.valid) >= CODEC_KEPT:
+            spec.valid.clear()
+        spec.valid[bits] = (signals, spec.counter_of[bits & spec.counter_mask])
+        return None
 
     def _reject(self, msg: can.Message, reason: Reason, detail: str) -> Rejected:
         self.rejected[reason] += 1

@@ -117,20 +117,26 @@ class Recorder:
         self.path, self._file, self._raw = _output(path)
         # the chunks are closed by the channels, after the batches in progress (see codec.writer)
         self._writer = Writer(self._file, chunk_size=UNCHUNKED_BY_SIZE, compression=compression)
-        self._writer.start(profile="", library=f"plcnet/{__version__}")
         self._pending = 0
         self._closed = False
         self.messages_written = 0
-        now_ns = int(clock() * NS_PER_S)
-        trace_format = BATCHED_FORMAT if encoding == PROTOBUF else TRACE_FORMAT
-        info = {"trace_format": trace_format, "plcnet_version": __version__}
-        info.update({str(key): str(value) for key, value in (metadata or {}).items()})
-        self._writer.add_metadata(METADATA_NAME, info)
-        for name, media_type, data in attachments:
-            self._writer.add_attachment(now_ns, now_ns, name, media_type, data)
-        # the busy topics in protobuf batches, the rest in JSON (encoding="json": all, as of old)
-        self._channels = ChannelWriter(self._writer, RECORD_TYPES, encoding, batch_records, chunk_size)
-        self._file.flush()  # a run killed before its first chunk still leaves a recognisable MCAP file
+        try:  # a file that takes no bytes (a full disk, /dev/full) is refused before the run starts
+            self._writer.start(profile="", library=f"plcnet/{__version__}")
+            now_ns = int(clock() * NS_PER_S)
+            trace_format = BATCHED_FORMAT if encoding == PROTOBUF else TRACE_FORMAT
+            info = {"trace_format": trace_format, "plcnet_version": __version__}
+            info.update({str(key): str(value) for key, value in (metadata or {}).items()})
+            self._writer.add_metadata(METADATA_NAME, info)
+            for name, media_type, data in attachments:
+                self._writer.add_attachment(now_ns, now_ns, name, media_type, data)
+            # the busy topics in protobuf batches, the rest in JSON (encoding="json": all, as of old)
+            self._channels = ChannelWriter(self._writer, RECORD_TYPES, encoding, batch_records, chunk_size)
+            self._file.flush()  # a run killed before its first chunk still leaves a recognisable MCAP file
+        except OSError as exc:
+            if self._owns_file:
+                with contextlib.suppress(OSError):
+                    self._file.close()
+            raise InputError(f"cannot write the recording: {exc.strerror or exc}", self.path) from None
         self._stop = threading.Event()
         self._flusher = threading.Thread(
             target=self._flush_periodically, args=(flush_interval_s,), name="plcnet-recorder", daemon=True
