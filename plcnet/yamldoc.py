@@ -79,8 +79,17 @@ class Node:
         return [Node(child, self.file) for child in self._node.value]
 
     def value(self) -> Any:
-        """The plain Python value (scalars typed as YAML's safe loader types them)."""
-        return _construct(self._node)
+        """The plain Python value (scalars typed as YAML's safe loader types them). A tag the safe
+        loader does not know, or one whose text it cannot make (`!!int "abc"`), is bad input here."""
+        if self._node.tag == MERGE_TAG:
+            raise self.error("YAML merge keys (<<) are not supported: write the keys out")
+        try:
+            return _construct(self._node)
+        except yaml.YAMLError as exc:
+            problem = getattr(exc, "problem", None) or str(exc)
+            raise self.error(" ".join(str(problem).split())) from None
+        except (ValueError, TypeError, OverflowError) as exc:
+            raise self.error(f"{self._node.tag} cannot hold {self._node.value!r}: {exc}") from None
 
     def _expected(self, what: str) -> InputError:
         """A list or mapping where a scalar belongs, named without building it (it may be an alias bomb)."""
@@ -120,6 +129,9 @@ class Node:
         if not isinstance(value, bool):
             raise self.error(f"expected true or false, got {value!r}")
         return value
+
+
+MERGE_TAG = "tag:yaml.org,2002:merge"
 
 
 def _construct(node: yaml.Node) -> Any:

@@ -14,6 +14,7 @@ layer for a cell), so a small tool's start stays small: `plcnet check NET` loads
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import signal
@@ -103,11 +104,18 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
 
 
 class _Stopped(BaseException):
-    """SIGTERM before a command took it over (a daemon's own handler stops it cleanly)."""
+    """SIGTERM or SIGINT before a command took it over (a daemon's own handler stops it cleanly)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
 
 
-def _on_sigterm(_signum: int, _frame: object) -> None:
-    raise _Stopped
+def _on_stop_signal(signum: int, _frame: object) -> None:
+    # The first one stops the command; one more while it unwinds changes nothing (no traceback).
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise _Stopped(signum)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -116,19 +124,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     # Until `run` and `emulate` install their own handlers (a second or so of imports and loading),
     # SIGTERM or Ctrl-C must stop the command with one line, not kill it silently or print the
     # traceback of an import; an ignored signal (a background job's SIGINT) stays ignored.
-    previous = signal.getsignal(signal.SIGTERM)
-    ours = previous is signal.SIG_DFL and threading.current_thread() is threading.main_thread()
-    if ours:
-        signal.signal(signal.SIGTERM, _on_sigterm)
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)} if main_thread else {}
+    ours = [s for s, handler in previous.items()
+            if handler is signal.SIG_DFL or handler is signal.default_int_handler]
+    for stopping in ours:
+        signal.signal(stopping, _on_stop_signal)
     try:
         return _main(argv)
     except (_Stopped, KeyboardInterrupt) as exc:
-        name = "SIGTERM" if isinstance(exc, _Stopped) else "SIGINT"
-        print(f"plcnet {command}: stopped by {name}", file=sys.stderr)
-        return 128 + (signal.SIGTERM if isinstance(exc, _Stopped) else signal.SIGINT)
+        signum = exc.signum if isinstance(exc, _Stopped) else signal.SIGINT
+        print(f"plcnet {command}: stopped by {signal.Signals(signum).name}", file=sys.stderr)
+        return 128 + signum
     finally:
-        if ours:
-            signal.signal(signal.SIGTERM, previous)
+        for stopping, handler in previous.items():
+            signal.signal(stopping, handler)
+
+
+def console() -> None:
+    """The `plcnet` program: `main`, then its exit code, its output out before a late signal can
+    cut it off (a second SIGTERM just after a daemon's summary must not turn exit 0 into a kill)."""
+    code = main()
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with contextlib.suppress(Exception):
+        sys.stdout.flush()
+        sys.stderr.flush()
+    sys.exit(code)
 
 
 def _main(argv: list[str]) -> int:

@@ -62,7 +62,7 @@ def recording_taps(args: argparse.Namespace, emulator: Emulator) -> list[Tap]:
 
 def run(args: argparse.Namespace) -> int:
     if args.duration is not None and not args.duration >= 0:  # nan too
-        raise InputError(f"--duration {args.duration}: must not be negative")
+        raise InputError(f"--duration {args.duration}: must be a number of seconds, 0 or more")
     if args.clock == "sim" and args.duration is None:
         raise InputError("--clock sim needs --duration (simulated time runs as fast as it can)")
     if not 0 < args.cycle_ms <= 100:

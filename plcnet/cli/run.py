@@ -30,6 +30,7 @@ import contextlib
 import signal
 import sys
 import time
+from collections.abc import Sequence
 
 from plcnet.cli.keys import UNAUTHENTICATED, cell_key, check_key_cell
 from plcnet.errors import InputError
@@ -63,7 +64,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--record-rotate", default=None, metavar="SIZE|TIME",
                         help="new self-contained file each SIZE (64MB, 512KiB) or TIME (30m, 1h)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
-                        help="stop after S seconds of (real or simulated) time")
+                        help="stop after S seconds of (real or simulated) time from the start of the run")
     parser.add_argument("--state-dir", default=None, metavar="DIR",
                         help="retain each controller's state in DIR and continue from it on start "
                         "(default $STATE_DIRECTORY, else state/, whenever a machine of the cell "
@@ -75,10 +76,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=run)
 
 
+def _repeated(names: Sequence[str]) -> str:
+    """The names given more than once, comma-separated ("" when none is)."""
+    return ", ".join(sorted({name for name in names if names.count(name) > 1}))
+
+
 def run(args: argparse.Namespace) -> int:
+    if twice := _repeated(args.node or ()):
+        raise InputError(f"--node {twice} given twice: one controller runs once")
     emulate = None
     if args.emulate is not None:
         emulate = tuple(m.strip() for m in args.emulate.split(",") if m.strip())
+        if twice := _repeated(emulate):
+            raise InputError(f"--emulate names {twice} twice")
+        if not emulate:
+            raise InputError(f"--emulate {args.emulate!r} names no machine (none here: leave it out "
+                             "with --node, and run the machines elsewhere)")
     elif args.node:
         emulate = ()
     workpieces = args.workpieces
@@ -87,10 +100,15 @@ def run(args: argparse.Namespace) -> int:
     if workpieces < 0:
         raise InputError(f"--workpieces {workpieces}: must be 0 or more")
     if args.duration is not None and not args.duration >= 0:  # nan too
-        raise InputError(f"--duration {args.duration}: must not be negative")
+        raise InputError(f"--duration {args.duration}: must be a number of seconds, 0 or more")
     rotation = None if args.record_rotate is None else parse_rotation(args.record_rotate)
     if rotation is not None and args.no_record:
         raise InputError("--record-rotate needs a recording, not --no-record")
+    if args.record and args.no_record:
+        raise InputError(f"--record {args.record} and --no-record contradict each other")
+    if args.clock == "sim" and args.duration is None and emulate == ():
+        raise InputError("--clock sim with no machine here needs --duration (nothing elsewhere runs on "
+                         "its simulated time)")
     if args.no_retain and args.state_dir:
         raise InputError("--state-dir and --no-retain contradict each other")
     key = cell_key(args.keys, None)
@@ -127,6 +145,8 @@ def run(args: argparse.Namespace) -> int:
             if key is None:
                 print(f"plcnet run: {UNAUTHENTICATED}", file=sys.stderr, flush=True)
             cell_run.start()
+            # --duration counts from here: on the real clock, building the nodes took time already.
+            end = None if args.duration is None else cell_run.scheduler.now() + args.duration
             next_status = 0.0
 
             def stop() -> bool:
@@ -135,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
                     return True
                 if workpieces and cell_run.workpieces_out >= workpieces:
                     return True
-                if args.duration is not None and cell_run.scheduler.now() >= args.duration:
+                if end is not None and cell_run.scheduler.now() >= end:
                     return True
                 if args.clock == "sim" and cell_run.holding:
                     return True  # nobody can reset a simulated cell: its hold is the end of the run
@@ -146,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
                 return False
 
             try:
-                cell_run.run(until=args.duration, stop=stop)
+                cell_run.run(until=end, stop=stop)
             except Exception as exc:  # mid-run nothing is bad input: a failure, on record, exit 1
                 cell_run.failed(exc)
             cell_run.hold_and_stop()

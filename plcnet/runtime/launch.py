@@ -18,6 +18,7 @@ from plcnet.control.plan import CellPlan
 from plcnet.control.retain import design_digest, envelope, retained_attachment
 from plcnet.control.stats import ScanSummary, percentiles
 from plcnet.devices.emulator import EMULATION
+from plcnet.errors import InputError
 from plcnet.fieldbus import bus_node, cell_dbc_text, default_dbc_dir, device_node
 from plcnet.fieldbus.bus import fd_options, shared_with_other_processes
 from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
@@ -275,7 +276,12 @@ def open_recording(
         yield None
         return
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # a file where a folder must be, or no right to make one
+        blocking = next((p for p in reversed(path.parents) if p.exists() and not p.is_dir()), None)
+        why = f"{blocking} is a file, not a folder" if blocking else f"{exc.strerror} ({exc.filename})"
+        raise InputError(f"cannot write the recording: {why}", str(path)) from None
     if rotation is not None:
         with _rotating_recording(run, path, bus, clock, rotation) as recording:
             yield recording

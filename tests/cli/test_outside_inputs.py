@@ -60,6 +60,29 @@ def test_a_byte_not_utf8_is_one_line_at_its_place(tmp_path: Path, capsys: Captur
     assert err == f"plcnet check: {path}:{line}:14: not UTF-8: byte 0xff (invalid start byte)\n"
 
 
+@pytest.mark.parametrize(("tagged", "said"), [
+    ("!int 4", "could not determine a constructor for the tag '!int'"),
+    ("!!python/object/apply:os.getpid 4", "could not determine a constructor for the tag"),
+    ('!!int "four"', "tag:yaml.org,2002:int cannot hold 'four'"),
+    ('!!float "x"', "tag:yaml.org,2002:float cannot hold 'x'"),
+])
+def test_a_tag_the_safe_loader_cannot_make_is_one_line_at_its_place(
+    tmp_path: Path, capsys: CaptureFixture[str], tagged: str, said: str
+) -> None:
+    assert CELL_TEXT.count("    node: 4\n") == 1
+    path = write(tmp_path, CELL_TEXT.replace("    node: 4\n", f"    node: {tagged}\n"))
+    line = next(i for i, text in enumerate(CELL_TEXT.splitlines(), 1) if text == "    node: 4")
+    code, err = check(capsys, path)
+    assert code == 2 and err.count("\n") == 1, err
+    assert err.startswith(f"plcnet check: {path}:{line}:11: {said}"), err
+
+
+def test_a_merge_key_is_one_line_at_its_place(tmp_path: Path, capsys: CaptureFixture[str]) -> None:
+    text = CELL_TEXT.replace("    node: 4\n", "    node: 4\n    <<: {label: merged}\n")
+    code, err = check(capsys, write(tmp_path, text))
+    assert code == 2 and "YAML merge keys (<<) are not supported" in err and err.count("\n") == 1, err
+
+
 def test_an_empty_operation_list_names_the_file_and_line(tmp_path: Path, capsys: CaptureFixture[str]) -> None:
     head, _, _ = CELL_TEXT.partition("  operations:\n")
     path = write(tmp_path, head + "  operations: []\n")
@@ -192,6 +215,30 @@ def test_a_signal_before_the_command_takes_it_over_is_one_line(name: str, code: 
             "--no-record"]
     done = subprocess.run([sys.executable, "-c", script, *argv], capture_output=True, text=True)
     assert (done.returncode, done.stderr, done.stdout) == (code, f"plcnet run: stopped by {name}\n", "")
+
+
+@pytest.mark.parametrize(("name", "code"), [("SIGTERM", 143), ("SIGINT", 130)])
+def test_two_signals_at_once_are_still_one_line(name: str, code: int) -> None:
+    """A second Ctrl-C (or SIGTERM) while the first is being reported: it used to print two
+    tracebacks. The second is sent from the first write to stderr, so it lands there every time."""
+    script = (
+        "import signal, sys, plcnet.cli as cli\n"
+        "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+        "class Err:\n"
+        "    def __init__(self, stream): self.stream, self.sent = stream, False\n"
+        "    def flush(self): self.stream.flush()\n"
+        "    def write(self, text):\n"
+        "        if not self.sent:\n"
+        f"            self.sent = True; signal.raise_signal(signal.{name})\n"
+        "        return self.stream.write(text)\n"
+        "sys.stderr = Err(sys.stderr)\n"
+        "build = cli.build_parser\n"
+        f"cli.build_parser = lambda argv: (signal.raise_signal(signal.{name}), build(argv))[1]\n"
+        "cli.console()\n"
+    )
+    argv = ["check", str(ROOT / "cells" / "paper" / "table1.yaml")]
+    done = subprocess.run([sys.executable, "-c", script, *argv], capture_output=True, text=True)
+    assert (done.returncode, done.stderr, done.stdout) == (code, f"plcnet check: stopped by {name}\n", "")
 
 
 @pytest.mark.parametrize("argv", [

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
+import time
 from pathlib import Path
+
+import pytest
 
 from plcnet.cli import main
 from plcnet.trace.reader import TraceReader
@@ -64,3 +68,26 @@ def test_a_simulated_hold_ends_the_run_with_exit_1(tmp_path: Path, capsys):
 def test_a_net_file_is_not_a_cell(capsys):
     assert main(["run", "cells/paper/table1.yaml", "--no-record"]) == 2
     assert "this is a net file, not a cell file" in capsys.readouterr().err
+
+
+def test_duration_counts_from_the_start_of_the_run_not_of_the_process(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """On the real clock building the nodes takes time (more on a loaded host): a node asked to run
+    0.3 s runs 0.3 s, however long its build took."""
+    from plcnet.cli import run as run_command
+
+    built = run_command.build_run
+
+    def slow_build(*args: object, **kwargs: object) -> object:
+        made = built(*args, **kwargs)
+        time.sleep(0.5)
+        return made
+
+    monkeypatch.setattr(run_command, "build_run", slow_build)
+    cell = Path(__file__).resolve().parents[2] / "cells" / "robot_cell.yaml"
+    assert main(["run", str(cell), "--node", "R", "--bus", "virtual:duration-test", "--duration", "0.3",
+                 "--no-record", "--quiet", "--no-retain"]) == 0
+    line = next(line for line in capsys.readouterr().out.splitlines() if " wall)" in line)
+    wall = float(re.search(r"\((\d+\.\d+) s wall\)", line).group(1))  # type: ignore[union-attr]
+    assert wall >= 0.29, line

@@ -256,6 +256,36 @@ def test_the_command_line_reports_a_bad_file_in_one_line(tmp_path: Path, capsys)
     assert err.count("\n") == 0 and f"{bad}:6:" in err and "'pq'" in err
 
 
+@pytest.mark.parametrize("arc", [
+    '<arc id="a" source="p" target="t" type="inhibitor"/>',
+    '<arc id="a" source="p" target="t"><type value="reset"/></arc>',
+])
+def test_an_arc_that_is_not_a_pt_arc_is_refused_not_read_as_one(arc: str) -> None:
+    """An inhibitor arc read as an input arc is a net that needs the token it must not have."""
+    body = '<place id="p"/>\n<transition id="t"/>\n' + arc
+    assert "arc 'a' is of type " in error_of(pnml(body)) and "ordinary P/T arcs only" in error_of(pnml(body))
+
+
+@pytest.mark.parametrize(("body", "said"), [
+    ('<place id="p"><initialMarking><text>3</text></initialMarking></place>\n<transition id="t"/>\n'
+     '<arc id="a" source="p" target="t"/>',
+     "place p holds 3 tokens: the Table 1 notation marks a place or not"),
+    ('<place id="p"><initialMarking><text>1</text></initialMarking></place>\n<transition id="t"/>\n'
+     '<arc id="a" source="p" target="t"><inscription><text>2</text></inscription></arc>',
+     "transition t's arc with p weighs 2: the Table 1 notation has no arc weights"),
+])
+def test_tables_refuses_a_net_its_notation_cannot_hold(tmp_path: Path, capsys, body: str, said: str) -> None:
+    """Printed without its weights or token counts the net would read back as another one (a P/T
+    net with 14 states came back safe with 5)."""
+    from plcnet.cli import main
+
+    path = tmp_path / "pt.pnml"
+    path.write_text(pnml(body))
+    assert main(["tables", str(path)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err == f"plcnet tables: {path}: {said}\n"
+
+
 # --- export ------------------------------------------------------------------------------------
 
 

@@ -156,6 +156,16 @@ def load_pnml(text: str, file: str) -> Net:
     return _read_net(doc, nets[0])
 
 
+def _arc_kind(arc: ET.Element) -> str | None:
+    """An arc's kind as tools write it: a `type` attribute, or a `<type value="..."/>` child."""
+    if arc.get("type") is not None:
+        return arc.get("type")
+    for child in arc:
+        if child.tag == "type":
+            return child.get("value") or (child.findtext("text") or child.text or "").strip() or "typed"
+    return None
+
+
 def _read_net(doc: _Document, net_el: ET.Element) -> Net:
     net_type = net_el.get("type", "")
     if not _is_pt_type(net_type):
@@ -167,6 +177,11 @@ def _read_net(doc: _Document, net_el: ET.Element) -> Net:
     ours = _our_block(doc, net_el)
     objects = list(_objects(doc, net_el))
     for element in objects:
+        kind = _arc_kind(element) if element.tag == "arc" else None
+        if kind is not None and kind.strip().lower() not in ("", "normal"):
+            raise doc.error(element, f"arc {element.get('id', '?')!r} is of type {kind!r}: plcnet imports "
+                                     "ordinary P/T arcs only (an inhibitor, reset or read arc changes "
+                                     "what its transition needs)")
         if element.tag in _COLORED_ELEMENTS or any(c.tag in _COLORED_ELEMENTS for c in element):
             raise doc.error(element, "high-level (colored) content in a P/T net is not supported")
 

@@ -45,7 +45,18 @@ def _place_key(name: str) -> tuple[int, int | str]:
 
 
 def format_table(net: Net) -> str:
-    """The net as a Table 1 text file that `parse_table` reads back into the same structure."""
+    """The net as a Table 1 text file that `parse_table` reads back into the same structure. The
+    notation has no arc weights and no token counts: a P/T net that needs them is an InputError,
+    not a different net printed."""
+    for place in net.places:
+        if place.tokens > 1:
+            raise InputError(f"place {place.name} holds {place.tokens} tokens: the Table 1 notation marks "
+                             "a place or not")
+    for transition in net.transitions:
+        for arc in (*transition.inputs, *transition.outputs):
+            if arc.weight != 1:
+                raise InputError(f"transition {transition.name}'s arc with {arc.place} weighs {arc.weight}: "
+                                 "the Table 1 notation has no arc weights")
     lines = [f"# {net.name}: transition, places (positive = output, negative = input)"]
     lines += [f"{t.name}: {format_connection(t)}" for t in net.transitions]
     marked = sorted(net.initial_marking, key=_place_key)
