@@ -36,6 +36,7 @@ from vcancell import (
     plcnet_run,
     quick_cell,
     recorded_status_changes,
+    start_in_turn,
     wait_for,
 )
 
@@ -130,12 +131,13 @@ def cell_run(tmp_path_factory: pytest.TempPathFactory) -> CellRun:
         wait_for(lambda: all(watch.seen(f"{m}_Status") for m in MACHINES), STARTUP_S,
                  "the emulated machines' Status", daemons.values())
         daemons["emulate"].promote()
-        for machine in MACHINES:
+
+        def start(machine: str) -> Daemon:
             daemons[machine] = plcnet_run(cell, folder, machine)
-        for machine in MACHINES:
-            wait_for(lambda m=machine: watch.seen(f"{m}_Heartbeat"), STARTUP_S,
-                     f"the {machine} controller's heartbeat", daemons.values())
-            daemons[machine].promote()
+            return daemons[machine]
+
+        start_in_turn(MACHINES, start, lambda m: bool(watch.seen(f"{m}_Heartbeat")), STARTUP_S,
+                      daemons.values)
         daemons["system"] = plcnet_run(cell, folder, "system")
         wait_for(lambda: watch.seen("SYS_Heartbeat"), STARTUP_S, "the system's heartbeat", daemons.values())
         daemons["system"].promote()

@@ -26,6 +26,7 @@ from vcancell import (
     heartbeat_name,
     plcnet_emulate,
     quick_cell,
+    start_in_turn,
     wait_for,
     watch_everything,
 )
@@ -139,12 +140,8 @@ def test_r_and_the_system_killed_and_started_again_the_cell_rejoins_and_finishes
         wait_for(lambda: all(watch.last(f"{m}_Status") for m in MACHINES), STARTUP_S,
                  "the emulated machines' Status", alive())
         emulate.promote()
-        for machine in MACHINES:
-            controllers.start(machine)
-        for machine in MACHINES:
-            wait_for(lambda m=machine: watch.last(heartbeat_name(m)), STARTUP_S,
-                     f"the {machine} controller's heartbeat", alive())
-            controllers.running[machine].promote()
+        start_in_turn(MACHINES, controllers.start, lambda m: watch.last(heartbeat_name(m)) is not None,
+                      STARTUP_S, alive)
         controllers.start("system")
         wait_for(lambda: watch.last(heartbeat_name("system")), STARTUP_S, "the system's heartbeat", alive())
         controllers.running["system"].promote()

@@ -76,6 +76,18 @@ def wait_for(condition: Callable[[], bool], timeout: float, what: str,
         time.sleep(0.05)
 
 
+
+def start_in_turn(names: Iterable[str], start: Callable[[str], Daemon], heard: Callable[[str], bool],
+                  timeout: float, alive: Callable[[], Iterable[Daemon]]) -> None:
+    """Start the daemons one at a time, each raised to normal priority once heard (`heard(name)`)
+    before the next starts: the guest has one CPU, so starting them together saves no time, and
+    one that scans while the others still start shares the CPU at the lowest priority with them
+    (its first scans ran seconds late and its watchdog tripped)."""
+    for name in names:
+        daemon = start(name)
+        wait_for(lambda n=name: heard(n), timeout, f"{daemon.name} to be heard", alive())
+        daemon.promote()
+
 @dataclass
 class Daemon:
     """One `plcnet` process; its stdout and stderr go to files (a full pipe would block it)."""
