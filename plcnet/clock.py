@@ -56,31 +56,53 @@ Clock = SimClock | RealClock
 class WallStamps:
     """Wall-clock timestamps (`time.time()`, a kernel's receive time) moved onto a run's clock.
 
-    The offset between the two clocks is measured with the clock reads bracketed by wall-clock
-    reads (the tightest of a few, so a thread switch in between does not skew it) and measured
-    again every `RECALIBRATE_S`, so the wall clock's slewing (NTP) does not build up.
+    The offset between the two clocks is measured with a clock read bracketed by two wall-clock
+    reads; the narrowest bracket of a few tries wins, so a thread switch in between does not skew
+    it. A bracket wider than `TIGHT_S` (a loaded machine, slow system calls) is measured again
+    after `RETRY_S`, and a new measurement replaces the kept one only where it is the surer of the
+    two: the kept one's uncertainty grows by the most a disciplined wall clock slews (`SLEW`, NTP's
+    500 ppm) per second since it was taken. Measured again every `RECALIBRATE_S` in any case.
     """
 
     RECALIBRATE_S = 1.0
+    RETRY_S = 0.05
+    TIGHT_S = 0.0005
+    TRIES = 12
+    SLEW = 500e-6
 
-    def __init__(self, clock: Callable[[], float]) -> None:
+    def __init__(self, clock: Callable[[], float], wall: Callable[[], float] = time.time) -> None:
         self.clock = clock
+        self.wall = wall
         self._offset = 0.0
-        self._measured_at = -math.inf
+        self._width = math.inf  # the kept measurement's bracket
+        self._measured_at = -math.inf  # when the kept measurement was taken (run clock)
+        self._checked_at = -math.inf  # when a measurement was last tried
 
     def to_run(self, wall: float) -> float:
-        if self.clock() - self._measured_at > self.RECALIBRATE_S:
+        since = self.clock() - self._checked_at
+        if since > self.RECALIBRATE_S or (self._width > self.TIGHT_S and since > self.RETRY_S):
             self._measure()
         return wall + self._offset
 
+    @property
+    def uncertainty_s(self) -> float:
+        """How far the kept offset may be off now: half its bracket, plus the slew since."""
+        return self._width / 2 + self.SLEW * max(0.0, self.clock() - self._measured_at)
+
     def _measure(self) -> None:
-        best = math.inf
-        for _ in range(3):
-            before = time.time()
+        width, offset, at = math.inf, 0.0, 0.0
+        for _ in range(self.TRIES):
+            before = self.wall()
             run = self.clock()
-            after = time.time()
-            if after - before < best:
-                best, self._offset, self._measured_at = after - before, run - (before + after) / 2, run
+            after = self.wall()
+            if after - before < width:
+                width, offset, at = after - before, run - (before + after) / 2, run
+                if width <= self.TIGHT_S:
+                    break
+        self._checked_at = at
+        kept = self._width / 2 + self.SLEW * max(0.0, at - self._measured_at)
+        if width / 2 <= kept:
+            self._offset, self._width, self._measured_at = offset, width, at
 
 
 class Task:
