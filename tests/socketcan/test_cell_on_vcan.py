@@ -132,15 +132,14 @@ def cell_run(tmp_path_factory: pytest.TempPathFactory) -> CellRun:
                  "the emulated machines' Status", daemons.values())
         daemons["emulate"].promote()
 
-        def start(machine: str) -> Daemon:
-            daemons[machine] = plcnet_run(cell, folder, machine)
-            return daemons[machine]
+        def start(node: str) -> Daemon:
+            daemons[node] = plcnet_run(cell, folder, node)
+            return daemons[node]
 
         start_in_turn(MACHINES, start, lambda m: bool(watch.seen(f"{m}_Heartbeat")), STARTUP_S,
                       daemons.values)
-        daemons["system"] = plcnet_run(cell, folder, "system")
-        wait_for(lambda: watch.seen("SYS_Heartbeat"), STARTUP_S, "the system's heartbeat", daemons.values())
-        daemons["system"].promote()
+        start_in_turn(["system"], start, lambda _: bool(watch.seen("SYS_Heartbeat")), STARTUP_S,
+                      daemons.values)
         wait_for(lambda: watch.fired(LAST_GLOBAL), STARTUP_S + RUN_S, "the first workpiece out",
                  daemons.values())
         fired_at_injection = watch.fired(LAST_GLOBAL)

@@ -25,6 +25,7 @@ from vcancell import (
     RetainingControllers,
     heartbeat_name,
     plcnet_emulate,
+    promote_when_running,
     quick_cell,
     start_in_turn,
     wait_for,
@@ -128,9 +129,7 @@ def test_r_and_the_system_killed_and_started_again_the_cell_rejoins_and_finishes
         last_beat = beat_time(watch, node)
         daemon = controllers.start(node)
         note(f"started {daemon.name}")
-        wait_for(lambda: beat_time(watch, node) > last_beat, STARTUP_S, f"{daemon.name}'s heartbeat",
-                 alive())
-        daemon.promote()
+        promote_when_running(daemon, lambda: beat_time(watch, node) > last_beat, STARTUP_S, alive)
         note(f"{daemon.name} heard, Starts {starts(watch, node)}")
         return before, starts(watch, node)
 
@@ -142,9 +141,8 @@ def test_r_and_the_system_killed_and_started_again_the_cell_rejoins_and_finishes
         emulate.promote()
         start_in_turn(MACHINES, controllers.start, lambda m: watch.last(heartbeat_name(m)) is not None,
                       STARTUP_S, alive)
-        controllers.start("system")
-        wait_for(lambda: watch.last(heartbeat_name("system")), STARTUP_S, "the system's heartbeat", alive())
-        controllers.running["system"].promote()
+        start_in_turn(["system"], controllers.start, lambda n: watch.last(heartbeat_name(n)) is not None,
+                      STARTUP_S, alive)
         note("all started")
         wait_for(lambda: outs(watch) >= 1, STARTUP_S + RUN_S, "the first workpiece out", alive())
         note("first workpiece out")

@@ -79,14 +79,26 @@ def wait_for(condition: Callable[[], bool], timeout: float, what: str,
 
 def start_in_turn(names: Iterable[str], start: Callable[[str], Daemon], heard: Callable[[str], bool],
                   timeout: float, alive: Callable[[], Iterable[Daemon]]) -> None:
-    """Start the daemons one at a time, each raised to normal priority once heard (`heard(name)`)
-    before the next starts: the guest has one CPU, so starting them together saves no time, and
-    one that scans while the others still start shares the CPU at the lowest priority with them
-    (its first scans ran seconds late and its watchdog tripped)."""
+    """Start the daemons one at a time, each raised to normal priority as it begins to scan
+    (`promote_when_running`) and heard before the next starts: the guest has one CPU, so starting
+    them together saves no time, and one that scans while the others still start shares the CPU
+    at the lowest priority with them (its first scans ran seconds late and its watchdog tripped)."""
     for name in names:
         daemon = start(name)
-        wait_for(lambda n=name: heard(n), timeout, f"{daemon.name} to be heard", alive())
-        daemon.promote()
+        promote_when_running(daemon, lambda n=name: heard(n), timeout, alive)
+
+
+def promote_when_running(daemon: Daemon, heard: Callable[[], bool], timeout: float,
+                         alive: Callable[[], Iterable[Daemon]]) -> None:
+    """Raise a daemon started at the lowest priority to the normal one as soon as it runs (its
+    first line, which `plcnet run` prints as its scans begin) or is heard, then wait until it is
+    heard. Its start (seconds of CPU in the guest) must not starve the nodes running, and its
+    scans must not run at that priority while they do (a restarted R's ran 2.6 s late, past its
+    watchdog, waiting to be heard)."""
+    wait_for(lambda: daemon.running() or heard(), timeout, f"{daemon.name} to begin", alive())
+    daemon.promote()
+    wait_for(heard, timeout, f"{daemon.name} to be heard", alive())
+
 
 @dataclass
 class Daemon:
@@ -134,6 +146,10 @@ class Daemon:
     @property
     def stdout(self) -> str:
         return self.out_path.read_text(errors="replace")
+
+    def running(self) -> bool:
+        """Whether it printed its first line (plcnet prints it once built, as it begins to run)."""
+        return self.err_path.stat().st_size > 0
 
     @property
     def stderr(self) -> str:
