@@ -217,11 +217,20 @@ def test_a_damaged_length_in_a_chunk_is_exit_2_with_one_line(
     data[chunk.start + offset] ^= xor
     damaged = tmp_path / "damaged.mcap"
     damaged.write_bytes(bytes(data))
+    for err in one_line_refusals(damaged, capsys):
+        assert f"{damaged}: corrupt record at byte {chunk.start}" in err, err
+
+
+def one_line_refusals(damaged: Path, capsys: pytest.CaptureFixture[str]) -> list[str]:
+    """What `plcnet trace` and `plcnet replay --verify` print of the file: each exits 2 with one line."""
+    errors = []
     for argv in (["trace", str(damaged)], ["replay", str(damaged), "--verify"]):
         capsys.readouterr()
         assert main(argv) == 2, argv
         err = capsys.readouterr().err
-        assert f"{damaged}: corrupt record at byte {chunk.start}" in err and len(err.splitlines()) == 1, err
+        assert len(err.splitlines()) == 1, err
+        errors.append(err)
+    return errors
 
 
 def test_a_chunk_whose_opcode_is_damaged_is_damage_not_a_shorter_recording(
@@ -235,12 +244,9 @@ def test_a_chunk_whose_opcode_is_damaged_is_damage_not_a_shorter_recording(
     data[chunk.start] ^= 0x8C
     damaged = tmp_path / "opcode.mcap"
     damaged.write_bytes(bytes(data))
-    for argv in (["trace", str(damaged)], ["replay", str(damaged), "--verify"]):
-        capsys.readouterr()
-        assert main(argv) == 2, argv
-        err = capsys.readouterr().err
+    for err in one_line_refusals(damaged, capsys):
         assert f"{damaged}: corrupt record at byte {chunk.start} (a chunk of log times " in err, err
-        assert "summary's index" in err and len(err.splitlines()) == 1, err
+        assert "summary's index" in err, err
 
 
 def test_messages_the_summary_counts_but_the_data_lacks_are_damage(tmp_path: Path) -> None:
