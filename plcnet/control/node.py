@@ -278,6 +278,8 @@ class ControllerNode:
             )
         how = f" from its retained state (start {self.starts})" if self.restored else ""
         self.observer.event(now, "start", self.name, f"{self.name} started{how}")
+        if scheduled:
+            self.drop_stale(now)  # frames queued while it was being built (seconds on a slow start)
 
     def stop(self) -> None:
         for task in (self._scan_task, self._heartbeat_task):
@@ -306,13 +308,19 @@ class ControllerNode:
             return
         self.suspended = False
         now = self.now()
-        stale = self.port.receive()
-        if stale:
-            self.observer.inputs(now, self.name, [item.message for item in stale], stale=True)
-        self.port.endpoint.forget()
+        self.drop_stale(now)
         self.observer.event(now, "recover", self.name, f"{self.name} runs again after falling silent")
         self._resumed(now)
         self.wake()  # its scans go on from the next cycle, as they would scanning every cycle
+
+    def drop_stale(self, now: float) -> None:
+        """What arrived while it was not running (before it started, while it was silent) is
+        stale: dropped unread (on record as a stale drain, so every frame on the bus is accounted
+        for) and its senders' counters forgotten, so the next scan reads the bus as it is now."""
+        stale = self.port.discard()
+        if stale:
+            self.observer.inputs(now, self.name, stale, stale=True)
+        self.port.endpoint.forget()
 
     def _resumed(self, now: float) -> None:
         """What its own clocks do as it runs again at `now`: the time on record, which a replay

@@ -156,6 +156,12 @@ class SteppedController:
         self.clock.set(at)
         self.node.resume()
 
+    def drop_stale(self, at: float) -> None:
+        """What was delivered is dropped unread at time `at`, as a controller that starts drops
+        what queued while it was being built (`ControllerNode.drop_stale`)."""
+        self.clock.set(at)
+        self.node.drop_stale(at)
+
     def heartbeat(self, at: float) -> None:
         """The heartbeat the periodic task would send at time `at`."""
         self.clock.set(at)

@@ -123,6 +123,21 @@ class BusPort:
             results.append(decode(msg))
         return results
 
+    def discard(self) -> list[can.Message]:
+        """Take every frame that has arrived off the bus unread (those the acceptance filter
+        passes, none checked or decoded): what queued while the node was not running is stale,
+        and a queue the kernel overflowed meanwhile would read as senders' skipped counters."""
+        accepted = self._software_filter
+        drain = getattr(self.bus, "drain", None)
+        if drain is not None:
+            queued = drain(None)
+        else:
+            queued = []
+            while (msg := self.bus.recv(0)) is not None:
+                queued.append(msg)
+        return [msg for msg in queued
+                if accepted is None or not (msg.is_extended_id or msg.arbitration_id not in accepted)]
+
     def poll(self, limit: int | None = None) -> list[Frame]:
         """The frames that arrived and passed every check; rejected ones are only counted."""
         return [item for item in self.receive(limit) if isinstance(item, Frame)]

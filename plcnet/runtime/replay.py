@@ -156,7 +156,7 @@ class VerifyReport:
         return (
             f"{self.path}: {plural(v.frames, 'frame')} on /can/frames, {v.decoded} decoded again; "
             f"{plural(v.reads, 'frame')} read by scans, each on the bus ({how}), "
-            f"{v.stale} drained stale at a resume, {v.in_flight} in flight at the end, "
+            f"{v.stale} drained stale at a start or resume, {v.in_flight} in flight at the end, "
             f"{v.carried} sent before the file{fates}; {plural(gates, 'gate change')} and "
             f"{plural(rejections, 'rejection')} recomputed"
         )

@@ -187,6 +187,12 @@ class ExternalController:
         self.node.suspended = False
         self._exchange([Resume(at)])
 
+    def drop_stale(self, at: float) -> None:
+        """What was delivered is dropped unread: the program's resume does just that (its queue
+        emptied, its counters forgotten) and, not silent, it changes nothing else."""
+        self._now = at
+        self._exchange([Crash(at), Resume(at)])
+
     def heartbeat(self, at: float) -> None:
         self._now = at
         self._exchange([Heartbeat(at)])

@@ -271,7 +271,9 @@ class ControllerReplay:
             divergence: Divergence | None = None
             if isinstance(record, ControlInputs):
                 if record.stale:  # dropped unread where it recovers (the event that follows)
-                    self.stepped.deliver(record.messages())
+                    self.stepped.deliver(record.messages())  # or, running, where it started
+                    if not self.stepped.node.suspended:
+                        self.stepped.drop_stale(seconds(record.time_ns))
                     continue
                 divergence = self._extra() or self._timing_problem(record)
                 if divergence is None:

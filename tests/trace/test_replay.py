@@ -11,7 +11,9 @@ from __future__ import annotations
 import base64
 import re
 import shutil
+import sys
 import threading
+import time
 from dataclasses import replace
 from functools import partial
 from itertools import pairwise
@@ -381,6 +383,43 @@ def test_frames_of_machines_in_another_process_are_recorded_and_the_run_verifies
     report = verify_recording(path)
     assert report.ok, report.lines()
     assert report.counts["R"].frames > 0
+
+
+def test_frames_queued_before_the_controllers_started_are_a_stale_drain_the_replay_drops(
+    tmp_path: Path,
+) -> None:
+    """Firmware "elsewhere" talks for a while before the controllers start (a controller process
+    builds for seconds after opening its bus): each controller drops what queued unread at its
+    start, on record, and the replay drops the same frames there and re-executes to the same
+    outputs."""
+    from plcnet.clock import RealClock, Scheduler
+    from plcnet.devices import Emulator
+    from plcnet.runtime.launch import build_run, open_recording
+
+    cell = fast_cell(tmp_path)
+    channel = f"virtual:late-{tmp_path.name}"
+    path = tmp_path / "late.mcap"
+    run, _ = build_run(str(cell), bus=channel, clock="real", emulate=())
+    scheduler = Scheduler(RealClock())
+    emulator = Emulator(run.cell, scheduler, bus=channel)
+    firmware = threading.Thread(target=scheduler.run, kwargs={"until": 1.8}, daemon=True)
+    with run, emulator, open_recording(run, path, channel, "real") as recording:
+        assert recording is not None
+        firmware.start()
+        time.sleep(0.3)  # the machines' Status queues in every controller's port
+        run.run(until=1.2)
+        run.hold_and_stop()
+        recording.finish(run)
+    firmware.join()
+    stale = [r for r in TraceReader(path).records(ControlInputs) if r.stale]
+    assert {r.node for r in stale} == {"CV1", "R", "MC", "CV2"}  # the system reads no machine
+    assert all(r.frames for r in stale)
+    report = verify_recording(path)
+    assert report.ok, report.lines()
+    assert report.views.stale == sum(len(r.frames) for r in stale)
+    # A controller behind the lockstep protocol drops them too (its resume empties its queue).
+    program = f"{sys.executable} -m plcnet.runtime.lockstep {cell} R"
+    assert main(["replay", "--verify", str(path), f"--external=R={program}"]) == 0
 
 
 def test_a_run_with_lost_frames_replays_with_the_counter_gap_it_ran_with(tmp_path: Path) -> None:
