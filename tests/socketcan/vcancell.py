@@ -7,11 +7,12 @@ The guest has one CPU and slow system calls: processes are started in the order 
 find its peers already talking (emulator, machine controllers, system), each starts at the lowest
 priority and is raised to the normal one once it talks (so a Python start-up, seconds of CPU, does
 not starve the running nodes' scans past their silence limits), and watched frames are filtered
-in the kernel. Every node scans every 50 ms instead of 10 ms (a watchdog of 2.5 s: the guest's
-system calls make a 10 ms scan in six processes cost it most of its CPU, and scans ran up to 0.9 s
-late), the emulated firmware cycles every 20 ms instead of 2 ms (500 wake-ups a second kept the
-guest's CPU busy, so a process starting at the lowest priority waited for minutes) and the
-heartbeat is 500 ms instead of 100 ms (silence after 1.5 s), for the same reason.
+in the kernel. Every node scans every 100 ms instead of 10 ms (a watchdog of 5 s: the guest's
+system calls make a 10 ms scan in six processes cost it most of its CPU, scans ran up to 0.9 s
+late, and the guest stalls for 2 s at times), the emulated firmware cycles every 20 ms instead of
+2 ms (500 wake-ups a second kept the guest's CPU busy, so a process starting at the lowest
+priority waited for minutes) and the heartbeat is 1 s instead of 100 ms (silence after 3 s, past
+those stalls: at 500 ms a 2.1 s stall of one controller held the cell).
 """
 
 from __future__ import annotations
@@ -38,13 +39,14 @@ ROOT = Path(__file__).resolve().parents[2]
 ROBOT_CELL = ROOT / "cells" / "robot_cell.yaml"
 MACHINES = ("CV1", "R", "MC", "CV2")
 LAST_GLOBAL = 6  # G6, end of carrying out: one workpiece out
-SCAN_MS = 50  # every node's cycle in the guest (the cell's 10 ms is a test of the host)
+SCAN_MS = 100  # every node's cycle in the guest (the cell's 10 ms is a test of the host)
+HEARTBEAT_MS = 1000  # every controller's heartbeat in the guest (the cell's 100 ms)
 FIRMWARE_CYCLE_MS = 20  # the emulated firmware's cycle in the guest (2 ms by default)
 QUICK_TIMINGS = {
     "carry_s: 1.0": "carry_s: 0.3",
     "process_s: 2.0": "process_s: 0.5",
     "system: {node: 1, scan_ms: 10, heartbeat_ms: 100}":
-        f"system: {{node: 1, scan_ms: {SCAN_MS}, heartbeat_ms: 500}}",
+        f"system: {{node: 1, scan_ms: {SCAN_MS}, heartbeat_ms: {HEARTBEAT_MS}}}",
     **{f"    node: {node}\n": f"    node: {node}\n    scan_ms: {SCAN_MS}\n" for node in range(2, 6)},
 }
 STARTING_NICE = 19
