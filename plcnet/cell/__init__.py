@@ -5,6 +5,7 @@ It sits beside `plcnet.net` at the bottom of the layers: design, control, device
 read the same `Cell`, and it imports nothing above it.
 """
 
+from plcnet.cell.library import library_folder
 from plcnet.cell.load import is_cell_file, load_cell, parse_cell
 from plcnet.cell.model import (
     BusTiming,
@@ -32,6 +33,7 @@ __all__ = [
     "Via",
     "Workplace",
     "is_cell_file",
+    "library_folder",
     "load_cell",
     "parse_cell",
 ]

@@ -144,7 +144,7 @@ def parse_cell(text: str, file: str) -> Cell:
         arbitration=tuple(rules),
         system=system,
         bus=_bus(top["bus"]) if "bus" in top else BusTiming(),
-        library=top["library"].text() if "library" in top else "library",
+        library=top["library"].text() if "library" in top else None,
         seed=top["seed"].integer() if "seed" in top else 0,
         label=top["label"].text() if "label" in top else "",
         file=file,

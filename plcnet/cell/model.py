@@ -141,7 +141,7 @@ class Cell:
     arbitration: tuple[ResourceRule, ...] = ()
     system: SystemNode = SystemNode()
     bus: BusTiming = BusTiming()
-    library: str = "library"  # folder of subtask nets, relative to the cell file
+    library: str | None = None  # folder of subtask nets, relative to the cell file (None: `library_folder`)
     seed: int = 0
     label: str = ""
     file: str = ""

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
 
-from plcnet.cell import SYSTEM
+from plcnet.cell import SYSTEM, library_folder
 from plcnet.cell.model import Cell, Operation
 from plcnet.design.checks import LevelCheck, check_net, guard_places
 from plcnet.design.conceptual import arbitration_of, conceptual_draft
@@ -105,7 +105,7 @@ def refine(cell: Cell, library_dir: str | Path | None = None) -> Design:
     The rules a cell must follow beyond what refining it needs are `plcnet.rulebook`'s: load a cell
     with `plcnet.rulebook.load` to have them all.
     """
-    library = Library(Path(library_dir) if library_dir else Path(cell.file).parent / cell.library)
+    library = Library(Path(library_dir) if library_dir else library_folder(cell))
     vocabulary = library.vocabulary
     task = task_net(cell)
     draft = conceptual_draft(cell)

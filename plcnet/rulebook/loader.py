@@ -7,7 +7,7 @@ from pathlib import Path
 
 from cantools.database.can import Database
 
-from plcnet.cell import load_cell
+from plcnet.cell import library_folder, load_cell
 from plcnet.cell.model import Cell
 from plcnet.design import Design, refine
 from plcnet.design.library import Library
@@ -40,7 +40,7 @@ def load(path: str | Path, library: str | Path | None = None) -> LoadedCell:
 def checked(cell: Cell, library: str | Path | None = None) -> LoadedCell:
     """The rules on a cell already read (a cell built in code goes through the same rules)."""
     check_cell_rules(cell)
-    folder = Path(library) if library else Path(cell.file).parent / cell.library
+    folder = Path(library) if library else library_folder(cell)
     check_library_rules(cell, Library(folder))
     design = refine(cell, folder)
     return LoadedCell(design, check_bus_rules(design))

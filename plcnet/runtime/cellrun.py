@@ -20,6 +20,7 @@ from typing import Any
 import can
 from cantools.database.can import Database
 
+from plcnet.cell import library_folder
 from plcnet.cell.model import Cell
 from plcnet.clock import RealClock, Scheduler, SimClock
 from plcnet.control.build import build_controller, controller_port
@@ -261,7 +262,7 @@ def cell_files(cell: Cell) -> list[Path]:
     if cell.file:
         path = Path(cell.file)
         files.append(path)
-        library = path.parent / cell.library
+        library = library_folder(cell)
         if library.is_dir():
             files.extend(sorted(library.glob("*.yaml")))
     return files

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from plcnet import __version__
+from plcnet.cell.library import BESIDE
 from plcnet.cell.model import Cell
 from plcnet.control.continuation import live_state
 from plcnet.control.machine import MachineController
@@ -56,11 +57,16 @@ def attachments(cell: Cell) -> list[tuple[str, str, bytes]]:
     """The cell file, its library and the DBC files, so a recording is self-contained."""
     files: list[tuple[str, str, bytes]] = []
     base = Path(cell.file).parent if cell.file else Path(".")
+    beside: Path | None = None  # where the rebuilt cell looks for a library it names none for
     for path in cell_files(cell):
         try:
-            name = str(path.relative_to(base.parent)) if path.is_relative_to(base.parent) else path.name
+            name = str(path.relative_to(base.parent)) if path.is_relative_to(base.parent) else None
         except ValueError:
-            name = path.name
+            name = None
+        if beside is None:  # the cell file comes first
+            beside = Path(name or path.name).parent / BESIDE
+        if name is None:  # a library from elsewhere (the shipped one) goes where the cell finds it
+            name = str(beside / path.name) if cell.library is None else path.name
         files.append((name, "application/yaml", path.read_bytes()))
     dbc_dir = default_dbc_dir()
     for path in sorted(dbc_dir.glob("*.dbc")) + sorted((dbc_dir / "kinds").glob("*.dbc")):

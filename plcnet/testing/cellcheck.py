@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from plcnet.cell import load_cell
+from plcnet.cell import library_folder, load_cell
 from plcnet.cell.model import Cell, MachineKind
 from plcnet.control.plan import CellPlan
 from plcnet.design import RefinementError, check_design
@@ -90,7 +90,7 @@ def reason_class(text: str, cell: Cell | None) -> str:
 def expected_route(cell: Cell) -> tuple[str, ...]:
     """Where a workpiece must be, in order, from the entry conveyor's workplace to the exit:
     a transfer adds its carrier then its target, a handover its giver, its taker and its target."""
-    library = Library(Path(cell.file).parent / cell.library)
+    library = Library(library_folder(cell))
     route: list[str] = []
     for op in cell.operations:
         if op.subtask == "carry_in":
