@@ -66,7 +66,7 @@ from plcnet.trace.records import (
     Snapshot,
     TraceRecord,
 )
-from plcnet.trace.replay import LIFE_EVENTS, OPERATOR_EVENTS, owner, seconds
+from plcnet.trace.replay import LIFE_EVENTS, OPERATOR_EVENTS, RecordGroup, owner, seconds
 
 SILENCE_EVENTS = frozenset({EventKind.CRASH, EventKind.RECOVER})  # logged outside scans
 TIMER_SLACK_S = 1e-6  # a recorded time is rounded to the nanosecond; timers due that close run first
@@ -265,7 +265,10 @@ class ControllerReplay:
 
     def step(self, records: Sequence[TraceRecord]) -> Divergence | None:
         """Replay this controller's records of one recorded time (in file order)."""
-        mine = [r for r in records if owner(r) == self.name or type(r) is Snapshot]
+        if isinstance(records, RecordGroup):
+            mine = records.of(self.name)
+        else:
+            mine = [r for r in records if owner(r) == self.name or type(r) is Snapshot]
         for index, record in enumerate(mine):
             self._advance(record.time_ns)
             divergence: Divergence | None = None

@@ -41,6 +41,7 @@ from plcnet.trace.records import (
     EventKind,
     NetFiring,
     NetGate,
+    Snapshot,
     TraceRecord,
 )
 
@@ -93,6 +94,25 @@ def checked_metadata(info: dict[str, str], path: str) -> dict[str, str]:
             what = "a whole number" if kind is int else "a number"
             raise InputError(f"metadata {key} {info[key]!r} is not {what} from {low:g} to {high:g}", path)
     return info
+
+
+class RecordGroup(list[TraceRecord]):
+    """The records of one log time, in file order; `of(name)` those a controller's replay reads,
+    sorted out once for every controller's replay."""
+
+    _owned: dict[str | None, list[TraceRecord]] | None = None
+    _snapshot = False
+
+    def of(self, name: str) -> list[TraceRecord]:
+        """The records about controller `name` and every `/snapshot`, in file order."""
+        if self._owned is None:
+            self._owned = {}
+            for record in self:
+                self._snapshot = self._snapshot or type(record) is Snapshot
+                self._owned.setdefault(owner(record), []).append(record)
+        if self._snapshot:  # every controller's, among its own (rare): that list in full
+            return [r for r in self if type(r) is Snapshot or owner(r) == name]
+        return self._owned.get(name, [])
 
 
 def owner(record: TraceRecord) -> str | None:
@@ -190,10 +210,10 @@ class RecordedRun:
         """The records of `kinds` (default `REPLAYED`), in log-time order."""
         return self.reader.records(*(kinds or REPLAYED))
 
-    def groups(self, *kinds: type[TraceRecord]) -> Iterator[list[TraceRecord]]:
+    def groups(self, *kinds: type[TraceRecord]) -> Iterator[RecordGroup]:
         """`records(kinds)` one list per log time (file order inside it)."""
         for _, group in groupby(self.records(*kinds), key=lambda r: r.time_ns):
-            yield list(group)
+            yield RecordGroup(group)
 
     def retained(self, controller: str) -> dict | None:
         """The retained state document `controller` restarted from, if it did."""
