@@ -354,27 +354,36 @@ def test_plcnet_emulate_records_its_machines(tmp_path: Path, capsys: pytest.Capt
     assert "no controllers" in capsys.readouterr().err
 
 
-def test_frames_of_machines_in_another_process_are_recorded_and_the_run_verifies(tmp_path: Path) -> None:
-    """Controllers here, firmware "elsewhere" (its own scheduler and thread): a bus monitor
-    records the firmware's frames, and the controllers still re-execute to the same outputs."""
+def record_with_firmware_elsewhere(tmp_path: Path, name: str, head_start_s: float = 0.0) -> tuple[Path, Path]:
+    """1.2 s of the fast cell on the real clock with its controllers here and its firmware
+    "elsewhere" (its own scheduler and thread, started `head_start_s` before the controllers), on
+    a virtual bus a monitor records; the recording's path and the cell's."""
     from plcnet.clock import RealClock, Scheduler
     from plcnet.devices import Emulator
     from plcnet.runtime.launch import build_run, open_recording
 
     cell = fast_cell(tmp_path)
-    channel = f"virtual:monitor-{tmp_path.name}"
-    path = tmp_path / "split.mcap"
+    channel = f"virtual:{name}-{tmp_path.name}"
+    path = tmp_path / f"{name}.mcap"
     run, _ = build_run(str(cell), bus=channel, clock="real", emulate=())
     scheduler = Scheduler(RealClock())
     emulator = Emulator(run.cell, scheduler, bus=channel)
-    firmware = threading.Thread(target=scheduler.run, kwargs={"until": 1.5}, daemon=True)
+    firmware = threading.Thread(target=scheduler.run, kwargs={"until": 1.5 + head_start_s}, daemon=True)
     with run, emulator, open_recording(run, path, channel, "real") as recording:
         assert recording is not None and recording.monitor is not None
         firmware.start()
+        time.sleep(head_start_s)
         run.run(until=1.2)
         run.hold_and_stop()
         recording.finish(run)
     firmware.join()
+    return path, cell
+
+
+def test_frames_of_machines_in_another_process_are_recorded_and_the_run_verifies(tmp_path: Path) -> None:
+    """Controllers here, firmware "elsewhere": a bus monitor records the firmware's frames, and
+    the controllers still re-execute to the same outputs."""
+    path, _cell = record_with_firmware_elsewhere(tmp_path, "split")
     reader = TraceReader(path)
     device_frames = [frame for frame in reader.records(CanFrame) if frame.node == "R_DEV"]
     assert device_frames and all(f.direction == "rx" for f in device_frames)
@@ -392,25 +401,7 @@ def test_frames_queued_before_the_controllers_started_are_a_stale_drain_the_repl
     builds for seconds after opening its bus): each controller drops what queued unread at its
     start, on record, and the replay drops the same frames there and re-executes to the same
     outputs."""
-    from plcnet.clock import RealClock, Scheduler
-    from plcnet.devices import Emulator
-    from plcnet.runtime.launch import build_run, open_recording
-
-    cell = fast_cell(tmp_path)
-    channel = f"virtual:late-{tmp_path.name}"
-    path = tmp_path / "late.mcap"
-    run, _ = build_run(str(cell), bus=channel, clock="real", emulate=())
-    scheduler = Scheduler(RealClock())
-    emulator = Emulator(run.cell, scheduler, bus=channel)
-    firmware = threading.Thread(target=scheduler.run, kwargs={"until": 1.8}, daemon=True)
-    with run, emulator, open_recording(run, path, channel, "real") as recording:
-        assert recording is not None
-        firmware.start()
-        time.sleep(0.3)  # the machines' Status queues in every controller's port
-        run.run(until=1.2)
-        run.hold_and_stop()
-        recording.finish(run)
-    firmware.join()
+    path, cell = record_with_firmware_elsewhere(tmp_path, "late", head_start_s=0.3)  # Status queues
     stale = [r for r in TraceReader(path).records(ControlInputs) if r.stale]
     assert {r.node for r in stale} == {"CV1", "R", "MC", "CV2"}  # the system reads no machine
     assert all(r.frames for r in stale)
