@@ -99,20 +99,25 @@ class TraceAttachment:
 @dataclass(frozen=True)
 class Truncation:
     """Where a cut recording stops (`cut_at`, its size), where its incomplete record began
-    (`record_at`), and how much came before."""
+    (`record_at`), and how much came before: the log time the last complete chunk ends at (on
+    the run's clock, as every time a replay names) and how far into the file that is (a part of a
+    rotated recording begins late in its run)."""
 
     path: str
     cut_at: int
     record_at: int
     messages: int
-    last_chunk_s: float | None
+    last_chunk_s: float | None  # into the file: from its first message's log time
+    last_chunk_ns: int | None = None  # the log time itself
 
     def line(self) -> str:
-        where = (
-            "no complete chunk"
-            if self.last_chunk_s is None
-            else f"last complete chunk at {self.last_chunk_s:.6f} s"
-        )
+        if self.last_chunk_s is None:
+            where = "no complete chunk"
+        elif self.last_chunk_ns is None:
+            where = f"last complete chunk at {self.last_chunk_s:.6f} s"
+        else:
+            where = (f"last complete chunk ends at t={_time_text(self.last_chunk_ns)}, "
+                     f"{self.last_chunk_s:.6f} s into the file")
         return f"{self.path}: cut at byte {self.cut_at} after {self.messages} messages ({where})"
 
 
@@ -504,7 +509,8 @@ class TraceReader:
                     last_s = None
                     if last_complete_ns is not None and first_ns is not None:
                         last_s = (last_complete_ns - first_ns) / NS_PER_S
-                    self.truncation = Truncation(self.path, stop, batch_end, count, last_s)
+                    self.truncation = Truncation(self.path, stop, batch_end, count, last_s,
+                                                 last_complete_ns if last_s is not None else None)
             if damaged is not None:
                 damage.append(damaged)
 

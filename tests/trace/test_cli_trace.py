@@ -169,7 +169,7 @@ def test_truncated_file_still_summarised_with_a_warning(
     assert 0 < s["frames"] < 2000 and s["frames_by_node"] == {"R": s["frames"]}
     assert err.startswith(
         f"plcnet trace: warning: {cut}: cut at byte {size} after {s['messages']} "
-        "messages (last complete chunk at "
+        "messages (last complete chunk ends at t="
     )
     assert len(err.splitlines()) == 1 and s["truncated"] in err
 

@@ -118,11 +118,12 @@ def test_cut_files_keep_their_complete_chunks(tmp_path: Path) -> None:
             values, reader = _values(cut)
             kept = sum(chunk.messages for chunk in layout[:k])
             assert values == list(range(kept))
-            last_s = (layout[k - 1].end_time_ns - first_ns) / 1e9
+            end_ns = layout[k - 1].end_time_ns
+            last_s = (end_ns - first_ns) / 1e9
             assert reader.truncation is not None
             assert reader.truncation.line() == (
-                f"{cut}: cut at byte {position} after {kept} messages "
-                f"(last complete chunk at {last_s:.6f} s)"
+                f"{cut}: cut at byte {position} after {kept} messages (last complete chunk ends "
+                f"at t={end_ns // 10**9}.{end_ns % 10**9:09d} s, {last_s:.6f} s into the file)"
             )
             assert reader.truncation.record_at == layout[k].start  # the chunk the cut went through
 
