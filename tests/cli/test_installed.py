@@ -72,3 +72,13 @@ def test_an_installed_plcnet_generates_a_cell_on_the_shipped_library(installed: 
     assert str(ROOT) not in cell.read_text(encoding="utf-8")  # its library is the installed one
     checked = plcnet(installed, "check", str(cell), cwd=tmp_path)
     assert checked.returncode == 0, checked.stdout[-2000:] + checked.stderr[-2000:]
+
+
+def test_an_installed_plcnet_checks_a_cell_written_elsewhere_on_its_shipped_library(
+    installed: Path, tmp_path: Path
+) -> None:
+    shipped = installed.parents[1] / "share" / "plcnet" / "cells" / "robot_cell.yaml"
+    own = tmp_path / "own.yaml"
+    own.write_text(shipped.read_text(encoding="utf-8"), encoding="utf-8")  # no library beside it
+    done = plcnet(installed, "check", str(own), cwd=tmp_path)
+    assert done.returncode == 0 and "result: PASS" in done.stdout, done.stdout[-2000:] + done.stderr[-2000:]
