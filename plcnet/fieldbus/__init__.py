@@ -118,6 +118,7 @@ from plcnet.fieldbus.bus import (
 from plcnet.fieldbus.cell_dbc import (
     cell_database,
     cell_dbc_text,
+    dbc_text,
     default_dbc_dir,
     load_dbc,
     position_codes,
@@ -176,6 +177,7 @@ __all__ = [
     "controller_node",
     "controller_of",
     "crc8_sae_j1850",
+    "dbc_text",
     "default_dbc_dir",
     "device_node",
     "frame_id",

@@ -233,7 +233,12 @@ def cell_database(cell: Cell, dbc_dir: str | Path | None = None) -> Database:
 
 def cell_dbc_text(cell: Cell, dbc_dir: str | Path | None = None) -> str:
     """The cell's DBC file as text, deterministic for the same inputs, with '\\n' line ends."""
-    return cell_database(cell, dbc_dir).as_dbc_string().replace("\r\n", "\n")
+    return dbc_text(cell_database(cell, dbc_dir))
+
+
+def dbc_text(database: Database) -> str:
+    """A database's DBC file as text with '\\n' line ends (of a cell's: what `cell_dbc_text` gives)."""
+    return database.as_dbc_string().replace("\r\n", "\n")
 
 
 def write_cell_dbc(cell: Cell, path: str | Path, dbc_dir: str | Path | None = None) -> Path:
@@ -253,6 +258,7 @@ __all__ = [
     "cell_database",
     "cell_dbc_text",
     "controller_node",
+    "dbc_text",
     "device_node",
     "position_codes",
     "write_cell_dbc",

@@ -10,6 +10,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from cantools.database.can import Database
+
 from plcnet import __version__
 from plcnet.cell.library import BESIDE
 from plcnet.cell.model import Cell
@@ -20,7 +22,7 @@ from plcnet.control.retain import design_digest, envelope, retained_attachment
 from plcnet.control.stats import ScanSummary, percentiles
 from plcnet.devices.emulator import EMULATION
 from plcnet.errors import InputError
-from plcnet.fieldbus import bus_node, cell_dbc_text, default_dbc_dir, device_node
+from plcnet.fieldbus import bus_node, cell_dbc_text, dbc_text, default_dbc_dir, device_node
 from plcnet.fieldbus.bus import fd_options, shared_with_other_processes
 from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
 from plcnet.rulebook import load
@@ -44,7 +46,9 @@ def build_run(
     emulate: Iterable[str] | None = None,
     **kwargs: object,
 ) -> tuple[CellRun, CellPlan]:
-    plan = plan_for_design(load(cell_path).design)  # every rule of the rule book checked
+    loaded = load(cell_path)  # every rule of the rule book checked
+    plan = plan_for_design(loaded.design)
+    kwargs.setdefault("database", loaded.database)  # made by the bus rules: not made again
     return CellRun(plan, bus=bus, clock=clock, nodes=nodes, emulate=emulate, **kwargs), plan
 
 
@@ -53,8 +57,9 @@ def recording_path(cell: Cell, folder: str | Path = "logs") -> Path:
     return Path(folder) / f"{cell.name}-{stamp}.mcap"
 
 
-def attachments(cell: Cell) -> list[tuple[str, str, bytes]]:
-    """The cell file, its library and the DBC files, so a recording is self-contained."""
+def attachments(cell: Cell, database: Database | None = None) -> list[tuple[str, str, bytes]]:
+    """The cell file, its library and the DBC files, so a recording is self-contained; the cell's
+    generated DBC from `database` (the cell's, as `cell_database` made it), else made here."""
     files: list[tuple[str, str, bytes]] = []
     base = Path(cell.file).parent if cell.file else Path(".")
     beside: Path | None = None  # where the rebuilt cell looks for a library it names none for
@@ -71,7 +76,8 @@ def attachments(cell: Cell) -> list[tuple[str, str, bytes]]:
     dbc_dir = default_dbc_dir()
     for path in sorted(dbc_dir.glob("*.dbc")) + sorted((dbc_dir / "kinds").glob("*.dbc")):
         files.append((f"dbc/{path.relative_to(dbc_dir)}", "text/x-dbc", path.read_bytes()))
-    files.append((f"dbc/{cell.name}.generated.dbc", "text/x-dbc", cell_dbc_text(cell).encode()))
+    generated = dbc_text(database) if database is not None else cell_dbc_text(cell)
+    files.append((f"dbc/{cell.name}.generated.dbc", "text/x-dbc", generated.encode()))
     return files
 
 
@@ -292,8 +298,9 @@ def open_recording(
         with _rotating_recording(run, path, bus, clock, rotation) as recording:
             yield recording
         return
-    metadata = _metadata(run, bus, clock)
-    with Recorder(path, metadata=metadata, attachments=attachments(run.cell) + retained_attachments(run),
+    files = attachments(run.cell, run.database)
+    metadata = _metadata(run, bus, clock, files)
+    with Recorder(path, metadata=metadata, attachments=files + retained_attachments(run),
                   clock=run.scheduler.now) as recorder:
         recording = Recording(recorder, run)
         run.add_observer(recording.observer)
@@ -312,7 +319,10 @@ def local_senders(run: CellRun) -> list[str]:
     return senders
 
 
-def _metadata(run: CellRun, bus: str | None, clock: str) -> dict[str, str]:
+def _metadata(
+    run: CellRun, bus: str | None, clock: str, files: list[tuple[str, str, bytes]]
+) -> dict[str, str]:
+    """The run's metadata; `files` its attachments (`attachments`)."""
     metadata = {
         "cell": run.cell.name,
         "cell_file": run.cell.file,
@@ -334,7 +344,7 @@ def _metadata(run: CellRun, bus: str | None, clock: str) -> dict[str, str]:
         metadata[EMULATION] = json.dumps(run.emulator.recipe())
     metadata["retain"] = "on" if any(n.retain is not None for n in run.controllers.values()) else "off"
     if run.cell.file:
-        metadata["cell_attachment"] = attachments(run.cell)[0][0]  # cell_files() lists it first
+        metadata["cell_attachment"] = files[0][0]  # cell_files() lists it first
     retries = {n.participant.retry_s for n in run.controllers.values() if isinstance(n, MachineController)}
     if len(retries) == 1:
         metadata["retry_s"] = repr(retries.pop())
@@ -346,8 +356,8 @@ def _rotating_recording(
     run: CellRun, path: Path, bus: str | None, clock: str, rotation: Rotation
 ) -> Iterator[Recording]:
     """Numbered files, each with the run's metadata (and its number) and all attachments."""
-    metadata = {**_metadata(run, bus, clock), "rotate": rotation.text}
-    files = attachments(run.cell)
+    files = attachments(run.cell, run.database)
+    metadata = {**_metadata(run, bus, clock, files), "rotate": rotation.text}
     # Small size limits need small chunks, or a file could only end every DEFAULT_CHUNK_SIZE.
     chunk = min(DEFAULT_CHUNK_SIZE, rotation.max_bytes // 4) if rotation.max_bytes else DEFAULT_CHUNK_SIZE
 
