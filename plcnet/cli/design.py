@@ -30,7 +30,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("-o", "--output", metavar="DIR",
                         help="folder to write the nets into (default: design/<cell name>)")
     parser.add_argument("--library", metavar="DIR",
-                        help="library of subtask nets (default: the cell's 'library', cells/library)")
+                        help="library of subtask nets (default: the cell's 'library', else a "
+                             "library/ beside it, else the shipped one)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=run)
 
