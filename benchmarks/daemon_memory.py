@@ -13,6 +13,12 @@ real clock by default) for N minutes (default 60) and samples the resident set s
   RSS at the end is printed as a ratio of it);
 - workpieces out and scans of every controller.
 
+The bounded caches (each endpoint's codec caches, `CODEC_KEPT` payloads per message; the simulated
+wire's frame durations) take about an hour of the paper's cell to fill, so a 10-minute warm-up
+still sees them grow: `--clock sim --minutes 600 --warmup 60` measured +0.71 MB/h after the
+warm-up (110.6 MB at 1 h, 118.1 MB at 10 h, 6,080 workpieces), against +31.6 MB/h for
+`--minutes 40 --warmup 10` (December 2026).
+
 On the real clock a busy machine can make the cell hold (a node's heartbeat late: "silent");
 the benchmark then does what the operator of a daemon does, a reset (SIGUSR1 for `plcnet run`),
 and counts the holds, so the run goes on making workpieces.
