@@ -34,6 +34,8 @@ Events (what the program reads):
     advance T            time passes to T: the controller's own timers due by then run
     crash T              it falls silent (`ControllerNode.crash`)
     resume T             it runs again, dropping what was delivered meanwhile
+    drop T               what was delivered is dropped unread, its senders' alive counters
+                         forgotten (`ControllerNode.drop_stale`: what queued before it started)
     quit                 it exits with status 0 (so does the end of its input)
 
 Outputs (what it writes before each `.`):
@@ -168,14 +170,20 @@ class Resume:
 
 
 @dataclass(frozen=True)
+class Drop:
+    at: float
+
+
+@dataclass(frozen=True)
 class Quit:
     pass
 
 
-Event = Start | Deliver | Scan | Heartbeat | Advance | Crash | Resume | Quit
+Event = Start | Deliver | Scan | Heartbeat | Advance | Crash | Resume | Drop | Quit
 
-_TIMED: dict[str, type[Start | Heartbeat | Advance | Crash | Resume]] = {
+_TIMED: dict[str, type[Start | Heartbeat | Advance | Crash | Resume | Drop]] = {
     "start": Start, "heartbeat": Heartbeat, "advance": Advance, "crash": Crash, "resume": Resume,
+    "drop": Drop,
 }
 
 
@@ -220,7 +228,7 @@ def parse_event(line: str) -> Event:
     if head == "scan" and len(words) >= 2:
         return _parse_scan(words)
     raise LockstepError(f"{line!r} is not an event (start, a frame, scan, heartbeat, advance, crash, "
-                        "resume or quit)")
+                        "resume, drop or quit)")
 
 
 def _parse_scan(words: list[str]) -> Scan:
@@ -385,6 +393,8 @@ class Stepped(Protocol):
 
     def resume(self, at: float) -> None: ...
 
+    def drop_stale(self, at: float) -> None: ...
+
     def close(self) -> None: ...
 
 
@@ -445,6 +455,8 @@ def step(controller: Stepped, event: Event) -> None:
             controller.crash(at)
         case Resume(at):
             controller.resume(at)
+        case Drop(at):
+            controller.drop_stale(at)
 
 
 def _fail(out: TextIO, text: str) -> int:

@@ -47,6 +47,7 @@ from plcnet.control.lockstep import (
     Advance,
     Crash,
     Deliver,
+    Drop,
     Event,
     Failed,
     Fired,
@@ -188,10 +189,9 @@ class ExternalController:
         self._exchange([Resume(at)])
 
     def drop_stale(self, at: float) -> None:
-        """What was delivered is dropped unread: the program's resume does just that (its queue
-        emptied, its counters forgotten) and, not silent, it changes nothing else."""
+        """What was delivered is dropped unread, the senders' counters forgotten."""
         self._now = at
-        self._exchange([Crash(at), Resume(at)])
+        self._exchange([Drop(at)])
 
     def heartbeat(self, at: float) -> None:
         self._now = at

@@ -11,6 +11,7 @@ from __future__ import annotations
 import base64
 import re
 import shutil
+import subprocess
 import sys
 import threading
 import time
@@ -408,9 +409,14 @@ def test_frames_queued_before_the_controllers_started_are_a_stale_drain_the_repl
     report = verify_recording(path)
     assert report.ok, report.lines()
     assert report.views.stale == sum(len(r.frames) for r in stale)
-    # A controller behind the lockstep protocol drops them too (its resume empties its queue).
+    # A controller behind the lockstep protocol drops them too (its `drop T` event): plcnet's
+    # reference program and the generated C controller.
     program = f"{sys.executable} -m plcnet.runtime.lockstep {cell} R"
     assert main(["replay", "--verify", str(path), f"--external=R={program}"]) == 0
+    generated = tmp_path / "c"
+    assert main(["codegen", str(cell), "-o", str(generated), "--node", "R"]) == 0
+    subprocess.run(["make", "-s", "-C", str(generated)], check=True, capture_output=True)
+    assert main(["replay", "--verify", str(path), f"--external=R={generated / 'R'}"]) == 0
 
 
 def test_a_run_with_lost_frames_replays_with_the_counter_gap_it_ran_with(tmp_path: Path) -> None:

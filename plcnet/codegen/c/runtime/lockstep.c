@@ -185,6 +185,8 @@ int plc_lockstep(plc_node *node, FILE *in, FILE *times) {
             plc_crash(node, t);
         } else if (strncmp(line, "resume ", 7) == 0 && (ok = parse_time(line + 7, &t))) {
             plc_resume(node, t);
+        } else if (strncmp(line, "drop ", 5) == 0 && (ok = parse_time(line + 5, &t))) {
+            plc_drop(node, t);
         } else {
             ok = 0;
         }

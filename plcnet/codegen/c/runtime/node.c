@@ -448,12 +448,19 @@ void plc_resume(plc_node *node, double at) {
         return;
     }
     node->suspended = 0;
+    plc_drop(node, at);
+    if (!node->plan->is_system) {
+        plc_machine_resume(node);
+    }
+}
+
+/* What was delivered is dropped unread and the senders' counters forgotten (what queued before
+   the controller started, or while it was silent). */
+void plc_drop(plc_node *node, double at) {
+    node->now = at;
     node->qlen = 0;
     node->qhead = 0;
     for (int m = 0; m < PLC_NMESSAGES; m++) {
         node->rx_counter[m] = -1;
-    }
-    if (!node->plan->is_system) {
-        plc_machine_resume(node);
     }
 }

@@ -130,6 +130,7 @@ void plc_heartbeat(plc_node *node, double at);
 void plc_advance(plc_node *node, double until);
 void plc_crash(plc_node *node, double at);
 void plc_resume(plc_node *node, double at);
+void plc_drop(plc_node *node, double at);
 int plc_reads(const plc_node *node, uint32_t id);
 
 /* shared by the controllers */
