@@ -1,6 +1,6 @@
 """Lockstep input streams for the generated controllers' tests: taken from a replay of a recording
 (what `plcnet replay --external` sends a program), and changed at random (frames lost, repeated,
-damaged, a node's frames missing for a while, resets, late scans, crashes) so that paths a
+damaged, a node's frames missing for a while, resets, late scans, crashes, drops) so that paths a
 fault-free run never takes are compared between the C program and the Python reference."""
 
 from __future__ import annotations
@@ -64,6 +64,8 @@ def mutate(lines: list[str], seed: int, rate: float = 0.03) -> list[str]:
             if rng.random() < rate / 10:
                 out.append(f"{'resume' if crashed else 'crash'} {words[1]}")
                 crashed = not crashed
+            elif rng.random() < rate / 10:
+                out.append(f"drop {words[1]}")  # what was delivered dropped unread (a start's)
         elif line.startswith("heartbeat ") and rng.random() < rate:
             continue
         else:
