@@ -182,7 +182,7 @@ class Injection:
                 at(fault.at, self._action(fault, "silenced", lambda n: self.run.controllers[n].crash()))
                 at(fault.end, self._action(fault, None, lambda n: self.run.controllers[n].resume()))
             elif fault.kind == "restart" and fault.target in self.run.controllers:
-                at(fault.at, self._action(fault, "killed", lambda n: kill(self.run, n)))
+                at(fault.at, self._action(fault, "killed", self._kill))
                 at(fault.end, self._action(fault, "restarted", self._restart))
 
     def _action(self, fault: Fault, counted: str | None, do: Callable[[str], None]) -> Callable[[], None]:
@@ -192,7 +192,14 @@ class Injection:
             do(fault.target)
         return act
 
+    def _kill(self, name: str) -> None:
+        if not self.run.controllers[name].suspended:  # (killed already, by an overlapping fault)
+            kill(self.run, name)
+
     def _restart(self, name: str) -> None:
+        """Start the controller's process again; one that runs (an overlapping fault restarted
+        it already) dies first, as a process restarted by its service manager does."""
+        self._kill(name)
         restart(self.run, name, self.sinks[name], self._write)
         self.restarted.add(name)
         self._wrap(name)

@@ -90,8 +90,8 @@ def hold_problems(run: CellRun, schedule: Schedule) -> list[str]:
     """A machine controller silenced for longer than `hold_bound`, or faulted, while the cell was
     not holding: the cell must hold within the bound.
 
-    A machine silent from before the system controller's own restart until after it: the
-    restarted system cannot have seen the silence begin, so the bound runs from its restart. A
+    A machine silent, or faulted, from before the system controller's own restart until after
+    it: the restarted system cannot have seen it begin, so the bound runs from its restart. A
     machine it knew was up (`SystemController.up_before`) must hold the cell by then; one it
     never heard before is not up yet (the design's rule for a controller that starts: a cell's
     processes start in any order), answered by "waiting for NODE" within the bound instead (or by
@@ -118,10 +118,25 @@ def hold_problems(run: CellRun, schedule: Schedule) -> list[str]:
             continue
         if node and _answered_after_restart(run, node, at, end, system_down, holds, bound):
             continue
+        if not node and _held_after_restart(at, system_down, holds, bound):
+            continue
         after = min((h for h in holds if h >= at), default=None)
         late = "never" if after is None else f"at {after:.3f} s"
         problems.append(f"hold: {what} at {at:.3f} s, the cell held {late} (bound {bound:.3f} s)")
     return problems
+
+
+def _restart_after(at: float, system_down: list[tuple[float, float]]) -> float | None:
+    """When the system came back, if it was down at `at`."""
+    return next((up for down, up in system_down if down <= at <= up), None)
+
+
+def _held_after_restart(at: float, system_down: list[tuple[float, float]], holds: list[float],
+                        bound: float) -> bool:
+    """A machine that faulted while the system was down: the restarted system learns of it from
+    the machine's heartbeat (State fault), so the bound runs from the restart."""
+    restarted = _restart_after(at, system_down)
+    return restarted is not None and any(restarted <= h <= restarted + bound for h in holds)
 
 
 def _answered_after_restart(run: CellRun, node: str, at: float, end: float,
@@ -129,11 +144,11 @@ def _answered_after_restart(run: CellRun, node: str, at: float, end: float,
     """The system was down when `node` fell silent, and once restarted it held the cell within
     `bound` (a node it knew was up), or said it waited for it within `bound` and fired none of the
     node's global transitions until the node was back at `end` (a node it had never heard)."""
-    restarted = next((up for down, up in system_down if down <= at <= up), None)
+    if _held_after_restart(at, system_down, holds, bound):
+        return True
+    restarted = _restart_after(at, system_down)
     if restarted is None:
         return False
-    if any(restarted <= h <= restarted + bound for h in holds):
-        return True
     system = run.system
     if system is not None and node in system.up_before:
         return end <= restarted + bound  # (back within the bound of the restart: nothing to say)

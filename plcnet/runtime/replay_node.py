@@ -323,8 +323,10 @@ class ControllerReplay:
         document = snapshot.controllers[self.name]
         where = f"/snapshot at t={at:.6f} s (the restart of {self.name})"
         try:
+            # Its scan grid begins at the float the run had (the nanoseconds on record round it).
+            origin = float(snapshot.live.get(self.name, {}).get("started_at", at))
             state = opened(document, design_digest(self._plan), self.name, where) if document else None
-            stepped = self._build(origin=at, retained=state)
+            stepped = self._build(origin=origin, retained=state)
         except InputError as exc:
             raise RestartStateError(f"{where}: {exc.message}") from None
         except (KeyError, TypeError, ValueError) as exc:
@@ -332,7 +334,7 @@ class ControllerReplay:
             raise RestartStateError(why) from None
         self.stepped.close()
         self.stepped = stepped
-        self.origin = at
+        self.origin = origin
         return None
 
     def _compare(self, records: list[TraceRecord], index: int) -> Divergence | None:

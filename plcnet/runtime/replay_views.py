@@ -136,6 +136,10 @@ class _Reader:
     # Monitored frames matched with a read that could also have gone unmatched (a first drain's,
     # or one before the monitor listened): a later read of the same content may take one back.
     lenient: dict[FrameKey, deque[_Sent]] = field(default_factory=dict)
+    # Frames unread when its controller was killed and started again, sent within the arrival
+    # window before: on a timed wire still on their way, so the new process may read them (or
+    # not: the old one's port may have had them), never missed.
+    in_flight: dict[FrameKey, deque[_Sent]] = field(default_factory=dict)
     drains: int = 0
 
 
@@ -397,7 +401,8 @@ class InputViews:
     def _restarted(self, snapshot: Snapshot) -> None:
         """Controllers killed and started again: what the old process had not read went with it
         (its port closed), as did what a fault injector on its port still held back (a copy or a
-        delayed frame not yet on the wire); the new one reads from here as a first drain does."""
+        delayed frame not yet on the wire); the new one reads from here as a first drain does, and
+        may read a frame sent shortly before that was still on the wire (`_Reader.in_flight`)."""
         for name in snapshot.controllers:
             # Its copies and delayed frames still held went with its port too.
             held = [due for due in self._due if due[2] == name]
@@ -408,7 +413,12 @@ class InputViews:
             reader = self.readers.get(name)
             if reader is None:
                 continue
-            self.counts.killed += sum(1 for sent in reader.queue if not sent.matched)
+            unread = [sent for sent in reader.queue if not sent.matched]
+            self.counts.killed += len(unread)
+            reader.in_flight = {}
+            for sent in unread:
+                if snapshot.time_ns - sent.time_ns <= self.window_ns:
+                    reader.in_flight.setdefault(sent.key, deque()).append(sent)
             reader.queue.clear()
             reader.by_key.clear()
             reader.pending.clear()
@@ -470,6 +480,9 @@ class InputViews:
                 sent = waiting.popleft() if waiting else None
                 if waiting is not None and not waiting:
                     del reader.by_key[key]
+                if sent is None and reader.in_flight.get(key):
+                    sent = reader.in_flight[key].popleft()  # sent before its restart, arrived after
+                    self.counts.killed -= 1
             if sent is not None:
                 sent.matched = True
                 if sent.monitored and self._needs_no_match(raw, record.time_ns, first):

@@ -71,7 +71,8 @@ def restart(run: CellRun, name: str, sink: MemoryRetain | None,
     if record is not None:
         state = sink.state if sink is not None else None
         document = {} if state is None else envelope(run.plan, design_digest(run.plan), name, state)
-        record(Snapshot(time_ns_of(run.scheduler.now()), RESTART_PART, {name: document}, {}, {}))
+        now = run.scheduler.now()  # the start's float, which the new scan grid begins at
+        record(Snapshot(time_ns_of(now), RESTART_PART, {name: document}, {name: {"started_at": now}}, {}))
     port = controller_port(run.database, name, run.open_bus(bus_node(name)))  # on the run's wire
     node = build_controller(run.plan, name, port, run.scheduler, run.observer)
     if sink is not None and sink.state is not None:

@@ -8,6 +8,7 @@ from typing import NamedTuple
 ROOT = Path(__file__).resolve().parents[2]
 PAPER_CELL = ROOT / "cells" / "robot_cell.yaml"  # the paper's cell (Fig. 1)
 TWO_ROBOT_CELL = ROOT / "cells" / "two_robot_cell.yaml"
+TWO_STEP_LINE = ROOT / "cells" / "two_step_line.yaml"
 
 
 class Budget(NamedTuple):

@@ -14,6 +14,18 @@
   had a steady rate was given as a steady rate of the burst's (91 % of its frames corrupt for the
   whole run: a generated cell held for good, `plcnet fuzz --generated --seed 95 --workpieces 1
   --keep 0,3`); a device's frame faults now all take the regime of its first.
+- Four, on the two-step line with node faults (`plcnet fuzz cells/two_step_line.yaml --faults
+  nodes`, seeds 6, 63, 68 and 87; each passes now):
+  - the hold oracle held a machine's fault against the cell while the system was down; the
+    restarted system holds on it from its restart, as for a silence (seed 6);
+  - two restart windows of one controller overlapped, and the second restarted a running
+    controller with no kill before it (the replay refused it); a restart now kills what runs
+    (seed 63);
+  - a restarted controller's scan grid began, in the replay, at its start rounded to the
+    nanosecond; a silence of exactly 3 heartbeats then held in the run and not in the replay.
+    The restart's `/snapshot` now has the start as the run's float (seed 68);
+  - on the timed wire, a frame sent just before a restart reached the new process, which the
+    replay's input view took for a frame never sent (seed 87).
 """
 
 from __future__ import annotations
@@ -21,7 +33,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from fuzz_cells import PAPER_CELL
+from fuzz_cells import PAPER_CELL, TWO_STEP_LINE
 
 from plcnet.fuzz import runner
 from plcnet.fuzz.campaign import Campaign
@@ -80,3 +92,20 @@ def test_a_device_burst_beside_a_steady_rate_stays_a_steady_rate(tmp_path: Path)
     assert corrupt.duration == 0 and corrupt.rate <= 0.03  # the device's first fault is steady
     assert "burst" not in device_faults(schedule)[corrupt.target]
     assert run_schedule(target, schedule).problems == ()
+
+
+@pytest.mark.parametrize(("seed", "keep", "windows", "injected"), [
+    (6, [0, 1], [(0, 0.0, 0.25), (1, 0.0, 0.0625)], {"killed": 1, "restarted": 1}),
+    (63, [0, 1], [], {"killed": 2, "restarted": 2}),
+    (68, [0, 1, 2, 3], [], {"killed": 1, "restarted": 1, "silenced": 1}),
+    (87, [0, 1, 2], [], {"killed": 2, "restarted": 2}),
+])
+def test_node_faults_on_the_two_step_line_pass(
+    seed: int, keep: list[int], windows, injected, tmp_path: Path
+) -> None:
+    target = prepare(TWO_STEP_LINE)
+    schedule = target.schedule(seed, "nodes").only(keep, windows)
+    outcome = run_schedule(target, schedule, record=tmp_path / "run.mcap")
+    assert outcome.problems == ()
+    assert outcome.verified is True
+    assert {k: v for k, v in dict(outcome.injected).items() if k in injected} == injected

@@ -5,7 +5,8 @@ every controller and emulated device stood when it began. `Snapshot` holds, at o
 
 - `part`: the part it begins (2, 3, ...); or `RESTART_PART` (0): not where a part begins, but
   where the controllers named in `controllers` were killed and started again, each from the
-  document in it (an empty object: a cold start), with nothing `live` (a new process);
+  document in it (an empty object: a cold start), `live` holding only when each started
+  (`started_at`, the run's clock as the float it had: a new process remembers nothing else);
 - `controllers`: each controller's retained state, as the document a restarted controller reloads
   (`plcnet.control.retain.envelope`: format, cell, design, controller, state);
 - `live`: what each running controller holds beyond that and a restart forgets (the input image,
