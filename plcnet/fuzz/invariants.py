@@ -91,7 +91,8 @@ def hold_problems(run: CellRun, schedule: Schedule) -> list[str]:
     not holding: the cell must hold within the bound.
 
     A machine silent, or faulted, from before the system controller's own restart until after
-    it: the restarted system cannot have seen it begin, so the bound runs from its restart. A
+    it (the system down then, or gone down before the bound was up): the restarted system cannot
+    have seen it begin, so the bound runs from its restart. A
     machine it knew was up (`SystemController.up_before`) must hold the cell by then; one it
     never heard before is not up yet (the design's rule for a controller that starts: a cell's
     processes start in any order), answered by "waiting for NODE" within the bound instead (or by
@@ -126,27 +127,29 @@ def hold_problems(run: CellRun, schedule: Schedule) -> list[str]:
     return problems
 
 
-def _restart_after(at: float, system_down: list[tuple[float, float]]) -> float | None:
-    """When the system came back, if it was down at `at`."""
-    return next((up for down, up in system_down if down <= at <= up), None)
+def _restart_after(at: float, system_down: list[tuple[float, float]], bound: float) -> float | None:
+    """When the system came back, if it was down at `at` or went down within `bound` after it
+    (before it had to hold: what it had seen of the silence or fault went with it)."""
+    return next((up for down, up in system_down if down <= at + bound and at <= up), None)
 
 
 def _held_after_restart(at: float, system_down: list[tuple[float, float]], holds: list[float],
                         bound: float) -> bool:
     """A machine that faulted while the system was down: the restarted system learns of it from
     the machine's heartbeat (State fault), so the bound runs from the restart."""
-    restarted = _restart_after(at, system_down)
+    restarted = _restart_after(at, system_down, bound)
     return restarted is not None and any(restarted <= h <= restarted + bound for h in holds)
 
 
 def _answered_after_restart(run: CellRun, node: str, at: float, end: float,
                             system_down: list[tuple[float, float]], holds: list[float], bound: float) -> bool:
-    """The system was down when `node` fell silent, and once restarted it held the cell within
+    """The system was down when `node` fell silent (or went down before it had to hold), and once
+    restarted it held the cell within
     `bound` (a node it knew was up), or said it waited for it within `bound` and fired none of the
     node's global transitions until the node was back at `end` (a node it had never heard)."""
     if _held_after_restart(at, system_down, holds, bound):
         return True
-    restarted = _restart_after(at, system_down)
+    restarted = _restart_after(at, system_down, bound)
     if restarted is None:
         return False
     system = run.system

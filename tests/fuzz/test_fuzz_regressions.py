@@ -26,6 +26,10 @@
     The restart's `/snapshot` now has the start as the run's float (seed 68);
   - on the timed wire, a frame sent just before a restart reached the new process, which the
     replay's input view took for a frame never sent (seed 87).
+- The hold oracle held R's silence against the cell when the system controller died 0.15 s into
+  it, before it had to hold, and came back 30 ms later: the restarted system cannot have seen the
+  silence begin either (`plcnet fuzz cells/robot_cell.yaml --seed 196 --faults nodes --keep
+  1@0-0.0625,2@0-0.5`).
 """
 
 from __future__ import annotations
@@ -109,3 +113,14 @@ def test_node_faults_on_the_two_step_line_pass(
     assert outcome.problems == ()
     assert outcome.verified is True
     assert {k: v for k, v in dict(outcome.injected).items() if k in injected} == injected
+
+
+def test_a_silence_the_system_died_in_before_it_had_to_hold_counts_from_its_restart(tmp_path: Path) -> None:
+    target = prepare(PAPER_CELL)
+    schedule = target.schedule(196, "nodes").only([1, 2], [(1, 0.0, 0.0625), (2, 0.0, 0.5)])
+    silent, restart = sorted(schedule.faults, key=lambda f: f.kind)  # bus_off, restart
+    assert (restart.kind, restart.target, silent.kind, silent.target) == ("restart", "system", "bus_off", "R")
+    assert silent.at < restart.at < silent.at + hold_bound(target.plan)  # died before it had to hold
+    outcome = run_schedule(target, schedule, record=tmp_path / "run.mcap")
+    assert outcome.problems == ()
+    assert outcome.verified is True
