@@ -92,12 +92,12 @@ def hold_problems(run: CellRun, schedule: Schedule) -> list[str]:
 
     A machine silent, or faulted, from before the system controller's own restart until after
     it (the system down then, or gone down before the bound was up): the restarted system cannot
-    have seen it begin, so the bound runs from its restart. A
-    machine it knew was up (`SystemController.up_before`) must hold the cell by then; one it
-    never heard before is not up yet (the design's rule for a controller that starts: a cell's
-    processes start in any order), answered by "waiting for NODE" within the bound instead (or by
-    nothing, if the node is back within the bound of the restart), provided no global transition
-    of that node fires until it is back (none can without its Report).
+    have seen it begin, so the bound runs from its restart. A machine it knew was up
+    (`SystemController.up_before`) must hold the cell by then; one it never heard before is not
+    up yet (the design's rule for a controller that starts: a cell's processes start in any
+    order), answered by "waiting for NODE" within the bound instead (or by nothing, if the node is
+    back within the bound of the restart), provided no global transition of that node fires until
+    it is back (none can without its Report).
     """
     plan = run.plan
     if run.system is None:
@@ -144,9 +144,9 @@ def _held_after_restart(at: float, system_down: list[tuple[float, float]], holds
 def _answered_after_restart(run: CellRun, node: str, at: float, end: float,
                             system_down: list[tuple[float, float]], holds: list[float], bound: float) -> bool:
     """The system was down when `node` fell silent (or went down before it had to hold), and once
-    restarted it held the cell within
-    `bound` (a node it knew was up), or said it waited for it within `bound` and fired none of the
-    node's global transitions until the node was back at `end` (a node it had never heard)."""
+    restarted it held the cell within `bound` (a node it knew was up), or said it waited for it
+    within `bound` and fired none of the node's global transitions until the node was back at
+    `end` (a node it had never heard)."""
     if _held_after_restart(at, system_down, holds, bound):
         return True
     restarted = _restart_after(at, system_down, bound)
