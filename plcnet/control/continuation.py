@@ -68,6 +68,7 @@ def _machine(node: MachineController) -> dict[str, Any]:
         "rejoining": node.rejoining,
         "held": {"fires": [dict(s) for s in fires], "releases": [dict(s) for s in releases],
                  "syncs": [[sender, dict(s)] for sender, s in syncs]},
+        "resync": node._resync,  # the system's ask for its reports, not served yet (rejoining)
         "pending_since": {gid: p.since for gid, p in node.participant.pending.items()},
     }
 
@@ -123,6 +124,7 @@ def _continue_machine(node: MachineController, live: dict[str, Any]) -> None:
     held = live["held"]
     node._held_inputs = ([dict(s) for s in held["fires"]], [dict(s) for s in held["releases"]],
                          [(str(sender), dict(s)) for sender, s in held["syncs"]])
+    node._resync = bool(live.get("resync", False))  # (snapshots made before it was kept: none)
     pending = node.participant.pending
     for gid, since in live["pending_since"].items():
         pending[gid].since = float(since)

@@ -231,7 +231,6 @@ class MachineController(ControllerNode):
 
     def _read(self, now: float, frames: list[Frame]) -> tuple[list, list, list]:
         fires, releases, syncs = [], [], []
-        self._resync = False
         for frame in frames:
             parsed = parse_message_name(frame.name)
             if parsed is None:
@@ -248,7 +247,7 @@ class MachineController(ControllerNode):
             elif function is Function.RELEASE:
                 releases.append(frame.signals)
             elif function is Function.RESYNC and frame.signals.get("Node") == self.me.node_id:
-                self._resync = True
+                self._resync = True  # until served: one that comes while it rejoins waits for it
             elif function is Function.SYNC and frame.signals.get("Peer") == self.me.node_id:
                 syncs.append((frame.sender, frame.signals))
         return fires, releases, syncs
@@ -341,6 +340,7 @@ class MachineController(ControllerNode):
                     self.fires_done += 1
                     self._commit(part, spec.gid)
         if self._resync:
+            self._resync = False
             for gid, seq in self.participant.pending_reports():
                 self._report(gid, seq)
         for signals_ in releases:

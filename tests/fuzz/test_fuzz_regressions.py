@@ -30,6 +30,11 @@
   it, before it had to hold, and came back 30 ms later: the restarted system cannot have seen the
   silence begin either (`plcnet fuzz cells/robot_cell.yaml --seed 196 --faults nodes --keep
   1@0-0.0625,2@0-0.5`).
+- A machine controller restarted from its retained state dropped the system's Resync (send your
+  reports again) that came while it rejoined, and the round it had reported before its death
+  never fired: the cell stopped, not holding (`plcnet fuzz --generated --seed 34 --faults nodes
+  --keep 0@0.75-1,1`: the system, then the robot Arm_20, killed and restarted). The ask is kept
+  until served, and in the live state of a rotated recording's snapshot.
 """
 
 from __future__ import annotations
@@ -124,3 +129,14 @@ def test_a_silence_the_system_died_in_before_it_had_to_hold_counts_from_its_rest
     outcome = run_schedule(target, schedule, record=tmp_path / "run.mcap")
     assert outcome.problems == ()
     assert outcome.verified is True
+
+
+def test_a_resync_that_comes_while_a_restarted_controller_rejoins_is_served(tmp_path: Path) -> None:
+    campaign = Campaign([], generated=True, workpieces=3, out=tmp_path, verify=False)
+    target = campaign.target(34)
+    assert target is not None
+    schedule = target.schedule(34, "nodes").only([0, 1], [(0, 0.75, 1.0)])
+    assert [(f.kind, f.target) for f in schedule.faults] == [("restart", "system"), ("restart", "Arm_20")]
+    outcome = run_schedule(target, schedule, record=tmp_path / "run.mcap")
+    assert outcome.problems == ()
+    assert outcome.workpieces >= 3 and outcome.verified is True

@@ -267,7 +267,6 @@ void plc_machine_scan(plc_node *node, const plc_frame *frames, int n) {
     double now = node->now;
     int fires[PLC_QUEUE], releases[PLC_QUEUE], syncs[PLC_QUEUE];
     int nfires = 0, nreleases = 0, nsyncs = 0;
-    node->resync = 0;
     for (int i = 0; i < n; i++) {
         const plc_frame *f = &frames[i];
         int m = f->message;
@@ -366,6 +365,7 @@ void plc_machine_scan(plc_node *node, const plc_frame *frames, int n) {
         }
     }
     if (node->resync) {
+        node->resync = 0; /* kept until served, as the Python controller keeps it */
         /* pending coordinated reports, in the order they were made */
         int order[PLC_NGLOBALS_MAX];
         int no = 0;
