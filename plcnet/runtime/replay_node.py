@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import json
 from collections import deque
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from functools import partial
 from typing import Any
@@ -66,7 +66,7 @@ from plcnet.trace.records import (
     Snapshot,
     TraceRecord,
 )
-from plcnet.trace.replay import LIFE_EVENTS, OPERATOR_EVENTS, RecordGroup, owner, seconds
+from plcnet.trace.replay import LIFE_EVENTS, OPERATOR_EVENTS, RecordGroup, seconds
 
 SILENCE_EVENTS = frozenset({EventKind.CRASH, EventKind.RECOVER})  # logged outside scans
 TIMER_SLACK_S = 1e-6  # a recorded time is rounded to the nanosecond; timers due that close run first
@@ -263,12 +263,9 @@ class ControllerReplay:
 
     # -- one time step of the recording ------------------------------------------------------
 
-    def step(self, records: Sequence[TraceRecord]) -> Divergence | None:
+    def step(self, records: RecordGroup) -> Divergence | None:
         """Replay this controller's records of one recorded time (in file order)."""
-        if isinstance(records, RecordGroup):
-            mine = records.of(self.name)
-        else:
-            mine = [r for r in records if owner(r) == self.name or type(r) is Snapshot]
+        mine = records.of(self.name)
         for index, record in enumerate(mine):
             self._advance(record.time_ns)
             divergence: Divergence | None = None
