@@ -30,6 +30,7 @@ import math
 import random
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 from plcnet.cell.model import Cell, Machine
@@ -89,7 +90,7 @@ class FaultPlan:
                 factor *= k
         return factor
 
-    @property
+    @cached_property  # asked at every frame a device sends
     def touches_frames(self) -> bool:
         return any(p > 0 for p in (self.drop, self.corrupt, self.duplicate, self.delay))
 

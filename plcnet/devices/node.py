@@ -247,7 +247,7 @@ class DeviceNode:
                 return False
             if plan.duplicate and rng.random() < plan.duplicate:
                 self.frame_faults["duplicated"] += 1
-                self._send(msg, wake)
+                self._send(_copy(msg, msg.data), wake)  # two frames on the wire, each its own
         self._send(msg, wake)
         return intact
 
@@ -266,7 +266,7 @@ class DeviceNode:
         if self.crashed or self.closed:
             return
         now = self.scheduler.now()
-        if self.port.send_raw(_copy(msg, msg.data), self.status_name, wake):
+        if self.port.send_raw(msg, self.status_name, wake):
             self.last_status_sent = msg
             for tap in self.taps:
                 tap(self.name, "tx", msg, now)

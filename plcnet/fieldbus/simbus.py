@@ -186,6 +186,10 @@ class SimWire:
         self._idle_at = 0.0  # when the wire is free for the next frame
         self._on_wire: _Transmission | None = None
         self._start_armed = False
+        # Nodes with frames waiting to send, and the last that began to wait: when it is the only
+        # one, it has the wire next without a look at every node.
+        self._waiting = 0
+        self._last_waiting: SimBus | None = None
         self._errors_due: list[list[int | None]] = []  # [frame id or None for any, how many]
         self._frames = self._error_frames = self._losses = 0
         self._busy_s = 0.0
@@ -224,7 +228,9 @@ class SimWire:
             if bus in self._nodes:
                 self._nodes.remove(bus)
             self._routes.clear()
-            bus.tx.clear()
+            if bus.tx:
+                self._waiting -= 1
+                bus.tx.clear()
             empty = not self._nodes
         if empty:
             with SimWire._named_lock:
@@ -252,6 +258,9 @@ class SimWire:
             if self.bitrate == 0:
                 self._deliver(frame, bus)
                 return
+            if not bus.tx:
+                self._waiting += 1
+                self._last_waiting = bus
             bus.tx.append(frame)
             if self._on_wire is None:
                 self._start_soon()
@@ -270,15 +279,22 @@ class SimWire:
             self._start_armed = False
             if self._on_wire is not None:
                 return
-            heads = [node for node in self._nodes if node.tx]
-            if not heads:
+            if not self._waiting:
                 return
-            if len(heads) == 1:  # the usual case: one frame waits, and it has the wire when free
-                sender = heads[0]
+            sender = self._last_waiting
+            if self._waiting == 1 and sender is not None and sender.tx:  # the usual case: one waits
                 frame = sender.tx[0]
                 start = max(self._idle_at, frame.queued_at)
             else:
-                frame, sender, start = self._arbitrate(heads)
+                heads = [node for node in self._nodes if node.tx]
+                if not heads:
+                    return
+                if len(heads) == 1:  # one frame waits, and it has the wire when free
+                    sender = heads[0]
+                    frame = sender.tx[0]
+                    start = max(self._idle_at, frame.queued_at)
+                else:
+                    frame, sender, start = self._arbitrate(heads)
             frame.started_at = start
             duration = self._duration(frame)
             destroyed = self._destroyed(frame)
@@ -334,8 +350,11 @@ class SimWire:
             if done is None:
                 return
             if not done.destroyed:  # a destroyed frame stays first in its sender's queue: resent
-                if done.sender.tx and done.sender.tx[0] is done.frame:  # (a sender that left: gone)
-                    done.sender.tx.popleft()
+                queue = done.sender.tx
+                if queue and queue[0] is done.frame:  # (a sender that left: gone)
+                    queue.popleft()
+                    if not queue:
+                        self._waiting -= 1
                 done.frame.timestamp = done.end
                 self._deliver(done.frame, done.sender)
             self._start()
