@@ -50,7 +50,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.stream_reader import CRCValidationError, StreamReader
 from mcap.summary import Summary
 
 from plcnet.errors import InputError
@@ -61,6 +61,8 @@ from plcnet.trace.streams import stream_name
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 RECORD_HEADER = 9  # an MCAP record's opcode (1 byte) and length (8 bytes)
 CHUNK_OPCODE = 0x06
+FOOTER_OPCODE = 0x02
+FOOTER_LENGTH = RECORD_HEADER + 8 + 8 + 4  # summary start, summary offset start, summary CRC
 
 # What mcap and its decompressors raise on a file that ends early or is damaged; which of the two
 # it was is decided from where the file ends (see `TraceReader._is_cut`). A damaged length field
@@ -191,6 +193,9 @@ class _Layout:
 def _damage(exc: BaseException) -> str:
     if isinstance(exc, MemoryError | OverflowError):
         return "a length field in it claims more bytes than the file holds"
+    if isinstance(exc, CRCValidationError) and isinstance(exc.record, DataEnd):
+        # every chunk passed its own CRC: what changed lies between them (a message index, ...)
+        return "the data section fails its CRC (a byte outside every chunk changed)"
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
@@ -580,6 +585,7 @@ class TraceReader:
         records themselves are read then)."""
         if not self._finished(file, _size(file)):
             return None
+        self._check_summary_crc(file)
         file.seek(0)
         try:
             return make_reader(file).get_summary()
@@ -618,6 +624,30 @@ class TraceReader:
             except _READ_ERRORS:
                 known_to = begin
             return _Layout(list(spans), [span[1] for span in spans.values()], spans, known_to, counted)
+
+    def _check_summary_crc(self, file: IO[bytes]) -> None:
+        """The summary section and the footer's fields before it against the footer's CRC (mcap's
+        reader checks none): a summary damaged in place is an error, not an index read as true.
+        For a finished file only (a cut one has no footer)."""
+        size = _size(file)
+        if size < len(MCAP_MAGIC) * 2 + FOOTER_LENGTH:
+            raise CorruptRecording(self.path, "too short for a footer before the closing magic", offset=0)
+        file.seek(size - len(MCAP_MAGIC) - FOOTER_LENGTH)
+        footer = file.read(FOOTER_LENGTH)
+        length = int.from_bytes(footer[1:RECORD_HEADER], "little")
+        if footer[0] != FOOTER_OPCODE or length != FOOTER_LENGTH - RECORD_HEADER:
+            raise CorruptRecording(self.path, "no footer record before the closing magic",
+                                   offset=size - len(MCAP_MAGIC) - FOOTER_LENGTH)
+        summary_start = int.from_bytes(footer[9:17], "little")
+        expected = int.from_bytes(footer[25:29], "little")
+        if not expected:
+            return  # a writer that wrote no CRC
+        if not len(MCAP_MAGIC) <= summary_start <= size - len(MCAP_MAGIC) - FOOTER_LENGTH:
+            summary_start = size - len(MCAP_MAGIC) - FOOTER_LENGTH  # a start out of the file: damaged
+        file.seek(summary_start)
+        covered = file.read(size - len(MCAP_MAGIC) - FOOTER_LENGTH - summary_start) + footer[:25]
+        if zlib.crc32(covered) != expected:
+            raise CorruptRecording(self.path, "the summary section fails its CRC", offset=summary_start)
 
     def _check_chunk_places(self, file: IO[bytes], summary: Summary) -> None:
         """Each chunk the summary indexes is a chunk record of its length where the index says: a

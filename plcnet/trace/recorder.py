@@ -115,8 +115,11 @@ class Recorder:
         self._owns_file = isinstance(path, (str, os.PathLike))
         # _raw: an unbuffered file handed in, written through a buffer of our own
         self.path, self._file, self._raw = _output(path)
-        # the chunks are closed by the channels, after the batches in progress (see codec.writer)
-        self._writer = Writer(self._file, chunk_size=UNCHUNKED_BY_SIZE, compression=compression)
+        # the chunks are closed by the channels, after the batches in progress (see codec.writer);
+        # the data section's CRC covers what no chunk CRC does (message indexes, attachments'
+        # framing), so a flipped byte anywhere in a finished file is found (`TraceReader`)
+        self._writer = Writer(self._file, chunk_size=UNCHUNKED_BY_SIZE, compression=compression,
+                              enable_data_crcs=True)
         self._pending = 0
         self._closed = False
         self.messages_written = 0

@@ -275,3 +275,74 @@ def test_messages_the_summary_counts_but_the_data_lacks_are_damage(tmp_path: Pat
     path.write_bytes(bytes(data))
     with pytest.raises(CorruptRecording, match="the data section holds 7 messages, its summary counts 8"):
         list(TraceReader(path).records(NetFiring))
+
+
+def _footer(path: Path) -> tuple[int, int]:
+    """(summary start, footer start) of a finished recording: its last 37 bytes are the footer
+    record (opcode, length, two offsets and a CRC) and the closing magic."""
+    data = path.read_bytes()
+    footer = len(data) - 8 - 29
+    assert data[footer] == 0x02
+    return int.from_bytes(data[footer + 9:footer + 17], "little"), footer
+
+
+def test_a_byte_changed_between_the_chunks_is_damage(
+    run_recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A chunk's message indexes follow it, covered by no chunk's CRC: the data section's CRC,
+    which the recorder writes, finds the change."""
+    chunk = chunk_layout(run_recording)[0]
+    data = bytearray(run_recording.read_bytes())
+    assert data[chunk.end] == 0x07  # a message index record
+    data[chunk.end + 20] ^= 0x01
+    damaged = tmp_path / "index.mcap"
+    damaged.write_bytes(bytes(data))
+    for err in one_line_refusals(damaged, capsys):
+        assert "the data section fails its CRC" in err, err
+
+
+def test_a_byte_changed_in_the_summary_or_the_footer_is_damage(
+    run_recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The summary repeats the schemas and channels and indexes the chunks: a change there is
+    damage (its CRC in the footer), never an index taken as true; so is a footer that is gone."""
+    summary, footer = _footer(run_recording)
+    summary_crc = "the summary section fails its CRC"
+    cases = {
+        "summary": ((summary + footer) // 2, f"corrupt record at byte {summary}: {summary_crc}"),
+        "footer's summary start": (footer + 9, summary_crc),
+        "footer's opcode": (footer, f"corrupt record at byte {footer}: no footer record before the closing"),
+    }
+    for where, (offset, expected) in cases.items():
+        data = bytearray(run_recording.read_bytes())
+        data[offset] ^= 0x10
+        damaged = tmp_path / "summary.mcap"
+        damaged.write_bytes(bytes(data))
+        for err in one_line_refusals(damaged, capsys):
+            assert expected in err, (where, err)
+
+
+def test_no_changed_byte_anywhere_in_a_recording_verifies(
+    run_recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Seeded places over the whole file (and its last records, byte by byte in steps), one bit
+    flipped at each: `replay --verify` never exits 0 and says why in one line, 2 for damage, 1 for
+    a mismatch or a file that reads as cut (its closing magic changed)."""
+    import random
+
+    size = run_recording.stat().st_size
+    rng = random.Random(13)
+    _, footer = _footer(run_recording)
+    places = sorted({rng.randrange(size) for _ in range(16)} | set(range(footer - 40, size, 5)))
+    for offset in places:
+        data = bytearray(run_recording.read_bytes())
+        data[offset] ^= 1 << rng.randrange(8)
+        damaged = tmp_path / "flipped.mcap"
+        damaged.write_bytes(bytes(data))
+        capsys.readouterr()
+        code = main(["replay", str(damaged), "--verify"])
+        err = capsys.readouterr().err
+        assert code in (1, 2), (offset, code, err)
+        assert len(err.splitlines()) == 1, (offset, err)
+        if code == 1:
+            assert "truncated" in err or "mismatch" in err or "differ" in err, (offset, err)
