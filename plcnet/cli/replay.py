@@ -2,14 +2,14 @@
 
 - `--verify` (the default): rebuild the cell from the recording's attachments, re-execute every
   recorded controller on the simulated clock from its recorded inputs, and compare every frame it
-  sends, every firing, gate change and rejection with the recording, in order (heartbeats: every
-  signal but their scan timing); and check the recording's views against each other: every frame
-  a scan read was on the bus, sent before it by another node, every frame on the bus a controller
-  receives was read by exactly one of its scans (or was in flight at the end, drained stale when
-  a crashed controller resumed, or sent before the file began), and the decoded signals are those
-  of the frames. The first line says what the cross-checks compared, the last what the
+  sends, every firing, gate change, rejection and event it logs with the recording, in order
+  (heartbeats: every signal but their scan timing); and check the recording's views against each
+  other: every frame a scan read was on the bus, sent before it by another node, every frame on the
+  bus a controller receives was read by exactly one of its scans (or was in flight at the end,
+  drained stale when a crashed controller resumed, or sent before the file began), and the decoded
+  signals are those of the frames. The first line says what the cross-checks compared, the last what the
   re-execution compared: scans (cycles with work: the recorded scans that read frames or acted,
-  not every cycle), frames sent byte for byte, heartbeat states and firings.
+  not every cycle), frames sent byte for byte, heartbeat states, events and firings.
 - `--external NODE=PROGRAM` (repeatable, with `--verify` of one recording): controller NODE is
   re-executed by `PROGRAM --lockstep` (the command split as a shell would) over the lockstep
   protocol (`plcnet.control.lockstep`) instead of plcnet's own, and compared the same way; the

@@ -137,11 +137,12 @@ class VerifyReport:
         counts = self.counts.values()
         scans, frames = sum(c.scans for c in counts), sum(c.frames for c in counts)
         beats, firings = sum(c.heartbeats for c in counts), sum(c.firings for c in counts)
+        events = sum(c.events for c in counts)
         by = f" ({', '.join(self.external)} by external programs)" if self.external else ""
         return (
             f"{self.path}: {', '.join(self.nodes)} re-executed{by} to t={self.end_time:.3f} s: "
             f"{plural(scans, 'scan')} ({CYCLES_WITH_WORK}), {plural(frames, 'frame')} sent byte for byte, "
-            f"{plural(beats, 'heartbeat state')}, {plural(firings, 'firing')}"
+            f"{plural(beats, 'heartbeat state')}, {plural(events, 'event')}, {plural(firings, 'firing')}"
         )
 
     def views_line(self) -> str:
@@ -316,6 +317,7 @@ def verify_recording(
         for name, replay in controllers.items():
             if name in live:
                 continue_live(replay.stepped.node, live[name])
+                replay.capture.events.clear()  # what its rebuild logged: the run's process went on
     except (KeyError, TypeError, ValueError) as exc:
         for replay in controllers.values():
             replay.close()
@@ -345,10 +347,16 @@ def verify_recording(
     divergence: Divergence | None = None
     end = 0.0
     try:
-        for group in run.groups(*REPLAYED, FrameFate, Snapshot, *kinds):
+        groups = run.groups(*REPLAYED, FrameFate, Snapshot, *kinds)
+        for group in groups:
             end = seconds(group[0].time_ns)
             divergence = _first(replayer.step(group) for replayer in replayers)
             if divergence is not None:
+                # Read on, comparing nothing: where the file is damaged further on, the damage is
+                # the answer (a record the reader could not take changes what comes before it in
+                # log-time order, as batches are written after the messages of their times).
+                for _ in groups:
+                    pass
                 break
         else:
             truncated = run.truncation is not None

@@ -19,8 +19,10 @@ Compared in order, each stream on its own, what the re-execution produces ("expe
 the recording holds ("found"): every frame it sent, byte for byte (counters and CRCs included; in
 recordings made before scan timings were recorded, metadata without `scan_timing`, heartbeats every
 signal but their scan timing, `Lateness` and `Overruns`, and the CRC over them),
-every firing (transition, global id, marking after), every gate change (`/net/gates`) and every
-frame its endpoint rejected (`/can/rejected`: reason, detail and the frame).
+every firing (transition, global id, marking after), every gate change (`/net/gates`), every
+frame its endpoint rejected (`/can/rejected`: reason, detail and the frame) and every event it
+logged (`/cell/events`: kind, text and fields, but a traceback's, and time; not its start, stop,
+falling silent and running again, which the replay itself steps).
 
 The controller may be another program's (`plcnet.runtime.replay_external`): it is stepped the same
 way, over the lockstep protocol, and compared by the same code (a rejection on its reason and frame).
@@ -69,6 +71,8 @@ from plcnet.trace.records import (
 from plcnet.trace.replay import LIFE_EVENTS, OPERATOR_EVENTS, RecordGroup, seconds
 
 SILENCE_EVENTS = frozenset({EventKind.CRASH, EventKind.RECOVER})  # logged outside scans
+STEPPED_EVENTS = LIFE_EVENTS | SILENCE_EVENTS  # what the replay's stepping logs, not compared
+UNCOMPARED_FIELDS = frozenset({"traceback"})  # where the code ran: the replay's, not the run's
 TIMER_SLACK_S = 1e-6  # a recorded time is rounded to the nanosecond; timers due that close run first
 GRID_SNAP_S = 1e-6  # a simulated-clock time this close to a scan deadline is that deadline
 # What an old recording's heartbeats are not compared on: scan timing, not recorded per scan then.
@@ -77,6 +81,7 @@ HEARTBEAT_TIMING = frozenset({"Lateness", "Overruns", CRC})
 FRAMES, FIRINGS = CanFrame.TOPIC.topic, NetFiring.TOPIC.topic
 INPUTS = ControlInputs.TOPIC.topic
 GATES, REJECTED = NetGate.TOPIC.topic, CanRejected.TOPIC.topic
+EVENTS = CellEvent.TOPIC.topic
 
 
 class RestartStateError(InputError):
@@ -104,6 +109,19 @@ class Gate:
 
 
 @dataclass(frozen=True)
+class Event:
+    time: float
+    kind: str
+    text: str
+    fields: tuple[tuple[str, str], ...]  # sorted, as text; UNCOMPARED_FIELDS left out
+
+    @classmethod
+    def of(cls, time: float, kind: str, text: str, fields: Mapping[str, Any]) -> Event:
+        kept = tuple(sorted((str(k), str(v)) for k, v in fields.items() if k not in UNCOMPARED_FIELDS))
+        return cls(time, str(kind), text, kept)
+
+
+@dataclass(frozen=True)
 class Rejection:
     time: float
     reason: str
@@ -122,6 +140,7 @@ class NodeCounts:
     firings: int = 0
     gates: int = 0
     rejections: int = 0
+    events: int = 0
 
 
 class _Capture(NullObserver):
@@ -132,6 +151,7 @@ class _Capture(NullObserver):
         self.out: deque[Output] = deque()
         self.gates: deque[Gate] = deque()
         self.rejections: deque[Rejection] = deque()
+        self.events: deque[Event] = deque()
 
     def firing(self, time: float, node: str, firing: Firing, gid: str | None) -> None:
         marking = tuple(p for p in self.places if p in firing.marking)
@@ -146,6 +166,10 @@ class _Capture(NullObserver):
 
     def rejected(self, time: float, node: str, msg: can.Message, reason: str, detail: str | None) -> None:
         self.rejections.append(Rejection(time, reason, detail, msg))
+
+    def event(self, time: float, kind: str, node: str, text: str, **fields: Any) -> None:
+        if kind not in STEPPED_EVENTS:
+            self.events.append(Event.of(time, kind, text, fields))
 
 
 class ControllerReplay:
@@ -288,6 +312,8 @@ class ControllerReplay:
                     divergence = self._extra()
                     if divergence is None:
                         self._scan(record.time_ns, (), _reset_follows(mine, index))
+                if divergence is None and record.kind not in STEPPED_EVENTS and not self.external:
+                    divergence = self._compare_event(record)
             elif isinstance(record, CanFrame | NetFiring):
                 divergence = self._compare(mine, index)
             elif isinstance(record, NetGate):
@@ -377,6 +403,16 @@ class ControllerReplay:
         self.counts.rejections += 1
         return None
 
+    def _compare_event(self, record: CellEvent) -> Divergence | None:
+        got = self.capture.events.popleft() if self.capture.events else None
+        time = seconds(record.time_ns)
+        found = Event.of(time, record.kind, record.text, record.fields)
+        same = got is not None and (got.kind, got.text, got.fields) == (found.kind, found.text, found.fields)
+        if not same or abs(got.time - time) > 1e-9:
+            return Divergence(time, self.name, EVENTS, _event(got), _event(found))
+        self.counts.events += 1
+        return None
+
     def _is_heartbeat(self, msg: can.Message) -> bool:
         name = self.describe.name(msg)
         return name is not None and function_of(name) is Function.HEARTBEAT
@@ -408,6 +444,9 @@ class ControllerReplay:
         if capture.rejections:
             rejection = capture.rejections[0]
             return Divergence(rejection.time, self.name, REJECTED, self._rejection(rejection), "nothing")
+        if capture.events and not self.external:
+            event = capture.events[0]
+            return Divergence(event.time, self.name, EVENTS, _event(event), "nothing")
         return None
 
     def finish(self, truncated: bool) -> Divergence | None:
@@ -442,6 +481,13 @@ def _gate(item: Gate | None) -> str:
     if item is None:
         return "nothing"
     return f"gate {item.signal}={json.dumps(item.value)} at t={item.time:.6f} s"
+
+
+def _event(item: Event | None) -> str:
+    if item is None:
+        return "nothing"
+    fields = "".join(f" {k}={v}" for k, v in item.fields)
+    return f"{item.kind} event {item.text!r}{fields} at t={item.time:.6f} s"
 
 
 def _without(signals: dict[str, Any], names: frozenset[str]) -> dict[str, Any]:

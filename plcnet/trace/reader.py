@@ -474,6 +474,12 @@ class TraceReader:
                                 self.path, _damage(exc), topic=info.topic, log_time_ns=stamp
                             )
                             break
+                        own = getattr(value, "time_ns", stamp)  # a record's own time (plcnet's topics)
+                        if own != stamp:
+                            damaged = CorruptRecording(
+                                self.path, f"the record's own time {_time_text(own)} is not its "
+                                f"message's log time", topic=info.topic, log_time_ns=stamp)
+                            break
                         if stamp < latest:
                             ordered = False
                         latest = max(latest, stamp)

@@ -54,7 +54,7 @@ def test_the_run_summary_counts_each_global_firing_once_and_says_what_scans_are(
     verified = capsys.readouterr().out
     assert code == 0, verified
     assert re.search(r": \d+ scans \(cycles with work\), \d+ frames sent byte for byte, "
-                     r"\d+ heartbeat states, \d+ firings match the recording$", verified.strip())
+                     r"\d+ heartbeat states, \d+ events, \d+ firings match the recording$", verified.strip())
 
 
 @pytest.mark.parametrize(

@@ -346,3 +346,48 @@ def test_no_changed_byte_anywhere_in_a_recording_verifies(
         assert len(err.splitlines()) == 1, (offset, err)
         if code == 1:
             assert "truncated" in err or "mismatch" in err or "differ" in err, (offset, err)
+
+
+def test_a_record_whose_own_time_is_not_its_log_time_is_damage(tmp_path: Path) -> None:
+    """A JSON record carries its time twice: in its message's log time, which orders the file, and
+    in its own timestamp, which the replay compares; two that differ are damage, not one of them."""
+    path = tmp_path / "times.mcap"
+    firings = _firings()
+    with open(path, "wb") as file:
+        writer = Writer(file, compression=CompressionType.NONE)
+        writer.start(profile="", library="test")
+        kind = NetFiring
+        schema = writer.register_schema(kind.TOPIC.schema_name, "jsonschema", kind.TOPIC.schema_bytes())
+        channel = writer.register_channel(kind.TOPIC.topic, "json", schema)
+        for index, record in enumerate(firings):
+            log_time = record.time_ns + (5_000_000 if index == 4 else 0)
+            writer.add_message(channel, log_time, record.json_bytes(), log_time)
+        writer.finish()
+    transitions, error = _read_until_error(TraceReader(path))
+    assert transitions == ["t0", "t1", "t2", "t3"]
+    assert error.topic == "/net/firings" and error.log_time_ns == firings[4].time_ns + 5_000_000
+    assert "the record's own time" in str(error) and "is not its message's log time" in str(error)
+
+
+def test_damage_after_what_it_changes_is_the_answer_not_a_divergence(
+    run_recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A workpiece's JSON record later than its message: the reader stops there, the batches
+    written after it (holding frames of earlier times) are never read, and the replay misses
+    them first. `replay --verify` reads on after the divergence and says the file is damaged."""
+    from plcnet.testing.tamper import tamper
+
+    target = tmp_path / "moved.mcap"
+
+    def later(message: dict) -> dict:
+        stamp = dict(message["timestamp"])
+        stamp["nsec"] = (stamp["nsec"] + 5_000_000) % 1_000_000_000
+        return {**message, "timestamp": stamp}
+
+    done = tamper(run_recording, target, "/cell/workpieces", later, nth=1)
+    capsys.readouterr()
+    assert main(["replay", str(target), "--verify"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1, err
+    where = f"corrupt record on /cell/workpieces at log time {_time(done.time_ns)}"
+    assert f"{where}: the record's own time" in err, err

@@ -97,6 +97,11 @@ def _elsewhere(message: dict[str, Any]) -> dict[str, Any]:
     return {**message, "position": message["position"] + "X"}
 
 
+def _other_words(message: dict[str, Any]) -> dict[str, Any]:
+    """An event that says something else than its controller logged."""
+    return {**message, "text": message["text"] + " twice"}
+
+
 def _one_more_firing(message: dict[str, Any]) -> dict[str, Any]:
     """The machining center's retained state in the snapshot, one firing further than it was."""
     controllers = dict(message["controllers"])
@@ -116,6 +121,7 @@ class Case:
     change: Callable[[Any], Any]
     node: Callable[[Any], str]
     shows_on: tuple[str, ...]
+    nth: int = 20  # which of the matching messages
 
 
 CASES = {
@@ -142,6 +148,9 @@ CASES = {
         lambda m: m["machine"], ("/device/state",)),
     "workpiece": Case(
         "/cell/workpieces", lambda m: True, _elsewhere, lambda m: "plant", ("/cell/workpieces",)),
+    "event": Case(
+        "/cell/events", lambda m: m["node"] in CONTROLLERS and m["kind"] == "global", _other_words,
+        lambda m: m["node"], ("/cell/events",), nth=2),
 }
 
 
@@ -163,7 +172,7 @@ def test_one_changed_message_is_caught_at_its_time(
 ) -> None:
     case = CASES[kind]
     target = tmp_path / "tampered.mcap"
-    done = tamper(recording, target, case.topic, case.change, where=case.where, nth=20)
+    done = tamper(recording, target, case.topic, case.change, where=case.where, nth=case.nth)
     capsys.readouterr()
     assert main(["replay", str(target), "--verify"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
