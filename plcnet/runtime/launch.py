@@ -338,6 +338,8 @@ def _metadata(
     metadata["heartbeat_s"] = repr(run.plan.heartbeat_s)
     metadata["counter_gap"] = str(NODE_COUNTER_GAP)  # the alive-counter step the nodes accepted
     metadata["scan_timing"] = "recorded"  # each scan's timing where it matters (`ControlInputs`)
+    if run.sim_wire is not None and run.sim_wire.bitrate > 0:
+        metadata["wire_timing"] = "recorded"  # each frame's time on the timed wire (`WireTiming`)
     metadata["filters"] = "reads"  # each node's port receives only what it reads (acceptance filters)
     metadata[MONITOR_STAMPS] = RECEIVED  # the bus monitor stamps a frame with when the bus received it
     if run.emulator is not None:  # so a replay re-executes the devices too

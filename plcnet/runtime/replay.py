@@ -81,7 +81,7 @@ from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
 from plcnet.fieldbus.secoc import Authenticator
 from plcnet.runtime.cellrun import SIM_INTERFACE
 from plcnet.runtime.plan import plan_for_cell
-from plcnet.runtime.replay_base import Describer, Divergence, Replayer
+from plcnet.runtime.replay_base import Describer, Divergence, Replayer, SendTimes
 from plcnet.runtime.replay_node import ControllerReplay, NodeCounts, RestartStateError
 from plcnet.runtime.replay_secoc import RecordedSecurity
 from plcnet.runtime.replay_views import DecodedView, InputViews, ViewCounts, port_filter
@@ -108,6 +108,7 @@ class ReplayContext:
     origins: Mapping[str, float] = field(default_factory=dict)  # each controller's start: its grids
     device_states: Mapping[str, Any] | None = None  # a part's devices begin from its /snapshot
     secure: Callable[[str], Authenticator | None] | None = None  # a DBC node's, in a secured run
+    sent: SendTimes | None = None  # the floats the re-executed controllers sent at
 
 
 @dataclass(frozen=True)
@@ -296,10 +297,11 @@ def verify_recording(
         raise InputError("--external: generated controllers speak unauthenticated frames; this "
                          "recording's are secured (a run with --keys)", run.path)
     controllers: dict[str, ControllerReplay] = {}
+    sent = SendTimes()
     try:
         for name in run.nodes:
             controllers[name] = ControllerReplay(
-                plan, name, database, describe,
+                plan, name, database, describe, sent=sent,
                 origin=origins[name], on_grid=run.clock == "sim", retry_s=retry_s,
                 counter_gap=counter_gap, retained=states[name], retaining=run.retaining,
                 timing_recorded=run.metadata.get("scan_timing") == "recorded",
@@ -338,7 +340,7 @@ def verify_recording(
     decoded = DecodedView(database, describe)
     try:
         plugged = _plugged(_context(ReplayContext(run, cell, plan, database, describe, origins,
-                                                  secure=security.authenticator), snapshot))
+                                                  secure=security.authenticator, sent=sent), snapshot))
     except BaseException:  # an emulation it cannot rebuild: the controllers' buses close first
         _close(controllers.values())
         raise

@@ -9,6 +9,7 @@ disagrees, what the check expected there and what the recording holds ("found").
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -48,6 +49,29 @@ class Replayer(Protocol):
     def finish(self, truncated: bool) -> Divergence | None:
         """The recording ended (cut, if `truncated`): what must not be left over."""
         ...
+
+
+class SendTimes:
+    """The float at which each re-executed controller sent a frame of the log time being stepped:
+    the recording keeps nanoseconds, and a frame put on the device replay's wire a float off the
+    run's would arbitrate with other frames the run's did not meet (a late scan, a timer's retry).
+    The controllers' replays step each log time before the devices' replay: it takes them there."""
+
+    def __init__(self) -> None:
+        self._time_ns = -1
+        self._sent: dict[tuple[str, FrameKey], deque[float]] = {}
+
+    def put(self, node: str, time_ns: int, msg: can.Message, at: float) -> None:
+        if time_ns != self._time_ns:  # only the log time being stepped is kept
+            self._sent.clear()
+            self._time_ns = time_ns
+        self._sent.setdefault((node, message_key(msg)), deque()).append(at)
+
+    def take(self, node: str, time_ns: int, frame: RawFrame) -> float | None:
+        if time_ns != self._time_ns:
+            return None
+        sent = self._sent.get((node, frame_key(frame)))
+        return sent.popleft() if sent else None
 
 
 def frame_key(frame: RawFrame) -> FrameKey:

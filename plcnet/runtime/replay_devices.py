@@ -51,12 +51,14 @@ from plcnet.runtime.replay_base import Divergence, Replayer, frame_key, message_
 from plcnet.runtime.replay_views import wire_fates
 from plcnet.runtime.wording import plural
 from plcnet.trace.records import (
+    NS_PER_S,
     RESTART_PART,
     CanFrame,
     DeviceState,
     FrameFate,
     Snapshot,
     TraceRecord,
+    WireTiming,
     Workpiece,
     WorkpieceStep,
     time_ns_of,
@@ -66,6 +68,8 @@ from plcnet.trace.replay import seconds
 
 KINDS: tuple[type[TraceRecord], ...] = (DeviceState, Workpiece)  # read besides the controllers' kinds
 FRAMES, STATES, WORKPIECES = CanFrame.TOPIC.topic, DeviceState.TOPIC.topic, Workpiece.TOPIC.topic
+WIRE = WireTiming.TOPIC.topic
+BUSY_TOLERANCE_S = 1e-12  # a frame's wire time, as the record's encoding keeps it
 GRID_SNAP_S = 1e-6  # a recorded time this close to a sender's grid point is that point
 HALF_NS = 0.5e-9  # what a recorded time may differ from the run's float
 
@@ -109,6 +113,12 @@ class _Sink:
         self.frames: dict[str, deque[tuple[int, can.Message]]] = {}
         self.states: dict[str, deque[DeviceState]] = {}
         self.workpieces: deque[Workpiece] = deque()
+        self.wire: deque[WireTiming] = deque()
+
+    def write(self, record: TraceRecord) -> None:
+        """A frame's timing on the replay's wire (`RecordingObserver.wire`)."""
+        if isinstance(record, WireTiming):
+            self.wire.append(record)
 
     def record_frame(self, msg: can.Message, node: str | None = None, direction: str | None = None,
                      log_time: float | None = None) -> None:
@@ -148,6 +158,11 @@ class DeviceReplay:
             self.wire.on_arrival.append(self.wakes.arrived)
         self.sink = _Sink()
         self.observer = RecordingObserver(self.sink, context.database, {})  # type: ignore[arg-type]
+        # Each frame's queueing, arbitration and end on the replay's wire, against `/can/wire`.
+        self.wire_timed = timed and run.metadata.get("wire_timing") == "recorded"
+        if self.wire_timed:
+            self.wire.on_arrival.append(self.observer.wire)
+            self.kinds = (*KINDS, WireTiming)
         self.emulator = Emulator(
             cell, self.scheduler, only=recipe["machines"], faults=recipe["faults"], cycle_s=recipe["cycle_s"],
             database=context.database, wire=self.wakes, bus_factory=lambda: SimBus(wire=self.wire),
@@ -158,6 +173,8 @@ class DeviceReplay:
             for name, node in self.emulator.nodes.items():
                 node.port.endpoint.secure(context.secure(device_node(name)), switch)
         self.senders: dict[str, SimBus] = {}
+        # Where each controller's scan and heartbeat grids begin: its start, or its last restart.
+        self.origins: dict[str, float] = dict(context.origins)
         self.held: dict[str, list[Task]] = {}  # a sender's copies and delayed frames still to send
         try:
             self.emulator.add_tap(self._tap)
@@ -172,7 +189,7 @@ class DeviceReplay:
         # The recording's frames are sent as by tasks created after the devices' (as the run's
         # controllers were): at one float, after the devices' cyclic tasks.
         self.rank = self.scheduler.new_rank()
-        self.counts = {"frames": 0, "states": 0, "workpieces": 0}
+        self.counts = {"frames": 0, "states": 0, "workpieces": 0, "timings": 0}
 
     def _restore(self, saved: Mapping[str, Any]) -> None:
         """Continue from the snapshot, the recorder's memory of each last state included."""
@@ -193,7 +210,7 @@ class DeviceReplay:
     def _exact(self, record: CanFrame, heartbeat: bool) -> float:
         """The float the sender's scheduler had: its scan or heartbeat grid point, if it is one."""
         t = seconds(record.time_ns)
-        origin = self.context.origins.get(str(record.node))
+        origin = self.origins.get(str(record.node))
         if origin is None:
             return t
         plan = self.context.plan
@@ -211,11 +228,23 @@ class DeviceReplay:
         heartbeat = name is not None and function_of(name) is Function.HEARTBEAT
         sender = self.senders.get(str(record.node))
         if sender is None:
-            sender = self.senders[str(record.node)] = SimBus(wire=self.wire, node=str(record.node))
+            node = str(record.node)  # on the wire a controller sends as its DBC node, as in the run
+            wire_name = bus_node(node) if node in self.context.run.nodes else node
+            sender = self.senders[node] = SimBus(wire=self.wire, node=wire_name)
 
         sent: list[bool] = []
         now, later = _on_wire(msg, fates or ())
-        for at, copy in later:  # held by the injector on the sender's port (gone if it restarts)
+        exact = self._exact(record, heartbeat)
+        sent_at = self.context.sent.take(str(record.node), record.time_ns, record.frame) \
+            if self.context.sent is not None else None
+        if sent_at is not None and time_ns_of(sent_at) == record.time_ns:
+            exact = sent_at  # the float its re-executed controller sent it at
+        for at_ns, copy in later:  # held by the injector on the sender's port (gone if it restarts)
+            # the float the run's injector had: the send's, its delay later (the record's nanoseconds
+            # would order it wrongly against what other nodes sent at that instant's float)
+            at = exact + (at_ns - record.time_ns) / NS_PER_S
+            if time_ns_of(at) != at_ns:
+                at = seconds(at_ns)
             task = self.scheduler.at(at, lambda copy=copy: sender.send(copy), "replayed copy", rank=self.rank)
             held = self.held.setdefault(str(record.node), [])
             held[:] = [t for t in held if not t.runs]  # those not yet sent
@@ -230,7 +259,7 @@ class DeviceReplay:
                 self.wakes.sent(msg)
             sent.append(True)
 
-        self.scheduler.at(self._exact(record, heartbeat), send, "replayed frame", rank=self.rank)
+        self.scheduler.at(exact, send, "replayed frame", rank=self.rank)
         return sent
 
     # -- one recorded time -------------------------------------------------------------------
@@ -244,10 +273,14 @@ class DeviceReplay:
         self.scheduler.run(until=at - HALF_NS)
         divergence = self._overdue(time_ns)
         fates, _ = wire_fates(records)  # a fate of no frame: the input views' divergence
+        timings: list[WireTiming] = []  # compared once the instant has run (the wire ends it)
         for index, record in enumerate(records):
             if divergence is not None:
                 return divergence
-            if isinstance(record, CanFrame) and not (record.direction == "tx" and record.node in self.nodes):
+            if isinstance(record, WireTiming):
+                timings.append(record)
+            elif isinstance(record, CanFrame) and not (record.direction == "tx"
+                                                       and record.node in self.nodes):
                 # Up to the send only: what comes later at that instant (the wire's arbitration,
                 # after every task of the instant) waits for the instant's other frames, as in the run.
                 sent = self._inject(record, fates.get(index))
@@ -256,6 +289,11 @@ class DeviceReplay:
                 for name in record.controllers:  # its port closed: what it held back is gone
                     for task in self.held.pop(name, ()):
                         task.cancel()
+                    old = self.senders.pop(name, None)
+                    if old is not None:  # and what waited for the wire (the frame on it ends)
+                        old.shutdown()
+                    started = record.live.get(name, {}).get("started_at")
+                    self.origins[name] = float(started) if started is not None else at
             elif isinstance(record, CanFrame | DeviceState | Workpiece):
                 produced = self._stream(record)
                 if not produced:
@@ -263,7 +301,25 @@ class DeviceReplay:
                 divergence = self._match(record)
         if divergence is None:
             self.scheduler.run(until=at + HALF_NS)  # the rest of the instant
+            if self.wire_timed:
+                divergence = self._match_wire(time_ns, timings)
         return divergence
+
+    def _match_wire(self, time_ns: int, timings: list[WireTiming]) -> Divergence | None:
+        """The frames that ended on the replay's wire by this recorded time, each with the timing
+        on record, in order; one the record lacks, or one it has that the wire did not end then,
+        is a divergence."""
+        produced = self.sink.wire
+        for record in timings:
+            got = produced.popleft() if produced and produced[0].time_ns == record.time_ns else None
+            if got is None or not _same_timing(got, record):
+                return Divergence(seconds(record.time_ns), record.node or "wire", WIRE, _timing(got),
+                                  _timing(record))
+            self.counts["timings"] += 1
+        if produced and produced[0].time_ns <= time_ns:
+            got = produced[0]
+            return Divergence(seconds(got.time_ns), got.node or "wire", WIRE, _timing(got), "nothing")
+        return None
 
     def _stream(self, record: CanFrame | DeviceState | Workpiece) -> deque[Any]:
         """Where the replay puts what it produces of the record's kind (and node)."""
@@ -284,7 +340,9 @@ class DeviceReplay:
         c = self.counts
         return (f"{', '.join(self.nodes)} re-executed: {plural(c['frames'], 'frame')} they sent "
                 f"(time and bytes), {plural(c['states'], 'device state')} and "
-                f"{plural(c['workpieces'], 'workpiece move')}, each as on record")
+                f"{plural(c['workpieces'], 'workpiece move')}, each as on record"
+                + (f"; the wire's timing of {plural(c['timings'], 'frame')} (/can/wire) too"
+                   if self.wire_timed else ""))
 
     def end_state(self, at: float | None = None) -> dict[str, Any]:
         """The devices' saved state (`Emulator.saved`, as JSON reads it) where the replay ended,
@@ -347,13 +405,28 @@ class DeviceReplay:
         return None
 
 
+def _same_timing(a: WireTiming, b: WireTiming) -> bool:
+    return (a.time_ns, a.frame_id, a.extended, a.node, a.queued_ns, a.started_ns, a.losses, a.errors) == (
+        b.time_ns, b.frame_id, b.extended, b.node, b.queued_ns, b.started_ns, b.losses, b.errors
+    ) and abs(a.busy_s - b.busy_s) <= BUSY_TOLERANCE_S
+
+
+def _timing(record: WireTiming | None) -> str:
+    if record is None:
+        return "nothing"
+    sender = record.node or "a device"
+    return (f"frame 0x{record.frame_id:X} of {sender} queued at t={seconds(record.queued_ns):.6f} s, on the "
+            f"wire from t={seconds(record.started_ns):.6f} s to t={seconds(record.time_ns):.6f} s (busy "
+            f"{record.busy_s * 1e6:.3f} us, {record.losses} arbitration losses, {record.errors} errors)")
+
+
 def _on_wire(msg: can.Message, fates: Sequence[FrameFate]) -> tuple[list[can.Message],
-                                                                  list[tuple[float, can.Message]]]:
-    """What the wire carried of `msg` at its send, and later (time, frame), after its fates: the
-    same message object where it carried the frame as sent (a wake-up follows the sent object)."""
+                                                                  list[tuple[int, can.Message]]]:
+    """What the wire carried of `msg` at its send, and later (time in ns, frame), after its fates:
+    the same message object where it carried the frame as sent (a wake-up follows the sent object)."""
     carried = msg
     now: list[can.Message] = [] if fates and fates[0].fate in (LOST, DELAYED) else [msg]
-    later: list[tuple[float, can.Message]] = []
+    later: list[tuple[int, can.Message]] = []
     for fate in fates:
         if fate.fate == CORRUPTED:
             carried = fate.on_wire().to_message(is_rx=False)
@@ -363,7 +436,7 @@ def _on_wire(msg: can.Message, fates: Sequence[FrameFate]) -> tuple[list[can.Mes
             if fate.at_ns == fate.time_ns:
                 now.append(copy)
             else:
-                later.append((seconds(fate.at_ns or 0), copy))
+                later.append((fate.at_ns or 0, copy))
     return now, later
 
 

@@ -54,7 +54,7 @@ from plcnet.fieldbus import Function, function_of
 from plcnet.fieldbus.e2e import CRC
 from plcnet.fieldbus.secoc import Authenticator
 from plcnet.net.engine import Firing
-from plcnet.runtime.replay_base import Describer, Divergence, message_key
+from plcnet.runtime.replay_base import Describer, Divergence, SendTimes, message_key
 from plcnet.runtime.replay_external import ExternalController
 from plcnet.trace.records import (
     RESTART_PART,
@@ -193,11 +193,13 @@ class ControllerReplay:
         filtered: bool = True,
         program: str | None = None,
         authenticator: Authenticator | None = None,
+        sent: SendTimes | None = None,
     ) -> None:
         """`timing_recorded`: the recording has each scan's timing where it matters, so heartbeats
         are compared byte for byte (else on every signal but their timing); `program`: the
         controller is that program's, stepped over the lockstep protocol (`ExternalController`)."""
         self.name = name
+        self.sent = sent
         self.timing_recorded = timing_recorded
         self.capture = _Capture(tuple(p.name for p in plan.controller(name).net.places))
         # The replay calls scans and heartbeats at the recorded times.
@@ -308,11 +310,13 @@ class ControllerReplay:
                 if divergence is None:
                     self._silence(record)
             elif isinstance(record, CellEvent):
-                if record.kind not in LIFE_EVENTS and self.last_scan_ns != record.time_ns:
+                compared = record.kind not in STEPPED_EVENTS and not self.external
+                logged = compared and bool(self.capture.events)  # already: at a start, by a timer
+                if not logged and record.kind not in LIFE_EVENTS and self.last_scan_ns != record.time_ns:
                     divergence = self._extra()
                     if divergence is None:
                         self._scan(record.time_ns, (), _reset_follows(mine, index))
-                if divergence is None and record.kind not in STEPPED_EVENTS and not self.external:
+                if divergence is None and compared:
                     divergence = self._compare_event(record)
             elif isinstance(record, CanFrame | NetFiring):
                 divergence = self._compare(mine, index)
@@ -374,6 +378,9 @@ class ControllerReplay:
         if got is None or not self._same(got, found, is_beat):
             topic = found.topic if got is None else got.topic
             return Divergence(found.time, self.name, topic, self._output(got), self._output(found))
+        if got.frame is not None and self.sent is not None and not self.external:
+            # (a program over the lockstep protocol is told the recorded times: not the run's floats)
+            self.sent.put(self.name, record.time_ns, got.frame, got.time)
         if is_beat:
             self.counts.heartbeats += 1
         elif found.frame is not None:

@@ -61,6 +61,7 @@ KNOWN_VALUES: dict[str, tuple[str, ...]] = {
     "clock": ("sim", "real"),
     "retain": ("on", "off"),
     "scan_timing": ("recorded",),
+    "wire_timing": ("recorded",),
     "filters": ("reads",),
     MONITOR_STAMPS: (RECEIVED,),
     "trace_format": (JSON_FORMAT, BATCHED_FORMAT),

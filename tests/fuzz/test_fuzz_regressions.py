@@ -35,6 +35,16 @@
   never fired: the cell stopped, not holding (`plcnet fuzz --generated --seed 34 --faults nodes
   --keep 0@0.75-1,1`: the system, then the robot Arm_20, killed and restarted). The ask is kept
   until served, and in the live state of a rotated recording's snapshot.
+- Three the replay's new comparisons of a controller's events and of the wire's timing showed,
+  each a replay that did otherwise than the run (`plcnet fuzz CELL --faults nodes`):
+  - a controller restarted holding logs its retained hold as it starts; the replay scanned there
+    first and took the logged event for one the record lacks (two_step_line seed 20);
+  - the device replay put a controller's frames on its wire at the recorded nanosecond, not at
+    the float the run sent them at: after a late scan (two_step_line seed 52) or a restart (a new
+    scan grid), such a frame arbitrated with frames the run's never met. The device replay now
+    takes the float the re-executed controller sent at;
+  - a frame held back by the injector went on the replay's wire at its nanosecond too, an ulp
+    before the devices' statuses of that instant (`tests/fuzz/test_fuzz_wire_fates.py`).
 """
 
 from __future__ import annotations
@@ -140,3 +150,17 @@ def test_a_resync_that_comes_while_a_restarted_controller_rejoins_is_served(tmp_
     outcome = run_schedule(target, schedule, record=tmp_path / "run.mcap")
     assert outcome.problems == ()
     assert outcome.workpieces >= 3 and outcome.verified is True
+
+
+@pytest.mark.parametrize(("cell", "seed", "keep"), [
+    (TWO_STEP_LINE, 20, [0, 1]),  # system bus-off, then killed and restarted holding
+    (TWO_STEP_LINE, 52, [0, 1, 2]),  # MC2's scans late, R1 restarted, system bus-off
+    (PAPER_CELL, 78, [0, 1, 2]),  # CV2 bus-off, CV2's device babbling
+])
+def test_node_faults_whose_replay_did_otherwise_verify(cell: Path, seed: int, keep: list[int],
+                                                      tmp_path: Path) -> None:
+    target = prepare(cell)
+    schedule = target.schedule(seed, "nodes").only(keep)
+    outcome = run_schedule(target, schedule, record=tmp_path / "run.mcap")
+    assert outcome.problems == ()
+    assert outcome.verified is True

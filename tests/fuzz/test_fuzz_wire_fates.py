@@ -110,7 +110,7 @@ def test_damaged_bytes_no_reader_got_are_a_divergence(recorded: tuple[Path, Any]
     match = _diverges(copy)
     # A reader read the frame as the wire really carried it: no frame on record matches it.
     assert float(match["t"]) >= done.time_ns / 1e9 - 1e-9
-    assert match["topic"] in ("/control/inputs", "/can/frames")
+    assert match["topic"] in ("/control/inputs", "/can/frames", "/can/wire")  # (its bits, its time)
 
 
 def test_a_frame_said_lost_that_was_read_is_a_divergence(recorded: tuple[Path, Any], tmp_path: Path) -> None:
@@ -119,7 +119,7 @@ def test_a_frame_said_lost_that_was_read_is_a_divergence(recorded: tuple[Path, A
     done = tamper(path, copy, FATE, lambda m: {**m, "fate": "lost", "at": None},
                   where=lambda m: m["fate"] == "delayed")
     match = _diverges(copy)
-    assert match["topic"] in ("/control/inputs", "/can/frames")
+    assert match["topic"] in ("/control/inputs", "/can/frames", "/can/wire")  # (its bits, its time)
     assert float(match["t"]) > done.time_ns / 1e9  # where the delayed frame was read
 
 

@@ -97,6 +97,11 @@ def _elsewhere(message: dict[str, Any]) -> dict[str, Any]:
     return {**message, "position": message["position"] + "X"}
 
 
+def _one_more_loss(message: dict[str, Any]) -> dict[str, Any]:
+    """A frame that lost arbitration once more than it did on the wire."""
+    return {**message, "losses": message["losses"] + 1}
+
+
 def _other_words(message: dict[str, Any]) -> dict[str, Any]:
     """An event that says something else than its controller logged."""
     return {**message, "text": message["text"] + " twice"}
@@ -148,6 +153,9 @@ CASES = {
         lambda m: m["machine"], ("/device/state",)),
     "workpiece": Case(
         "/cell/workpieces", lambda m: True, _elsewhere, lambda m: "plant", ("/cell/workpieces",)),
+    "wire timing": Case(
+        "/can/wire", lambda m: m.get("node") in ("SYS", "R", "MC"), _one_more_loss,
+        lambda m: m["node"], ("/can/wire",)),
     "event": Case(
         "/cell/events", lambda m: m["node"] in CONTROLLERS and m["kind"] == "global", _other_words,
         lambda m: m["node"], ("/cell/events",), nth=2),
