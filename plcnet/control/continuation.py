@@ -84,6 +84,7 @@ def _system(node: SystemController) -> dict[str, Any]:
         "refired": {m: [[gid, seq, n] for (gid, seq), n in c.items()] for m, c in node.refired.items() if c},
         "exhausted_at": dict(node.exhausted_at),
         "starts_seen": dict(node.starts_seen),
+        "resync_asked": {m: list(asked) for m, asked in node.resync_asked.items()},
     }
 
 
@@ -143,4 +144,6 @@ def _continue_system(node: SystemController, live: dict[str, Any]) -> None:
         budget.clear()
         budget.update({(str(gid), int(seq)): int(n) for gid, seq, n in live["refired"].get(machine, ())})
     node.exhausted_at = {str(m): float(t) for m, t in live["exhausted_at"].items()}
+    node.resync_asked = {str(m): (int(a), int(b), int(c))  # (snapshots made before: none)
+                         for m, (a, b, c) in live.get("resync_asked", {}).items()}
     node.starts_seen = {str(m): int(n) for m, n in live["starts_seen"].items()}

@@ -48,6 +48,8 @@ FIRE_LOG = 64  # Fires remembered per node, to send again what a heartbeat says 
 REFIRE_MARGIN = 4  # older Fires sent again with the missing ones (they may be the lost ones)
 REFIRE_LIMIT = 3  # sends of one Fire again to one node, in all, before the cell holds instead
 GIVE_UP_HEARTBEATS = 10  # heartbeats after the last of them before a node still missing one holds
+RESYNC_WAIT_HEARTBEATS = 2  # a node's heartbeats to answer a Resync before it is asked again
+RESYNC_LIMIT = 3  # asks again after the first, at most (a node with no report pending never answers)
 
 
 class SystemController(ControllerNode):
@@ -78,6 +80,9 @@ class SystemController(ControllerNode):
         }
         self.refired: dict[str, Counter[tuple[str, int]]] = {m: Counter() for m in self.node_ids}
         self.exhausted_at: dict[str, float] = {}  # when a node's Fires were all sent again in vain
+        # A Resync not answered yet (it may be lost too): node -> (its Reports count when asked,
+        # its heartbeats since, asks left).
+        self.resync_asked: dict[str, tuple[int, int, int]] = {}
         self.starts_seen: dict[str, int] = {}  # each node's Starts, as its last heartbeat said
         self.heard_from: set[str] = set()  # nodes whose reports were ever taken
         # Machines whose heartbeat it had heard before it was restarted (from its retained state):
@@ -259,8 +264,17 @@ class SystemController(ControllerNode):
         """A heartbeat's counts against ours: ask again for lost reports, send lost Fires again."""
         if (self.reports_received[node] - reports) % 256:
             self.reports_received[node] = reports  # the repeated reports will count from here
-            self.send(self._resync_name, {"Node": self.node_ids[node]})
-            self.observer.event(now, "resync", self.name, f"{node} lost a report: asked again")
+            self._ask_reports(now, node, reports, RESYNC_LIMIT, f"{node} lost a report: asked again")
+        elif node in self.resync_asked:
+            asked, beats, left = self.resync_asked[node]
+            if reports != asked:  # it sent its reports again
+                del self.resync_asked[node]
+            elif beats + 1 < RESYNC_WAIT_HEARTBEATS:
+                self.resync_asked[node] = (asked, beats + 1, left)
+            elif left:  # no answer: the ask (or the bus) may have lost it
+                self._ask_reports(now, node, reports, left - 1, f"{node} did not answer: asked again")
+            else:  # nothing pending there, or its silence or counts will tell
+                del self.resync_asked[node]
         # A heartbeat may leave before its node has read a Fire, so only the Fires that were
         # already sent when the previous heartbeat came in must all be counted by this one.
         due, self.fires_at_beat[node] = self.fires_at_beat[node], self.fires_sent[node]
@@ -293,6 +307,12 @@ class SystemController(ControllerNode):
             budget[(gid, seq)] += 1
             self.send(self._fire_name, {"GlobalId": self.numbers[gid], "Sequence": seq})
             self.observer.event(now, "refire", self.name, f"{gid} sent again to {node}")
+
+    def _ask_reports(self, now: float, node: str, reports: int, left: int, text: str) -> None:
+        """Ask `node` to send its pending reports again (Resync), and wait for its answer."""
+        self.send(self._resync_name, {"Node": self.node_ids[node]})
+        self.observer.event(now, "resync", self.name, text)
+        self.resync_asked[node] = (reports % 256, 0, left)
 
     def _arbitrate(self, ready: list[str]) -> list[str]:
         """A maximal set of ready global transitions that do not conflict, by the cell's rules."""

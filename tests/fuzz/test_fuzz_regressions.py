@@ -45,6 +45,12 @@
     takes the float the re-executed controller sent at;
   - a frame held back by the injector went on the replay's wire at its nanosecond too, an ulp
     before the devices' statuses of that instant (`tests/fuzz/test_fuzz_wire_fates.py`).
+- A Resync (send your reports again) the system sent while its own frames were lost (bus-off)
+  was never sent again: it had taken the node's count as the new one, the node never heard the
+  ask, and the round waited for good, the cell stopped, not holding (`plcnet fuzz --generated
+  --seed 185 --faults nodes --keep 1@0.6875-0.75,3@0.75-1`, `--seed 203 --keep
+  0@0.5625-0.625,1@0.5-0.5625,2@0.25-0.3125`). An ask no report answers within two of the
+  node's heartbeats is sent again, three times at most.
 """
 
 from __future__ import annotations
@@ -164,3 +170,18 @@ def test_node_faults_whose_replay_did_otherwise_verify(cell: Path, seed: int, ke
     outcome = run_schedule(target, schedule, record=tmp_path / "run.mcap")
     assert outcome.problems == ()
     assert outcome.verified is True
+
+
+@pytest.mark.parametrize(("seed", "keep", "windows"), [
+    (185, [1, 3], [(1, 0.6875, 0.75), (3, 0.75, 1.0)]),  # system restarted, then bus-off
+    (203, [0, 1, 2], [(0, 0.5625, 0.625), (1, 0.5, 0.5625), (2, 0.25, 0.3125)]),  # three bus-offs
+])
+def test_a_resync_lost_on_the_bus_is_asked_again(seed: int, keep: list[int], windows, tmp_path: Path) -> None:
+    campaign = Campaign([], generated=True, workpieces=3, out=tmp_path, verify=False)
+    target = campaign.target(seed)
+    assert target is not None
+    schedule = target.schedule(seed, "nodes").only(keep, windows)
+    assert ("bus_off", "system") in [(f.kind, f.target) for f in schedule.faults]
+    outcome = run_schedule(target, schedule, record=tmp_path / "run.mcap")
+    assert outcome.problems == ()
+    assert outcome.workpieces >= 3 and outcome.verified is True

@@ -117,6 +117,10 @@ typedef struct {
     double exhausted_at[PLC_NMACHINES_MAX];
     int has_starts[PLC_NMACHINES_MAX];
     int64_t starts_seen[PLC_NMACHINES_MAX];
+    /* a Resync not answered yet: the node's Reports count when asked, heartbeats since, asks left */
+    int resync_on[PLC_NMACHINES_MAX];
+    int64_t resync_reports[PLC_NMACHINES_MAX];
+    int resync_beats[PLC_NMACHINES_MAX], resync_left[PLC_NMACHINES_MAX];
     int coord_fired[PLC_NGLOBALS_MAX];
     int reports[PLC_NGLOBALS_MAX][PLC_NMACHINES_MAX]; /* 0: none */
 } plc_node;

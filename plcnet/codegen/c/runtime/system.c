@@ -8,6 +8,8 @@
 #define REFIRE_MARGIN 4
 #define REFIRE_LIMIT 3
 #define GIVE_UP_HEARTBEATS 10
+#define RESYNC_WAIT_HEARTBEATS 2
+#define RESYNC_LIMIT 3
 
 static int64_t mod256(int64_t x) { return ((x % 256) + 256) % 256; }
 
@@ -102,15 +104,34 @@ static void check_memory(plc_node *node, int m, const int64_t *raw, int msg) {
     hold(node);
 }
 
+static void ask_reports(plc_node *node, int m, int64_t reports, int left) {
+    const plc_plan *p = node->plan;
+    int r = p->msg_resync;
+    int64_t raw[PLC_MAXSIG] = {0};
+    raw[plc_signal_index(r, "Node")] = p->machine_node[m];
+    plc_send(node, r, raw);
+    node->resync_on[m] = 1;
+    node->resync_reports[m] = mod256(reports);
+    node->resync_beats[m] = 0;
+    node->resync_left[m] = left;
+}
+
 static void check_counts(plc_node *node, int m, int64_t reports, int64_t fires) {
     const plc_plan *p = node->plan;
     double now = node->now;
     if (mod256(node->reports_received[m] - reports)) {
         node->reports_received[m] = reports;
-        int r = p->msg_resync;
-        int64_t raw[PLC_MAXSIG] = {0};
-        raw[plc_signal_index(r, "Node")] = p->machine_node[m];
-        plc_send(node, r, raw);
+        ask_reports(node, m, reports, RESYNC_LIMIT);
+    } else if (node->resync_on[m]) {
+        if (reports != node->resync_reports[m]) { /* it sent its reports again */
+            node->resync_on[m] = 0;
+        } else if (node->resync_beats[m] + 1 < RESYNC_WAIT_HEARTBEATS) {
+            node->resync_beats[m]++;
+        } else if (node->resync_left[m]) { /* no answer: the ask (or the bus) may have lost it */
+            ask_reports(node, m, reports, node->resync_left[m] - 1);
+        } else {
+            node->resync_on[m] = 0;
+        }
     }
     int64_t due = node->fires_at_beat[m];
     node->fires_at_beat[m] = node->fires_sent[m];
