@@ -71,7 +71,7 @@ from cantools.database.can import Database
 
 from plcnet.cell import load_cell
 from plcnet.cell.model import Cell
-from plcnet.control.continuation import continue_live, live_state
+from plcnet.control.continuation import live_state
 from plcnet.control.machine import DEFAULT_RETRY_S
 from plcnet.control.plan import CellPlan
 from plcnet.control.retain import design_digest, opened, retained_attachment
@@ -318,8 +318,7 @@ def verify_recording(
     try:
         for name, replay in controllers.items():
             if name in live:
-                continue_live(replay.stepped.node, live[name])
-                replay.capture.events.clear()  # what its rebuild logged: the run's process went on
+                replay.went_on(live[name])
     except (KeyError, TypeError, ValueError) as exc:
         for replay in controllers.values():
             replay.close()

@@ -44,6 +44,7 @@ from typing import Any
 import can
 from cantools.database.can import Database
 
+from plcnet.control.continuation import continue_live
 from plcnet.control.observer import NullObserver
 from plcnet.control.plan import CellPlan
 from plcnet.control.retain import design_digest, opened
@@ -224,6 +225,12 @@ class ControllerReplay:
     def close(self) -> None:
         self.stepped.close()
 
+    def went_on(self, live: Mapping[str, Any]) -> None:
+        """The part begins with this controller running (a rotated recording's /snapshot): its
+        live state as it was, and nothing its rebuild logged, which the run's process never did."""
+        continue_live(self.stepped.node, dict(live))
+        self.capture.events.clear()
+
     def end_state(self) -> dict[str, Any]:
         """The controller's retained state now, as its state file would give it back (not an
         external program's: see `external`)."""
@@ -379,7 +386,8 @@ class ControllerReplay:
             topic = found.topic if got is None else got.topic
             return Divergence(found.time, self.name, topic, self._output(got), self._output(found))
         if got.frame is not None and self.sent is not None and not self.external:
-            # (a program over the lockstep protocol is told the recorded times: not the run's floats)
+            # (not an external program's: its times did not order the device replay's wire as the
+            # run's floats did, tests/runtime/test_replay_external.py)
             self.sent.put(self.name, record.time_ns, got.frame, got.time)
         if is_beat:
             self.counts.heartbeats += 1

@@ -3,6 +3,7 @@ log time; never a cut. Damage is made by changing bytes inside a record's JSON a
 
 from __future__ import annotations
 
+import random
 import shutil
 from pathlib import Path
 
@@ -328,8 +329,6 @@ def test_no_changed_byte_anywhere_in_a_recording_verifies(
     """Seeded places over the whole file (and its last records, byte by byte in steps), one bit
     flipped at each: `replay --verify` never exits 0 and says why in one line, 2 for damage, 1 for
     a mismatch or a file that reads as cut (its closing magic changed)."""
-    import random
-
     size = run_recording.stat().st_size
     rng = random.Random(13)
     _, footer = _footer(run_recording)
@@ -345,7 +344,7 @@ def test_no_changed_byte_anywhere_in_a_recording_verifies(
         assert code in (1, 2), (offset, code, err)
         assert len(err.splitlines()) == 1, (offset, err)
         if code == 1:
-            assert "truncated" in err or "mismatch" in err or "differ" in err, (offset, err)
+            assert "truncated" in err or "divergence at" in err, (offset, err)
 
 
 def test_a_record_whose_own_time_is_not_its_log_time_is_damage(tmp_path: Path) -> None:
