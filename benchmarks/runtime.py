@@ -6,10 +6,11 @@ process it prints:
 - the simulated clock as `plcnet run --clock sim` runs it (the whole run: build, run, recording
   finished), M workpieces (default 100) of the paper's cell on plcnet-sim (500 kbit/s, every frame
   timed) and on python-can's virtual bus, each with and without recording, and the two-robot cell
-  with recording: simulated seconds per wall second and per CPU second of this process (the CPU
-  figure is what a loaded host does not distort), targets >= 200x with recording, >= 400x
-  without, >= 150x for the two-robot cell, and each against the virtual bus without recording
-  (the baseline, same run);
+  with recording: simulated seconds per wall second (real time: a recording is written by a
+  second process beside the run, so run it on an otherwise idle machine with two cores), targets
+  >= 200x with recording, >= 400x without, >= 150x for the two-robot cell, each against the
+  virtual bus without recording (the baseline, same run), and the CPU seconds of the run's process
+  and of the recorder process, with simulated seconds per CPU second of both together;
 - simulated seconds per wall second for N workpieces on the simulated clock, event-driven scans
   against scanning every cycle (the baseline, same run), target >= 1000x;
 - scan lateness p50/p99/max per node in real time at 10 ms and at 1 ms cycles (a copy of the
@@ -26,6 +27,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import re
+import resource
 import subprocess
 import sys
 import tempfile
@@ -51,10 +53,12 @@ TARGETS = {(True, CELL): 200.0, (False, CELL): 400.0, (True, TWO_ROBOTS): 150.0}
 
 def cli_speed(
     cell: Path, workpieces: int, bus: str | None, folder: Path | None
-) -> tuple[float, float, float]:
-    """(simulated s, wall s, CPU s) of a whole `plcnet run --clock sim` of the cell: built as the
-    command builds it, recorded to `folder` (None: not recorded) and the recording finished."""
+) -> tuple[float, float, float, float]:
+    """(simulated s, wall s, CPU s of this process, CPU s of its children) of a whole `plcnet run
+    --clock sim` of the cell: built as the command builds it, recorded to `folder` (None: not
+    recorded) and the recording finished (by the recorder process the command forks for it)."""
     wall, cpu = time.perf_counter(), time.process_time()
+    children = _children_cpu()
     run, _plan = build_run(cell, bus=bus, clock="sim")
     path = None if folder is None else folder / f"{cell.stem}-{bus or 'sim'}.mcap".replace(":", "_")
     with run, open_recording(run, path, bus, "sim") as recording:
@@ -63,10 +67,20 @@ def cli_speed(
         run.hold_and_stop()
         if recording is not None:
             recording.finish(run)
-    return run.scheduler.now(), time.perf_counter() - wall, time.process_time() - cpu
+    return (run.scheduler.now(), time.perf_counter() - wall, time.process_time() - cpu,
+            _children_cpu() - children)
+
+
+def _children_cpu() -> float:
+    """CPU seconds of this process's children that have ended (the recorder processes)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 
 
 def speeds(workpieces: int) -> None:
+    """Real time (wall) is the figure against the targets: a recorded run's recording is
+    written by a second process, on the second core, beside the run (`plcnet.runtime.
+    recorder_process`); the CPU of both is printed too, and what the run's process alone took."""
     rows = [(CELL, None, False), (CELL, None, True), (CELL, "virtual:bench", False),
             (CELL, "virtual:bench", True), (TWO_ROBOTS, None, True)]
     results = {}
@@ -74,14 +88,15 @@ def speeds(workpieces: int) -> None:
         for cell, bus, recorded in rows:
             into = Path(folder) if recorded else None
             results[cell, bus, recorded] = cli_speed(cell, workpieces, bus, into)
-    base_sim, _, base_cpu = results[CELL, "virtual:bench", False]
-    for (cell, bus, recorded), (sim, wall, cpu) in results.items():
+    base_sim, base_wall, _, _ = results[CELL, "virtual:bench", False]
+    for (cell, bus, recorded), (sim, wall, cpu, children) in results.items():
         target = TARGETS.get((recorded, cell)) if bus is None else None
-        goal = f", target {target:,.0f}x: {sim / cpu / target:.2f} of it (CPU)" if target else ""
+        goal = f", target {target:,.0f}x: {sim / wall / target:.2f} of it" if target else ""
         kept = "recorded" if recorded else "not recorded"
         print(f"  {cell.stem:<15} {bus or 'plcnet-sim 500k':<15} {kept:<12} "
-              f"{sim:7.1f} s sim in {wall:6.2f} s wall ({sim / wall:5.0f}x), {cpu:6.2f} s CPU "
-              f"({sim / cpu:5.0f}x; {sim / cpu / (base_sim / base_cpu):.2f} of the virtual bus unrecorded)"
+              f"{sim:7.1f} s sim in {wall:6.2f} s wall ({sim / wall:5.0f}x; "
+              f"{sim / wall / (base_sim / base_wall):.2f} of the virtual bus unrecorded), CPU "
+              f"{cpu:6.2f} s run + {children:5.2f} s recorder ({sim / (cpu + children):5.0f}x)"
               f"{goal}")
 
 

@@ -28,6 +28,7 @@ from plcnet.fieldbus.e2e import NODE_COUNTER_GAP
 from plcnet.rulebook import load
 from plcnet.runtime.cellrun import CellRun, cell_files
 from plcnet.runtime.plan import plan_for_design
+from plcnet.runtime.recorder_process import RecorderProcess, recorder_process_fits
 from plcnet.runtime.recording import BusMonitor, RecordingObserver
 from plcnet.runtime.rotation import Part, Rotation, Worker, part_path
 from plcnet.trace.recorder import DEFAULT_CHUNK_SIZE, Recorder
@@ -133,23 +134,28 @@ class Recording:
 
     def __init__(
         self,
-        recorder: Recorder,
+        recorder: Recorder | RecorderProcess,
         run: CellRun,
         rotation: Rotation | None = None,
         opener: Callable[[int], Recorder] | None = None,
         path_of: Callable[[int], Path] | None = None,
+        observer: RecorderProcess | None = None,
     ) -> None:
-        """`opener(n)` opens file n of a rotated recording, `path_of(n)` names it."""
-        self.recorder: Recorder | Part = recorder
+        """`opener(n)` opens file n of a rotated recording, `path_of(n)` names it; `observer`:
+        the run's observer where it is not a `RecordingObserver` of `recorder` here (a
+        `RecorderProcess`, which is both, and never rotates)."""
+        self.recorder: Recorder | Part | RecorderProcess = recorder
         self._run = run
-        places = {name: tuple(p.name for p in node.me.net.places) for name, node in run.controllers.items()}
-        self.observer = RecordingObserver(recorder, run.database, places)
+        self.observer: RecordingObserver | RecorderProcess = (
+            observer or RecordingObserver(recorder, run.database, controller_places(run))  # type: ignore[arg-type]
+        )
         self.rotation = rotation
         self._opener = opener
         self._path_of = path_of
         self.paths = [Path(recorder.path)]
         self._opened_at = run.scheduler.now()
-        self._head_bytes = recorder.file_size()  # metadata and attachments: not counted as data
+        # metadata and attachments: not counted as data (what a rotation by size measures)
+        self._head_bytes = recorder.file_size() if rotation is not None else 0  # type: ignore[union-attr]
         # On the simulated clock a part's slow work delays no scan (simulated time stands still
         # while it runs), and done at once it rotates at the same run time in every run.
         self._worker = Worker(inline=not run.scheduler.clock.realtime) if rotation is not None else None
@@ -282,8 +288,13 @@ def _write_stats(sink: Recorder | Part, now: float, summaries: list[ScanSummary]
 def open_recording(
     run: CellRun, path: str | Path | None, bus: str | None, clock: str,
     rotation: Rotation | None = None,
+    process: bool | None = None,
 ) -> Iterator[Recording | None]:
-    """Record the run to `path`; with `rotation`, to path-0001.mcap, path-0002.mcap... instead."""
+    """Record the run to `path`; with `rotation`, to path-0001.mcap, path-0002.mcap... instead.
+
+    `process`: whether a forked process writes the file (`plcnet.runtime.recorder_process`);
+    None: where it can (a run on the simulated clock that nothing outside the process feeds,
+    not rotated)."""
     if path is None:
         yield None
         return
@@ -300,15 +311,33 @@ def open_recording(
         return
     files = attachments(run.cell, run.database)
     metadata = _metadata(run, bus, clock, files)
-    with Recorder(path, metadata=metadata, attachments=files + retained_attachments(run),
-                  clock=run.scheduler.now) as recorder:
-        recording = Recording(recorder, run)
+    monitored = (shared_with_other_processes(run.bus_spec)
+                 or BusMonitor.needed(run.database, local_senders(run)))
+    if process is None:
+        process = recorder_process_fits(run.scheduler.clock.realtime, monitored)
+    elif process and monitored:
+        raise ValueError("a bus monitor records from its own thread: the recording stays in this process")
+    opened: Recorder | RecorderProcess
+    if process:
+        opened = RecorderProcess(path, database=run.database, places=controller_places(run),
+                                 metadata=metadata, attachments=files + retained_attachments(run),
+                                 clock=run.scheduler.now, recorder=Recorder)
+    else:
+        opened = Recorder(path, metadata=metadata, attachments=files + retained_attachments(run),
+                          clock=run.scheduler.now)
+    with opened as recorder:
+        recording = Recording(recorder, run, observer=recorder if process else None)  # type: ignore[arg-type]
         run.add_observer(recording.observer)
         try:
             yield recording
         finally:
             run.remove_observer(recording.observer)
             recording.detach()
+
+
+def controller_places(run: CellRun) -> dict[str, tuple[str, ...]]:
+    """Each controller's places in net order: how a recording lists a marking."""
+    return {name: tuple(p.name for p in node.me.net.places) for name, node in run.controllers.items()}
 
 
 def local_senders(run: CellRun) -> list[str]:

@@ -99,14 +99,21 @@ class RecordingObserver:
         A route step (`plcnet.devices.route.RouteStep`) is recorded with every field, so the
         recording alone tells each part's route.
         """
+        self.workpiece_moved(part.id, location, time, step, len(part.route), bool(part.left))
+
+    def workpiece_moved(
+        self, part_id: Any, location: str, time: float, step: Any, route_length: int, left: bool
+    ) -> None:
+        """`workpiece` with what it needs of the part as it is now (its route's length and
+        whether it left): what a recorder in another process is handed."""
         if step is None:
-            self.recorder.record_workpiece(part.id, location, log_time=time)
+            self.recorder.record_workpiece(part_id, location, log_time=time)
             return
         recorded = WorkpieceStep(
             step.operation, step.subtask, step.workplace, tuple(step.machines), step.program,
-            len(part.route), bool(part.left),
+            route_length, left,
         )
-        self.recorder.record_workpiece(part.id, location, step=recorded, log_time=time)
+        self.recorder.record_workpiece(part_id, location, step=recorded, log_time=time)
 
     def rejected(self, time: float, node: str, msg: can.Message, reason: str, detail: str) -> None:
         self.recorder.record_rejected(msg, node=node, reason=reason, detail=detail, log_time=time)

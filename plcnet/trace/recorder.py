@@ -354,6 +354,25 @@ class Recorder:
             elif self._raw is not None:
                 self._file.detach()  # type: ignore[attr-defined]  # the buffer goes, the file stays open
 
+    def abandon(self) -> None:
+        """Stop as a killed run stops, but with every record written so far in complete chunks:
+        the chunk in progress closed, no summary and no footer (a reader finds a cut file, as
+        a killed run leaves). For a writer whose run is gone before it said it had finished."""
+        if self._closed:
+            return
+        self._stop.set()
+        if self._flusher is not threading.current_thread():
+            self._flusher.join()
+        with self._lock:
+            self._closed = True
+            self._channels.close_chunk()
+            self._file.flush()
+            if self._fsync:
+                with contextlib.suppress(OSError, ValueError):
+                    os.fsync(self._file.fileno())
+            if self._owns_file:
+                self._file.close()
+
     def __enter__(self) -> Self:
         return self
 

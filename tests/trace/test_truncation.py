@@ -241,3 +241,19 @@ def test_a_cut_file_holds_every_topic_up_to_one_moment(tmp_path: Path) -> None:
                 found.append(("/net/firings", int(record.transition[1:])))
         assert reader.truncation is not None and found, k
         assert sorted(found, key=written.index) == written[: len(found)], k  # a prefix, none missing
+
+
+def test_an_abandoned_recording_is_a_cut_file_with_every_record_written(tmp_path: Path) -> None:
+    """`Recorder.abandon()` (a writer whose run died before it finished): no summary, so a reader
+    finds a cut file, yet every record written before it is in a complete chunk."""
+    path = tmp_path / "abandoned.mcap"
+    recorder = Recorder(path, flush_interval_s=60.0)
+    for i in range(1500):
+        recorder.record_gate("system", "s", i, log_time=START + i * 1e-3)
+    recorder.abandon()
+    recorder.abandon()  # once is enough
+    with pytest.raises(ValueError, match="closed"):
+        recorder.record_gate("system", "s", 0, log_time=START)
+    values, reader = _values(path)
+    assert values == list(range(1500))
+    assert reader.truncation is not None and reader.truncation.cut_at == path.stat().st_size
