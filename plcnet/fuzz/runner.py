@@ -3,11 +3,12 @@ simulated wire, a schedule's faults injected, then the faults over and the opera
 until the cell runs again, and every invariant judged (`plcnet.fuzz.invariants`).
 
 A run has two phases: faults, up to the schedule's horizon; recovery, where whatever holds is
-reset (at most `MAX_RESETS` times) and the cell must bring its workpieces out within the time
-a clean run of them may take (`plcnet.testing.cellcheck.time_limit`). With a recording, a run
-whose faults the replay can re-execute (`Schedule.replayable`: every kind now) must pass `replay
---verify`; the injectors put on record what they did to each frame (`/can/fate`) and the state a
-restarted controller came back with (a `/snapshot` of part 0), which the verify honours.
+reset (at most `MAX_RESETS` times; a node's fault once the cell holds on it) and the cell must
+bring its workpieces out within the time a clean run of them may take
+(`plcnet.testing.cellcheck.time_limit`). With a recording, a run whose faults the replay can
+re-execute (`Schedule.replayable`: every kind now) must pass `replay --verify`; the injectors put
+on record what they did to each frame (`/can/fate`) and the state a restarted controller came
+back with (a `/snapshot` of part 0), which the verify honours.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from plcnet.cell.model import Cell
 from plcnet.control.node import NodeState
 from plcnet.control.plan import CellPlan, Via
 from plcnet.fuzz.inject import Injection, device_faults
-from plcnet.fuzz.invariants import run_problems
+from plcnet.fuzz.invariants import hold_bound, run_problems
 from plcnet.fuzz.promises import PromiseWatch
 from plcnet.fuzz.schedule import Round, Schedule, draw_schedule
 from plcnet.rulebook import load
@@ -186,6 +187,12 @@ def _recover(run: CellRun, target: Target, horizon: float) -> int:
             return resets
         if resets == MAX_RESETS:
             return resets
+        if not run.holding:
+            # A node in fault the cell has not held on yet: an operator resets what the screen
+            # shows, the hold, which comes within its bound. Reset at once, the reset comes
+            # before the hold, which needs a reset of its own (and the budget ran out on races).
+            run.run(until=min(deadline, run.scheduler.now() + hold_bound(target.plan)),
+                    stop=lambda: run.holding)
         run.reset()
         resets += 1
         run.run(until=min(deadline, run.scheduler.now() + RESET_WAIT_S), stop=lambda: not needs_reset(run))

@@ -51,6 +51,10 @@
   --seed 185 --faults nodes --keep 1@0.6875-0.75,3@0.75-1`, `--seed 203 --keep
   0@0.5625-0.625,1@0.5-0.5625,2@0.25-0.3125`). An ask no report answers within two of the
   node's heartbeats is sent again, three times at most.
+- The fuzzer's operator reset a node's fault the moment it latched, before the system held on
+  it; the hold that followed needed a reset of its own, and three device faults spent the four
+  resets a run has (`plcnet fuzz --generated --seed 729 --faults devices --keep 0,1,2`: 0 of 3
+  workpieces out, holding). The operator now resets once the cell holds, as the screen shows it.
 """
 
 from __future__ import annotations
@@ -184,4 +188,16 @@ def test_a_resync_lost_on_the_bus_is_asked_again(seed: int, keep: list[int], win
     assert ("bus_off", "system") in [(f.kind, f.target) for f in schedule.faults]
     outcome = run_schedule(target, schedule, record=tmp_path / "run.mcap")
     assert outcome.problems == ()
+    assert outcome.workpieces >= 3 and outcome.verified is True
+
+
+def test_a_device_fault_is_reset_once_the_cell_holds_on_it(tmp_path: Path) -> None:
+    campaign = Campaign([], generated=True, workpieces=3, out=tmp_path, verify=False)
+    target = campaign.target(729)
+    assert target is not None
+    schedule = target.schedule(729, "devices").only([0, 1, 2])
+    assert [f.kind for f in schedule.faults] == ["fail"] * 3  # three commands fail
+    outcome = run_schedule(target, schedule, record=tmp_path / "run.mcap")
+    assert outcome.problems == ()
+    assert outcome.resets == 3  # one for each fault: its hold
     assert outcome.workpieces >= 3 and outcome.verified is True
