@@ -37,7 +37,7 @@ def fast_cell(tmp_path: Path) -> Path:
 def test_the_cell_in_real_time_in_one_process(hil_cell, fast_cell: Path) -> None:
     cell: HilCell = hil_cell(fast_cell, clock="real")
     started = time.monotonic()
-    assert cell.run_workpieces(WORKPIECES, timeout=30.0), cell.where()
+    assert cell.run_workpieces(WORKPIECES, timeout=30.0), (cell.where(), cell.holds(), cell.faults())
     wall = time.monotonic() - started
     assert cell.run_until(lambda: not cell.holding() and cell.settle(timeout=0.5), 2.0)
     assert abs(cell.now - wall) < 0.5  # the clock is the wall clock
