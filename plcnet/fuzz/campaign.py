@@ -78,24 +78,25 @@ class Campaign:
         self.shrinking = shrinking
         self.say = say
         self.totals = Totals()
-        self._targets: dict[object, Target | None] = {}
+        self._targets: dict[Path, Target] = {}
         for path in self.cells:  # bad input before any run
             self._targets[path] = prepare(path, workpieces)
+        # The generated cell of the seed being run (and shrunk): one at a time, since each seed
+        # has its own, and a sweep of thousands kept them all (about 1.3 MB each).
+        self._generated_target: tuple[int, Target | None] | None = None
 
     def target(self, seed: int) -> Target | None:
         """The cell seed `seed` runs on (None: a generated cell the design refused)."""
         if self.cells and (not self.generated or seed % 2 == 0):
             step = seed // 2 if self.generated else seed
             return self._targets[self.cells[step % len(self.cells)]]
-        if seed not in self._targets:
-            self._targets[seed] = self._generated(seed)
-        return self._targets[seed]
+        if self._generated_target is None or self._generated_target[0] != seed:
+            self._generated_target = (seed, self._generated(seed))
+        return self._generated_target[1]
 
     def target_of(self, path: Path) -> Target:
         """The target of one of the campaign's cell files."""
-        target = self._targets[path]
-        assert target is not None
-        return target
+        return self._targets[path]
 
     def _generated(self, seed: int) -> Target | None:
         cell = generate_cell(seed, Limits.small().but(faults=False))

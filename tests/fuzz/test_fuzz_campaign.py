@@ -3,6 +3,8 @@ schedule for the same cell (so a seed of a campaign over many cells reproduces b
 
 from __future__ import annotations
 
+import gc
+import weakref
 from pathlib import Path
 
 from fuzz_cells import PAPER_CELL, TWO_ROBOT_CELL
@@ -30,3 +32,21 @@ def test_with_generated_cells_every_other_seed_is_a_generated_cell(tmp_path: Pat
     assert generated is not None and generated.generated == 1
     assert campaign.command(generated, 1).startswith("plcnet fuzz --generated --seed 1 ")
     assert (tmp_path / "cells" / "generated-1" / "cell.yaml").exists()
+
+
+def test_a_sweep_keeps_only_the_generated_cell_of_the_seed_it_runs(tmp_path: Path) -> None:
+    """Each seed of a `--generated` sweep has a cell of its own: the campaign keeps the one it is
+    running (and shrinking), not every one it made (a sweep of thousands grew by about 1.3 MB a
+    seed)."""
+    campaign = Campaign([], generated=True, workpieces=1, out=tmp_path, verify=False)
+    seeds = [seed for seed in range(40) if campaign.target(seed) is not None][:2]
+    assert len(seeds) == 2
+    first = campaign.target(seeds[0])
+    assert campaign.target(seeds[0]) is first  # the seed being run: made once
+    gone = weakref.ref(first)
+    del first
+    campaign.target(seeds[1])
+    gc.collect()
+    assert gone() is None
+    again = campaign.target(seeds[0])
+    assert again is not None and again.cell.name == f"gen{seeds[0]}"
