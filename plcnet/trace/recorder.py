@@ -334,6 +334,16 @@ class Recorder:
         """Finish the file: last chunk, summary and footer. Idempotent. A file opened for `path`
         is closed; a file object handed in is flushed (and fsynced, if it has a descriptor) but
         left open, for its owner to read back or close."""
+        self._end(finished=True)
+
+    def abandon(self) -> None:
+        """Stop as a killed run stops, but with every record written so far in complete chunks:
+        the chunk in progress closed, no summary and no footer (a reader finds a cut file, as
+        a killed run leaves). For a writer whose run is gone before it said it had finished.
+        The file is left as `close()` leaves it."""
+        self._end(finished=False)
+
+    def _end(self, finished: bool) -> None:
         if self._closed:
             return
         self._stop.set()
@@ -341,8 +351,11 @@ class Recorder:
             self._flusher.join()
         with self._lock:
             self._closed = True
-            self._channels.flush()
-            self._writer.finish()
+            if finished:
+                self._channels.flush()
+                self._writer.finish()
+            else:
+                self._channels.close_chunk()
             self._file.flush()
             if self._fsync and self._owns_file:
                 os.fsync(self._file.fileno())
@@ -353,25 +366,6 @@ class Recorder:
                 self._file.close()
             elif self._raw is not None:
                 self._file.detach()  # type: ignore[attr-defined]  # the buffer goes, the file stays open
-
-    def abandon(self) -> None:
-        """Stop as a killed run stops, but with every record written so far in complete chunks:
-        the chunk in progress closed, no summary and no footer (a reader finds a cut file, as
-        a killed run leaves). For a writer whose run is gone before it said it had finished."""
-        if self._closed:
-            return
-        self._stop.set()
-        if self._flusher is not threading.current_thread():
-            self._flusher.join()
-        with self._lock:
-            self._closed = True
-            self._channels.close_chunk()
-            self._file.flush()
-            if self._fsync:
-                with contextlib.suppress(OSError, ValueError):
-                    os.fsync(self._file.fileno())
-            if self._owns_file:
-                self._file.close()
 
     def __enter__(self) -> Self:
         return self
