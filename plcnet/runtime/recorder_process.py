@@ -35,7 +35,7 @@ import can
 from cantools.database.can import Database
 
 from plcnet.control.stats import ON_TIME, ScanSummary, ScanTiming
-from plcnet.errors import InputError
+from plcnet.errors import InputError, InternalError
 from plcnet.fieldbus.simbus import WireFrame
 from plcnet.net.engine import Firing
 from plcnet.runtime.recording import RecordingObserver
@@ -44,6 +44,7 @@ from plcnet.trace.records import TraceRecord
 
 HANDOVER_CALLS = 2048  # observer calls handed over at once (a pipe write and a pickle each)
 FRAME, INPUTS, WIRE, CALL, WORKPIECE, WRITE = range(6)  # what a handed-over call is
+STOPPED = ("failed", "the recorder process stopped")  # what an ended pipe says
 QUEUED = 32  # handed-over lists the child holds before the run's process waits for it
 _CLOSE = b"close"
 
@@ -110,7 +111,7 @@ class RecorderProcess:
         self.path = str(path)
         self.messages_written = 0  # known once closed
         self._calls: list[tuple[Any, ...]] = []
-        self._failure: str | None = None  # why the child stopped taking calls
+        self._failure: tuple[str, Any] | None = None  # what the child said when it stopped early
         self._closed = False
         context = multiprocessing.get_context("fork")
         ours, theirs = context.Pipe()
@@ -188,21 +189,24 @@ class RecorderProcess:
             return
         self._closed = True
         self._hand_over()
-        reply: tuple[str, Any] = ("failed", self._failure)
-        if self._failure is None:
+        reply = self._failure
+        if reply is None:
             try:
                 self._link.send_bytes(_CLOSE)
                 reply = self._reply()
             except OSError:
-                reply = ("failed", "the recorder process stopped")
+                reply = STOPPED
         self._link.close()
         self._process.join()
-        if reply[0] == "closed":
-            self.messages_written = int(reply[1])
+        kind, said = reply
+        if kind == "closed":
+            self.messages_written = int(said)
             return
-        if reply[0] == "error":
-            raise InputError(*reply[1])
-        raise InputError(f"cannot write the recording: {reply[1]}", self.path)
+        if kind == "error":
+            raise InputError(*said)
+        if kind == "bug":
+            raise InternalError(f"the recorder process failed: {said}")
+        raise InputError(f"cannot write the recording: {said}", self.path)
 
     def __enter__(self) -> Self:
         return self
@@ -227,16 +231,16 @@ class RecorderProcess:
         try:
             self._link.send_bytes(pickle.dumps(calls, pickle.HIGHEST_PROTOCOL))
         except OSError:  # the child is gone: the run goes on, `close()` says why
-            self._failure = "the recorder process stopped"
+            self._failure = STOPPED
             return
         if self._link.poll():  # the child said something before being asked: it failed
-            self._failure = str(self._reply()[1])
+            self._failure = self._reply()
 
     def _reply(self) -> tuple[str, Any]:
         try:
             reply = self._link.recv()
         except (EOFError, OSError):
-            return ("failed", "the recorder process stopped")
+            return STOPPED
         return reply  # type: ignore[no-any-return]
 
 
@@ -279,7 +283,7 @@ def _serve(
         link.send(("failed", exc.strerror or str(exc)))
     except Exception as exc:  # a bug: the file keeps what was written, the run is told at close
         recorder.abandon()
-        link.send(("failed", f"{type(exc).__name__}: {exc}"))
+        link.send(("bug", f"{type(exc).__name__}: {exc}"))
 
 
 def _receive(link: Connection, received: queue.Queue[bytes | None]) -> None:

@@ -13,12 +13,13 @@ from pathlib import Path
 
 import pytest
 
-from plcnet.errors import InputError
+from plcnet.errors import InputError, InternalError
 from plcnet.runtime.launch import build_run, open_recording
 from plcnet.runtime.recorder_process import RecorderProcess, recorder_process_fits
 from plcnet.runtime.replay import verify_recording
 from plcnet.trace import TraceReader
 from plcnet.trace.recorder import Recorder
+from plcnet.trace.records import NetGate
 from plcnet.trace.replay import WALL_START
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -145,3 +146,24 @@ def test_a_stop_sent_to_the_whole_process_group_finishes_the_file(tmp_path: Path
     assert reader.truncation is None
     report = verify_recording(path)
     assert report.divergence is None and report.truncation is None, report.lines()
+
+
+def test_a_bug_in_the_recorder_process_is_an_internal_error_at_close(tmp_path: Path) -> None:
+    """The child stops at what it cannot record, keeps what it recorded before (a cut file), and
+    the run hears of it when it closes: a bug of plcnet's (exit 3), not the user's file."""
+    path = tmp_path / "run.mcap"
+    run, _plan = build_run(PAPER, bus=None, clock="sim")
+    with run:
+        process = RecorderProcess(path, database=run.database, places={}, metadata={"cell": "x"},
+                                  clock=run.scheduler.now)
+        for value in range(300):
+            process.gate(value * 0.01, "system", "s", bool(value % 2))
+        process.write(object())  # type: ignore[arg-type]  # no topic has it
+        process.gate(5.0, "system", "s", True)
+        with pytest.raises(InternalError, match="the recorder process failed: AttributeError"):
+            process.close()
+        process.close()  # once is enough
+    reader = TraceReader(path)
+    gates = [record for record in reader.records() if isinstance(record, NetGate)]
+    assert [record.value for record in gates] == [bool(v % 2) for v in range(300)]
+    assert reader.truncation is not None
