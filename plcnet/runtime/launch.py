@@ -175,7 +175,7 @@ class Recording:
         self.monitor: BusMonitor | None = None
         # On a bus others can reach, anyone may send a local node's identifiers too: listen always.
         shared = shared_with_other_processes(run.bus_spec)
-        if shared or BusMonitor.needed(run.database, senders):
+        if needs_monitor(run):
             self.monitor = BusMonitor(run.bus_spec, self.observer, run.scheduler.now, run.database, senders,
                                       realtime=run.scheduler.clock.realtime,
                                       options=fd_options(run.bus_spec, run.cell.bus.data_bitrate),
@@ -311,8 +311,7 @@ def open_recording(
         return
     files = attachments(run.cell, run.database)
     metadata = _metadata(run, bus, clock, files)
-    monitored = (shared_with_other_processes(run.bus_spec)
-                 or BusMonitor.needed(run.database, local_senders(run)))
+    monitored = needs_monitor(run)
     if process is None:
         process = recorder_process_fits(run.scheduler.clock.realtime, monitored)
     elif process and monitored:
@@ -338,6 +337,12 @@ def open_recording(
 def controller_places(run: CellRun) -> dict[str, tuple[str, ...]]:
     """Each controller's places in net order: how a recording lists a marking."""
     return {name: tuple(p.name for p in node.me.net.places) for name, node in run.controllers.items()}
+
+
+def needs_monitor(run: CellRun) -> bool:
+    """Whether the run's recording listens to the bus too: on a bus others can reach, anyone may
+    send a local node's identifiers; and frames of senders elsewhere reach it no other way."""
+    return shared_with_other_processes(run.bus_spec) or BusMonitor.needed(run.database, local_senders(run))
 
 
 def local_senders(run: CellRun) -> list[str]:
